@@ -1,0 +1,1 @@
+"""A hand-built policy graph on MiniGrid DoorKey: the `synth demo` stage."""

@@ -1,0 +1,163 @@
+"""The stage registry: every stage declares its config type, its inputs and a code version.
+
+A stage is a function ``run(ctx) -> metrics`` decorated with :func:`stage`. Its cache key is
+derived from the stage name, the code version declared here, its validated config and its
+inputs' keys, so bump ``version`` whenever a change to the stage alters what it writes.
+
+Extra stages (yours, or a test's) are loaded from the modules named in the environment
+variable ``SYNTH_STAGE_MODULES`` (comma separated), the way pytest loads plugins.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import logging
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from synth.errors import StageError, did_you_mean
+
+if TYPE_CHECKING:
+    from synth.pipeline.store import Run
+
+#: Modules that define the built-in stages, imported on first use of the registry.
+STAGE_MODULES = (
+    "synth.demo.stage",
+)
+
+_REGISTRY: dict[str, StageSpec] = {}
+_loaded = False
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """What the runner needs to know about a stage."""
+
+    name: str
+    fn: Callable[[StageContext], dict[str, Any] | None]
+    config: type
+    inputs: tuple[str, ...]
+    version: str
+    headline: str | None
+    resumable: bool
+    description: str
+    summarize: list[Callable[[Run], str]] = field(default_factory=list, compare=False)
+
+    @property
+    def required_inputs(self) -> tuple[str, ...]:
+        """Input slots the stage cannot run without."""
+        return tuple(s for s in self.inputs if not s.endswith("?"))
+
+    @property
+    def input_slots(self) -> tuple[str, ...]:
+        """All input slot names, without the ``?`` that marks optional ones."""
+        return tuple(s.rstrip("?") for s in self.inputs)
+
+
+@dataclass
+class StageContext:
+    """What a running stage sees.
+
+    Attributes:
+        config: The validated, frozen config dataclass.
+        inputs: Finished upstream runs by input slot (each has ``.path`` and ``.manifest``).
+        out: Folder to write outputs into; it becomes ``runs/<stage>/<key>/`` on success. For
+            resumable stages it survives a killed run, so checkpoints written there resume.
+        node: Name of the pipeline node being run.
+        key: The run's cache key.
+        quiet: True when progress bars are off (``--quiet``).
+    """
+
+    config: Any
+    inputs: dict[str, Run]
+    out: Path
+    node: str
+    key: str
+    quiet: bool = False
+    log: logging.Logger = field(default_factory=lambda: logging.getLogger("synth"))
+
+    @property
+    def seed(self) -> int | None:
+        """The config's ``seed`` field, if it has one."""
+        return getattr(self.config, "seed", None)
+
+    def progress(self, iterable: Iterable | None = None, *, total: int | None = None,
+                 desc: str | None = None, unit: str = "it"):
+        """A tqdm progress bar on stderr, silent under ``--quiet``."""
+        from tqdm.auto import tqdm
+
+        return tqdm(iterable, total=total, desc=desc or self.node, unit=unit,
+                    disable=self.quiet, leave=False, dynamic_ncols=True)
+
+
+def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str = "1",
+          headline: str | None = None, resumable: bool = False):
+    """Register ``fn(ctx) -> metrics`` as the stage ``name``.
+
+    Args:
+        name: Stage name, also the folder under the runs root.
+        config: Frozen dataclass type of the stage's config.
+        inputs: Input slot names (a trailing ``?`` marks an optional slot). By default slot
+            ``x`` is fed by the pipeline node named ``x``.
+        version: Code version, part of the cache key.
+        headline: Metric shown by ``synth status``.
+        resumable: Keep the work folder of a killed run so the stage can resume from it.
+    """
+    if not dataclasses.is_dataclass(config):
+        raise TypeError(f"stage {name}: config must be a dataclass type, got {config!r}")
+
+    def decorate(fn):
+        _REGISTRY[name] = StageSpec(
+            name=name, fn=fn, config=config, inputs=tuple(inputs), version=str(version),
+            headline=headline, resumable=resumable,
+            description=(fn.__doc__ or "").strip().split("\n")[0],
+        )
+        return fn
+
+    return decorate
+
+
+def summary(name: str):
+    """Register ``fn(run) -> str`` as extra text shown by ``synth inspect`` for a stage."""
+
+    def decorate(fn):
+        _REGISTRY[name].summarize.append(fn)
+        return fn
+
+    return decorate
+
+
+def _load() -> None:
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    extra = [m.strip() for m in os.environ.get("SYNTH_STAGE_MODULES", "").split(",") if m.strip()]
+    for module in (*STAGE_MODULES, *extra):
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if module in extra and exc.name == module:
+                raise StageError(f"SYNTH_STAGE_MODULES names {module!r}, which cannot be imported") from exc
+            raise
+
+
+def get_stage(name: str) -> StageSpec:
+    """Return the registered stage ``name`` or raise a StageError listing the valid ones."""
+    _load()
+    if name not in _REGISTRY:
+        raise StageError(
+            f"unknown stage `{name}`.{did_you_mean(name, _REGISTRY)} "
+            f"Stages: {', '.join(sorted(_REGISTRY))}"
+        )
+    return _REGISTRY[name]
+
+
+def all_stages() -> dict[str, StageSpec]:
+    """Every registered stage by name."""
+    _load()
+    return dict(_REGISTRY)

@@ -1,0 +1,356 @@
+"""Pipelines: load a YAML file of stage nodes, key every node, run what is not cached.
+
+A pipeline file::
+
+    description: one line
+    seed: 0                 # default for every node whose config has a `seed` field
+    root: runs              # optional; else --root, $SYNTH_RUNS or ./runs
+    stages:
+      teacher: {env_id: MiniGrid-KeyCorridorS3R1-v0, total_timesteps: 50000}
+      rollouts: {}                       # stage `rollouts`, input `teacher` from node teacher
+      regimes_raw:                       # a second node of the same stage
+        stage: regimes
+        inputs: {saliency: saliency}
+        feature: raw
+
+``stage`` (default: the node's name) and ``inputs`` (default: each slot from the node of
+the same name) are reserved; every other key is a config field of the stage.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
+from synth.pipeline.config import build_config, config_to_dict, parse_override
+from synth.pipeline.registry import StageContext, StageSpec, get_stage
+from synth.pipeline.store import Run, RunWriter, Store, compute_key
+
+log = logging.getLogger("synth")
+
+RESERVED = ("stage", "inputs")
+
+
+@dataclass
+class Node:
+    """One stage run in a pipeline: its stage, validated config and upstream nodes."""
+
+    name: str
+    spec: StageSpec
+    config: Any
+    inputs: dict[str, str]
+
+    @property
+    def config_dict(self) -> dict[str, Any]:
+        return config_to_dict(self.config)
+
+
+@dataclass
+class Pipeline:
+    """A loaded pipeline: nodes in dependency order and the store they write to."""
+
+    name: str
+    path: Path | None
+    nodes: dict[str, Node]
+    store: Store
+    description: str = ""
+    _keys: dict[str, str] = field(default_factory=dict)
+
+    def key(self, node: str) -> str:
+        """Cache key of a node: its stage, version, config and upstream keys."""
+        if node not in self._keys:
+            n = self.nodes[node]
+            upstream = {slot: self.key(src) for slot, src in sorted(n.inputs.items())}
+            self._keys[node] = compute_key(n.spec.name, n.spec.version, n.config_dict, upstream)
+        return self._keys[node]
+
+    def node(self, name: str) -> Node:
+        if name not in self.nodes:
+            raise StageError(
+                f"pipeline {self.name} has no stage `{name}`.{did_you_mean(name, self.nodes)} "
+                f"Stages: {', '.join(self.nodes)}"
+            )
+        return self.nodes[name]
+
+    def upstream(self, targets: list[str]) -> list[str]:
+        """The targets and everything they depend on, in dependency order."""
+        needed: set[str] = set()
+
+        def visit(name: str) -> None:
+            if name in needed:
+                return
+            needed.add(name)
+            for src in self.node(name).inputs.values():
+                visit(src)
+
+        for t in targets:
+            visit(t)
+        return [n for n in self.nodes if n in needed]
+
+
+def pipeline_search_path() -> list[Path]:
+    """Folders searched for ``-p NAME``: ./pipelines, then the pipelines beside the package."""
+    here = Path(__file__).resolve().parents[2] / "pipelines"
+    return [Path.cwd() / "pipelines", here]
+
+
+def find_pipeline(name: str) -> Path:
+    """Resolve ``-p`` to a YAML file: a path, or a name in the search path."""
+    candidate = Path(name)
+    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+        if not candidate.is_file():
+            raise ConfigError(f"pipeline file {name} does not exist")
+        return candidate
+    known: list[str] = []
+    for folder in pipeline_search_path():
+        path = folder / f"{name}.yaml"
+        if path.is_file():
+            return path
+        known += [p.stem for p in folder.glob("*.yaml")]
+    known = sorted(set(known))
+    raise ConfigError(
+        f"unknown pipeline `{name}`.{did_you_mean(name, known)} Pipelines: {', '.join(known) or 'none'}"
+    )
+
+
+def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None) -> Pipeline:
+    """Load, override and validate a pipeline; every error is one ConfigError line.
+
+    Args:
+        name: Pipeline name (searched in :func:`pipeline_search_path`) or a YAML path.
+        overrides: ``node.key=value`` strings (``--set``), applied before validation.
+        root: Runs root; beats the file's ``root`` and ``$SYNTH_RUNS``.
+    """
+    path = find_pipeline(name)
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"cannot parse {path}: {exc}".replace("\n", " ")) from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: expected a mapping with a `stages` key")
+    unknown = set(raw) - {"stages", "seed", "root", "description"}
+    if unknown:
+        key = sorted(unknown)[0]
+        raise ConfigError(f"{path}: unknown top-level key `{key}`.{did_you_mean(key, ['stages', 'seed', 'root', 'description'])}")
+    stages = raw.get("stages") or {}
+    if not isinstance(stages, dict) or not stages:
+        raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
+    stages = {k: dict(v or {}) for k, v in stages.items()}
+    for text in overrides:
+        node, key, value = parse_override(text)
+        if node not in stages:
+            raise ConfigError(f"--set {node}.{key}: pipeline {path.stem} has no stage `{node}`."
+                              f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
+        if key in RESERVED:
+            raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
+        stages[node][key] = value
+    seed = raw.get("seed")
+    root_dir = root or os.environ.get("SYNTH_RUNS") or raw.get("root") or "runs"
+    nodes: dict[str, Node] = {}
+    for node_name, entry in stages.items():
+        spec = get_stage(str(entry.pop("stage", node_name)))
+        wiring = entry.pop("inputs", {}) or {}
+        if not isinstance(wiring, dict):
+            raise ConfigError(f"{node_name}.inputs: expected a mapping of slot to stage, got {wiring!r}")
+        for slot in wiring:
+            if slot not in spec.input_slots:
+                raise ConfigError(f"{node_name}.inputs: stage {spec.name} has no input `{slot}`."
+                                  f"{did_you_mean(slot, spec.input_slots)} Inputs: {', '.join(spec.input_slots) or 'none'}")
+        inputs: dict[str, str] = {}
+        for slot_decl in spec.inputs:
+            slot = slot_decl.rstrip("?")
+            src = wiring.get(slot, slot if slot in stages and slot != node_name else None)
+            if src is None:
+                if slot_decl.endswith("?"):
+                    continue
+                raise ConfigError(f"{node_name}: stage {spec.name} needs input `{slot}`; add a stage named "
+                                  f"{slot} or `inputs: {{{slot}: NODE}}`")
+            if src not in stages:
+                raise ConfigError(f"{node_name}.inputs.{slot}: no stage `{src}` in the pipeline."
+                                  f"{did_you_mean(src, stages)}")
+            inputs[slot] = src
+        if seed is not None and "seed" in {f for f in spec.config.__dataclass_fields__} and "seed" not in entry:
+            entry["seed"] = seed
+        config = build_config(spec.config, entry, node_name)
+        nodes[node_name] = Node(node_name, spec, config, inputs)
+    ordered = _topo_order(nodes)
+    return Pipeline(name=path.stem, path=path, nodes=ordered, store=Store(root_dir),
+                    description=str(raw.get("description", "")))
+
+
+def _topo_order(nodes: dict[str, Node]) -> dict[str, Node]:
+    order: dict[str, Node] = {}
+    visiting: set[str] = set()
+
+    def visit(name: str) -> None:
+        if name in order:
+            return
+        if name in visiting:
+            raise ConfigError(f"pipeline has a cycle through stage `{name}`")
+        visiting.add(name)
+        for src in nodes[name].inputs.values():
+            visit(src)
+        visiting.discard(name)
+        order[name] = nodes[name]
+
+    for name in nodes:
+        visit(name)
+    return order
+
+
+def _diff(old: Any, new: Any, prefix: str) -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new)):
+            out += _diff(old.get(k), new.get(k), f"{prefix}.{k}")
+        return out
+    return [] if old == new else [prefix]
+
+
+def why_rerun(pipeline: Pipeline, node: str) -> str:
+    """DVC-style reason a node has no cached run: what changed since its last run."""
+    n = pipeline.nodes[node]
+    previous = [r for r in pipeline.store.runs(n.spec.name)
+                if r.manifest.get("node") == node and r.manifest.get("pipeline") == pipeline.name]
+    if not previous:
+        return "no previous run"
+    last = previous[-1].manifest
+    reasons = []
+    if last.get("version") != n.spec.version:
+        reasons.append(f"code version changed: {last.get('version')} -> {n.spec.version}")
+    changed = _diff(last.get("config", {}), n.config_dict, node)
+    if changed:
+        reasons.append("config changed: " + ", ".join(changed))
+    old_inputs = {k: v.get("key") for k, v in last.get("inputs", {}).items()}
+    for slot, src in n.inputs.items():
+        if old_inputs.get(slot) != pipeline.key(src):
+            reasons.append(f"input changed: {slot}")
+    return "; ".join(reasons) or "previous run has another key"
+
+
+def cached_run(pipeline: Pipeline, node: str, verify: bool = True) -> Run | None:
+    """The finished, intact run of a node, None if absent; ArtifactError if corrupted."""
+    n = pipeline.nodes[node]
+    key = pipeline.key(node)
+    run = pipeline.store.get(n.spec.name, key)
+    if run is not None and verify:
+        problems = run.verify()
+        if problems:
+            raise ArtifactError(
+                f"{node} run {key[:12]} at {run.path} is corrupted ({'; '.join(problems)}); "
+                f"rerun it with `synth run {node} -p {pipeline.name} --force`"
+            )
+    return run
+
+
+def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force: list[str] = (),
+                 quiet: bool = False) -> dict[str, Run]:
+    """Run the targets (default: every node) and whatever they need that is not cached.
+
+    Args:
+        pipeline: A loaded pipeline.
+        targets: Node names; ``None`` or ``["all"]`` runs every node.
+        force: Nodes to rerun even when cached (a corrupted run is replaced this way).
+        quiet: Turn progress bars off.
+
+    Returns:
+        The finished run of every node that was needed, by node name.
+    """
+    if not targets or targets == ["all"]:
+        targets = list(pipeline.nodes)
+    done: dict[str, Run] = {}
+    for name in pipeline.upstream(targets):
+        n = pipeline.nodes[name]
+        key = pipeline.key(name)
+        run = None if name in force else cached_run(pipeline, name)
+        if run is not None:
+            log.info("%s: didn't change, skipping (cached %s)", name, key[:12])
+            done[name] = run
+            continue
+        reason = "forced" if name in force else why_rerun(pipeline, name)
+        done[name] = _execute(pipeline, n, key, {s: done[src] for s, src in n.inputs.items()},
+                              reason, quiet)
+    return done
+
+
+def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reason: str,
+             quiet: bool) -> Run:
+    store = pipeline.store
+    with RunWriter(store, n.spec.name, key, resumable=n.spec.resumable) as writer:
+        verb = "resuming" if writer.resumed else "running"
+        log.info("%s: %s %s (%s)", n.name, verb, key[:12], reason)
+        ctx = StageContext(config=n.config, inputs=inputs, out=writer.work, node=n.name,
+                           key=key, quiet=quiet)
+        t0 = time.time()
+        metrics = n.spec.fn(ctx) or {}
+        if not isinstance(metrics, dict):
+            raise TypeError(f"stage {n.spec.name} returned {type(metrics).__name__}, expected a dict of metrics")
+        manifest = {
+            "stage": n.spec.name,
+            "node": n.name,
+            "pipeline": pipeline.name,
+            "key": key,
+            "version": n.spec.version,
+            "config": n.config_dict,
+            "seed": ctx.seed,
+            "inputs": {s: {"node": pipeline.nodes[n.name].inputs[s], "stage": r.stage, "key": r.key}
+                       for s, r in sorted(inputs.items())},
+            "metrics": metrics,
+            "headline": n.spec.headline,
+            "reason": reason,
+        }
+        run = writer.commit(manifest)
+        log.info("%s: done in %.1fs -> %s", n.name, time.time() - t0, run.path)
+        return run
+
+
+@dataclass(frozen=True)
+class StatusRow:
+    """One line of ``synth status``."""
+
+    node: str
+    stage: str
+    state: str
+    key: str
+    age_s: float | None
+    headline: str
+    detail: str
+
+
+def pipeline_status(pipeline: Pipeline, verify: bool = True) -> list[StatusRow]:
+    """State of every node: cached, missing, stale, running, interrupted or corrupted."""
+    rows = []
+    for name, n in pipeline.nodes.items():
+        key = pipeline.key(name)
+        run = pipeline.store.get(n.spec.name, key)
+        age = None
+        headline = ""
+        detail = ""
+        if run is not None:
+            problems = run.verify() if verify else []
+            state = "corrupted" if problems else "cached"
+            detail = "; ".join(problems)
+            finished = run.manifest.get("finished")
+            if finished:
+                age = time.time() - time.mktime(time.strptime(finished[:19], "%Y-%m-%dT%H:%M:%S"))
+            if n.spec.headline and n.spec.headline in run.metrics:
+                value = run.metrics[n.spec.headline]
+                headline = f"{n.spec.headline}={value:.4g}" if isinstance(value, float) else f"{n.spec.headline}={value}"
+        elif store_running := pipeline.store.is_running(n.spec.name, key):
+            state = "running" if store_running else ""
+        elif pipeline.store.has_partial(n.spec.name, key):
+            state = "interrupted"
+            detail = "resumes on next run" if n.spec.resumable else "restarts on next run"
+        else:
+            reason = why_rerun(pipeline, name)
+            state = "missing" if reason == "no previous run" else "stale"
+            detail = "" if state == "missing" else reason
+        rows.append(StatusRow(name, n.spec.name, state, key[:12], age, headline, detail))
+    return rows

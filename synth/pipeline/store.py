@@ -1,0 +1,245 @@
+"""The content-addressed artifact store.
+
+Each finished stage run lives in ``<root>/<stage>/<key16>/`` beside a ``manifest.json``
+that records the stage, its config, its inputs' keys, package and system versions, timings,
+metrics and every file with its size and sha256. A run is written into
+``<root>/<stage>/.work-<key16>/`` and renamed into place only once its manifest is written,
+so a run killed halfway never looks finished. A lock file held with ``flock`` for the whole
+run stops two processes from writing the same key and tells ``status`` a run is in progress.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import os
+import platform
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from synth.artifacts import load_json, save_json, sha256_file
+from synth.errors import ArtifactError
+
+MANIFEST = "manifest.json"
+KEY_DIR_LEN = 16
+
+#: Distributions whose versions every manifest records.
+TRACKED_PACKAGES = (
+    "synth", "torch", "numpy", "gymnasium", "minigrid", "stable-baselines3", "captum",
+    "scikit-learn", "hmmlearn", "pandas", "playwright",
+)
+
+
+def compute_key(stage: str, version: str, config: dict[str, Any], inputs: dict[str, str]) -> str:
+    """sha256 of the canonical JSON of everything that determines a run's outputs.
+
+    >>> compute_key("demo", "1", {"k": 1}, {}) == compute_key("demo", "1", {"k": 1}, {})
+    True
+    """
+    blob = json.dumps(
+        {"stage": stage, "version": version, "config": config, "inputs": inputs},
+        sort_keys=True, separators=(",", ":"),
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of the tracked packages (absent ones are left out)."""
+    found = {}
+    for name in TRACKED_PACKAGES:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return found
+
+
+def system_info() -> dict[str, Any]:
+    """Python, OS and CPU facts recorded in each manifest."""
+    return {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu_count": os.cpu_count(),
+    }
+
+
+def file_table(folder: Path) -> list[dict[str, Any]]:
+    """Every file under ``folder`` (but the manifest) with size and sha256, sorted by path."""
+    rows = []
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        rel = path.relative_to(folder).as_posix()
+        if rel == MANIFEST or rel.startswith(".ckpt/"):
+            continue
+        rows.append({"path": rel, "size": path.stat().st_size, "sha256": sha256_file(path)})
+    return rows
+
+
+@dataclass(frozen=True)
+class Run:
+    """A finished run in the store."""
+
+    stage: str
+    key: str
+    path: Path
+    manifest: dict[str, Any]
+
+    def file(self, name: str) -> Path:
+        """Path of one of the run's files, with a clear error if the manifest lacks it."""
+        listed = {f["path"] for f in self.manifest.get("files", [])}
+        if name not in listed:
+            raise ArtifactError(
+                f"{self.stage} run {self.key[:12]} has no file {name!r} (it has: "
+                f"{', '.join(sorted(listed)) or 'none'})"
+            )
+        return self.path / name
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        """The metrics the stage returned."""
+        return self.manifest.get("metrics", {})
+
+    def verify(self) -> list[str]:
+        """Problems found checking every listed file's size and sha256 (empty when intact)."""
+        problems = []
+        for entry in self.manifest.get("files", []):
+            path = self.path / entry["path"]
+            if not path.is_file():
+                problems.append(f"{entry['path']} is missing")
+            elif path.stat().st_size != entry["size"]:
+                problems.append(f"{entry['path']} has size {path.stat().st_size}, manifest says {entry['size']}")
+            elif sha256_file(path) != entry["sha256"]:
+                problems.append(f"{entry['path']} sha256 mismatch")
+        return problems
+
+
+class Store:
+    """Runs under one root folder, by stage and key."""
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+
+    def run_dir(self, stage: str, key: str) -> Path:
+        return self.root / stage / key[:KEY_DIR_LEN]
+
+    def work_dir(self, stage: str, key: str) -> Path:
+        return self.root / stage / f".work-{key[:KEY_DIR_LEN]}"
+
+    def lock_path(self, stage: str, key: str) -> Path:
+        return self.root / stage / f".lock-{key[:KEY_DIR_LEN]}"
+
+    def get(self, stage: str, key: str) -> Run | None:
+        """The finished run for ``(stage, key)``, or None."""
+        path = self.run_dir(stage, key)
+        if not (path / MANIFEST).is_file():
+            return None
+        return self._read(path)
+
+    def _read(self, path: Path) -> Run:
+        manifest = load_json(path / MANIFEST)
+        if not isinstance(manifest, dict) or "key" not in manifest or "stage" not in manifest:
+            raise ArtifactError(f"cannot read {path / MANIFEST}: not a synth manifest")
+        return Run(stage=manifest["stage"], key=manifest["key"], path=path, manifest=manifest)
+
+    def runs(self, stage: str | None = None) -> list[Run]:
+        """All finished runs (of one stage, or all), oldest first."""
+        folders = [self.root / stage] if stage else sorted(p for p in self.root.glob("*") if p.is_dir())
+        found = []
+        for folder in folders:
+            for path in sorted(folder.glob("*")):
+                if path.name.startswith(".") or not (path / MANIFEST).is_file():
+                    continue
+                try:
+                    found.append(self._read(path))
+                except ArtifactError:
+                    continue
+        return sorted(found, key=lambda r: r.manifest.get("finished", ""))
+
+    def find(self, key_prefix: str) -> list[Run]:
+        """Finished runs whose key starts with ``key_prefix``."""
+        return [r for r in self.runs() if r.key.startswith(key_prefix)]
+
+    def is_running(self, stage: str, key: str) -> bool:
+        """True while another process holds the run's lock."""
+        path = self.lock_path(stage, key)
+        if not path.exists():
+            return False
+        with open(path, "a") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(handle, fcntl.LOCK_UN)
+        return False
+
+    def has_partial(self, stage: str, key: str) -> bool:
+        """True when an interrupted (or running) run left its work folder."""
+        return self.work_dir(stage, key).is_dir()
+
+
+class RunWriter:
+    """Context manager that owns a run's lock and work folder until it is committed.
+
+    >>> # with RunWriter(store, "demo", key, resumable=False) as work: ...; work.commit(manifest)
+    """
+
+    def __init__(self, store: Store, stage: str, key: str, resumable: bool):
+        self.store, self.stage, self.key, self.resumable = store, stage, key, resumable
+        self.work = store.work_dir(stage, key)
+        self.resumed = False
+        self._lock = None
+        self._started = 0.0
+
+    def __enter__(self) -> RunWriter:
+        lock_path = self.store.lock_path(self.stage, self.key)
+        lock_path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = open(lock_path, "a")
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.close()
+            raise ArtifactError(
+                f"another process is already running {self.stage} {self.key[:12]}; wait for it "
+                "or stop it"
+            ) from None
+        if self.work.exists() and not self.resumable:
+            shutil.rmtree(self.work)
+        self.resumed = self.work.exists()
+        self.work.mkdir(parents=True, exist_ok=True)
+        self._started = time.time()
+        return self
+
+    def commit(self, manifest: dict[str, Any]) -> Run:
+        """Write the manifest (with the file table) and rename the work folder into place."""
+        finished = time.time()
+        ckpt = self.work / ".ckpt"
+        if ckpt.exists():
+            shutil.rmtree(ckpt)
+        manifest = {
+            **manifest,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(self._started)),
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(finished)),
+            "duration_s": round(finished - self._started, 3),
+            "files": file_table(self.work),
+            "packages": package_versions(),
+            "system": system_info(),
+        }
+        save_json(self.work / MANIFEST, manifest)
+        final = self.store.run_dir(self.stage, self.key)
+        if final.exists():  # a corrupted run being replaced
+            shutil.rmtree(final)
+        os.replace(self.work, final)
+        return Run(stage=self.stage, key=self.key, path=final, manifest=load_json(final / MANIFEST))
+
+    def __exit__(self, *exc) -> None:
+        if self._lock is not None:
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+        if exc[0] is not None and not self.resumable and self.work.exists():
+            shutil.rmtree(self.work, ignore_errors=True)
