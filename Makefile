@@ -1,0 +1,26 @@
+# Set-up and the two entry points of the README. Everything installs on first use.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: setup system demo quick test bench clean-venv
+
+$(BIN)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -c constraints.txt -e ".[browser,dev]"
+	touch $@
+
+setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies
+
+system:  ## Debian packages for the real-component tests (Chromium, Xvfb)
+	bash scripts/install-system.sh
+
+demo: setup  ## the main job (until the quick pipeline replaces it)
+	$(BIN)/synth demo
+
+test: setup system  ## the whole test suite
+	$(BIN)/python -m pytest -q
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,255 @@
+"""The `synth` command line: run, status, inspect, clean, stages, demo (and env, report).
+
+Errors a user can fix (bad config key or value, unknown stage, pipeline or env id, missing
+or corrupted artifact) print one line and exit with status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from synth.errors import StageError, SynthError
+
+log = logging.getLogger("synth")
+
+
+def _age(seconds: float | None) -> str:
+    if seconds is None:
+        return "-"
+    for unit, size in (("d", 86400), ("h", 3600), ("m", 60)):
+        if seconds >= size:
+            return f"{seconds / size:.0f}{unit}"
+    return f"{seconds:.0f}s"
+
+
+def _common(p: argparse.ArgumentParser, pipeline_required: bool = True) -> None:
+    p.add_argument("-p", "--pipeline", required=pipeline_required,
+                   help="pipeline name (pipelines/NAME.yaml) or path to a YAML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.KEY=VALUE",
+                   help="override a config value (repeatable); VALUE is read as YAML")
+    p.add_argument("--root", help="runs root (default: the pipeline's `root`, $SYNTH_RUNS or ./runs)")
+
+
+def cmd_run(args) -> int:
+    from synth.pipeline.runner import load_pipeline, run_pipeline
+
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    targets = args.stages or ["all"]
+    for t in targets:
+        if t != "all":
+            pipe.node(t)
+    force = list(pipe.nodes) if args.force and targets == ["all"] else (targets if args.force else [])
+    runs = run_pipeline(pipe, targets, force=force, quiet=args.quiet)
+    if not args.quiet:
+        for name, run in runs.items():
+            print(f"{name:<24} {run.key[:12]}  {run.path}")
+    return 0
+
+
+def cmd_status(args) -> int:
+    from synth.pipeline.runner import load_pipeline, pipeline_status
+
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    print(f"pipeline {pipe.name} ({pipe.path}), runs in {pipe.store.root}")
+    print(f"{'stage':<24} {'state':<12} {'key':<13} {'age':>5}  headline / detail")
+    for row in pipeline_status(pipe):
+        text = " ".join(x for x in (row.headline, row.detail) if x)
+        print(f"{row.node:<24} {row.state:<12} {row.key:<13} {_age(row.age_s):>5}  {text}")
+    return 0
+
+
+def _find_run(args):
+    from synth.pipeline.registry import all_stages
+    from synth.pipeline.runner import cached_run, load_pipeline
+    from synth.pipeline.store import Store
+
+    target = args.target
+    if args.pipeline:
+        pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+        if target in pipe.nodes:
+            run = cached_run(pipe, target, verify=True)
+            if run is None:
+                raise StageError(f"{target} has not run with the current config of pipeline {pipe.name}; "
+                                 f"run `synth run {target} -p {pipe.name}` (see `synth status -p {pipe.name}`)")
+            return run
+        store = pipe.store
+    else:
+        import os
+
+        store = Store(args.root or os.environ.get("SYNTH_RUNS") or "runs")
+    stages = all_stages()
+    if target in stages:
+        runs = store.runs(target)
+        if not runs:
+            raise StageError(f"no finished {target} run under {store.root}")
+        return runs[-1]
+    found = store.find(target) if len(target) >= 4 else []
+    if len(found) == 1:
+        return found[0]
+    if len(found) > 1:
+        raise StageError(f"key prefix {target} is ambiguous: {', '.join(r.key[:12] for r in found)}")
+    raise StageError(f"`{target}` is neither a stage ({', '.join(sorted(stages))}) nor a run key under {store.root}")
+
+
+def cmd_inspect(args) -> int:
+    from synth.pipeline.registry import get_stage
+
+    run = _find_run(args)
+    m = run.manifest
+    problems = run.verify()
+    if args.json:
+        print(json.dumps(m, indent=2, sort_keys=True))
+        return 0
+    print(f"{m['stage']} run {run.key[:12]} ({m.get('pipeline')}/{m.get('node')})  {run.path}")
+    print(f"  finished {m.get('finished')}  in {m.get('duration_s', 0):.1f}s  seed {m.get('seed')}  "
+          f"integrity: {'OK' if not problems else 'CORRUPTED: ' + '; '.join(problems)}")
+    print("  config: " + ", ".join(f"{k}={v}" for k, v in m.get("config", {}).items()))
+    for slot, ref in m.get("inputs", {}).items():
+        print(f"  input {slot}: {ref['stage']} {ref['key'][:12]}")
+    print("  files:")
+    for f in m.get("files", []):
+        print(f"    {f['path']:<40} {f['size']:>10} B  {f['sha256'][:12]}")
+    scalars = {k: v for k, v in m.get("metrics", {}).items() if isinstance(v, (int, float, str, bool))}
+    if scalars:
+        print("  metrics: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in scalars.items()))
+    for fn in get_stage(m["stage"]).summarize:
+        print()
+        print(fn(run))
+    figures = [f["path"] for f in m.get("files", []) if f["path"].endswith(".png")]
+    if figures:
+        print("\nfigures:\n" + "\n".join(f"  {run.path / p}" for p in figures))
+    return 0
+
+
+def cmd_clean(args) -> int:
+    from synth.pipeline.runner import load_pipeline
+
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    current = {(n.spec.name, pipe.key(name)[:16]) for name, n in pipe.nodes.items()}
+    doomed: list[Path] = []
+    for name, n in pipe.nodes.items():
+        folder = pipe.store.root / n.spec.name
+        if not folder.is_dir():
+            continue
+        for path in sorted(folder.iterdir()):
+            if path.name.startswith(".work-") and not pipe.store.is_running(n.spec.name, path.name[6:]):
+                doomed.append(path)
+                continue
+            manifest = path / "manifest.json"
+            if path.name.startswith(".") or not manifest.is_file():
+                continue
+            meta = json.loads(manifest.read_text())
+            if meta.get("pipeline") != pipe.name or meta.get("node") != name:
+                continue
+            if args.all or (n.spec.name, path.name) not in current:
+                doomed.append(path)
+    for path in dict.fromkeys(doomed):
+        print(("would remove " if args.dry_run else "removing ") + str(path))
+        if not args.dry_run:
+            shutil.rmtree(path)
+    if not doomed:
+        print("nothing to clean")
+    return 0
+
+
+def cmd_stages(args) -> int:
+    from synth.pipeline.config import describe_config
+    from synth.pipeline.registry import all_stages, get_stage
+
+    if args.name:
+        spec = get_stage(args.name)
+        print(f"{spec.name} (version {spec.version}): {spec.description}")
+        print(f"inputs: {', '.join(spec.inputs) or 'none'}")
+        for name, tp, default, doc in describe_config(spec.config):
+            print(f"  {name:<22} {tp:<28} {default:<24} {doc}")
+        return 0
+    for spec in all_stages().values():
+        print(f"{spec.name:<14} inputs: {', '.join(spec.inputs) or '-':<28} {spec.description}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from synth.pipeline.registry import get_stage
+    from synth.pipeline.runner import load_pipeline, run_pipeline
+
+    t0 = time.time()
+    pipe = load_pipeline("demo", args.overrides, args.root)
+    run = run_pipeline(pipe, ["demo"], quiet=args.quiet)["demo"]
+    for fn in get_stage("demo").summarize:
+        print(fn(run))
+    print(f"\nrun {run.key[:12]} in {run.path} ({time.time() - t0:.1f}s); "
+          f"try `synth status -p demo` and `synth inspect demo -p demo`")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="synth", description="Policy graphs: synthesis and hard routing.")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress bars or info logs")
+    parser.add_argument("--verbose", "-v", action="store_true", help="debug logs and tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run stages of a pipeline (cached runs are reused)")
+    p.add_argument("stages", nargs="*", metavar="STAGE", help="stages to run, with what they need (default: all)")
+    _common(p)
+    p.add_argument("--force", action="store_true", help="rerun the named stages even if cached")
+    p.set_defaults(fn=cmd_run)
+
+    p = sub.add_parser("status", help="state of each stage of a pipeline")
+    _common(p)
+    p.set_defaults(fn=cmd_status)
+
+    p = sub.add_parser("inspect", help="show a run: manifest and a stage-specific summary")
+    p.add_argument("target", metavar="STAGE|KEY")
+    _common(p, pipeline_required=False)
+    p.add_argument("--json", action="store_true", help="print the raw manifest")
+    p.set_defaults(fn=cmd_inspect)
+
+    p = sub.add_parser("clean", help="remove superseded and interrupted runs of a pipeline")
+    _common(p)
+    p.add_argument("--all", action="store_true", help="remove every run of the pipeline's stages")
+    p.add_argument("--dry-run", action="store_true", help="only list what would be removed")
+    p.set_defaults(fn=cmd_clean)
+
+    p = sub.add_parser("stages", help="list stages, or one stage's config fields")
+    p.add_argument("name", nargs="?")
+    p.set_defaults(fn=cmd_stages)
+
+    p = sub.add_parser("demo", help="run a hand-built policy graph on MiniGrid and print its call trace")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="demo.KEY=VALUE")
+    p.add_argument("--root", help="runs root (default ./runs)")
+    p.set_defaults(fn=cmd_demo)
+
+    try:
+        from synth.envs.cli import add_env_parser
+    except ImportError:
+        pass
+    else:
+        add_env_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, format="synth: %(message)s", stream=sys.stderr)
+    try:
+        return int(args.fn(args) or 0)
+    except SynthError as exc:
+        if args.verbose:
+            raise
+        print(f"synth: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("synth: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

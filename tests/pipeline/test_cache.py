@@ -1,0 +1,110 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from synth.artifacts import load_npz
+from synth.errors import ArtifactError, ConfigError
+from synth.pipeline.runner import load_pipeline, pipeline_status, run_pipeline
+
+
+def states(pipe):
+    return {row.node: row.state for row in pipeline_status(pipe)}
+
+
+def test_cache_hit_and_miss_after_config_change(toy_pipeline, tmp_path, caplog):
+    root = tmp_path / "runs"
+    pipe = load_pipeline(str(toy_pipeline), root=str(root))
+    assert states(pipe) == {"toy_count": "missing", "toy_scale": "missing"}
+    first = run_pipeline(pipe, quiet=True)
+    assert first["toy_scale"].metrics["total"] == 30
+    assert states(pipe) == {"toy_count": "cached", "toy_scale": "cached"}
+    manifest = first["toy_count"].manifest
+    assert {f["path"] for f in manifest["files"]} == {"counts.npz"}
+    assert manifest["inputs"] == {} and manifest["config"] == {"n": 5, "sleep": 0.0, "seed": 0}
+    assert "numpy" in manifest["packages"] and manifest["duration_s"] >= 0
+
+    caplog.set_level("INFO", logger="synth")
+    again = run_pipeline(load_pipeline(str(toy_pipeline), root=str(root)), quiet=True)
+    assert again["toy_count"].key == first["toy_count"].key
+    assert "didn't change, skipping" in caplog.text
+
+    changed = load_pipeline(str(toy_pipeline), ["toy_count.n=6"], root=str(root))
+    assert changed.key("toy_count") != pipe.key("toy_count")
+    assert changed.key("toy_scale") != pipe.key("toy_scale")  # upstream changed
+    assert states(changed) == {"toy_count": "stale", "toy_scale": "stale"}
+    detail = {r.node: r.detail for r in pipeline_status(changed)}
+    assert detail["toy_count"] == "config changed: toy_count.n"
+    assert detail["toy_scale"] == "input changed: toy_count"
+    run_pipeline(changed, quiet=True)
+    assert states(changed) == {"toy_count": "cached", "toy_scale": "cached"}
+
+
+def test_same_seed_same_artifacts(toy_pipeline, tmp_path):
+    a = run_pipeline(load_pipeline(str(toy_pipeline), root=str(tmp_path / "a")), quiet=True)
+    b = run_pipeline(load_pipeline(str(toy_pipeline), root=str(tmp_path / "b")), quiet=True)
+    sha = lambda run: [f["sha256"] for f in run.manifest["files"]]  # noqa: E731
+    assert a["toy_count"].key == b["toy_count"].key
+    np.testing.assert_array_equal(load_npz(a["toy_count"].file("counts.npz"))["noise"],
+                                  load_npz(b["toy_count"].file("counts.npz"))["noise"])
+    c = run_pipeline(load_pipeline(str(toy_pipeline), ["toy_count.seed=1"], root=str(tmp_path / "c")), quiet=True)
+    assert c["toy_count"].key != a["toy_count"].key
+    assert not np.array_equal(load_npz(a["toy_count"].file("counts.npz"))["noise"],
+                              load_npz(c["toy_count"].file("counts.npz"))["noise"])
+    assert sha(a["toy_scale"]) == sha(b["toy_scale"])
+
+
+def test_corrupted_artifact_is_reported_not_used(toy_pipeline, tmp_path):
+    pipe = load_pipeline(str(toy_pipeline), root=str(tmp_path / "runs"))
+    runs = run_pipeline(pipe, quiet=True)
+    target = runs["toy_count"].path / "counts.npz"
+    target.write_bytes(target.read_bytes()[:-3] + b"xyz")
+    assert states(pipe)["toy_count"] == "corrupted"
+    with pytest.raises(ArtifactError, match="toy_count run .* is corrupted .*sha256 mismatch.*--force"):
+        run_pipeline(pipe, quiet=True)
+    fixed = run_pipeline(pipe, ["toy_count"], force=["toy_count"], quiet=True)
+    assert fixed["toy_count"].verify() == []
+
+
+def test_bad_override_and_key_errors(toy_pipeline, tmp_path):
+    with pytest.raises(ConfigError, match=r"unknown key `toy_count.sleeep`. Did you mean: `sleep`\?"):
+        load_pipeline(str(toy_pipeline), ["toy_count.sleeep=3"])
+    with pytest.raises(ConfigError, match="toy_count.n: expected an integer, got 'x'"):
+        load_pipeline(str(toy_pipeline), ["toy_count.n=x"])
+    with pytest.raises(ConfigError, match="toy_count: n: expected a positive integer, got 0"):
+        load_pipeline(str(toy_pipeline), ["toy_count.n=0"])
+    with pytest.raises(ConfigError, match="has no stage `toy_cont`. Did you mean: `toy_count`"):
+        load_pipeline(str(toy_pipeline), ["toy_cont.n=3"])
+    with pytest.raises(ConfigError, match="--set expects node.key=value"):
+        load_pipeline(str(toy_pipeline), ["n=3"])
+    with pytest.raises(ConfigError, match="unknown pipeline `nope`"):
+        load_pipeline("nope")
+
+
+def test_sigkill_leaves_nothing_done_and_rerun_resumes(toy_pipeline, tmp_path, cli_env):
+    cmd = [sys.executable, "-m", "synth.cli", "--quiet", "run", "toy_count", "-p", str(toy_pipeline),
+           "--set", "toy_count.n=40", "--set", "toy_count.sleep=0.05"]
+    proc = subprocess.Popen(cmd, env=cli_env, start_new_session=True)
+    pipe = load_pipeline(str(toy_pipeline), ["toy_count.n=40", "toy_count.sleep=0.05"], root=cli_env["SYNTH_RUNS"])
+    ckpt = pipe.store.work_dir("toy_count", pipe.key("toy_count")) / ".ckpt" / "state.json"
+    deadline = time.time() + 60
+    while not ckpt.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    assert ckpt.exists(), "the stage never started"
+    assert states(pipe)["toy_count"] == "running"
+    time.sleep(0.3)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert states(pipe)["toy_count"] == "interrupted"
+    assert pipe.store.get("toy_count", pipe.key("toy_count")) is None
+    done = subprocess.run(cmd, env=cli_env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    run = pipe.store.get("toy_count", pipe.key("toy_count"))
+    assert run is not None and run.verify() == []
+    assert 0 < run.metrics["resumed_from"] < 40
+    assert not (run.path / ".ckpt").exists()
+    assert states(pipe)["toy_count"] == "cached"

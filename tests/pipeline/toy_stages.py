@@ -1,0 +1,51 @@
+"""Stages used only by the tests: loaded with SYNTH_STAGE_MODULES=toy_stages."""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.artifacts import load_json, load_npz, save_json, save_npz
+from synth.errors import ConfigError
+from synth.pipeline.registry import stage
+
+
+@dataclass(frozen=True)
+class CountConfig:
+    n: int = 5
+    """How far to count."""
+    sleep: float = 0.0
+    """Seconds to sleep per count (to have time to kill the process)."""
+    seed: int = 0
+    """Seed of the noise written beside the counts."""
+
+    def __post_init__(self):
+        if self.n < 1:
+            raise ConfigError(f"n: expected a positive integer, got {self.n}")
+
+
+@stage("toy_count", config=CountConfig, version="1", headline="total", resumable=True)
+def count(ctx):
+    """Count to n, checkpointing after every step."""
+    ckpt = ctx.out / ".ckpt" / "state.json"
+    start = load_json(ckpt)["i"] if ckpt.exists() else 0
+    for i in range(start, ctx.config.n):
+        time.sleep(ctx.config.sleep)
+        save_json(ckpt, {"i": i + 1})
+    rng = np.random.default_rng(ctx.config.seed)
+    save_npz(ctx.out / "counts.npz", counts=np.arange(ctx.config.n), noise=rng.normal(size=3))
+    return {"total": int(np.arange(ctx.config.n).sum()), "resumed_from": start}
+
+
+@dataclass(frozen=True)
+class ScaleConfig:
+    factor: int = 2
+    """Multiplier."""
+
+
+@stage("toy_scale", config=ScaleConfig, inputs=("toy_count",), version="1", headline="total")
+def scale(ctx):
+    """Multiply the upstream counts."""
+    counts = load_npz(ctx.inputs["toy_count"].file("counts.npz"))["counts"]
+    save_npz(ctx.out / "scaled.npz", scaled=counts * ctx.config.factor)
+    return {"total": int((counts * ctx.config.factor).sum())}
