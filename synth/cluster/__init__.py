@@ -25,6 +25,7 @@ from synth.cluster.core import (
     select_k,
     silhouette,
     silhouette_sample_indices,
+    silhouettes,
     smooth_labels,
 )
 
@@ -50,5 +51,6 @@ __all__ = [
     "select_k",
     "silhouette",
     "silhouette_sample_indices",
+    "silhouettes",
     "smooth_labels",
 ]

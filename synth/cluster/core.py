@@ -301,6 +301,8 @@ def silhouette(
 
     Silhouette is O(n^2) in the frames scored, so with more than ``sample_size`` frames it is
     computed on :func:`silhouette_sample_indices` (distances among the sampled frames only).
+    The values are scikit-learn's ``silhouette_samples`` on those frames (same definition:
+    ``(b - a) / max(a, b)``, 0 for a frame alone in its cluster).
 
     Args:
         embedding: ``(N, C)`` points.
@@ -314,26 +316,62 @@ def silhouette(
         the scored frames of each regime (NaN for a regime with no scored frame). Both NaN when
         the scored frames hold fewer than 2 distinct labels (silhouette is undefined).
     """
-    from sklearn.metrics import silhouette_samples
+    return silhouettes(embedding, [labels], sample_size=sample_size, seed=seed, ks=None if k is None else [k])[0]
 
+
+def silhouettes(
+    embedding: np.ndarray,
+    labelings: Sequence[np.ndarray],
+    *,
+    sample_size: int = 10_000,
+    seed: int = 0,
+    ks: Sequence[int] | None = None,
+) -> list[tuple[float, np.ndarray]]:
+    """:func:`silhouette` of several labellings of the same points, sharing one distance pass.
+
+    Every labelling is scored on the same seeded sample; the pairwise distances of the sample
+    are computed once, in row blocks, and reused for every labelling, which makes a K sweep
+    cost about one silhouette instead of ``len(ks)``.
+
+    Args:
+        embedding: ``(N, C)`` points.
+        labelings: Each a ``(N,)`` labelling in ``0..k-1``.
+        sample_size: Frames scored at most.
+        seed: Seed of the sample.
+        ks: Number of regimes of each labelling; default ``labels.max() + 1`` for each.
+
+    Returns:
+        One ``(score, per_regime)`` per labelling, as :func:`silhouette` returns.
+    """
     embedding = np.asarray(embedding, dtype=np.float64)
-    labels = np.asarray(labels)
-    if embedding.ndim != 2 or labels.shape != (embedding.shape[0],):
-        raise ValueError(
-            f"expected embedding (N, C) and labels (N,), got shapes {embedding.shape} and {labels.shape}"
-        )
-    k = int(labels.max()) + 1 if k is None else k
-    per_regime = np.full(k, np.nan)
-    idx = silhouette_sample_indices(len(labels), sample_size, seed)
-    sampled = labels[idx]
-    n_distinct = len(np.unique(sampled))
-    if n_distinct < 2 or n_distinct >= len(idx):
-        return float("nan"), per_regime
-    values = silhouette_samples(embedding[idx], sampled)
-    sums = np.bincount(sampled, weights=values, minlength=k)
-    counts = np.bincount(sampled, minlength=k)
-    np.divide(sums, counts, out=per_regime, where=counts > 0)
-    return float(values.mean()), per_regime
+    if embedding.ndim != 2:
+        raise ValueError(f"expected a 2-D embedding (N, C), got shape {embedding.shape}")
+    n = embedding.shape[0]
+    labelings = [np.asarray(labels) for labels in labelings]
+    for labels in labelings:
+        if labels.shape != (n,) or not np.issubdtype(labels.dtype, np.integer) or (n and labels.min() < 0):
+            raise ValueError(
+                f"expected labels of shape ({n},) with integers >= 0, got {labels.dtype} of shape {labels.shape}"
+            )
+    ks = [int(labels.max()) + 1 for labels in labelings] if ks is None else [int(k) for k in ks]
+    if len(ks) != len(labelings) or any(int(l.max()) >= k for l, k in zip(labelings, ks)):
+        raise ValueError(f"expected one K per labelling, each above its largest label; got ks={ks}")
+    idx = silhouette_sample_indices(n, sample_size, seed)
+    x = embedding[idx]
+    sampled = [labels[idx].astype(np.int64) for labels in labelings]
+    defined = [2 <= len(np.unique(c)) <= len(idx) - 1 for c in sampled]
+    results: list[tuple[float, np.ndarray]] = [(float("nan"), np.full(k, np.nan)) for k in ks]
+    todo = [j for j in range(len(ks)) if defined[j]]
+    if not todo:
+        return results
+    values = _silhouette_values(x, [sampled[j] for j in todo], [ks[j] for j in todo])
+    for j, v in zip(todo, values):
+        k, codes = ks[j], sampled[j]
+        counts = np.bincount(codes, minlength=k)
+        per_regime = np.full(k, np.nan)
+        np.divide(np.bincount(codes, weights=v, minlength=k), counts, out=per_regime, where=counts > 0)
+        results[j] = (float(v.mean()), per_regime)
+    return results
 
 
 @dataclass(frozen=True)
@@ -377,7 +415,8 @@ def kmeans_sweep(
     """Fit K-means for every K in ``ks`` and score each with :func:`silhouette`.
 
     scikit-learn ``KMeans`` (Lloyd, k-means++ seeding, ``n_init`` restarts keeping the lowest
-    inertia, ``random_state=seed``). Every K is scored on the same seeded sample of frames.
+    inertia, ``random_state=seed``). Every K is scored by :func:`silhouettes` on the same
+    seeded sample of frames, in one distance pass.
 
     >>> rng = np.random.default_rng(0)
     >>> x = np.concatenate([rng.normal(0, 0.1, (50, 2)), rng.normal(5, 0.1, (50, 2))])
@@ -393,21 +432,18 @@ def kmeans_sweep(
         raise ValueError(f"expected a 2-D embedding (N, C), got shape {embedding.shape}")
     if not ks or min(ks) < 2 or max(ks) > embedding.shape[0]:
         raise ValueError(f"expected K values in 2..N={embedding.shape[0]}, got {list(ks)}")
-    labels, scores, per_regime, inertia, centers = [], [], [], [], []
+    labels, inertia, centers = [], [], []
     for k in ks:
         model = KMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(embedding)
-        k_labels = model.labels_.astype(np.int64)
-        score, regime_scores = silhouette(embedding, k_labels, sample_size=silhouette_sample, seed=seed, k=k)
-        labels.append(k_labels)
-        scores.append(score)
-        per_regime.append(regime_scores)
+        labels.append(model.labels_.astype(np.int64))
         inertia.append(float(model.inertia_))
         centers.append(model.cluster_centers_)
+    scored = silhouettes(embedding, labels, sample_size=silhouette_sample, seed=seed, ks=ks)
     return KMeansSweep(
         ks=ks,
         labels=np.stack(labels),
-        silhouette=np.asarray(scores),
-        silhouette_per_regime=tuple(per_regime),
+        silhouette=np.asarray([score for score, _ in scored]),
+        silhouette_per_regime=tuple(per_regime for _, per_regime in scored),
         inertia=np.asarray(inertia),
         centers=tuple(centers),
         n_scored=min(embedding.shape[0], silhouette_sample),
@@ -795,3 +831,40 @@ def _merge_runs(lengths: list[int], values: list[int], min_len: int) -> tuple[li
         order.append(i)
         i = nxt[i]
     return [length[i] for i in order], [value[i] for i in order]
+
+
+def _silhouette_values(
+    x: np.ndarray, labelings: list[np.ndarray], ks: list[int], block: int = 512
+) -> list[np.ndarray]:
+    """Per-point silhouette of each labelling of ``x`` (scikit-learn's definition), one pass
+    over blocks of the pairwise Euclidean distance matrix."""
+    n = x.shape[0]
+    offsets = np.cumsum([0] + ks)
+    onehot = np.zeros((n, offsets[-1]))
+    for codes, offset in zip(labelings, offsets[:-1]):
+        onehot[np.arange(n), offset + codes] = 1.0
+    counts = onehot.sum(axis=0)
+    squared = np.einsum("ij,ij->i", x, x)
+    values = [np.empty(n) for _ in labelings]
+    for lo in range(0, n, block):
+        rows = np.arange(lo, min(n, lo + block))
+        dist = squared[rows, None] + squared[None, :] - 2.0 * (x[rows] @ x.T)
+        np.maximum(dist, 0.0, out=dist)
+        np.sqrt(dist, out=dist)
+        dist[np.arange(len(rows)), rows] = 0.0
+        sums = dist @ onehot  # (rows, sum of K): distance from each row to every cluster
+        for j, (codes, offset, k) in enumerate(zip(labelings, offsets[:-1], ks)):
+            own = codes[rows]
+            cluster_sums = sums[:, offset : offset + k]
+            cluster_counts = counts[offset : offset + k]
+            own_counts = cluster_counts[own]
+            a = cluster_sums[np.arange(len(rows)), own] / np.maximum(own_counts - 1, 1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                means = np.where(cluster_counts > 0, cluster_sums / cluster_counts, np.inf)
+            means[np.arange(len(rows)), own] = np.inf
+            b = means.min(axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.nan_to_num((b - a) / np.maximum(a, b))
+            s[own_counts == 1] = 0.0
+            values[j][rows] = s
+    return values

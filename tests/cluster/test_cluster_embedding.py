@@ -12,6 +12,7 @@ from synth.cluster.core import (
     select_k,
     silhouette,
     silhouette_sample_indices,
+    silhouettes,
 )
 
 
@@ -105,3 +106,20 @@ def test_select_k_ties_to_smaller_k_and_skips_nan():
         select_k([2, 3], [float("nan"), float("nan")])
     with pytest.raises(ValueError, match="one silhouette per K"):
         select_k([2, 3], [0.1])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_silhouettes_match_scikit_learn(seed):
+    from sklearn.metrics import silhouette_samples
+
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(700, 4))
+    x[1] = x[0]  # duplicate points: zero distances
+    labelings = [rng.integers(0, k, size=700) for k in (2, 3, 6)]
+    labelings[2][5] = 6  # a singleton cluster (silhouette 0 by definition)
+    results = silhouettes(x, labelings, sample_size=700, ks=[2, 3, 7])
+    for labels, (score, per_regime) in zip(labelings, results):
+        expected = silhouette_samples(x, labels)
+        assert score == pytest.approx(expected.mean(), abs=1e-10)
+        for regime in range(per_regime.shape[0]):
+            assert per_regime[regime] == pytest.approx(expected[labels == regime].mean(), abs=1e-10)
