@@ -1,0 +1,1 @@
+"""Distillation: one specialist per regime, a router on the smoothed labels, a monolithic student."""

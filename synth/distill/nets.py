@@ -1,0 +1,105 @@
+"""Student networks: the teacher's backbone for specialists, a router, a wide monolithic student.
+
+All take MiniGrid's egocentric ``(N, 7, 7, 3)`` uint8 codes unchanged (as the teacher does)
+and return action logits; ``value`` gives the critic used by PPO fine-tuning.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class ConvEncoder(nn.Module):
+    """conv ``c1`` 2x2 -> conv ``c2`` 2x2 -> fc ``hidden`` (ReLU each): the paper's CNN at width 1."""
+
+    def __init__(self, obs_shape: tuple[int, int, int], hidden: int = 64, c1: int = 16, c2: int = 32):
+        super().__init__()
+        height, width, channels = obs_shape
+        self.conv = nn.Sequential(nn.Conv2d(channels, c1, 2), nn.ReLU(), nn.Conv2d(c1, c2, 2), nn.ReLU(),
+                                  nn.Flatten())
+        self.fc = nn.Sequential(nn.Linear(c2 * (height - 2) * (width - 2), hidden), nn.ReLU())
+        self.out_dim = hidden
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.conv(obs.float().permute(0, 3, 1, 2)))
+
+
+class MLPEncoder(nn.Module):
+    """flatten -> fc ``hidden`` -> fc ``hidden`` (ReLU each): the memoryless MLP teacher's body."""
+
+    def __init__(self, obs_shape: tuple[int, ...], hidden: int = 64):
+        super().__init__()
+        size = 1
+        for d in obs_shape:
+            size *= d
+        self.net = nn.Sequential(nn.Flatten(), nn.Linear(size, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.out_dim = hidden
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs.float())
+
+
+def make_encoder(architecture: str, obs_shape: tuple[int, ...], width: float = 1.0) -> nn.Module:
+    """Encoder of the teacher's architecture; ``width`` scales every layer (monolithic student)."""
+    if architecture == "cnn":
+        return ConvEncoder(obs_shape, hidden=round(64 * width), c1=round(16 * width), c2=round(32 * width))
+    if architecture == "mlp":
+        return MLPEncoder(obs_shape, hidden=round(64 * width))
+    raise ValueError(f"architecture: expected 'cnn' or 'mlp', got {architecture!r}")
+
+
+class PolicyNet(nn.Module):
+    """Encoder + linear action head + linear value head (a specialist, or the monolithic student)."""
+
+    def __init__(self, architecture: str, obs_shape: tuple[int, ...], n_actions: int, width: float = 1.0):
+        super().__init__()
+        self.encoder = make_encoder(architecture, obs_shape, width)
+        self.pi = nn.Linear(self.encoder.out_dim, n_actions)
+        self.v = nn.Linear(self.encoder.out_dim, 1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.pi(self.encoder(obs))
+
+    def logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.encoder(obs)
+        return self.pi(h), self.v(h).squeeze(-1)
+
+
+class RouterNet(nn.Module):
+    """The router: a conv encoder and a 2-layer MLP head over K specialists, plus a value head."""
+
+    def __init__(self, architecture: str, obs_shape: tuple[int, ...], k: int, hidden: int = 64):
+        super().__init__()
+        self.encoder = make_encoder(architecture, obs_shape)
+        self.head = nn.Sequential(nn.Linear(self.encoder.out_dim, hidden), nn.ReLU(), nn.Linear(hidden, k))
+        self.v = nn.Linear(self.encoder.out_dim, 1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(obs))
+
+    def logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.encoder(obs)
+        return self.head(h), self.v(h).squeeze(-1)
+
+
+def param_count(module: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def matched_width(architecture: str, obs_shape: tuple[int, ...], n_actions: int, target: int) -> float:
+    """Width multiplier whose :class:`PolicyNet` has the parameter count closest to ``target``."""
+    best, best_gap = 1.0, float("inf")
+    lo, hi = 0.25, 64.0
+    for _ in range(40):  # params grow monotonically with width: bisect, then check neighbours
+        mid = (lo + hi) / 2
+        if param_count(PolicyNet(architecture, obs_shape, n_actions, mid)) < target:
+            lo = mid
+        else:
+            hi = mid
+    for w in (lo, hi):
+        gap = abs(param_count(PolicyNet(architecture, obs_shape, n_actions, w)) - target)
+        if gap < best_gap:
+            best, best_gap = w, gap
+    return best
