@@ -315,7 +315,8 @@ def two_level_graph(router: Any, specialists: Mapping[str, Any] | list[Any], hor
     force-returned to the router, which routes again.
 
     Args:
-        router: A :class:`RouterUnit`, or ``scorer(obs, ctx) -> logits over specialists``.
+        router: A unit that delegates (e.g. a :class:`RouterUnit`), or
+            ``scorer(obs, ctx) -> logits over specialists`` (wrapped in a RouterUnit).
         specialists: Name -> unit, or a list (named ``s0 .. s{K-1}``).
         horizon: Commitment horizon H >= 1.
     """
@@ -326,7 +327,7 @@ def two_level_graph(router: Any, specialists: Mapping[str, Any] | list[Any], hor
     names = list(specialists)
     if not names:
         raise GraphError("two_level_graph needs at least one specialist")
-    if not isinstance(router, RouterUnit):
+    if not isinstance(router, Unit):
         router = RouterUnit(names, router)
     units = {router_name: router, **specialists}
     return PolicyGraph(units, [(router_name, s) for s in names], root=router_name,

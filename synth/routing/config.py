@@ -1,0 +1,93 @@
+"""Config of the `finetune` stage: PPO over the whole student graph (Section 5.6, "Training schedule")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from synth.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """PPO on the router (macro-transitions) and on each specialist (unit-local steps)."""
+
+    student: Literal["graph", "monolithic"] = "graph"
+    """Fine-tune the distilled graph, or the parameter-matched monolithic student."""
+    total_timesteps: int = 1_000_000
+    """Environment steps of fine-tuning (Table 5.2: 1M for KeyCorridorS3R3)."""
+    n_envs: int = 8
+    """Environments stepped side by side."""
+    n_steps: int = 128
+    """Steps per env between updates."""
+    n_epochs: int = 4
+    """PPO epochs per update."""
+    batch_size: int = 256
+    """Minibatch size (steps for specialists, calls for the router)."""
+    learning_rate: float = 2.5e-4
+    """Adam learning rate of every unit."""
+    gamma: float = 0.99
+    """Discount; router transitions are discounted by gamma**dt."""
+    gae_lambda: float = 0.95
+    """GAE lambda (per step for specialists, per call for the router)."""
+    clip_range: float = 0.2
+    """PPO clipping epsilon."""
+    ent_coef: float = 0.01
+    """Entropy bonus of every unit."""
+    vf_coef: float = 0.5
+    """Value-loss coefficient."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping per unit."""
+    imitation_coef: float = 0.1
+    """Weight of the auxiliary KL(pi_teacher || pi_unit) on visited states; 0 turns it off."""
+    balance_coef: float = 0.01
+    """Router load-balancing weight: Switch-style K * sum_i f_i P_i over each router minibatch."""
+    horizon: int | None = None
+    """Commitment horizon H; None keeps the distilled graph's H."""
+    checkpoint_every: int = 10
+    """Updates between checkpoints (a killed run resumes from the last one)."""
+    eval_episodes: int = 20
+    """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
+    torch_threads: int = 1
+    """torch threads (tiny nets are fastest single-threaded)."""
+    seed: int = 0
+    """Seed of the envs, the action sampling and the minibatch order."""
+
+    def __post_init__(self):
+        for name in ("total_timesteps", "n_envs", "n_steps", "n_epochs", "batch_size", "checkpoint_every",
+                     "torch_threads"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        if self.horizon is not None and self.horizon < 1:
+            raise ConfigError(f"horizon: expected a positive integer or null, got {self.horizon}")
+        for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name}: expected a value >= 0, got {getattr(self, name)}")
+        if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:
+            raise ConfigError(f"gamma and gae_lambda: expected values in (0, 1], got {self.gamma}, {self.gae_lambda}")
+
+    @property
+    def updates(self) -> int:
+        """Number of PPO updates: total steps over steps per rollout (rounded up)."""
+        per = self.n_envs * self.n_steps
+        return -(-self.total_timesteps // per)
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """Roll a student out under the executor and measure return, success and routing behaviour."""
+
+    episodes: int = 200
+    """Evaluation episodes (the paper: 200 per seed)."""
+    mode: Literal["reference", "greedy", "sampled"] = "reference"
+    """Action mode; ``reference`` uses the teacher's reference mode, so every row of a table matches."""
+    strip_frames: int = 12
+    """Frames in the call-trace strip figure (Fig. 5.12 analogue) of the first successful episode."""
+    seed: int = 0
+    """Seed of the episodes (offset from the training seeds) and of the action sampling."""
+
+    def __post_init__(self):
+        if self.episodes < 1:
+            raise ConfigError(f"episodes: expected a positive integer, got {self.episodes}")
+        if self.strip_frames < 0:
+            raise ConfigError(f"strip_frames: expected a value >= 0, got {self.strip_frames}")

@@ -1,0 +1,195 @@
+"""The `finetune` and `evaluate` stages of the synthesis pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import torch
+
+from synth.artifacts import load_state_dict, save_json, save_state_dict
+from synth.distill.core import student_graph
+from synth.distill.nets import PolicyNet, RouterNet
+from synth.distill.stage import load_student, save_student
+from synth.graph import Executor, PolicyGraph, TorchUnit, format_trace, trace_metrics, two_level_graph
+from synth.pipeline.registry import StageContext, stage, summary
+from synth.pipeline.store import Run
+from synth.routing.config import EvaluateConfig, FinetuneConfig
+from synth.routing.finetune import GraphPPO
+
+EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
+
+
+def _teacher_probs_fn(ctx: StageContext):
+    from synth.teacher.core import action_probs
+    from synth.teacher.stage import TEACHER_FILE, load_policy
+
+    policy = load_policy(ctx.inputs["teacher"].file(TEACHER_FILE)).policy
+
+    def probs(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return action_probs(policy, torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    return probs
+
+
+def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon: int, greedy: bool,
+                seed: int) -> PolicyGraph:
+    """The executable graph of a student: router + K specialists, or a single unit."""
+    if router is not None:
+        return student_graph(router, specialists, horizon, greedy, seed)
+    rng = np.random.default_rng(seed)
+    unit = TorchUnit(specialists[0], greedy=greedy, preprocess=lambda o: torch.as_tensor(np.asarray(o)), rng=rng)
+    return two_level_graph(lambda obs, ctx: np.zeros(1), {"s0": unit}, horizon=horizon)
+
+
+@stage("finetune", config=FinetuneConfig, inputs=("student", "teacher"), version="1",
+       headline="success_rate_last", resumable=True)
+def finetune(ctx: StageContext) -> dict:
+    """PPO on the whole graph: router on call-level transitions, specialists on unit-local steps."""
+    from synth.teacher.core import make_teacher_env
+
+    cfg: FinetuneConfig = ctx.config
+    torch.set_num_threads(cfg.torch_threads)
+    router, specialists, meta = load_student(ctx.inputs["student"])
+    horizon = cfg.horizon or meta["horizon"]
+    env_id, t_max = meta["env_id"], meta["t_max"]
+    trainer = GraphPPO(router, specialists, lambda i: make_teacher_env(env_id, t_max), cfg, horizon,
+                       teacher_probs=_teacher_probs_fn(ctx) if cfg.imitation_coef > 0 else None)
+    ckpt = ctx.out / ".ckpt" / "state.pt"
+    if ckpt.is_file():
+        trainer.load_state_dict(load_state_dict(ckpt))
+        ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
+    bar = ctx.progress(total=cfg.updates * cfg.n_envs * cfg.n_steps, desc="finetune", unit="step")
+    bar.update(trainer.state.steps)
+    recent: list[tuple[float, bool]] = []
+    while trainer.state.update < cfg.updates:
+        buf = trainer.collect()
+        losses = trainer.update(buf)
+        trainer.state.update += 1
+        trainer.state.steps += cfg.n_envs * cfg.n_steps
+        bar.update(cfg.n_envs * cfg.n_steps)
+        recent = (recent + buf["episodes"])[-100:]
+        if trainer.state.update % cfg.checkpoint_every == 0 or trainer.state.update == cfg.updates:
+            trainer.state.curve.append({
+                "steps": trainer.state.steps, "update": trainer.state.update,
+                "train_success": float(np.mean([s for _, s in recent])) if recent else 0.0,
+                "train_return": float(np.mean([r for r, _ in recent])) if recent else 0.0,
+                **{k: float(v) for k, v in losses.items()},
+            })
+            save_state_dict(ckpt, trainer.state_dict())
+    bar.close()
+    trainer.close()
+    meta = {**meta, "horizon": horizon, "finetuned_steps": trainer.state.steps}
+    save_student(ctx.out, router, specialists, meta)
+    curve = pd.DataFrame(trainer.state.curve)
+    curve.to_csv(ctx.out / "curve.csv", index=False)
+    _plot_curve(curve, ctx.out / "learning_curve.png", ctx.node)
+    last = trainer.state.curve[-1] if trainer.state.curve else {}
+    return {"steps": trainer.state.steps, "updates": trainer.state.update, "horizon": horizon,
+            "success_rate_last": last.get("train_success", 0.0), "return_last": last.get("train_return", 0.0)}
+
+
+def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    if len(curve):
+        ax.plot(curve["steps"], curve["train_success"], label="success (last 100 train episodes)")
+        ax.plot(curve["steps"], curve["train_return"], label="return")
+    ax.set_xlabel("fine-tuning env steps")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+@stage("evaluate", config=EvaluateConfig, inputs=("student", "teacher"), version="1", headline="success_rate")
+def evaluate(ctx: StageContext) -> dict:
+    """Run the student graph for N episodes in the teacher's reference mode and measure its traces."""
+    from synth.teacher.core import make_teacher_env
+
+    cfg: EvaluateConfig = ctx.config
+    torch.set_num_threads(1)
+    router, specialists, meta = load_student(ctx.inputs["student"])
+    mode = meta["reference_mode"] if cfg.mode == "reference" else cfg.mode
+    graph = build_graph(router, specialists, meta["horizon"], greedy=mode == "greedy", seed=cfg.seed)
+    env = make_teacher_env(meta["env_id"], meta["t_max"])
+    executor = Executor(graph, record_buffers=False)
+    episodes = []
+    for i in ctx.progress(range(cfg.episodes), desc="evaluate", unit="ep"):
+        episodes.append(executor.run_episode(env, seed=EVAL_SEED + cfg.seed * 10_000 + i))
+    env.close()
+    units = [f"s{i}" for i in range(len(specialists))]
+    metrics = trace_metrics(episodes, units)
+    metrics.update(mode=mode, kind=meta["kind"], k=meta["k"], horizon=meta["horizon"],
+                   success_pct=100 * metrics["success_rate"])
+    save_json(ctx.out / "metrics.json", metrics)
+    pd.DataFrame({"episode": range(len(episodes)), "return": [e.total_return for e in episodes],
+                  "length": [e.length for e in episodes], "success": [e.success for e in episodes]}
+                 ).to_csv(ctx.out / "episodes.csv", index=False)
+    save_json(ctx.out / "traces.json", [{"episode": i, "calls": [r.to_dict() for r in e.trace], "acting": e.acting}
+                                        for i, e in enumerate(episodes[:20])])
+    if cfg.strip_frames and router is not None:
+        _call_trace_strip(ctx, graph, meta, cfg, episodes)
+    return metrics
+
+
+def _call_trace_strip(ctx, graph, meta, cfg, episodes) -> None:
+    """Fig. 5.12 analogue: frames of one episode with the active specialist over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from synth.teacher.core import make_teacher_env
+
+    pick = next((i for i, e in enumerate(episodes) if e.success), 0)
+    env = make_teacher_env(meta["env_id"], meta["t_max"])
+    env.unwrapped.render_mode = "rgb_array"
+    ep = Executor(graph, record_buffers=False).run_episode(env, seed=EVAL_SEED + cfg.seed * 10_000 + pick,
+                                                           keep_frames=True)
+    env.close()
+    k = meta["k"]
+    at = np.linspace(0, max(ep.length - 1, 0), num=min(cfg.strip_frames, ep.length or 1)).astype(int)
+    colors = plt.get_cmap("tab10")
+    fig = plt.figure(figsize=(1.4 * len(at), 2.6))
+    for j, t in enumerate(at):
+        ax = fig.add_axes([j / len(at), 0.3, 1 / len(at) - 0.005, 0.68])
+        ax.imshow(ep.frames[t])
+        unit = ep.acting[t] if t < len(ep.acting) else ep.acting[-1]
+        ax.set_title(f"t={t} {unit}", fontsize=7, color=colors(int(unit[1:]) % 10))
+        ax.axis("off")
+    ax = fig.add_axes([0.0, 0.08, 1.0, 0.14])
+    ax.imshow(np.array([[int(u[1:]) for u in ep.acting]]), aspect="auto", cmap="tab10", vmin=0, vmax=9,
+              interpolation="nearest")
+    ax.set_yticks([])
+    ax.set_xlabel(f"active specialist over {ep.length} steps (K={k}, H={meta['horizon']}, "
+                  f"{'success' if ep.success else 'failure'})", fontsize=8)
+    fig.savefig(ctx.out / "call_trace.png", dpi=110)
+    plt.close(fig)
+    (ctx.out / "call_trace.txt").write_text(format_trace(ep.trace) + "\n")
+
+
+@summary("finetune")
+def describe_finetune(run: Run) -> str:
+    m = run.metrics
+    return (f"{m['steps']} steps in {m['updates']} updates (H={m['horizon']}); last 100 training episodes: "
+            f"success {m['success_rate_last']:.3f}, return {m['return_last']:.3f}")
+
+
+@summary("evaluate")
+def describe_evaluate(run: Run) -> str:
+    m = run.metrics
+    usage = ", ".join(f"{u} {p:.0%}" for u, p in m["usage"].items())
+    return (f"{m['kind']} K={m['k']} H={m['horizon']} over {m['episodes']} episodes ({m['mode']}): "
+            f"success {m['success_pct']:.1f}%, return {m['return_mean']:.3f}, decision entropy "
+            f"{m['decision_entropy']:.3f}, collapse {m['collapse']:.3f}\nusage: {usage}; switch rate "
+            f"{m['switch_rate']:.3f}/step, mean call {m['call_duration_mean']:.1f} steps, forced returns "
+            f"{m['forced_return_pct']:.0f}%")
+
+
+__all__ = ["finetune", "evaluate", "build_graph"]
