@@ -673,6 +673,8 @@ def discover_regimes(
     features: np.ndarray | None,
     episode_starts: np.ndarray,
     config: RegimesConfig,
+    *,
+    threads: int | None = None,
 ) -> Regimes:
     """Run the regime-discovery maths for one config: embed, cluster (or HMM, or random), smooth.
 
@@ -683,7 +685,23 @@ def discover_regimes(
 
     Then, if ``config.smoothing``, :func:`smooth_labels` with ``config.window`` and
     ``config.min_len``.
+
+    Args:
+        features: ``(N, ...)`` per-frame features (None for the random baseline).
+        episode_starts: ``(N,)``, true at the first frame of each episode.
+        config: The stage config.
+        threads: Cap on BLAS/OpenMP threads while computing (``threadpoolctl``); None keeps
+            the libraries' defaults. A runtime setting, not part of the config: labels do not
+            depend on it (inertia can differ in its last digits). On cores shared with other
+            jobs, 1 is several times faster than oversubscribed OpenMP (see docs/REGIMES.md).
     """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=threads):
+        return _discover_regimes(features, episode_starts, config)
+
+
+def _discover_regimes(features: np.ndarray | None, episode_starts: np.ndarray, config: RegimesConfig) -> Regimes:
     starts_mask = np.asarray(episode_starts)
     if config.feature == "random":
         k = int(config.k)  # the config guarantees k is set for the random baseline

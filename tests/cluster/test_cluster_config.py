@@ -102,7 +102,7 @@ def test_discover_regimes_kmeans_selects_k_and_smooths():
     np.testing.assert_array_equal(result.labels, smooth_labels(result.raw_labels, s, 5, 3))
     assert segments(result.labels, s)[1].min() >= 3
     assert len(segments(result.labels, s)[0]) < len(segments(result.raw_labels, s)[0])
-    again = discover_regimes(maps, s, RegimesConfig(n_init=1))
+    again = discover_regimes(maps, s, RegimesConfig(n_init=1), threads=1)  # threads never change labels
     np.testing.assert_array_equal(result.raw_labels, again.raw_labels)
     np.testing.assert_array_equal(result.labels, again.labels)
 
