@@ -188,11 +188,32 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from synth.pipeline.runner import load_pipeline
+    from synth.report.core import build_report
+
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    path = build_report(pipe, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="synth", description="Policy graphs: synthesis and hard routing.")
-    parser.add_argument("--quiet", "-q", action="store_true", help="no progress bars or info logs")
-    parser.add_argument("--verbose", "-v", action="store_true", help="debug logs and tracebacks")
+    # --quiet / --verbose work before or after the command (SUPPRESS keeps one from hiding the other)
+    flags = argparse.ArgumentParser(add_help=False)
+    flags.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress bars or info logs")
+    flags.add_argument("--verbose", "-v", action="store_true", default=argparse.SUPPRESS,
+                       help="debug logs and tracebacks")
+    parser = argparse.ArgumentParser(prog="synth", description="Policy graphs: synthesis and hard routing.",
+                                     parents=[flags])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_parser = sub.add_parser
+
+    def add_parser(name, **kwargs):
+        return _add_parser(name, parents=[flags], **kwargs)
+
+    sub.add_parser = add_parser
 
     p = sub.add_parser("run", help="run stages of a pipeline (cached runs are reused)")
     p.add_argument("stages", nargs="*", metavar="STAGE", help="stages to run, with what they need (default: all)")
@@ -216,6 +237,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="only list what would be removed")
     p.set_defaults(fn=cmd_clean)
 
+    p = sub.add_parser("report", help="write reports/<pipeline>/REPORT.md from the cached runs")
+    _common(p)
+    p.add_argument("--out", default="reports", help="parent folder of the report (default: reports)")
+    p.set_defaults(fn=cmd_report)
+
     p = sub.add_parser("stages", help="list stages, or one stage's config fields")
     p.add_argument("name", nargs="?")
     p.set_defaults(fn=cmd_stages)
@@ -237,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.quiet = getattr(args, "quiet", False)
+    args.verbose = getattr(args, "verbose", False)
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="synth: %(message)s", stream=sys.stderr)
     try:

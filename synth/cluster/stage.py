@@ -7,7 +7,7 @@ import pandas as pd
 
 from synth.artifacts import load_npz, save_json, save_npz
 from synth.cluster.config import RegimesConfig
-from synth.cluster.core import discover_regimes, regime_table, segment_stats
+from synth.cluster.core import discover_regimes, episode_lengths, regime_table, segment_stats
 from synth.errors import StageError
 from synth.pipeline.registry import StageContext, stage, summary
 from synth.pipeline.store import Run
@@ -67,7 +67,8 @@ def run(ctx: StageContext) -> dict:
     cfg: RegimesConfig = ctx.config
     d = load_npz(ctx.inputs["rollouts"].file("rollouts.npz"))
     starts = d["episode_starts"]
-    result = discover_regimes(_features(ctx, cfg, d), starts, cfg)
+    # one BLAS/OpenMP thread: measured 5-8x faster than two on a shared 2-core machine (bench_regimes)
+    result = discover_regimes(_features(ctx, cfg, d), starts, cfg, threads=1)
     k = result.k
     arrays = {"raw_labels": result.raw_labels, "labels": result.labels, "episode_starts": starts}
     if result.embedding is not None:
@@ -84,7 +85,7 @@ def run(ctx: StageContext) -> dict:
     _figures(ctx, result, starts)
     metrics = {
         "k": int(k), "selected_k": result.selected_k, "silhouette": float(result.silhouette),
-        "frames": int(len(starts)), "episodes": int(np.asarray(starts, bool).sum()),
+        "frames": int(len(starts)), "episodes": int(len(episode_lengths(starts))),
         "pca_components": None if result.explained_variance_ratio is None else int(len(result.explained_variance_ratio)),
         "pca_variance_kept": None if result.explained_variance_ratio is None else float(result.explained_variance_ratio.sum()),
         "sizes_pct": [float(x) for x in table["share_pct"]],

@@ -156,14 +156,14 @@ def _call_trace_strip(ctx, graph, meta, cfg, episodes) -> None:
     k = meta["k"]
     at = np.linspace(0, max(ep.length - 1, 0), num=min(cfg.strip_frames, ep.length or 1)).astype(int)
     colors = plt.get_cmap("tab10")
-    fig = plt.figure(figsize=(1.4 * len(at), 2.6))
+    fig = plt.figure(figsize=(1.4 * len(at), 2.8))
     for j, t in enumerate(at):
-        ax = fig.add_axes([j / len(at), 0.3, 1 / len(at) - 0.005, 0.68])
+        ax = fig.add_axes([j / len(at), 0.36, 1 / len(at) - 0.005, 0.58])
         ax.imshow(ep.frames[t])
         unit = ep.acting[t] if t < len(ep.acting) else ep.acting[-1]
         ax.set_title(f"t={t} {unit}", fontsize=7, color=colors(int(unit[1:]) % 10))
         ax.axis("off")
-    ax = fig.add_axes([0.0, 0.08, 1.0, 0.14])
+    ax = fig.add_axes([0.02, 0.2, 0.96, 0.1])
     ax.imshow(np.array([[int(u[1:]) for u in ep.acting]]), aspect="auto", cmap="tab10", vmin=0, vmax=9,
               interpolation="nearest")
     ax.set_yticks([])

@@ -1,0 +1,1 @@
+"""`synth report`: a Markdown report of a pipeline, written from its cached runs only."""

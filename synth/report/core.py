@@ -1,0 +1,201 @@
+"""Build ``reports/<pipeline>/REPORT.md`` from the cached runs of a pipeline.
+
+Nothing is computed here that a stage did not store: every number is read from a run's
+manifest (or a file the manifest lists), and every table row names the run key it came from.
+Evaluate nodes whose names differ only by a ``_s<seed>`` suffix are one row, mean +- std
+over those seeds. Nodes that have not run with the pipeline's current config are listed.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from synth import __version__
+from synth.artifacts import save_json
+from synth.pipeline.runner import Pipeline, cached_run
+from synth.pipeline.store import Run
+
+#: Reference numbers quoted from the chapter (Table 5.4), shown beside ours.
+PAPER_TABLE_5_4 = {
+    "Teacher (reference)": "0.190 / 21.5",
+    "Saliency graph (ours)": "0.248 / 28.5",
+    "Random decomposition": "0.162 / 18.5",
+    "Raw observation clustering": "0.162 / 17.0",
+    "Hidden-state clustering": "0.147 / 16.8",
+    "No temporal smoothing": "0.055 / 7.0",
+    "Monolithic (std. HP)": "0.000 / 0.0",
+    "Monolithic (teacher HP)": "0.000 / 0.0",
+}
+
+SEED_SUFFIX = re.compile(r"^(?P<row>.+)_s(?P<seed>\d+)$")
+
+
+def _fmt(values: list[float], digits: int = 3) -> str:
+    if not values:
+        return "-"
+    if len(values) == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
+
+
+def _row_label(node: str, pipe: Pipeline) -> str:
+    n = pipe.nodes[node]
+    return getattr(n.config, "label", None) or node
+
+
+def markdown_table(df: pd.DataFrame) -> str:
+    """A DataFrame as a Markdown table, floats with one decimal.
+
+    >>> print(markdown_table(pd.DataFrame({"a": [1.25], "b": ["x"]})))
+    | a | b |
+    |---|---|
+    | 1.2 | x |
+    """
+    cell = lambda v: f"{v:.1f}" if isinstance(v, float) else str(v)  # noqa: E731
+    lines = ["| " + " | ".join(map(str, df.columns)) + " |", "|" + "---|" * len(df.columns)]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join(lines)
+
+
+def _copy_figure(run: Run, name: str, dest: Path, prefix: str) -> str | None:
+    src = run.path / name
+    if not src.is_file():
+        return None
+    target = dest / f"{prefix}_{name}"
+    shutil.copyfile(src, target)
+    return target.name
+
+
+def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
+    """Write the report of ``pipe`` and return the path of its REPORT.md.
+
+    Args:
+        pipe: A loaded pipeline.
+        out_dir: Parent folder; the report goes to ``out_dir/<pipeline>/``.
+    """
+    dest = Path(out_dir) / pipe.name
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    runs: dict[str, Run] = {}
+    missing: list[str] = []
+    for name in pipe.nodes:
+        run = cached_run(pipe, name)
+        if run is None:
+            missing.append(name)
+        else:
+            runs[name] = run
+    data: dict[str, Any] = {"pipeline": pipe.name, "generated": time.strftime("%Y-%m-%d %H:%M:%S"),
+                            "synth": __version__, "runs": {n: r.key for n, r in runs.items()}, "missing": missing}
+    md = [f"# Report: pipeline `{pipe.name}`", "",
+          f"{pipe.description}".strip(), "",
+          f"Generated {data['generated']} by synth {__version__} from the cached runs under "
+          f"`{pipe.store.root}`. Every number below is read from a run's manifest; the `key` columns "
+          "name the run (`synth inspect KEY`).", ""]
+    if missing:
+        md += [f"**Not run yet** (no cached run with the current config): {', '.join(f'`{m}`' for m in missing)}.", ""]
+    else:
+        md += ["Every stage of the pipeline has a cached run.", ""]
+    by_stage: dict[str, list[str]] = defaultdict(list)
+    for name, run in runs.items():
+        by_stage[run.stage].append(name)
+
+    teacher_row = None
+    for name in by_stage.get("teacher", []):
+        m, run = runs[name].metrics, runs[name]
+        md += [f"## Teacher `{name}`", "",
+               "| env | budget (steps) | mode | return | success (%) | episodes | key |", "|---|---|---|---|---|---|---|"]
+        for mode in ("greedy", "sampled"):
+            md.append(f"| {m.get('env_id')} | {m.get('total_timesteps', m.get('steps', '-'))} | {mode} | "
+                      f"{m.get(f'return_{mode}', float('nan')):.3f} | {100 * m.get(f'success_{mode}', float('nan')):.1f} | "
+                      f"{m.get('eval_episodes', '-')} | `{run.key[:12]}` |")
+        md += ["", f"Later stages roll the teacher out **{m.get('reference_mode')}** (its reference mode).", ""]
+        fig = _copy_figure(run, "learning_curve.png", dest, name)
+        if fig:
+            md += [f"![teacher learning curve]({fig})", ""]
+        ref = m.get("reference_mode", "sampled")
+        teacher_row = {"return": m.get(f"return_{ref}"), "success_pct": 100 * m.get(f"success_{ref}", 0.0),
+                       "key": run.key[:12]}
+        data.setdefault("teacher", {})[name] = m
+
+    for name in by_stage.get("masking", []):
+        m, run = runs[name].metrics, runs[name]
+        md += [f"## Masking check `{name}`", "", "| condition | success (%) | episodes | key |", "|---|---|---|---|"]
+        for cond in ("unmasked", "top", "random"):
+            if f"success_{cond}" in m:
+                md.append(f"| {cond} | {100 * m[f'success_{cond}']:.1f} | {m.get('episodes', '-')} | `{run.key[:12]}` |")
+        md.append("")
+        data.setdefault("masking", {})[name] = m
+
+    for name in by_stage.get("saliency", []):
+        fig = _copy_figure(runs[name], "saliency.png", dest, name)
+        if fig:
+            md += [f"## Saliency `{name}` (Fig. 5.9 analogue)", "", f"![saliency]({fig})", ""]
+
+    for name in by_stage.get("regimes", []):
+        run, m = runs[name], runs[name].metrics
+        table = pd.read_csv(run.file("regimes.csv"))
+        md += [f"## Regimes `{name}` (Table 5.3 analogue)", "",
+               f"feature **{m['feature']}**, method **{m['method']}**, K={m['k']} (silhouette-selected: "
+               f"{m['selected_k']}), silhouette {m['silhouette']:.3f}, {m['frames']} frames, key `{run.key[:12]}`. "
+               f"Mean segment length raw {m['mean_segment_raw']:.2f} -> smoothed {m['mean_segment_smoothed']:.2f}; "
+               f"switches per 100 steps {m['switches_per_100_raw']:.1f} -> {m['switches_per_100_smoothed']:.1f}. "
+               "Paper (KeyCorridorS3R3): K=5, silhouette 0.295, sizes 10.4 / 50.8 / 11.0 / 24.7 / 3.0 %.", "",
+               markdown_table(table), ""]
+        for fig_name, title in (("pca.png", "Fig. 5.10 analogue"), ("timelines.png", "Fig. 5.11 analogue")):
+            fig = _copy_figure(run, fig_name, dest, name)
+            if fig:
+                md += [f"![{title}]({fig})", ""]
+        data.setdefault("regimes", {})[name] = m
+
+    groups: dict[str, list[str]] = defaultdict(list)
+    for name in by_stage.get("evaluate", []):
+        match = SEED_SUFFIX.match(name)
+        groups[_row_label(match["row"] if match else name, pipe) if not match else match["row"]].append(name)
+    if groups or teacher_row:
+        md += ["## Evaluation (Table 5.4 analogue)", "",
+               "| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | seeds | keys |",
+               "|---|---|---|---|---|---|---|---|"]
+        if teacher_row:
+            md.append(f"| Teacher (reference) | {teacher_row['return']:.3f} | {teacher_row['success_pct']:.1f} | — | — | — | 1 | "
+                      f"`{teacher_row['key']}` |")
+        rows = {}
+        for row, nodes in groups.items():
+            ms = [runs[n].metrics for n in nodes]
+            rows[row] = {"return": [x["return_mean"] for x in ms], "success_pct": [x["success_pct"] for x in ms],
+                         "decision_entropy": [x["decision_entropy"] for x in ms], "collapse": [x["collapse"] for x in ms],
+                         "switch_rate": [x["switch_rate"] for x in ms], "keys": [runs[n].key[:12] for n in nodes]}
+            r = rows[row]
+            graph = ms[0].get("kind") == "graph"
+            md.append(f"| {row} | {_fmt(r['return'])} | {_fmt(r['success_pct'], 1)} | "
+                      f"{_fmt(r['decision_entropy']) if graph else '—'} | {_fmt(r['collapse'], 2) if graph else '—'} | "
+                      f"{_fmt(r['switch_rate']) if graph else '—'} | {len(nodes)} | {', '.join(f'`{k}`' for k in r['keys'])} |")
+        md += ["", f"All rows evaluated over {ms[0]['episodes']} episodes per seed in the teacher's reference mode "
+               f"({ms[0]['mode']}). Paper (KeyCorridorS3R3, return / SR %): " +
+               "; ".join(f"{k} {v}" for k, v in PAPER_TABLE_5_4.items()) + ".", ""] if groups else [""]
+        data["evaluation"] = rows
+        for row, nodes in groups.items():
+            fig = _copy_figure(runs[nodes[0]], "call_trace.png", dest, nodes[0])
+            if fig:
+                md += [f"### Call trace of `{nodes[0]}` (Fig. 5.12 analogue)", "", f"![call trace]({fig})", ""]
+    for name in by_stage.get("finetune", []):
+        fig = _copy_figure(runs[name], "learning_curve.png", dest, name)
+        if fig:
+            md += [f"### Fine-tuning `{name}`", "", f"![fine-tuning curve]({fig})", ""]
+
+    md += ["## Provenance", "", "| stage | stage type | key | finished | duration (s) |", "|---|---|---|---|---|"]
+    for name, run in runs.items():
+        m = run.manifest
+        md.append(f"| {name} | {run.stage} | `{run.key[:12]}` | {m.get('finished', '')} | {m.get('duration_s', 0):.1f} |")
+    md.append("")
+    (dest / "REPORT.md").write_text("\n".join(md))
+    save_json(dest / "report.json", data)
+    return dest / "REPORT.md"
