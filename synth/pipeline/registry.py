@@ -27,6 +27,11 @@ if TYPE_CHECKING:
 #: Modules that define the built-in stages, imported on first use of the registry.
 STAGE_MODULES = (
     "synth.demo.stage",
+    "synth.teacher.stage",
+    "synth.saliency.stage",
+    "synth.cluster.stage",
+    "synth.distill.stage",
+    "synth.routing.stage",
 )
 
 _REGISTRY: dict[str, StageSpec] = {}

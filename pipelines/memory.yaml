@@ -1,0 +1,20 @@
+description: MemoryS13 (Section 5.6, saliency diagnostic) - memoryless MLP teacher 1.5M steps, T_max 200 (Table 5.2), rollouts, saliency, masking.
+seed: 0
+stages:
+  teacher:
+    env_id: MiniGrid-MemoryS13-v0
+    t_max: 200
+    architecture: mlp
+    curriculum:
+      - {env_id: MiniGrid-MemoryS13-v0, steps: 1500000}
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+  rollouts:
+    frames: 76000
+  saliency:
+    norm: max
+  masking:
+    fraction: 0.2
+    mask_value: 0
+    episodes: 200

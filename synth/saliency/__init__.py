@@ -1,0 +1,1 @@
+"""Action-conditioned saliency of the teacher (captum) and the masking validation."""

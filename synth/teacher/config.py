@@ -1,0 +1,145 @@
+"""Configs of the ``teacher`` and ``rollouts`` stages (Section 5.6, "Experimental design").
+
+Budgets and T_max per environment follow Table 5.2 (KeyCorridorS3R3 3M / 200, FourRooms
+1M / 300, UnlockPickup 3M / 500, MemoryS13 1.5M / 200). The teacher's training budget is a
+curriculum: a list of ``(env_id, steps)`` phases whose steps add up to the budget; the last
+phase's env is usually the target env. Derived values (the total budget, ...) are properties.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from synth.errors import ConfigError
+from synth.environments import resolve_env_id
+
+Architecture = Literal["cnn", "mlp"]
+ActionMode = Literal["sampled", "greedy"]
+VecEnvKind = Literal["dummy", "subproc"]
+
+
+@dataclass(frozen=True)
+class CurriculumPhase:
+    """One phase of the teacher's training: train on ``env_id`` for ``steps`` env steps."""
+
+    env_id: str
+    """MiniGrid env trained on in this phase (short ids such as ``KeyCorridorS3R1`` accepted)."""
+    steps: int
+    """Environment steps of this phase (summed over the vectorised envs)."""
+
+    def __post_init__(self):
+        resolve_env_id(self.env_id)
+        if self.steps < 1:
+            raise ConfigError(f"curriculum: steps of {self.env_id} must be positive, got {self.steps}")
+
+
+#: The recipe that made a competent KeyCorridorS3R3 teacher here at the paper's 3M budget:
+#: 400k steps on S3R1, 600k on S3R2, then 2M on the target S3R3.
+KEYCORRIDOR_CURRICULUM = (
+    CurriculumPhase("MiniGrid-KeyCorridorS3R1-v0", 400_000),
+    CurriculumPhase("MiniGrid-KeyCorridorS3R2-v0", 600_000),
+    CurriculumPhase("MiniGrid-KeyCorridorS3R3-v0", 2_000_000),
+)
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """A PPO teacher (stable-baselines3) on a MiniGrid task's 7x7x3 egocentric image."""
+
+    env_id: str = "MiniGrid-KeyCorridorS3R3-v0"
+    """Target env: validation, the 200-episode reference and every later stage run on it."""
+    curriculum: tuple[CurriculumPhase, ...] = KEYCORRIDOR_CURRICULUM
+    """Training phases ``[{env_id, steps}, ...]`` run in order; their steps add up to the budget."""
+    t_max: int = 200
+    """Episode step limit T_max (Table 5.2), applied to every phase and every evaluation."""
+    architecture: Architecture = "cnn"
+    """``cnn``: the paper's conv16 2x2 / conv32 2x2 / fc64; ``mlp``: memoryless fc64 / fc64 (MemoryS13)."""
+    load: str | None = None
+    """Path of an existing SB3 PPO ``.zip`` to use instead of training (spaces are checked)."""
+    n_envs: int = 8
+    """Parallel training envs."""
+    vec_env: VecEnvKind = "dummy"
+    """SB3 vector env: ``dummy`` (one process) or ``subproc`` (one process per env)."""
+    learning_rate: float = 3e-4
+    """Adam learning rate (constant)."""
+    n_steps: int = 2048
+    """Rollout length per env between PPO updates."""
+    batch_size: int = 256
+    """PPO minibatch size."""
+    n_epochs: int = 4
+    """PPO epochs per update."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_range: float = 0.2
+    """PPO clipping epsilon."""
+    ent_coef: float = 0.01
+    """Entropy bonus coefficient (SB3's default 0.0 never leaves 0% success on KeyCorridorS3R3)."""
+    vf_coef: float = 0.5
+    """Value loss coefficient."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping norm."""
+    validate_every: int = 100_000
+    """Env steps between short validations on ``env_id`` (the best one is frozen); also the checkpoint period."""
+    validate_episodes: int = 40
+    """Episodes per short validation, in ``reference_mode``."""
+    eval_episodes: int = 200
+    """Episodes of the final re-evaluation of the frozen best checkpoint, greedy and sampled."""
+    reference_mode: ActionMode = "sampled"
+    """Action mode later stages roll the teacher out in (MiniGrid policies often loop when greedy)."""
+    torch_threads: int = 1
+    """torch intra-op threads while training (small nets are fastest single-threaded)."""
+    seed: int = 0
+    """Seed of PPO, of the training envs and of the evaluations."""
+
+    def __post_init__(self):
+        resolve_env_id(self.env_id)
+        if not self.curriculum and self.load is None:
+            raise ConfigError("curriculum: needs at least one {env_id, steps} phase (or set `load`)")
+        for name in ("t_max", "n_envs", "n_steps", "batch_size", "n_epochs", "validate_every",
+                     "validate_episodes", "eval_episodes", "torch_threads"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        if self.batch_size > self.n_steps * self.n_envs:
+            raise ConfigError(f"batch_size: expected at most n_steps * n_envs = {self.n_steps * self.n_envs}, "
+                              f"got {self.batch_size}")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name}: expected a value in (0, 1], got {getattr(self, name)}")
+        if self.learning_rate <= 0:
+            raise ConfigError(f"learning_rate: expected a positive value, got {self.learning_rate}")
+
+    @property
+    def total_timesteps(self) -> int:
+        """The training budget: the curriculum's steps added up."""
+        return sum(p.steps for p in self.curriculum)
+
+    @property
+    def phase_ends(self) -> tuple[int, ...]:
+        """Cumulative env-step count at which each curriculum phase ends."""
+        ends, total = [], 0
+        for phase in self.curriculum:
+            total += phase.steps
+            ends.append(total)
+        return tuple(ends)
+
+
+@dataclass(frozen=True)
+class RolloutsConfig:
+    """Rolls the frozen teacher out on its target env and stores the dataset D."""
+
+    frames: int = 76_000
+    """Frames to collect: whole episodes are added until at least this many (Table 5.3: ~76k)."""
+    mode: ActionMode | None = None
+    """Action mode; None uses the teacher's ``reference_mode``."""
+    n_parallel: int = 16
+    """Episodes stepped side by side (one batched forward pass per step)."""
+    seed: int = 0
+    """Episode i is reset with seed ``seed * 1_000_003 + i``; actions are sampled from a generator seeded ``seed``."""
+
+    def __post_init__(self):
+        for name in ("frames", "n_parallel"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")

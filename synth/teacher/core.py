@@ -1,0 +1,290 @@
+"""The teacher pi_T: observation wrapper, the paper's networks, and batched episode rollouts.
+
+No paths and no prints here: the stage functions in :mod:`synth.teacher.stage` do the I/O.
+
+The teacher sees MiniGrid's 7x7x3 egocentric image (object, colour, state index per cell,
+indexed ``[x, y, channel]`` as MiniGrid encodes it). :class:`EgocentricImage` keeps the raw
+integer codes with tight bounds, so SB3 neither transposes nor divides them by 255: the
+policy's input is exactly the observation, and a saliency map has the observation's shape.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+from synth.environments import make_env
+
+#: Largest code per channel of MiniGrid's image encoding (object, colour, door state).
+CHANNEL_MAX = (max(OBJECT_TO_IDX.values()), max(COLOR_TO_IDX.values()), max(STATE_TO_IDX.values()))
+HIDDEN_DIM = 64
+"""Width of the teacher's last hidden layer (the "64-unit layer" stored in D)."""
+
+
+class EgocentricImage(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """MiniGrid's egocentric ``image`` alone, as uint8 codes bounded per channel.
+
+    Unlike minigrid's ``ImgObsWrapper`` (bounds 0..255) the space is not an SB3 "image
+    space", so SB3 feeds the codes to the network unchanged, in the ``(7, 7, 3)`` layout.
+    """
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        shape = env.observation_space["image"].shape
+        high = np.broadcast_to(np.array(CHANNEL_MAX, dtype=np.uint8), shape).copy()
+        self.observation_space = spaces.Box(low=0, high=high, shape=shape, dtype=np.uint8)
+
+    def observation(self, observation):
+        return observation["image"]
+
+
+def make_teacher_env(env_id: str, t_max: int) -> gym.Env:
+    """The env a teacher trains and is evaluated on: ``env_id`` with ``max_steps=t_max``.
+
+    >>> make_teacher_env("KeyCorridorS3R1", 200).observation_space.shape
+    (7, 7, 3)
+    """
+    return EgocentricImage(make_env(env_id, max_steps=t_max))
+
+
+class PaperCNN(BaseFeaturesExtractor):
+    """The paper's KeyCorridor encoder: conv 16 2x2, conv 32 2x2, fc 64 (ReLU after each).
+
+    Takes ``(N, 7, 7, 3)`` observations (channels last, as MiniGrid gives them) and returns
+    the 64-unit hidden layer; the 7-action head and the value head are linear on top of it.
+    """
+
+    def __init__(self, observation_space: spaces.Box, features_dim: int = HIDDEN_DIM):
+        super().__init__(observation_space, features_dim)
+        height, width, channels = observation_space.shape
+        self.conv = nn.Sequential(
+            nn.Conv2d(channels, 16, kernel_size=2), nn.ReLU(),
+            nn.Conv2d(16, 32, kernel_size=2), nn.ReLU(),
+            nn.Flatten(),
+        )
+        self.fc = nn.Sequential(nn.Linear(32 * (height - 2) * (width - 2), features_dim), nn.ReLU())
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.conv(observations.permute(0, 3, 1, 2)))
+
+
+class MemorylessMLP(BaseFeaturesExtractor):
+    """The memoryless MLP teacher of MemoryS13: flatten, fc 64, fc 64 (ReLU after each)."""
+
+    def __init__(self, observation_space: spaces.Box, features_dim: int = HIDDEN_DIM):
+        super().__init__(observation_space, features_dim)
+        size = int(np.prod(observation_space.shape))
+        self.net = nn.Sequential(nn.Flatten(), nn.Linear(size, 64), nn.ReLU(),
+                                 nn.Linear(64, features_dim), nn.ReLU())
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return self.net(observations)
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run torch with ``n`` intra-op threads, restoring the previous count afterwards.
+
+    The teacher's networks are tiny: one thread is fastest, and on a shared machine extra
+    threads spin against other processes (20x slower per forward pass, measured here).
+    """
+    previous = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def policy_kwargs(architecture: str) -> dict:
+    """SB3 ``policy_kwargs`` for ``"cnn"`` or ``"mlp"``: our extractor, linear heads on its 64 units."""
+    extractor = {"cnn": PaperCNN, "mlp": MemorylessMLP}[architecture]
+    return {"features_extractor_class": extractor, "net_arch": [], "normalize_images": False}
+
+
+def spaces_mismatch(model_obs: spaces.Space, model_act: spaces.Space, env_obs: spaces.Space,
+                    env_act: spaces.Space) -> str | None:
+    """Why a policy's spaces do not fit an env's (None when they fit)."""
+    if not isinstance(model_obs, spaces.Box) or model_obs.shape != env_obs.shape:
+        return (f"observation space {getattr(model_obs, 'shape', model_obs)} does not match the env's "
+                f"{env_obs.shape} (the teacher must take MiniGrid's egocentric image, channels last)")
+    if not isinstance(model_act, spaces.Discrete) or model_act.n != env_act.n:
+        return f"action space {model_act} does not match the env's {env_act}"
+    return None
+
+
+def action_logits(policy, obs: torch.Tensor) -> torch.Tensor:
+    """The teacher's action logits for a batch of observations (differentiable in ``obs``)."""
+    return policy.get_distribution(obs).distribution.logits
+
+
+def action_probs(policy, obs: torch.Tensor) -> torch.Tensor:
+    """pi_T(. | o) for a batch of observations: the softmax over the action logits."""
+    return torch.softmax(action_logits(policy, obs), dim=-1)
+
+
+def probs_and_hidden(policy, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Action probabilities ``(N, A)`` and the actor's last hidden layer ``(N, H)`` (float32)."""
+    with torch.no_grad():
+        x = torch.as_tensor(obs, dtype=torch.float32)
+        features = policy.extract_features(x, policy.pi_features_extractor)
+        latent = policy.mlp_extractor.forward_actor(features)
+        probs = torch.softmax(policy.action_net(latent), dim=-1)
+    return probs.numpy().astype(np.float32), latent.numpy().astype(np.float32)
+
+
+def choose_actions(probs: np.ndarray, mode: str, rng: np.random.Generator) -> np.ndarray:
+    """Greedy (argmax) or sampled actions from rows of probabilities.
+
+    >>> choose_actions(np.array([[0.1, 0.9]]), "greedy", np.random.default_rng(0))
+    array([1])
+    """
+    if mode == "greedy":
+        return probs.argmax(axis=1)
+    cumulative = np.cumsum(probs, axis=1)
+    draws = rng.random(len(probs))[:, None] * cumulative[:, -1:]
+    return np.minimum((draws > cumulative).sum(axis=1), probs.shape[1] - 1)
+
+
+@dataclass
+class Episodes:
+    """Finished episodes, concatenated in episode order.
+
+    ``steps`` holds per-step arrays of length N (``obs``, ``actions``, ``rewards`` and
+    whatever the act function returned as extras); the ``episode_*`` arrays have one entry
+    per episode.
+    """
+
+    steps: dict[str, np.ndarray] = field(default_factory=dict)
+    episode_seed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    episode_return: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    episode_length: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    episode_success: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+
+    @property
+    def success_rate(self) -> float:
+        return float(self.episode_success.mean()) if len(self.episode_success) else 0.0
+
+    @property
+    def frames(self) -> int:
+        return int(self.episode_length.sum())
+
+
+ActFn = Callable[[np.ndarray], tuple[np.ndarray, dict[str, np.ndarray]]]
+
+
+def run_episodes(env_fn: Callable[[], gym.Env], act: ActFn, seeds: Sequence[int], *,
+                 n_parallel: int = 16, min_frames: int | None = None, record: bool = False,
+                 probe: Callable[[gym.Env], dict[str, int]] | None = None,
+                 progress: Callable[[int], None] | None = None) -> Episodes:
+    """Run episodes side by side, one batched ``act`` call per step.
+
+    Args:
+        env_fn: Makes one env.
+        act: ``act(obs_batch) -> (actions, extras)``; ``extras`` are per-row arrays recorded
+            beside each step when ``record``.
+        seeds: Reset seed of each episode, in episode order.
+        n_parallel: Envs stepped side by side.
+        min_frames: Stop launching episodes once the finished ones hold this many frames
+            (episodes still running then are dropped); None runs every seed.
+        record: Keep per-step arrays (obs, actions, rewards, extras) of finished episodes.
+        probe: ``probe(env) -> {name: int}`` read before each step (privileged env facts, e.g.
+            what the agent carries), recorded beside the step.
+        progress: Called with the number of frames of each finished episode.
+
+    Success is MiniGrid's: an episode succeeds when it ends with a positive reward.
+    """
+    envs = [env_fn() for _ in range(max(1, min(n_parallel, len(seeds))))]
+    slots: list[dict | None] = [None] * len(envs)
+    finished: dict[int, dict] = {}
+    next_episode, frames = 0, 0
+
+    def launch(i: int) -> None:
+        nonlocal next_episode
+        if next_episode >= len(seeds) or (min_frames is not None and frames >= min_frames):
+            slots[i] = None
+            return
+        obs, _ = envs[i].reset(seed=int(seeds[next_episode]))
+        slots[i] = {"episode": next_episode, "obs": obs, "ret": 0.0, "len": 0, "steps": []}
+        next_episode += 1
+
+    for i in range(len(envs)):
+        launch(i)
+    while any(s is not None for s in slots):
+        active = [i for i, s in enumerate(slots) if s is not None]
+        batch = np.stack([slots[i]["obs"] for i in active])
+        actions, extras = act(batch)
+        for row, i in enumerate(active):
+            slot = slots[i]
+            facts = probe(envs[i]) if probe is not None else {}
+            obs, reward, terminated, truncated, _ = envs[i].step(int(actions[row]))
+            if record:
+                slot["steps"].append({"obs": batch[row], "actions": int(actions[row]),
+                                      "rewards": float(reward),
+                                      **{k: v[row] for k, v in extras.items()}, **facts})
+            slot["ret"] += float(reward)
+            slot["len"] += 1
+            slot["obs"] = obs
+            if terminated or truncated:
+                finished[slot["episode"]] = {**slot, "success": bool(terminated and reward > 0)}
+                frames += slot["len"]
+                if progress is not None:
+                    progress(slot["len"])
+                launch(i)
+    for env in envs:
+        env.close()
+    order = sorted(finished)
+    result = Episodes(
+        episode_seed=np.array([int(seeds[e]) for e in order], dtype=np.int64),
+        episode_return=np.array([finished[e]["ret"] for e in order], dtype=np.float32),
+        episode_length=np.array([finished[e]["len"] for e in order], dtype=np.int32),
+        episode_success=np.array([finished[e]["success"] for e in order], dtype=bool),
+    )
+    if record and order:
+        rows = [step for e in order for step in finished[e]["steps"]]
+        result.steps = {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
+    return result
+
+
+def policy_actor(policy, mode: str, rng: np.random.Generator,
+                 with_extras: bool = False) -> ActFn:
+    """An ``act`` function for :func:`run_episodes` that follows the teacher.
+
+    With ``with_extras`` it also returns the action probabilities (``probs``) and the
+    64-unit hidden layer (``hidden``) of every step.
+    """
+
+    def act(obs: np.ndarray):
+        probs, hidden = probs_and_hidden(policy, obs)
+        actions = choose_actions(probs, mode, rng)
+        return actions, ({"probs": probs, "hidden": hidden} if with_extras else {})
+
+    return act
+
+
+def evaluate(policy, env_id: str, t_max: int, episodes: int, mode: str, seed: int,
+             n_parallel: int = 16) -> Episodes:
+    """Success and return of the teacher over ``episodes`` seeded episodes in one mode.
+
+    Episode i is reset with seed ``seed + i``; sampled actions draw from a generator seeded
+    ``seed``, so an evaluation is reproducible.
+    """
+    rng = np.random.default_rng(seed)
+    return run_episodes(lambda: make_teacher_env(env_id, t_max), policy_actor(policy, mode, rng),
+                        [seed + i for i in range(episodes)], n_parallel=n_parallel)
+
+
+def carried_object(env: gym.Env) -> dict[str, int]:
+    """The object index the agent carries (0 when empty): marks phases such as "has the key"."""
+    carrying = env.unwrapped.carrying
+    return {"carrying": OBJECT_TO_IDX[carrying.type] if carrying is not None else 0}
