@@ -10,7 +10,7 @@ Updates (after every rollout of ``n_envs * n_steps`` steps):
 * specialists: PPO-clip on the steps each one acted (its unit-local buffer), advantages from
   GAE over each environment's step sequence using the acting unit's value head, plus
   ``imitation_coef * KL(pi_teacher || pi_unit)`` on the visited states;
-* router: PPO-clip on completed calls ``(s_call, i, R, done, s_return, dt)`` with the
+* router: once per epoch, PPO-clip on all completed calls ``(s_call, i, R, done, s_return, dt)`` with the
   macro-step TD error ``R + gamma**dt V(s_return) (1 - done) - V(s_call)`` and GAE across the
   calls of an episode, plus ``balance_coef * K * sum_i f_i P_i`` (Switch Transformer's
   load-balancing loss: f_i the share of calls routed to i, P_i the mean routing probability).
@@ -268,6 +268,7 @@ class GraphPPO:
         stats = {"loss_units": 0.0, "loss_router": 0.0, "imitation_kl": 0.0, "balance": 0.0}
         n = len(obs)
         batches = 0
+        spec_opts = self.optimizers[:self.k]
         for _ in range(cfg.n_epochs):
             order = self.rng.permutation(n)
             for start in range(0, n, cfg.batch_size):
@@ -292,27 +293,31 @@ class GraphPPO:
                         loss = loss + share * cfg.imitation_coef * kl
                         stats["imitation_kl"] += kl.item() * share
                 stats["loss_units"] += loss.item()
-                if calls:
-                    logits, values = self.router.logits_and_value(r_obs)
-                    ra = torch.as_tensor(r_adv)
-                    ra = (ra - ra.mean()) / (ra.std() + 1e-8) if len(ra) > 1 else ra
-                    terms, logp_all = self._ppo_terms(logits, values, r_act, r_logp, ra, torch.as_tensor(r_ret))
-                    probs = logp_all.exp()
-                    f = torch.bincount(r_act, minlength=self.k).float() / len(r_act)
-                    balance = self.k * (f * probs.mean(0)).sum()
-                    router_loss = (terms + cfg.balance_coef * balance) / max(1, -(-n // cfg.batch_size))
-                    loss = loss + router_loss
-                    stats["loss_router"] += router_loss.item()
-                    stats["balance"] += balance.item()
-                for opt in self.optimizers:
-                    opt.zero_grad()
-                loss.backward()
-                for m in self.modules:
-                    nn.utils.clip_grad_norm_(m.parameters(), cfg.max_grad_norm)
-                for opt in self.optimizers:
-                    opt.step()
+                self._step(loss, self.specialists, spec_opts)
                 batches += 1
-        return {k: v / max(batches, 1) for k, v in stats.items()}
+            if calls:  # the router's call-level batch is small: one step per epoch on all of it
+                logits, values = self.router.logits_and_value(r_obs)
+                ra = torch.as_tensor(r_adv)
+                ra = (ra - ra.mean()) / (ra.std() + 1e-8) if len(ra) > 1 else ra
+                terms, logp_all = self._ppo_terms(logits, values, r_act, r_logp, ra, torch.as_tensor(r_ret))
+                f = torch.bincount(r_act, minlength=self.k).float() / len(r_act)
+                balance = self.k * (f * logp_all.exp().mean(0)).sum()
+                router_loss = terms + cfg.balance_coef * balance
+                self._step(router_loss, [self.router], self.optimizers[self.k:])
+                stats["loss_router"] += router_loss.item() / cfg.n_epochs
+                stats["balance"] += balance.item() / cfg.n_epochs
+        stats["loss_units"] /= max(batches, 1)
+        stats["imitation_kl"] /= max(batches, 1)
+        return stats
+
+    def _step(self, loss: torch.Tensor, modules: list[nn.Module], optimizers: list) -> None:
+        for opt in optimizers:
+            opt.zero_grad()
+        loss.backward()
+        for m in modules:
+            nn.utils.clip_grad_norm_(m.parameters(), self.cfg.max_grad_norm)
+        for opt in optimizers:
+            opt.step()
 
     # -- checkpoints --------------------------------------------------------------------------
     def state_dict(self) -> dict:

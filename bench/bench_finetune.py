@@ -1,0 +1,96 @@
+"""Fine-tuning throughput, measured side by side in one run.
+
+Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random actions,
+(2) the same envs driven through the policy-graph executor with random units (the cost of
+call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, and the
+ratios of (2) and (3) to (1).
+
+    python bench/bench_finetune.py [--steps 4096] [--k 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from synth.distill.nets import PolicyNet, RouterNet
+from synth.graph import Executor, two_level_graph
+from synth.routing.config import FinetuneConfig
+from synth.routing.finetune import GraphPPO
+from synth.teacher.core import make_teacher_env
+
+ENV = "MiniGrid-KeyCorridorS3R3-v0"
+
+
+def raw_rate(n_envs: int, steps: int) -> float:
+    envs = [make_teacher_env(ENV, 200) for _ in range(n_envs)]
+    for i, e in enumerate(envs):
+        e.reset(seed=i)
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    for _ in range(steps // n_envs):
+        for e in envs:
+            _, _, term, trunc, _ = e.step(int(rng.integers(7)))
+            if term or trunc:
+                e.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def executor_rate(n_envs: int, steps: int, k: int) -> float:
+    rng = np.random.default_rng(0)
+    units = [lambda o, c: int(rng.integers(7)) for _ in range(k)]
+    graph = two_level_graph(lambda o, c: rng.normal(size=k), units, horizon=10)
+    ex = Executor(graph, record_buffers=True)
+    envs = [make_teacher_env(ENV, 200) for _ in range(n_envs)]
+    obs = [e.reset(seed=i)[0] for i, e in enumerate(envs)]
+    sessions = [ex.start(o) for o in obs]
+    t0 = time.perf_counter()
+    for _ in range(steps // n_envs):
+        for i, e in enumerate(envs):
+            a = sessions[i].act(obs[i])
+            obs[i], r, term, trunc, _ = e.step(a)
+            sessions[i].observe(r, obs[i], term, trunc)
+            if term or trunc:
+                obs[i] = e.reset()[0]
+                sessions[i] = ex.start(obs[i])
+    return steps / (time.perf_counter() - t0)
+
+
+def ppo_rate(n_envs: int, steps: int, k: int) -> tuple[float, float]:
+    cfg = FinetuneConfig(total_timesteps=steps, n_envs=n_envs, n_steps=128, imitation_coef=0.0)
+    specs = [PolicyNet("cnn", (7, 7, 3), 7) for _ in range(k)]
+    trainer = GraphPPO(RouterNet("cnn", (7, 7, 3), k), specs, lambda i: make_teacher_env(ENV, 200), cfg, horizon=10)
+    collect = update = 0.0
+    for _ in range(cfg.updates):
+        t0 = time.perf_counter()
+        buf = trainer.collect()
+        t1 = time.perf_counter()
+        trainer.update(buf)
+        collect += t1 - t0
+        update += time.perf_counter() - t1
+    done = cfg.updates * n_envs * cfg.n_steps
+    return done / (collect + update), done / collect
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=8192)
+    parser.add_argument("--n-envs", type=int, default=8)
+    parser.add_argument("--k", type=int, default=5)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    raw = raw_rate(args.n_envs, args.steps)
+    ex = executor_rate(args.n_envs, args.steps, args.k)
+    ppo, collect = ppo_rate(args.n_envs, args.steps, args.k)
+    print(f"{ENV}, {args.n_envs} envs, {args.steps} steps each measurement, torch threads 1")
+    print(f"raw env, random actions      {raw:8.0f} steps/s   1.00")
+    print(f"executor, random units (K={args.k}) {ex:8.0f} steps/s   {ex / raw:.2f} of raw")
+    print(f"GraphPPO collection only     {collect:8.0f} steps/s   {collect / raw:.2f} of raw")
+    print(f"GraphPPO collect + update    {ppo:8.0f} steps/s   {ppo / raw:.2f} of raw")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,94 @@
+"""The synthesis stages after saliency, on the tiny pipeline (real training, tiny budgets)."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from synth.artifacts import load_json, load_npz
+from synth.distill.stage import load_student
+from synth.distill.nets import param_count
+from synth.pipeline.runner import load_pipeline, pipeline_status
+
+from pathlib import Path
+
+TINY = Path(__file__).parents[1] / "data" / "tiny.yaml"
+
+pytestmark = pytest.mark.slow
+
+
+def test_regimes_labels_and_tables(tiny_runs):
+    pipe, runs = tiny_runs
+    reg = runs["regimes"]
+    labels = load_npz(reg.file("labels.npz"))
+    frames = runs["rollouts"].metrics["frames"]
+    assert labels["labels"].shape == labels["raw_labels"].shape == (frames,)
+    assert reg.metrics["k"] in (2, 3) and reg.metrics["selected_k"] == reg.metrics["k"]
+    assert reg.metrics["pca_variance_kept"] >= 0.95
+    assert abs(sum(reg.metrics["sizes_pct"]) - 100) < 1e-6
+    assert reg.metrics["mean_segment_smoothed"] >= reg.metrics["mean_segment_raw"]
+    for fig in ("pca.png", "timelines.png"):
+        assert reg.file(fig).stat().st_size > 1000
+
+
+def test_distilled_graph_respects_horizon_in_evaluation(tiny_runs):
+    _, runs = tiny_runs
+    traces = load_json(runs["evaluate"].file("traces.json"))
+    h = runs["evaluate"].metrics["horizon"]
+    assert h == 5
+    for ep in traces:
+        calls = [c for c in ep["calls"] if c["caller"] == "router"]
+        assert all(c["duration"] == h and c["ended"] == "forced" for c in calls[:-1])
+        assert calls[-1]["ended"] == "episode_end" and 1 <= calls[-1]["duration"] <= h
+    assert runs["evaluate"].metrics["forced_return_pct"] == 100.0
+
+
+def test_monolithic_matches_pool_parameters(tiny_runs):
+    _, runs = tiny_runs
+    _, specialists, meta = load_student(runs["distill"])
+    pool = sum(param_count(s) for s in specialists)
+    _, (mono,), mono_meta = load_student(runs["monolithic"])
+    assert abs(param_count(mono) - pool) / pool < 0.05
+    assert runs["monolithic"].metrics["pool_params"] == pool
+    assert runs["evaluate_mono"].metrics["kind"] == "monolithic"
+
+
+def test_distillation_reduced_kl(tiny_runs):
+    _, runs = tiny_runs
+    rows = load_json(runs["distill"].file("distill.json"))["specialists"]
+    trained = [r for r in rows if r["val_frames"] > 0]
+    assert trained and all(r["kl_after"] < r["kl_before"] for r in trained)
+
+
+def test_finetune_checkpoints_and_resumes_after_sigkill(tiny_runs, tmp_path):
+    pipe, _ = tiny_runs
+    sets = ["finetune.total_timesteps=6000", "finetune.n_steps=100"]
+    env = dict(os.environ, SYNTH_RUNS=str(pipe.store.root))
+    cmd = [sys.executable, "-m", "synth.cli", "run", "finetune", "-p", str(TINY)]
+    for s in sets:
+        cmd += ["--set", s]
+    big = load_pipeline(str(TINY), sets, root=str(pipe.store.root))
+    ckpt = big.store.work_dir("finetune", big.key("finetune")) / ".ckpt" / "state.pt"
+    proc = subprocess.Popen(cmd + ["--quiet"], env=env, start_new_session=True)
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline:
+        time.sleep(0.1)
+    assert ckpt.exists(), "no checkpoint was written"
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert {r.node: r.state for r in pipeline_status(big)}["finetune"] == "interrupted"
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "resumed at update" in done.stderr
+    run = big.store.get("finetune", big.key("finetune"))
+    assert run.metrics["steps"] == 6000 // 200 * 200 + (200 if 6000 % 200 else 0)
+    import pandas as pd
+
+    curve = pd.read_csv(run.file("curve.csv"))
+    assert list(curve["update"]) == list(range(1, len(curve) + 1))
+    assert np.isfinite(curve["loss_units"]).all()
