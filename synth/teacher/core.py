@@ -124,8 +124,13 @@ def spaces_mismatch(model_obs: spaces.Space, model_act: spaces.Space, env_obs: s
 
 
 def action_logits(policy, obs: torch.Tensor) -> torch.Tensor:
-    """The teacher's action logits for a batch of observations (differentiable in ``obs``)."""
-    return policy.get_distribution(obs).distribution.logits
+    """The teacher's action logits for a batch of observations (differentiable in ``obs``).
+
+    The same path as SB3's ``get_distribution`` (preprocess, features, actor latent, head),
+    without building a distribution object.
+    """
+    features = policy.extract_features(obs, policy.pi_features_extractor)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features))
 
 
 def action_probs(policy, obs: torch.Tensor) -> torch.Tensor:
