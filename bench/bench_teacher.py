@@ -3,12 +3,14 @@
 Measures, on the same vectorised KeyCorridorS3R3 envs (T_max 200):
 
 * raw: the vector env stepped with random actions (what the env alone costs);
-* PPO variants: SB3 PPO with the paper's CNN, env steps/s over a whole number of updates
-  (rollout collection + optimisation), for SB3's defaults and for the teacher's defaults.
+* PPO variants: SB3 PPO with the paper's CNN, env steps/s over whole updates (rollout
+  collection + optimisation), for SB3's defaults and for the teacher's defaults.
 
-Ratios are PPO steps/s over raw steps/s of the same vector env kind. Usage::
+Ratios are PPO steps/s over raw steps/s of the same vector env kind, measured in alternating
+pairs so that both see the same machine load. Wall-clock time to reach a given validation
+success is in the teacher runs' ``curve.csv`` (``wall_s``) and reports/teacher. Usage::
 
-    python bench/bench_teacher.py [--steps 49152] [--n-envs 8]
+    python bench/bench_teacher.py [--reps 3] [--subproc]
 """
 
 from __future__ import annotations
@@ -38,47 +40,56 @@ def vec(kind: str, n_envs: int):
                         env_kwargs={"env_id": ENV, "t_max": 200})
 
 
-def raw_rate(kind: str, n_envs: int, steps: int) -> float:
-    env = vec(kind, n_envs)
-    env.reset()
-    rng = np.random.default_rng(0)
+def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator) -> float:
+    """Env steps/s of ``env`` stepped with random actions."""
     t0 = time.perf_counter()
     for _ in range(steps // n_envs):
         env.step(rng.integers(0, 7, size=n_envs))
-    rate = (steps // n_envs) * n_envs / (time.perf_counter() - t0)
-    env.close()
-    return rate
+    return (steps // n_envs) * n_envs / (time.perf_counter() - t0)
 
 
-def ppo_rate(kind: str, n_envs: int, steps: int, **kwargs) -> float:
+def measure(kind: str, n_envs: int, reps: int, raw_steps: int, **kwargs) -> tuple[list[float], list[float]]:
+    """Alternate a raw-env chunk and one PPO update (collection + optimisation), ``reps`` times.
+
+    Interleaving keeps both rates under the same machine load (this machine is shared), so
+    each pair gives one ratio; the median over pairs is reported.
+    """
+    raw_env = vec(kind, n_envs)
+    raw_env.reset()
     env = vec(kind, n_envs)
     model = PPO("MlpPolicy", env, n_steps=2048, policy_kwargs=policy_kwargs("cnn"), seed=0, device="cpu",
                 verbose=0, **kwargs)
-    t0 = time.perf_counter()
-    model.learn(steps)
-    rate = model.num_timesteps / (time.perf_counter() - t0)
+    rng = np.random.default_rng(0)
+    model.learn(2048 * n_envs)  # warm-up update (first allocations)
+    raws, ppos = [], []
+    for _ in range(reps):
+        raws.append(raw_rate(raw_env, n_envs, raw_steps, rng))
+        t0, before = time.perf_counter(), model.num_timesteps
+        model.learn(2048 * n_envs, reset_num_timesteps=False)
+        ppos.append((model.num_timesteps - before) / (time.perf_counter() - t0))
     env.close()
-    return rate
+    raw_env.close()
+    return raws, ppos
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=3 * 2048 * 8, help="PPO env steps per variant")
+    parser.add_argument("--reps", type=int, default=3, help="raw/PPO pairs per variant (one PPO update each)")
+    parser.add_argument("--raw-steps", type=int, default=16_384, help="raw env steps per pair")
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument("--subproc", action="store_true", help="also measure SubprocVecEnv")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     kinds = ["dummy", "subproc"] if args.subproc else ["dummy"]
-    print(f"{ENV}, {args.n_envs} envs, torch threads {args.threads}, {args.steps} PPO steps per variant")
+    print(f"{ENV}, {args.n_envs} envs, torch threads {args.threads}, n_steps 2048, {args.reps} interleaved "
+          f"raw/PPO pairs per variant (medians)")
     for kind in kinds:
-        raw = raw_rate(kind, args.n_envs, 40_000)
-        print(f"[{kind}] raw env, random actions: {raw:8.0f} steps/s")
         for name, kwargs in VARIANTS.items():
-            rate = ppo_rate(kind, args.n_envs, args.steps, **kwargs)
-            print(f"[{kind}] PPO {name:<44}: {rate:8.0f} steps/s  ratio {rate / raw:.2f} of raw")
-        raw_after = raw_rate(kind, args.n_envs, 40_000)
-        print(f"[{kind}] raw env again (load drift check): {raw_after:8.0f} steps/s")
+            raws, ppos = measure(kind, args.n_envs, args.reps, args.raw_steps, **kwargs)
+            ratio = float(np.median(np.array(ppos) / np.array(raws)))
+            print(f"[{kind}] {name:<44} raw {np.median(raws):7.0f} steps/s  PPO {np.median(ppos):7.0f} steps/s  "
+                  f"ratio {ratio:.2f}")
 
 
 if __name__ == "__main__":

@@ -53,3 +53,28 @@ def test_masking_reports_the_three_conditions_with_episode_counts(tiny_runs):
     seeds = table.groupby("condition")["seed"].apply(sorted)
     assert seeds["top"] == seeds["random"] == seeds["unmasked"]
     assert not set(seeds["top"]) & set(load_npz(runs["rollouts"].file("rollouts.npz"))["episode_seed"])
+
+
+def test_cli_runs_the_quick_chain_and_inspects_it(tmp_path):
+    """`synth run masking -p quick` end to end in a subprocess, then `synth inspect`."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "teacher"))
+    from tiny_teacher import TINY
+
+    synth = Path(sys.executable).with_name("synth")
+    sets = [arg for s in TINY for arg in ("--set", s)]
+    done = subprocess.run([str(synth), "--quiet", "run", "masking", "-p", "quick", "--root", str(tmp_path), *sets],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    for stage in ("teacher", "rollouts", "saliency", "masking"):
+        assert list(tmp_path.glob(f"{stage}/*/manifest.json")), stage
+    shown = subprocess.run([str(synth), "inspect", "masking", "-p", "quick", "--root", str(tmp_path), *sets],
+                           capture_output=True, text=True, timeout=120)
+    assert shown.returncode == 0, shown.stderr[-2000:]
+    assert "top" in shown.stdout and "random" in shown.stdout and "29 of 147" in shown.stdout
+    bad = subprocess.run([str(synth), "run", "teacher", "-p", "quick", "--root", str(tmp_path),
+                          "--set", "teacher.load=nope/missing.zip"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "cannot read teacher" in bad.stderr and "Traceback" not in bad.stderr
