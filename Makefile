@@ -16,7 +16,11 @@ setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies
 system:  ## Debian packages for the real-component tests (Chromium, Xvfb)
 	bash scripts/install-system.sh
 
-demo: setup  ## the main job (until the quick pipeline replaces it)
+quick: setup  ## the main job: the whole synthesis chain at small budgets, ending in reports/quick/REPORT.md
+	$(BIN)/synth run all -p quick
+	$(BIN)/synth report -p quick
+
+demo: setup  ## a hand-built policy graph on MiniGrid, with its call trace
 	$(BIN)/synth demo
 
 test: setup system  ## the whole test suite

@@ -277,6 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("synth: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `synth status | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -32,6 +32,9 @@ class RegimesConfig:
     k: int | None = None
     """Forces K (the sweep is still recorded). Required for ``method='hmm'`` and ``feature='random'``."""
 
+    match_k: bool = False
+    """Take K from the `reference` input (another regimes run), so a baseline uses the selected K of the run it is compared with."""
+
     pca_variance: float = 0.95
     """Fraction of variance the PCA embedding keeps, in (0, 1]; 1.0 keeps every component."""
 
@@ -107,12 +110,14 @@ class RegimesConfig:
         _check_int("n_init", self.n_init, minimum=1)
         _check_int("hmm_iter", self.hmm_iter, minimum=1)
         _check_int("seed", self.seed, minimum=0)
-        if self.method == "hmm" and self.k is None:
+        if self.match_k and self.k is not None:
+            raise ConfigError(f"regimes.match_k: K comes from the reference run, so k must be null, got k={self.k}")
+        if self.method == "hmm" and self.k is None and not self.match_k:
             raise ConfigError(
                 "regimes.k: method='hmm' needs a fixed number of states, got k=None "
                 "(the paper's DDO-style baseline uses k=2)"
             )
-        if self.feature == "random" and self.k is None:
+        if self.feature == "random" and self.k is None and not self.match_k:
             raise ConfigError(
                 "regimes.k: feature='random' needs the K of the run it is compared with, got k=None"
             )

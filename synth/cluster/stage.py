@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 
@@ -61,10 +63,15 @@ def descriptors(d: dict[str, np.ndarray], labels: np.ndarray, k: int) -> list[di
     return rows
 
 
-@stage("regimes", config=RegimesConfig, inputs=("rollouts", "saliency?"), version="1", headline="k")
+@stage("regimes", config=RegimesConfig, inputs=("rollouts", "saliency?", "reference?"), version="1", headline="k")
 def run(ctx: StageContext) -> dict:
     """Discover behavioural regimes: PCA + K-means (or HMM, or random) on a feature, then smoothing."""
     cfg: RegimesConfig = ctx.config
+    if cfg.match_k:
+        if "reference" not in ctx.inputs:
+            raise StageError(f"{ctx.node}: match_k needs a `reference` input (`inputs: {{reference: NODE}}`, "
+                             "a regimes stage whose K to use)")
+        cfg = dataclasses.replace(cfg, k=int(ctx.inputs["reference"].metrics["k"]), match_k=False)
     d = load_npz(ctx.inputs["rollouts"].file("rollouts.npz"))
     starts = d["episode_starts"]
     # one BLAS/OpenMP thread: measured 5-8x faster than two on a shared 2-core machine (bench_regimes)
@@ -82,7 +89,7 @@ def run(ctx: StageContext) -> dict:
         pd.DataFrame({"k": result.sweep.ks, "silhouette": result.sweep.silhouette,
                       "inertia": result.sweep.inertia}).to_csv(ctx.out / "sweep.csv", index=False)
     raw_stats, smooth_stats = segment_stats(result.raw_labels, starts), segment_stats(result.labels, starts)
-    _figures(ctx, result, starts)
+    _figures(ctx, cfg, result, starts)
     metrics = {
         "k": int(k), "selected_k": result.selected_k, "silhouette": float(result.silhouette),
         "frames": int(len(starts)), "episodes": int(len(episode_lengths(starts))),
@@ -92,7 +99,7 @@ def run(ctx: StageContext) -> dict:
         "mean_segment_raw": raw_stats.mean_segment_length, "mean_segment_smoothed": smooth_stats.mean_segment_length,
         "switches_per_100_raw": raw_stats.switches_per_100_steps,
         "switches_per_100_smoothed": smooth_stats.switches_per_100_steps,
-        "feature": cfg.feature, "method": cfg.method,
+        "feature": cfg.feature, "method": cfg.method, "smoothing": cfg.smoothing,
     }
     if result.sweep is not None:
         metrics["silhouette_by_k"] = {int(kk): float(s) for kk, s in zip(result.sweep.ks, result.sweep.silhouette)}
@@ -100,7 +107,7 @@ def run(ctx: StageContext) -> dict:
     return metrics
 
 
-def _figures(ctx: StageContext, result, starts: np.ndarray) -> None:
+def _figures(ctx: StageContext, cfg: RegimesConfig, result, starts: np.ndarray) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -119,7 +126,7 @@ def _figures(ctx: StageContext, result, starts: np.ndarray) -> None:
             ax.scatter(emb[idx, 0][m], y[m], s=3, alpha=0.5, color=colors(r), label=f"k={r + 1}")
         ax.set_xlabel("PC 1")
         ax.set_ylabel("PC 2")
-        ax.set_title(f"{ctx.config.feature} features, PCA projection (K={k})")
+        ax.set_title(f"{cfg.feature} features, PCA projection (K={k})")
         ax.legend(markerscale=4, fontsize=8)
         fig.tight_layout()
         fig.savefig(ctx.out / "pca.png", dpi=120)

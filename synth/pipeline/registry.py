@@ -92,11 +92,11 @@ class StageContext:
 
     def progress(self, iterable: Iterable | None = None, *, total: int | None = None,
                  desc: str | None = None, unit: str = "it"):
-        """A tqdm progress bar on stderr, silent under ``--quiet``."""
+        """A tqdm progress bar on stderr: shown on a terminal, silent under ``--quiet`` or in logs."""
         from tqdm.auto import tqdm
 
         return tqdm(iterable, total=total, desc=desc or self.node, unit=unit,
-                    disable=self.quiet, leave=False, dynamic_ncols=True)
+                    disable=True if self.quiet else None, leave=False, dynamic_ncols=True)
 
 
 def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str = "1",

@@ -14,7 +14,9 @@ A pipeline file::
         feature: raw
 
 ``stage`` (default: the node's name) and ``inputs`` (default: each slot from the node of
-the same name) are reserved; every other key is a config field of the stage.
+the same name) are reserved; every other key is a config field of the stage. An optional
+top-level ``report: {labels: {row: "Row label"}}`` names the rows of ``synth report``
+without touching any run's key.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ class Pipeline:
     nodes: dict[str, Node]
     store: Store
     description: str = ""
+    report: dict = field(default_factory=dict)
     _keys: dict[str, str] = field(default_factory=dict)
 
     def key(self, node: str) -> str:
@@ -135,10 +138,15 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
         raise ConfigError(f"cannot parse {path}: {exc}".replace("\n", " ")) from None
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: expected a mapping with a `stages` key")
-    unknown = set(raw) - {"stages", "seed", "root", "description"}
+    top_level = ["stages", "seed", "root", "description", "report"]
+    unknown = set(raw) - set(top_level)
     if unknown:
         key = sorted(unknown)[0]
-        raise ConfigError(f"{path}: unknown top-level key `{key}`.{did_you_mean(key, ['stages', 'seed', 'root', 'description'])}")
+        raise ConfigError(f"{path}: unknown top-level key `{key}`.{did_you_mean(key, top_level)}")
+    report = raw.get("report") or {}
+    if not isinstance(report, dict) or set(report) - {"labels"} or not isinstance(report.get("labels", {}), dict):
+        raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}` (rows are evaluate stages, "
+                          "without a _s<seed> suffix)")
     stages = raw.get("stages") or {}
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
@@ -182,7 +190,7 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
         nodes[node_name] = Node(node_name, spec, config, inputs)
     ordered = _topo_order(nodes)
     return Pipeline(name=path.stem, path=path, nodes=ordered, store=Store(root_dir),
-                    description=str(raw.get("description", "")))
+                    description=str(raw.get("description", "")), report=report)
 
 
 def _topo_order(nodes: dict[str, Node]) -> dict[str, Node]:

@@ -46,9 +46,8 @@ def _fmt(values: list[float], digits: int = 3) -> str:
     return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
 
 
-def _row_label(node: str, pipe: Pipeline) -> str:
-    n = pipe.nodes[node]
-    return getattr(n.config, "label", None) or node
+def _row_label(row: str, pipe: Pipeline) -> str:
+    return str(pipe.report.get("labels", {}).get(row, row))
 
 
 def markdown_table(df: pd.DataFrame) -> str:
@@ -72,6 +71,15 @@ def _copy_figure(run: Run, name: str, dest: Path, prefix: str) -> str | None:
     target = dest / f"{prefix}_{name}"
     shutil.copyfile(src, target)
     return target.name
+
+
+def _finetune_steps(runs: dict[str, Run], evaluate_node: str) -> int:
+    """Fine-tuning steps behind an evaluated student (0 when it was evaluated straight after distillation)."""
+    ref = runs[evaluate_node].manifest.get("inputs", {}).get("student", {})
+    student = runs.get(ref.get("node", ""))
+    if student is None or student.stage != "finetune":
+        return 0
+    return int(student.metrics.get("steps", 0))
 
 
 def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
@@ -159,14 +167,14 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
     groups: dict[str, list[str]] = defaultdict(list)
     for name in by_stage.get("evaluate", []):
         match = SEED_SUFFIX.match(name)
-        groups[_row_label(match["row"] if match else name, pipe) if not match else match["row"]].append(name)
+        groups[match["row"] if match else name].append(name)
     if groups or teacher_row:
         md += ["## Evaluation (Table 5.4 analogue)", "",
-               "| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | seeds | keys |",
-               "|---|---|---|---|---|---|---|---|"]
+               "| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | K | H | fine-tune steps | seeds | keys |",
+               "|---|---|---|---|---|---|---|---|---|---|---|"]
         if teacher_row:
-            md.append(f"| Teacher (reference) | {teacher_row['return']:.3f} | {teacher_row['success_pct']:.1f} | — | — | — | 1 | "
-                      f"`{teacher_row['key']}` |")
+            md.append(f"| Teacher (reference) | {teacher_row['return']:.3f} | {teacher_row['success_pct']:.1f} | — | — | — "
+                      f"| — | — | — | 1 | `{teacher_row['key']}` |")
         rows = {}
         for row, nodes in groups.items():
             ms = [runs[n].metrics for n in nodes]
@@ -174,10 +182,14 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
                          "decision_entropy": [x["decision_entropy"] for x in ms], "collapse": [x["collapse"] for x in ms],
                          "switch_rate": [x["switch_rate"] for x in ms], "keys": [runs[n].key[:12] for n in nodes]}
             r = rows[row]
+            steps = sorted({_finetune_steps(runs, n) for n in nodes})
+            r["finetune_steps"] = steps
             graph = ms[0].get("kind") == "graph"
-            md.append(f"| {row} | {_fmt(r['return'])} | {_fmt(r['success_pct'], 1)} | "
+            md.append(f"| {_row_label(row, pipe)} | {_fmt(r['return'])} | {_fmt(r['success_pct'], 1)} | "
                       f"{_fmt(r['decision_entropy']) if graph else '—'} | {_fmt(r['collapse'], 2) if graph else '—'} | "
-                      f"{_fmt(r['switch_rate']) if graph else '—'} | {len(nodes)} | {', '.join(f'`{k}`' for k in r['keys'])} |")
+                      f"{_fmt(r['switch_rate']) if graph else '—'} | {ms[0]['k'] if graph else '—'} | "
+                      f"{ms[0]['horizon'] if graph else '—'} | {', '.join(map(str, steps))} | {len(nodes)} | "
+                      f"{', '.join(f'`{k}`' for k in r['keys'])} |")
         md += ["", f"All rows evaluated over {ms[0]['episodes']} episodes per seed in the teacher's reference mode "
                f"({ms[0]['mode']}). Paper (KeyCorridorS3R3, return / SR %): " +
                "; ".join(f"{k} {v}" for k, v in PAPER_TABLE_5_4.items()) + ".", ""] if groups else [""]

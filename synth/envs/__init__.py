@@ -1,0 +1,58 @@
+"""Interface environments (BrowserEnv; FilesEnv later), registered with Gymnasium on import.
+
+>>> import gymnasium as gym, synth.envs
+>>> "BrowserEnv-Form-L0-v0" in gym.registry
+True
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+_BROWSER = "synth.envs.browser.env:BrowserEnv"
+
+#: Registered BrowserEnv ids and the kwargs each fixes (any can be overridden in ``make``).
+BROWSER_VARIANTS: dict[str, dict] = {
+    "BrowserEnv-v0": {},
+    "BrowserEnv-Zoomed-v0": {"observation_mode": "zoomed"},
+    "BrowserEnv-Both-v0": {"observation_mode": "both"},
+    "BrowserEnv-Absolute-v0": {"action_mode": "absolute"},
+    **{
+        f"BrowserEnv-Form-L{level}-v0": {"task": "form", "level": level, "observation_mode": "zoomed"}
+        for level in range(5)
+    },
+    **{
+        f"BrowserEnv-Navigate-L{level}-v0": {
+            "task": "navigate",
+            "level": level,
+            "observation_mode": "zoomed",
+        }
+        for level in range(3)
+    },
+    **{
+        f"BrowserEnv-Select-L{level}-v0": {
+            "task": "select",
+            "level": level,
+            "observation_mode": "zoomed",
+        }
+        for level in range(3)
+    },
+}
+
+
+def register_envs() -> list[str]:
+    """Register every environment variant with Gymnasium (idempotent).
+
+    Returns:
+        The registered ids.
+    """
+    for env_id, kwargs in BROWSER_VARIANTS.items():
+        if env_id in gym.registry:
+            continue
+        # Episode length is the env's own (``max_steps``): it reports ``truncated`` itself, so
+        # no TimeLimit wrapper is stacked on top.
+        gym.register(id=env_id, entry_point=_BROWSER, kwargs=dict(kwargs), nondeterministic=True)
+    return list(BROWSER_VARIANTS)
+
+
+register_envs()

@@ -1,0 +1,195 @@
+"""Reference agents: a uniformly random one and a scripted one that reads the page.
+
+The scripted agent is privileged: it asks the env where elements are
+(:meth:`BrowserEnv.element_rect`) instead of looking at pixels, then acts only through the
+ordinary action space, one action a step. It shows that every task level can be solved with
+the declared actions and gives the success ceiling the benchmark quotes.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from .env import BrowserEnv
+
+
+class RandomAgent:
+    """Uniformly random actions from the env's action space."""
+
+    def __init__(self, env, seed: int | None = None):
+        self.space = env.action_space
+        self.space.seed(seed)
+
+    def reset(self, info: dict) -> None:
+        """Start of an episode (nothing to remember)."""
+
+    def act(self, obs, info: dict):
+        """One random action."""
+        return self.space.sample()
+
+
+class ScriptedAgent:
+    """Solves ``form``, ``navigate`` and ``select`` episodes with the declared actions.
+
+    Args:
+        env: A :class:`BrowserEnv` (or a wrapper of one).
+    """
+
+    def __init__(self, env):
+        self.env: BrowserEnv = env.unwrapped
+        self.codec = self.env.codec
+        self.names = self.codec.names()
+        self.queue: deque = deque()
+        self.plan: deque = deque()
+
+    # ------------------------------------------------------------------ primitives
+
+    def _op(self, name: str, at: tuple[int, int] | None = None):
+        i = self.names.index(name)
+        if self.codec.mode == "relative":
+            return i
+        w, h = self.codec.viewport
+        cols, rows = self.codec.grid
+        x, y = at if at is not None else self.env.cursor
+        return np.array([min(int(x * cols / w), cols - 1), min(int(y * rows / h), rows - 1), i])
+
+    def _moves_to(self, x: float, y: float) -> list:
+        """Nudges from the current cursor to the nearest reachable point of (x, y)."""
+        if self.codec.mode == "absolute":
+            return []
+        step = self.env.config.cursor_step
+        cx, cy = self.env.cursor
+        w, h = self.codec.viewport
+        x, y = min(max(int(x), 0), w - 1), min(max(int(y), 0), h - 1)
+        acts = []
+        while abs(x - cx) > step // 2 or abs(y - cy) > step // 2:
+            sx = int(np.sign(x - cx)) if abs(x - cx) > step // 2 else 0
+            sy = int(np.sign(y - cy)) if abs(y - cy) > step // 2 else 0
+            name = {
+                (0, -1): "move_up", (1, -1): "move_up_right", (1, 0): "move_right",
+                (1, 1): "move_down_right", (0, 1): "move_down", (-1, 1): "move_down_left",
+                (-1, 0): "move_left", (-1, -1): "move_up_left",
+            }[(sx, sy)]
+            acts.append(self.names.index(name))
+            cx = min(max(cx + sx * step, 0), w - 1)
+            cy = min(max(cy + sy * step, 0), h - 1)
+        return acts
+
+    def _centre(self, rect) -> tuple[float, float]:
+        x, y, w, h = rect
+        return x + w / 2, y + h / 2
+
+    # ------------------------------------------------------------------ planning
+
+    def reset(self, info: dict) -> None:
+        """Plan the episode from its goal."""
+        self.queue.clear()
+        self.plan.clear()
+        goal = info.get("goal", {})
+        task = self.env.config.task
+        if task == "form":
+            form = self.env.web.forms[goal["form_id"]]
+            for page in form.pages:
+                for f in page:
+                    if f.kind == "text":
+                        self.plan.append(("click", f"#{f.name}"))
+                        self.plan.append(("key", f"type:{f.target}"))
+                    elif f.kind == "checkbox":
+                        self.plan.append(("click", f"#{f.name}"))
+                    else:
+                        self.plan.append(("click", f"#{f.name} option[value='{f.target}']"))
+                self.plan.append(("click", "#submit"))
+                self.plan.append(("wait_nav", None))
+        elif task == "navigate":
+            host = goal["url"].split("/")[2]
+            if self.env.config.level == 2:
+                self.plan.append(("click", f"a[href='http://{host}/']"))
+                self.plan.append(("wait_nav", None))
+            self.plan.append(("click_link", goal["title"]))
+        elif task == "select":
+            self.plan.append(("select", goal["sentence"]))
+
+    def _expand(self, item) -> list:
+        kind, arg = item
+        env = self.env
+        if kind == "key":
+            return [self._op(arg)]
+        if kind == "wait_nav":
+            return []
+        if kind in ("click", "click_link"):
+            rect = env.element_rect(arg) if kind == "click" else env.element_rect("a", arg)
+            if rect is None:
+                return []
+            acts = self._scroll_into_view(rect)
+            if acts:
+                self.plan.appendleft(item)  # re-plan once scrolled
+                return acts
+            x, y = self._centre(rect)
+            return self._moves_to(x, y) + [("at", (x, y), "click")]
+        if kind == "select":
+            rects = env._chromium.page.evaluate(
+                "(t) => window.__synth.textRects(t, '#target')", arg
+            )
+            if not rects:
+                return []
+            acts = self._scroll_into_view(rects[0], rects[-1])
+            if acts:
+                self.plan.appendleft(item)
+                return acts
+            fx, fy, _, fh = rects[0]
+            lx, ly, lw, lh = rects[-1]
+            start = (fx + 2, fy + fh / 2)
+            end = (lx + lw - 1, ly + lh / 2)
+            return [("goto", start), ("at", start, "press"), ("goto", end), ("at", end, "release")]
+        return []
+
+    def _scroll_into_view(self, rect, last=None) -> list:
+        h = self.codec.viewport[1]
+        top = rect[1]
+        bottom = (last or rect)[1] + (last or rect)[3]
+        if bottom > h - 8:
+            return [self._op("scroll_down")]
+        if top < 0:
+            return [self._op("scroll_up")]
+        return []
+
+    def act(self, obs, info: dict):
+        """Next action of the plan."""
+        while not self.queue:
+            if not self.plan:
+                return self._op("move_up") if self.codec.mode == "relative" else self._op("release")
+            self.queue.extend(self._expand(self.plan.popleft()))
+        a = self.queue.popleft()
+        if isinstance(a, tuple) and a[0] == "goto":
+            moves = self._moves_to(*a[1])
+            if moves:
+                self.queue.extendleft(reversed(moves[1:]))
+                return moves[0]
+            return self.act(obs, info)
+        if isinstance(a, tuple) and a[0] == "at":
+            _, at, name = a
+            return self._op(name, at)
+        return a
+
+
+def run_episode(env, agent, seed: int | None = None, on_step=None) -> dict:
+    """Run one episode; returns ``{"success", "return", "steps", "warnings"}``."""
+    obs, info = env.reset(seed=seed)
+    agent.reset(info)
+    total, steps, warnings = 0.0, 0, []
+    if on_step is not None:
+        on_step(obs, info, None, 0.0)
+    while True:
+        action = agent.act(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        steps += 1
+        if info.get("warning"):
+            warnings.append(info["warning"])
+        if on_step is not None:
+            on_step(obs, info, action, reward)
+        if terminated or truncated:
+            return {"success": bool(info["is_success"]), "return": total, "steps": steps,
+                    "warnings": warnings}
