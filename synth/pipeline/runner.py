@@ -15,12 +15,13 @@ A pipeline file::
 
 ``stage`` (default: the node's name) and ``inputs`` (default: each slot from the node of
 the same name) are reserved; every other key is a config field of the stage. An optional
-top-level ``report: {labels: {row: "Row label"}}`` names the rows of ``synth report``
-without touching any run's key.
+top-level ``report: {labels: {row: "Row label"}, tables: {"Title": [row, ...]}}`` names and
+groups the rows of ``synth report`` without touching any run's key.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import logging
 import os
 import time
@@ -64,6 +65,7 @@ class Pipeline:
     store: Store
     description: str = ""
     report: dict = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()
     _keys: dict[str, str] = field(default_factory=dict)
 
     def key(self, node: str) -> str:
@@ -144,20 +146,29 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
         key = sorted(unknown)[0]
         raise ConfigError(f"{path}: unknown top-level key `{key}`.{did_you_mean(key, top_level)}")
     report = raw.get("report") or {}
-    if not isinstance(report, dict) or set(report) - {"labels"} or not isinstance(report.get("labels", {}), dict):
-        raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}` (rows are evaluate stages, "
-                          "without a _s<seed> suffix)")
+    if (not isinstance(report, dict) or set(report) - {"labels", "tables"}
+            or not isinstance(report.get("labels", {}), dict) or not isinstance(report.get("tables", {}), dict)):
+        raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}` and `tables: {{title: [row, ...]}}` "
+                          "(rows are evaluate stages, without a _s<seed> suffix)")
     stages = raw.get("stages") or {}
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
     stages = {k: dict(v or {}) for k, v in stages.items()}
     for text in overrides:
         node, key, value = parse_override(text)
+        if key in RESERVED:
+            raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
+        if any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
+            matched = fnmatch.filter(stages, node)
+            if not matched:
+                raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {path.stem}. "
+                                  f"Stages: {', '.join(stages)}")
+            for name in matched:
+                stages[name][key] = value
+            continue
         if node not in stages:
             raise ConfigError(f"--set {node}.{key}: pipeline {path.stem} has no stage `{node}`."
                               f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
-        if key in RESERVED:
-            raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
         stages[node][key] = value
     seed = raw.get("seed")
     root_dir = root or os.environ.get("SYNTH_RUNS") or raw.get("root") or "runs"
@@ -190,7 +201,8 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
         nodes[node_name] = Node(node_name, spec, config, inputs)
     ordered = _topo_order(nodes)
     return Pipeline(name=path.stem, path=path, nodes=ordered, store=Store(root_dir),
-                    description=str(raw.get("description", "")), report=report)
+                    description=str(raw.get("description", "")), report=report,
+                    overrides=tuple(overrides))
 
 
 def _topo_order(nodes: dict[str, Node]) -> dict[str, Node]:
@@ -278,6 +290,11 @@ def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force:
         n = pipeline.nodes[name]
         key = pipeline.key(name)
         run = None if name in force else cached_run(pipeline, name)
+        if run is None and name not in force and pipeline.store.is_running(n.spec.name, key):
+            log.info("%s: another process is running %s; waiting for it", name, key[:12])
+            while pipeline.store.is_running(n.spec.name, key):
+                time.sleep(2.0)
+            run = cached_run(pipeline, name)
         if run is not None:
             log.info("%s: didn't change, skipping (cached %s)", name, key[:12])
             done[name] = run

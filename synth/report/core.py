@@ -82,6 +82,41 @@ def _finetune_steps(runs: dict[str, Run], evaluate_node: str) -> int:
     return int(student.metrics.get("steps", 0))
 
 
+def _sweep_figure(rows: list[str], groups: dict[str, list[str]], runs: dict[str, Run], dest: Path,
+                  index: int) -> str | None:
+    """Success and return against K or H when the rows of a table sweep one of them (Fig. 5.13)."""
+    if len(rows) < 3:
+        return None
+    ms = {row: [runs[n].metrics for n in groups[row]] for row in rows}
+    for axis in ("k", "horizon"):
+        values = [m[0].get(axis) for m in ms.values()]
+        others = {m[0].get("horizon" if axis == "k" else "k") for m in ms.values()}
+        if len(set(values)) == len(values) and len(others) == 1 and None not in values:
+            break
+    else:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    order = sorted(rows, key=lambda r: ms[r][0][axis])
+    x = [ms[r][0][axis] for r in order]
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for key, label in (("success_rate", "success rate"), ("return_mean", "return")):
+        mean = [np.mean([m[key] for m in ms[r]]) for r in order]
+        std = [np.std([m[key] for m in ms[r]]) for r in order]
+        ax.errorbar(x, mean, yerr=std, marker="o", capsize=3, label=label)
+    ax.set_xlabel("number of specialists K" if axis == "k" else "commitment horizon H")
+    ax.set_xticks(x)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    name = f"sweep_{index}_{axis}.png"
+    fig.savefig(dest / name, dpi=120)
+    plt.close(fig)
+    return name
+
+
 def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
     """Write the report of ``pipe`` and return the path of its REPORT.md.
 
@@ -105,6 +140,7 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
                             "synth": __version__, "runs": {n: r.key for n, r in runs.items()}, "missing": missing}
     md = [f"# Report: pipeline `{pipe.name}`", "",
           f"{pipe.description}".strip(), "",
+          (f"Overrides: `{' '.join('--set ' + o for o in pipe.overrides)}`." if pipe.overrides else ""), "",
           f"Generated {data['generated']} by synth {__version__} from the cached runs under "
           f"`{pipe.store.root}`. Every number below is read from a run's manifest; the `key` columns "
           "name the run (`synth inspect KEY`).", ""]
@@ -168,36 +204,52 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
     for name in by_stage.get("evaluate", []):
         match = SEED_SUFFIX.match(name)
         groups[match["row"] if match else name].append(name)
-    if groups or teacher_row:
-        md += ["## Evaluation (Table 5.4 analogue)", "",
+    tables = pipe.report.get("tables") or {"Evaluation (Table 5.4 analogue)": list(groups)}
+    data["evaluation"] = {}
+    for t_index, (title, wanted) in enumerate(tables.items()):
+        present = [row for row in wanted if row in groups]
+        absent = [row for row in wanted if row not in groups]
+        show_teacher = teacher_row is not None and t_index == 0
+        if not present and not show_teacher:
+            continue
+        md += [f"## {title}", "",
                "| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | K | H | fine-tune steps | seeds | keys |",
                "|---|---|---|---|---|---|---|---|---|---|---|"]
-        if teacher_row:
+        if show_teacher:
             md.append(f"| Teacher (reference) | {teacher_row['return']:.3f} | {teacher_row['success_pct']:.1f} | — | — | — "
                       f"| — | — | — | 1 | `{teacher_row['key']}` |")
-        rows = {}
-        for row, nodes in groups.items():
+        episodes = mode = None
+        for row in present:
+            nodes = groups[row]
             ms = [runs[n].metrics for n in nodes]
-            rows[row] = {"return": [x["return_mean"] for x in ms], "success_pct": [x["success_pct"] for x in ms],
-                         "decision_entropy": [x["decision_entropy"] for x in ms], "collapse": [x["collapse"] for x in ms],
-                         "switch_rate": [x["switch_rate"] for x in ms], "keys": [runs[n].key[:12] for n in nodes]}
-            r = rows[row]
-            steps = sorted({_finetune_steps(runs, n) for n in nodes})
-            r["finetune_steps"] = steps
+            episodes, mode = ms[0]["episodes"], ms[0]["mode"]
+            r = {"return": [x["return_mean"] for x in ms], "success_pct": [x["success_pct"] for x in ms],
+                 "decision_entropy": [x["decision_entropy"] for x in ms], "collapse": [x["collapse"] for x in ms],
+                 "switch_rate": [x["switch_rate"] for x in ms], "keys": [runs[n].key[:12] for n in nodes],
+                 "finetune_steps": sorted({_finetune_steps(runs, n) for n in nodes})}
+            data["evaluation"][row] = r
             graph = ms[0].get("kind") == "graph"
             md.append(f"| {_row_label(row, pipe)} | {_fmt(r['return'])} | {_fmt(r['success_pct'], 1)} | "
                       f"{_fmt(r['decision_entropy']) if graph else '—'} | {_fmt(r['collapse'], 2) if graph else '—'} | "
                       f"{_fmt(r['switch_rate']) if graph else '—'} | {ms[0]['k'] if graph else '—'} | "
-                      f"{ms[0]['horizon'] if graph else '—'} | {', '.join(map(str, steps))} | {len(nodes)} | "
+                      f"{ms[0]['horizon'] if graph else '—'} | {', '.join(map(str, r['finetune_steps']))} | {len(nodes)} | "
                       f"{', '.join(f'`{k}`' for k in r['keys'])} |")
-        md += ["", f"All rows evaluated over {ms[0]['episodes']} episodes per seed in the teacher's reference mode "
-               f"({ms[0]['mode']}). Paper (KeyCorridorS3R3, return / SR %): " +
-               "; ".join(f"{k} {v}" for k, v in PAPER_TABLE_5_4.items()) + ".", ""] if groups else [""]
-        data["evaluation"] = rows
-        for row, nodes in groups.items():
-            fig = _copy_figure(runs[nodes[0]], "call_trace.png", dest, nodes[0])
-            if fig:
-                md += [f"### Call trace of `{nodes[0]}` (Fig. 5.12 analogue)", "", f"![call trace]({fig})", ""]
+        md.append("")
+        if episodes is not None:
+            md.append(f"Rows evaluated over {episodes} episodes per seed, actions {mode} (the teacher's reference mode).")
+        if absent:
+            md.append(f"Not run yet in this table: {', '.join(_row_label(a, pipe) for a in absent)}.")
+        fig = _sweep_figure(present, groups, runs, dest, t_index)
+        if fig:
+            md += ["", f"![{title}: success and return against the swept value]({fig})"]
+        if t_index == 0:
+            md.append("Paper (KeyCorridorS3R3, Table 5.4, return / SR %): "
+                      + "; ".join(f"{k} {v}" for k, v in PAPER_TABLE_5_4.items()) + ".")
+        md.append("")
+    for row, nodes in groups.items():
+        fig = _copy_figure(runs[nodes[0]], "call_trace.png", dest, nodes[0])
+        if fig:
+            md += [f"### Call trace of `{nodes[0]}` (Fig. 5.12 analogue)", "", f"![call trace]({fig})", ""]
     for name in by_stage.get("finetune", []):
         fig = _copy_figure(runs[name], "learning_curve.png", dest, name)
         if fig:

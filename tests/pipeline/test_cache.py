@@ -108,3 +108,10 @@ def test_sigkill_leaves_nothing_done_and_rerun_resumes(toy_pipeline, tmp_path, c
     assert 0 < run.metrics["resumed_from"] < 40
     assert not (run.path / ".ckpt").exists()
     assert states(pipe)["toy_count"] == "cached"
+
+
+def test_glob_override_sets_every_matching_stage(toy_pipeline):
+    pipe = load_pipeline(str(toy_pipeline), ["toy_c*.n=7"])
+    assert pipe.nodes["toy_count"].config.n == 7
+    with pytest.raises(ConfigError, match="the pattern matches no stage"):
+        load_pipeline(str(toy_pipeline), ["nothing*.n=7"])
