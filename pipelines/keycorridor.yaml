@@ -1,4 +1,4 @@
-description: KeyCorridorS3R3 (Section 5.6's main benchmark) - teacher 3M steps (curriculum), T_max 200, rollouts, saliency, masking.
+description: KeyCorridorS3R3 (Section 5.6) - teacher 3M steps (curriculum), T_max 200, rollouts, saliency, masking, regimes and baselines, distillation, fine-tuning (Table 5.4 rows at 1M steps, Table 5.5 sweeps at 200k), evaluation over 200 episodes.
 seed: 0
 stages:
   teacher:
@@ -20,3 +20,111 @@ stages:
     fraction: 0.2
     mask_value: 0
     episodes: 200
+  # ---- regime discovery: the saliency run selects K; the baselines reuse its K (match_k) ----
+  regimes: {feature: saliency}
+  regimes_random: {stage: regimes, feature: random, match_k: true, inputs: {reference: regimes}}
+  regimes_raw: {stage: regimes, feature: raw, match_k: true, inputs: {reference: regimes}}
+  regimes_hidden: {stage: regimes, feature: hidden, match_k: true, inputs: {reference: regimes}}
+  regimes_nosmooth: {stage: regimes, feature: saliency, smoothing: false, match_k: true, inputs: {reference: regimes}}
+  regimes_hmm: {stage: regimes, feature: raw, method: hmm, k: 2}
+  regimes_k2: {stage: regimes, feature: saliency, k: 2}
+  regimes_k3: {stage: regimes, feature: saliency, k: 3}
+  regimes_k4: {stage: regimes, feature: saliency, k: 4}
+  regimes_k5: {stage: regimes, feature: saliency, k: 5}
+  regimes_k6: {stage: regimes, feature: saliency, k: 6}
+  # ---- distillation (one specialist per regime + router; H = 10) ----
+  distill: {stage: distill, inputs: {regimes: regimes}}
+  distill_random: {stage: distill, inputs: {regimes: regimes_random}}
+  distill_raw: {stage: distill, inputs: {regimes: regimes_raw}}
+  distill_hidden: {stage: distill, inputs: {regimes: regimes_hidden}}
+  distill_nosmooth: {stage: distill, inputs: {regimes: regimes_nosmooth}}
+  distill_hmm: {stage: distill, inputs: {regimes: regimes_hmm}}
+  distill_k2: {stage: distill, inputs: {regimes: regimes_k2}}
+  distill_k3: {stage: distill, inputs: {regimes: regimes_k3}}
+  distill_k4: {stage: distill, inputs: {regimes: regimes_k4}}
+  distill_k5: {stage: distill, inputs: {regimes: regimes_k5}}
+  distill_k6: {stage: distill, inputs: {regimes: regimes_k6}}
+  monolithic: {}
+  # ---- fine-tuning: Table 5.4 rows at the paper's 1M steps (Table 5.2) ----
+  finetune: {stage: finetune, inputs: {student: distill}, total_timesteps: 1000000}
+  finetune_random: {stage: finetune, inputs: {student: distill_random}, total_timesteps: 1000000}
+  finetune_raw: {stage: finetune, inputs: {student: distill_raw}, total_timesteps: 1000000}
+  finetune_hidden: {stage: finetune, inputs: {student: distill_hidden}, total_timesteps: 1000000}
+  finetune_nosmooth: {stage: finetune, inputs: {student: distill_nosmooth}, total_timesteps: 1000000}
+  finetune_mono_std:
+    stage: finetune
+    inputs: {student: monolithic}
+    student: monolithic
+    total_timesteps: 1000000
+  finetune_mono_teacher:   # the teacher's PPO settings (lr 3e-4, 2048 steps per env, batch 256, 4 epochs, ent 0.01)
+    stage: finetune
+    inputs: {student: monolithic}
+    student: monolithic
+    total_timesteps: 1000000
+    learning_rate: 0.0003
+    n_steps: 2048
+    batch_size: 256
+    n_epochs: 4
+    ent_coef: 0.01
+    imitation_coef: 0.0
+    balance_coef: 0.0
+  # ---- Table 5.5 sweeps, at a reduced fine-tuning budget (stated in the report) ----
+  finetune_h1: {stage: finetune, inputs: {student: distill}, horizon: 1, total_timesteps: 200000}
+  finetune_h5: {stage: finetune, inputs: {student: distill}, horizon: 5, total_timesteps: 200000}
+  finetune_h20: {stage: finetune, inputs: {student: distill}, horizon: 20, total_timesteps: 200000}
+  finetune_h50: {stage: finetune, inputs: {student: distill}, horizon: 50, total_timesteps: 200000}
+  finetune_h10: {stage: finetune, inputs: {student: distill}, horizon: 10, total_timesteps: 200000}
+  finetune_k2: {stage: finetune, inputs: {student: distill_k2}, total_timesteps: 200000}
+  finetune_k3: {stage: finetune, inputs: {student: distill_k3}, total_timesteps: 200000}
+  finetune_k4: {stage: finetune, inputs: {student: distill_k4}, total_timesteps: 200000}
+  finetune_k5: {stage: finetune, inputs: {student: distill_k5}, total_timesteps: 200000}
+  finetune_k6: {stage: finetune, inputs: {student: distill_k6}, total_timesteps: 200000}
+  finetune_hmm: {stage: finetune, inputs: {student: distill_hmm}, total_timesteps: 200000}
+  # ---- evaluation: 200 episodes in the teacher's reference mode ----
+  evaluate: {stage: evaluate, inputs: {student: finetune}}
+  evaluate_random: {stage: evaluate, inputs: {student: finetune_random}}
+  evaluate_raw: {stage: evaluate, inputs: {student: finetune_raw}}
+  evaluate_hidden: {stage: evaluate, inputs: {student: finetune_hidden}}
+  evaluate_nosmooth: {stage: evaluate, inputs: {student: finetune_nosmooth}}
+  evaluate_mono_std: {stage: evaluate, inputs: {student: finetune_mono_std}}
+  evaluate_mono_teacher: {stage: evaluate, inputs: {student: finetune_mono_teacher}}
+  evaluate_h1: {stage: evaluate, inputs: {student: finetune_h1}}
+  evaluate_h5: {stage: evaluate, inputs: {student: finetune_h5}}
+  evaluate_h10: {stage: evaluate, inputs: {student: finetune_h10}}
+  evaluate_h20: {stage: evaluate, inputs: {student: finetune_h20}}
+  evaluate_h50: {stage: evaluate, inputs: {student: finetune_h50}}
+  evaluate_k2: {stage: evaluate, inputs: {student: finetune_k2}}
+  evaluate_k3: {stage: evaluate, inputs: {student: finetune_k3}}
+  evaluate_k4: {stage: evaluate, inputs: {student: finetune_k4}}
+  evaluate_k5: {stage: evaluate, inputs: {student: finetune_k5}}
+  evaluate_k6: {stage: evaluate, inputs: {student: finetune_k6}}
+  evaluate_hmm: {stage: evaluate, inputs: {student: finetune_hmm}}
+  evaluate_distilled: {stage: evaluate, inputs: {student: distill}}
+report:
+  labels:
+    evaluate: Saliency graph (ours)
+    evaluate_random: Random decomposition
+    evaluate_raw: Raw observation clustering
+    evaluate_hidden: Hidden-state clustering
+    evaluate_nosmooth: No temporal smoothing
+    evaluate_mono_std: Monolithic (std. HP)
+    evaluate_mono_teacher: Monolithic (teacher HP)
+    evaluate_distilled: Saliency graph before fine-tuning
+    evaluate_h1: H=1
+    evaluate_h5: H=5
+    evaluate_h10: H=10
+    evaluate_h20: H=20
+    evaluate_h50: H=50
+    evaluate_k2: K=2
+    evaluate_k3: K=3
+    evaluate_k4: K=4
+    evaluate_k5: K=5
+    evaluate_k6: K=6
+    evaluate_hmm: HMM segmentation (K=2, H=10)
+  tables:
+    "Table 5.4 analogue: KeyCorridorS3R3":
+      [evaluate, evaluate_random, evaluate_raw, evaluate_hidden, evaluate_nosmooth, evaluate_mono_std,
+       evaluate_mono_teacher, evaluate_distilled]
+    "Table 5.5 analogue: commitment horizon H (selected K)": [evaluate_h1, evaluate_h5, evaluate_h10, evaluate_h20, evaluate_h50]
+    "Table 5.5 analogue: number of specialists K (H=10) (Fig. 5.13 analogue)": [evaluate_k2, evaluate_k3, evaluate_k4, evaluate_k5, evaluate_k6]
+    "Table 5.5 analogue: DDO-style latent-variable baseline": [evaluate_hmm]
