@@ -5,12 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from synth.errors import ConfigError
-
-
-def _positive(obj, *names: str) -> None:
-    for name in names:
-        if getattr(obj, name) < 1:
-            raise ConfigError(f"{name}: expected a positive integer, got {getattr(obj, name)}")
+from synth.pipeline.config import check_positive as _positive
 
 
 @dataclass(frozen=True)

@@ -47,23 +47,15 @@ def _batches(n: int, batch: int, steps: int, rng: np.random.Generator):
         yield rng.integers(0, n, size=min(batch, n) if n >= batch else batch)
 
 
-def distill_policy(net: PolicyNet, obs: np.ndarray, teacher_probs: np.ndarray, steps: int,
-                   batch_size: int, lr: float, seed: int, progress=None) -> list[float]:
-    """Train ``net`` to minimise KL(pi_T || pi) on ``(obs, teacher_probs)``; return the loss curve.
-
-    Minibatches are drawn uniformly with replacement, ``steps`` of them.
-    """
-    if len(obs) == 0:
-        return []
+def _fit(net: torch.nn.Module, n: int, loss_of, steps: int, batch_size: int, lr: float, seed: int,
+         progress=None) -> list[float]:
+    """Adam on ``loss_of(index_tensor)`` over ``steps`` minibatches drawn uniformly with replacement."""
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
-    x_all = torch.as_tensor(obs)
-    p_all = torch.as_tensor(teacher_probs, dtype=torch.float32)
     losses = []
-    for idx in _batches(len(obs), batch_size, steps, rng):
-        idx_t = torch.as_tensor(idx)
-        loss = kl_teacher_student(p_all[idx_t], net(x_all[idx_t]))
+    for idx in _batches(n, batch_size, steps, rng):
+        loss = loss_of(torch.as_tensor(idx))
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -71,27 +63,26 @@ def distill_policy(net: PolicyNet, obs: np.ndarray, teacher_probs: np.ndarray, s
         if progress is not None:
             progress.update(1)
     return losses
+
+
+def distill_policy(net: PolicyNet, obs: np.ndarray, teacher_probs: np.ndarray, steps: int,
+                   batch_size: int, lr: float, seed: int, progress=None) -> list[float]:
+    """Train ``net`` to minimise KL(pi_T || pi) on ``(obs, teacher_probs)``; return the loss curve."""
+    if len(obs) == 0:
+        return []
+    x_all = torch.as_tensor(obs)
+    p_all = torch.as_tensor(teacher_probs, dtype=torch.float32)
+    return _fit(net, len(obs), lambda i: kl_teacher_student(p_all[i], net(x_all[i])), steps, batch_size, lr,
+                seed, progress)
 
 
 def train_router(net: RouterNet, obs: np.ndarray, labels: np.ndarray, k: int, steps: int,
                  batch_size: int, lr: float, seed: int, progress=None) -> list[float]:
     """Cross-entropy of the router on the smoothed regime labels, inverse-frequency weighted."""
-    rng = np.random.default_rng(seed)
-    torch.manual_seed(seed)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
     weight = torch.as_tensor(inverse_frequency_weights(labels, k), dtype=torch.float32)
     x_all, y_all = torch.as_tensor(obs), torch.as_tensor(labels, dtype=torch.long)
-    losses = []
-    for idx in _batches(len(obs), batch_size, steps, rng):
-        idx_t = torch.as_tensor(idx)
-        loss = F.cross_entropy(net(x_all[idx_t]), y_all[idx_t], weight=weight)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
-        if progress is not None:
-            progress.update(1)
-    return losses
+    return _fit(net, len(obs), lambda i: F.cross_entropy(net(x_all[i]), y_all[i], weight=weight), steps,
+                batch_size, lr, seed, progress)
 
 
 @torch.no_grad()

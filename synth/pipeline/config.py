@@ -139,6 +139,14 @@ def build_config(cls: type, data: dict[str, Any] | None, where: str = "") -> Any
         raise ConfigError(f"{where}: {exc}" if where else str(exc)) from exc
 
 
+def check_positive(config: Any, *names: str) -> None:
+    """Raise ConfigError naming the first of ``names`` whose value is below 1 (for ``__post_init__``)."""
+    for name in names:
+        value = getattr(config, name)
+        if value < 1:
+            raise ConfigError(f"{name}: expected a positive integer, got {value}")
+
+
 def config_to_dict(config: Any) -> dict[str, Any]:
     """Return a dataclass config as plain JSON-able values (tuples become lists)."""
 
@@ -220,6 +228,7 @@ def set_nested(data: dict[str, Any], dotted: str, value: Any) -> None:
 
 __all__ = [
     "build_config",
+    "check_positive",
     "config_to_dict",
     "describe_config",
     "field_docs",

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from synth.errors import ConfigError
+from synth.pipeline.config import check_positive
 
 
 @dataclass(frozen=True)
@@ -54,10 +55,8 @@ class FinetuneConfig:
     """Seed of the envs, the action sampling and the minibatch order."""
 
     def __post_init__(self):
-        for name in ("total_timesteps", "n_envs", "n_steps", "n_epochs", "batch_size", "checkpoint_every",
-                     "torch_threads"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        check_positive(self, "total_timesteps", "n_envs", "n_steps", "n_epochs", "batch_size", "checkpoint_every",
+                       "torch_threads")
         if self.horizon is not None and self.horizon < 1:
             raise ConfigError(f"horizon: expected a positive integer or null, got {self.horizon}")
         for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes"):
@@ -87,7 +86,6 @@ class EvaluateConfig:
     """Seed of the episodes (offset from the training seeds) and of the action sampling."""
 
     def __post_init__(self):
-        if self.episodes < 1:
-            raise ConfigError(f"episodes: expected a positive integer, got {self.episodes}")
+        check_positive(self, "episodes")
         if self.strip_frames < 0:
             raise ConfigError(f"strip_frames: expected a value >= 0, got {self.strip_frames}")
