@@ -31,6 +31,9 @@ VARIANTS = {
     "sb3-defaults (10 ep, batch 64, ent 0)": dict(n_epochs=10, batch_size=64, ent_coef=0.0),
     "teacher default (4 ep, batch 256, ent 0.01)": dict(n_epochs=4, batch_size=256, ent_coef=0.01),
     "teacher, batch 1024": dict(n_epochs=4, batch_size=1024, ent_coef=0.01),
+    "teacher, 16 envs x 1024 steps": dict(n_epochs=4, batch_size=256, ent_coef=0.01, n_envs=16, n_steps=1024),
+    "teacher, 16 envs x 1024, 3 ep, batch 512": dict(n_epochs=3, batch_size=512, ent_coef=0.01, n_envs=16,
+                                                     n_steps=1024),
 }
 
 
@@ -48,7 +51,7 @@ def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator) -> float:
     return (steps // n_envs) * n_envs / (time.perf_counter() - t0)
 
 
-def measure(kind: str, n_envs: int, reps: int, raw_steps: int, **kwargs) -> tuple[list[float], list[float]]:
+def measure(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048, **kwargs) -> tuple[list[float], list[float]]:
     """Alternate a raw-env chunk and one PPO update (collection + optimisation), ``reps`` times.
 
     Interleaving keeps both rates under the same machine load (this machine is shared), so
@@ -57,15 +60,15 @@ def measure(kind: str, n_envs: int, reps: int, raw_steps: int, **kwargs) -> tupl
     raw_env = vec(kind, n_envs)
     raw_env.reset()
     env = vec(kind, n_envs)
-    model = PPO("MlpPolicy", env, n_steps=2048, policy_kwargs=policy_kwargs("cnn"), seed=0, device="cpu",
+    model = PPO("MlpPolicy", env, n_steps=n_steps, policy_kwargs=policy_kwargs("cnn"), seed=0, device="cpu",
                 verbose=0, **kwargs)
     rng = np.random.default_rng(0)
-    model.learn(2048 * n_envs)  # warm-up update (first allocations)
+    model.learn(n_steps * n_envs)  # warm-up update (first allocations)
     raws, ppos = [], []
     for _ in range(reps):
         raws.append(raw_rate(raw_env, n_envs, raw_steps, rng))
         t0, before = time.perf_counter(), model.num_timesteps
-        model.learn(2048 * n_envs, reset_num_timesteps=False)
+        model.learn(n_steps * n_envs, reset_num_timesteps=False)
         ppos.append((model.num_timesteps - before) / (time.perf_counter() - t0))
     env.close()
     raw_env.close()
@@ -79,14 +82,18 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument("--subproc", action="store_true", help="also measure SubprocVecEnv")
+    parser.add_argument("--only", default="", help="run only variants whose name contains this")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     kinds = ["dummy", "subproc"] if args.subproc else ["dummy"]
-    print(f"{ENV}, {args.n_envs} envs, torch threads {args.threads}, n_steps 2048, {args.reps} interleaved "
+    print(f"{ENV}, {args.n_envs} envs (unless named), torch threads {args.threads}, n_steps 2048, {args.reps} interleaved "
           f"raw/PPO pairs per variant (medians)")
     for kind in kinds:
         for name, kwargs in VARIANTS.items():
-            raws, ppos = measure(kind, args.n_envs, args.reps, args.raw_steps, **kwargs)
+            if args.only not in name:
+                continue
+            kwargs = {"n_envs": args.n_envs, **kwargs}
+            raws, ppos = measure(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
             ratio = float(np.median(np.array(ppos) / np.array(raws)))
             print(f"[{kind}] {name:<44} raw {np.median(raws):7.0f} steps/s  PPO {np.median(ppos):7.0f} steps/s  "
                   f"ratio {ratio:.2f}")

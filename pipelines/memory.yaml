@@ -10,6 +10,8 @@ stages:
     ent_coef: 0.01
     n_epochs: 4
     batch_size: 256
+    n_envs: 16
+    n_steps: 1024
   rollouts:
     frames: 76000
   saliency:
