@@ -1,0 +1,27 @@
+"""The committed zoo teachers: intact, loadable by `teacher.load`, and competent."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from synth.artifacts import load_json, sha256_file
+from synth.teacher.core import evaluate
+from synth.teacher.stage import load_policy
+
+ZOO = Path(__file__).resolve().parents[2] / "zoo"
+TEACHERS = sorted(p.parent for p in ZOO.glob("*/teacher.zip"))
+
+
+@pytest.mark.parametrize("folder", TEACHERS, ids=[p.name for p in TEACHERS])
+def test_zoo_teacher_matches_its_manifest_and_still_succeeds(folder):
+    manifest = load_json(folder / "manifest.json")
+    listed = {f["path"]: f for f in manifest["files"]}
+    assert sha256_file(folder / "teacher.zip") == listed["teacher.zip"]["sha256"]
+    assert (folder / "teacher.zip").stat().st_size < 1_000_000
+    m = manifest["metrics"]
+    model = load_policy(f"zoo/{folder.name}/teacher.zip", m["env_id"], m["t_max"])  # repo-relative, as in YAML
+    eps = evaluate(model.policy, m["env_id"], m["t_max"], 20, m["reference_mode"], seed=2_000_000)
+    # 20 episodes of the 200-episode reference's seeds: within sampling noise of it.
+    assert abs(eps.success_rate - m["success_reference"]) <= 0.3
