@@ -5,12 +5,9 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).parent
-os.environ["SYNTH_STAGE_MODULES"] = "toy_stages"
 sys.path.insert(0, str(HERE))
 
-import synth.pipeline.registry as registry  # noqa: E402
-
-registry._loaded = False  # pick up the toy stages even if the registry was loaded earlier
+import toy_stages  # noqa: E402,F401  (registers the toy stages in this process only)
 
 PIPELINE = """\
 seed: 0
@@ -29,6 +26,7 @@ def toy_pipeline(tmp_path):
 
 @pytest.fixture
 def cli_env(tmp_path):
+    """Environment for `synth` subprocesses that need the toy stages (loaded as plugins)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(HERE), env.get("PYTHONPATH", "")])
     env["SYNTH_STAGE_MODULES"] = "toy_stages"
