@@ -61,6 +61,12 @@ class _Deadline:
         return False
 
 
+# Info values keep one type across steps (vector envs stack them): "nothing" is an empty
+# record, never None.
+_NO_CLICK = {"text": "", "tag": "", "rect": [0, 0, 0, 0], "href": ""}
+_NO_FOCUS = {"tag": "", "name": ""}
+
+
 def _page_key(url: str) -> str:
     p = urlsplit(url)
     return f"{p.scheme}://{p.hostname or ''}{p.path or '/'}"
@@ -131,12 +137,12 @@ class BrowserEnv(gym.Env):
 
     Every step: ``url``, ``navigated``, ``novel_page`` (in the episode), ``novel_domain`` (in
     this instance's history), ``clicked`` (last clicked element: ``text``, ``tag``, ``rect``
-    ``[x, y, w, h]``, ``href``; None before any click) and ``clicked_now``, ``scroll_delta``
+    ``[x, y, w, h]``, ``href``; empty strings before any click) and ``clicked_now``, ``scroll_delta``
     ``(dx, dy)``, ``scroll``, ``selection`` (the selection as whole sentences),
     ``selection_cover`` (fraction of each sentence selected), ``selection_text``,
-    ``hover_link``, ``links`` (``href``/``text`` of the page's links), ``mouse_held``,
+    ``hover_link`` (``""`` when none), ``links`` (``href``/``text`` of the page's links), ``mouse_held``,
     ``cursor``, ``focus``, ``is_success``, ``goal``, ``blocked_requests``,
-    ``blocked_urls``, ``warning`` (a restart, else None), ``restarts``, ``reward_terms``,
+    ``blocked_urls``, ``warning`` (a restart, else ``""``), ``restarts``, ``reward_terms``,
     ``action_name`` and ``timing_ms`` (action, events, screenshot).
 
     ## Registered Configurations
@@ -199,7 +205,8 @@ class BrowserEnv(gym.Env):
         self._steps = 0
         self._closed = False
         self._reset_episode_state()
-        self._launch()
+        # The browser starts at the first reset: making an env (to read its spaces, in a
+        # vector env's parent, in check_env's close check) costs no Chromium.
 
     # ------------------------------------------------------------------ browser plumbing
 
@@ -294,7 +301,9 @@ class BrowserEnv(gym.Env):
         """Run ``fn`` under the step deadline; on a browser failure restart and retry once."""
         from playwright.sync_api import Error as PlaywrightError
 
-        if not self._healthy():
+        if self._chromium.page is None and self._chromium.launches == 0:
+            self._launch()
+        elif not self._healthy():
             reason = "browser process gone" if not self._chromium.alive() else "page crashed or stale"
             self._restart(f"{reason} (noticed before {what})")
         for attempt in range(2):
@@ -510,7 +519,7 @@ class BrowserEnv(gym.Env):
         info["novel_page"] = True
         info["timing_ms"] = {"reset": (time.perf_counter() - t0) * 1000}
         info["reward_terms"] = {k: 0.0 for k in self.weights}
-        info["action_name"] = None
+        info["action_name"] = "reset"
         self._frame = frame
         return self._observe(frame), info
 
@@ -608,7 +617,12 @@ class BrowserEnv(gym.Env):
             self._url = drains[-1]["url"]
         for e in self._events:
             if e.get("type") == "click":
-                self._clicked = {k: e.get(k) for k in ("text", "tag", "rect", "href")}
+                self._clicked = {
+                    "text": e.get("text") or "",
+                    "tag": e.get("tag") or "",
+                    "rect": list(e.get("rect") or [0, 0, 0, 0]),
+                    "href": e.get("href") or "",
+                }
         self._events.clear()
 
         key = _page_key(self._url)
@@ -640,23 +654,23 @@ class BrowserEnv(gym.Env):
             "navigated": bool(navigated),
             "novel_page": bool(novel_page and self._url.startswith("http")),
             "novel_domain": novel_domain,
-            "clicked": copy.deepcopy(self._clicked),
+            "clicked": copy.deepcopy(self._clicked or _NO_CLICK),
             "clicked_now": bool(clicked_now),
             "scroll_delta": (dx, dy),
             "scroll": self._scroll,
             "selection": sentences,
             "selection_cover": covers,
             "selection_text": self._selection.get("text", ""),
-            "hover_link": self._hover,
+            "hover_link": self._hover or "",
             "links": [dict(link) for link in self._links],
             "mouse_held": self._held,
             "cursor": tuple(self._cursor),
-            "focus": copy.deepcopy(self._focus),
+            "focus": copy.deepcopy(self._focus or _NO_FOCUS),
             "is_success": False,
             "goal": copy.deepcopy(self._episode.goal) if self._episode else {},
             "blocked_requests": len(blocked),
             "blocked_urls": blocked[-10:],
-            "warning": warning,
+            "warning": warning or "",
             "restarts": self._restarts,
         }
         return info, terms

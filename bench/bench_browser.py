@@ -1,0 +1,243 @@
+"""BrowserEnv benchmarks: speed, reference agents, and a short PPO learning curve.
+
+    python bench/bench_browser.py speed  [--steps 300] [--out reports/browser]
+    python bench/bench_browser.py agents [--episodes 50] [--levels 0 1 2 3 4]
+    python bench/bench_browser.py ppo    [--timesteps 30000] [--n-envs 4]
+
+``speed`` prints steps/s for one instance in each observation mode (cursor nudges, the
+commonest action, and a random action mix) with the per-step split (action, events,
+screenshot, observe), then the total steps/s of 1, 2 and 4 instances side by side in an
+``AsyncVectorEnv``. ``agents`` measures the random and scripted agents' success on the form
+task. ``ppo`` trains SB3 PPO (CnnPolicy, zoomed 96x96) on the easiest form level and plots
+its success against the random agent's. Every command writes CSV (and PNG) under ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import synth.envs  # noqa: F401
+
+OUT = Path("reports/browser")
+
+
+def _split(infos: list[dict]) -> dict[str, float]:
+    keys = ("action", "events", "screenshot", "observe")
+    return {k: float(np.mean([i["timing_ms"].get(k, 0.0) for i in infos])) for k in keys}
+
+
+def bench_single(mode: str, steps: int, policy: str) -> dict:
+    env = gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9)
+    rng = np.random.default_rng(0)
+    try:
+        env.reset(seed=0)
+        for _ in range(10):  # warm up
+            env.step(int(rng.integers(8)))
+        infos = []
+        t = time.perf_counter()
+        for i in range(steps):
+            if policy == "nudge":
+                a = int(rng.integers(8))
+            else:
+                a = env.action_space.sample()
+            _, _, term, trunc, info = env.step(a)
+            infos.append(info)
+            if term or trunc:
+                env.reset()
+        dt = time.perf_counter() - t
+    finally:
+        env.close()
+    return {"bench": "single", "mode": mode, "policy": policy, "instances": 1,
+            "steps": steps, "seconds": dt, "steps_per_s": steps / dt, **_split(infos)}
+
+
+def bench_vector(n: int, steps: int, mode: str = "zoomed") -> dict:
+    from gymnasium.vector import AsyncVectorEnv
+
+    venv = AsyncVectorEnv(
+        [lambda: gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9) for _ in range(n)]
+    )
+    rng = np.random.default_rng(0)
+    try:
+        venv.reset(seed=list(range(n)))
+        for _ in range(5):
+            venv.step(rng.integers(8, size=n))
+        t = time.perf_counter()
+        for _ in range(steps):
+            venv.step(rng.integers(8, size=n))
+        dt = time.perf_counter() - t
+    finally:
+        venv.close()
+    return {"bench": "vector", "mode": mode, "policy": "nudge", "instances": n,
+            "steps": steps * n, "seconds": dt, "steps_per_s": steps * n / dt}
+
+
+def cmd_speed(args) -> None:
+    rows = []
+    for mode in ("full", "zoomed", "both"):
+        for policy in ("nudge", "random"):
+            r = bench_single(mode, args.steps, policy)
+            rows.append(r)
+            print(f"1 instance  {mode:6s} {policy:6s}: {r['steps_per_s']:6.1f} steps/s  "
+                  f"(action {r['action']:.1f} ms, events {r['events']:.1f} ms, "
+                  f"screenshot {r['screenshot']:.1f} ms, observe {r['observe']:.1f} ms)", flush=True)
+    for n in (1, 2, 4):
+        r = bench_vector(n, args.steps // 2)
+        rows.append(r)
+        print(f"{n} instance(s) AsyncVectorEnv zoomed: {r['steps_per_s']:6.1f} steps/s in all", flush=True)
+    _write(args.out / "speed.csv", rows)
+
+
+def cmd_agents(args) -> None:
+    from synth.envs.browser.agents import RandomAgent, ScriptedAgent, run_episode
+
+    rows = []
+    for level in args.levels:
+        env = gym.make(f"BrowserEnv-Form-L{level}-v0")
+        try:
+            for name, agent in (("random", RandomAgent(env, seed=0)), ("scripted", ScriptedAgent(env))):
+                results = [run_episode(env, agent, seed=10_000 + s) for s in range(args.episodes)]
+                succ = float(np.mean([r["success"] for r in results]))
+                steps = float(np.mean([r["steps"] for r in results]))
+                rows.append({"task": "form", "level": level, "agent": name, "episodes": args.episodes,
+                             "success": succ, "mean_steps": steps})
+                print(f"form L{level} {name:8s}: success {succ:.2f} over {args.episodes} episodes, "
+                      f"{steps:.1f} steps on average", flush=True)
+        finally:
+            env.close()
+    _write(args.out / "agents.csv", rows)
+
+
+def cmd_ppo(args) -> None:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from synth.envs.browser.agents import RandomAgent, run_episode
+
+    torch.set_num_threads(1)
+    env_id = f"BrowserEnv-Form-L{args.level}-v0"
+    args.out.mkdir(parents=True, exist_ok=True)
+    episodes_csv = args.out / "ppo_episodes.csv"
+
+    # Random-agent baseline on the same level, same episode length.
+    env = gym.make(env_id)
+    try:
+        rnd = [run_episode(env, RandomAgent(env, seed=1), seed=50_000 + s)["success"]
+               for s in range(args.random_episodes)]
+    finally:
+        env.close()
+    random_success = float(np.mean(rnd))
+    print(f"random agent on {env_id}: success {random_success:.3f} over {len(rnd)} episodes",
+          flush=True)
+
+    class Log(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.fh = open(episodes_csv, "w", newline="")
+            self.w = csv.writer(self.fh)
+            self.w.writerow(["timesteps", "success", "length", "wall_s"])
+            self.t0 = time.time()
+            self.lengths = np.zeros(args.n_envs, int)
+
+        def _on_step(self) -> bool:
+            self.lengths += 1
+            for i, done in enumerate(self.locals["dones"]):
+                if done:
+                    info = self.locals["infos"][i]
+                    self.w.writerow([self.num_timesteps, int(bool(info.get("is_success"))),
+                                     int(self.lengths[i]), round(time.time() - self.t0, 1)])
+                    self.lengths[i] = 0
+            self.fh.flush()
+            return True
+
+    venv = SubprocVecEnv([lambda: gym.make(env_id) for _ in range(args.n_envs)])
+    model = PPO("CnnPolicy", venv, n_steps=args.n_steps, batch_size=128, n_epochs=4,
+                learning_rate=3e-4, ent_coef=0.01, gamma=0.99, seed=args.seed, device="cpu",
+                verbose=0)
+    t = time.time()
+    model.learn(total_timesteps=args.timesteps, callback=Log())
+    venv.close()
+    wall = time.time() - t
+    model.save(args.out / "ppo_form_l0.zip")
+    _plot(episodes_csv, random_success, args.out / "ppo_learning_curve.png", env_id)
+    rows = list(csv.DictReader(open(episodes_csv)))
+    last = rows[-100:]
+    summary = {
+        "env_id": env_id, "timesteps": args.timesteps, "n_envs": args.n_envs, "wall_s": wall,
+        "episodes": len(rows), "random_success": random_success,
+        "ppo_success_last_100_episodes": float(np.mean([int(r["success"]) for r in last])),
+        "ppo_mean_length_last_100": float(np.mean([int(r["length"]) for r in last])),
+        "first_100_success": float(np.mean([int(r["success"]) for r in rows[:100]])),
+    }
+    (args.out / "ppo_summary.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2), flush=True)
+
+
+def _plot(episodes_csv: Path, random_success: float, png: Path, env_id: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(open(episodes_csv)))
+    ts = np.array([int(r["timesteps"]) for r in rows])
+    s = np.array([int(r["success"]) for r in rows], float)
+    w = 50
+    roll = np.convolve(s, np.ones(w) / w, mode="valid") if len(s) >= w else s
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(ts[len(ts) - len(roll):], roll, label=f"PPO (CnnPolicy, zoomed 96x96), mean of {w} episodes")
+    ax.axhline(random_success, color="gray", ls="--", label=f"random agent ({random_success:.2f})")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(env_id)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+
+
+def _write(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    keys = sorted({k for r in rows for k in r})
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {path}")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=OUT)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("speed")
+    s.add_argument("--steps", type=int, default=300)
+    a = sub.add_parser("agents")
+    a.add_argument("--episodes", type=int, default=50)
+    a.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    o = sub.add_parser("ppo")
+    o.add_argument("--timesteps", type=int, default=30_000)
+    o.add_argument("--n-envs", type=int, default=4)
+    o.add_argument("--n-steps", type=int, default=128)
+    o.add_argument("--level", type=int, default=0)
+    o.add_argument("--seed", type=int, default=0)
+    o.add_argument("--random-episodes", type=int, default=200)
+    args = p.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo}[args.cmd](args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

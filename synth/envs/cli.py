@@ -1,0 +1,174 @@
+"""``synth env browser``: run a few BrowserEnv episodes and record what the agent saw.
+
+The CLI owner wires :func:`add_env_parser` into ``synth``'s sub-commands; it also runs alone:
+
+    python -m synth.envs.cli browser --episodes 1 --record out/ --task form --policy scripted
+
+``--record DIR`` writes, per episode, ``DIR/episode_000/frame_0000.png`` ... (the full
+viewport with the cursor drawn, and the observation the policy got, side by side when it is
+a crop), ``steps.jsonl`` (action, reward, url, success, warning per step) and a
+``summary.json`` for the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+def add_env_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``env`` (with its ``browser`` sub-command) to an argparse ``subparsers`` object.
+
+    Args:
+        subparsers: The result of ``parser.add_subparsers()``.
+
+    Returns:
+        The ``env`` parser; its ``func`` default is :func:`run_env_command`.
+    """
+    env = subparsers.add_parser("env", help="run an interface environment and record it")
+    kinds = env.add_subparsers(dest="env_kind", required=True)
+    b = kinds.add_parser("browser", help="BrowserEnv on a real Chromium")
+    b.add_argument("--task", default="form", help="explore | form | navigate | select")
+    b.add_argument("--level", type=int, default=0, help="difficulty level (0 = easiest)")
+    b.add_argument("--policy", default="scripted", help="random | scripted")
+    b.add_argument("--episodes", type=int, default=1)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--observation-mode", default="zoomed", help="full | zoomed | both")
+    b.add_argument("--action-mode", default="relative", help="relative | absolute")
+    b.add_argument("--max-steps", type=int, default=None)
+    b.add_argument("--start-url", default=None, help="a local HTML file or folder to start on")
+    b.add_argument("--record", type=Path, default=None, help="folder for frames and steps")
+    env.set_defaults(func=run_env_command)
+    return env
+
+
+def _check(kind: str, value: str, choices: tuple[str, ...]) -> str | None:
+    from .common import closest
+
+    if value in choices:
+        return None
+    return f"unknown {kind} {value!r}; expected one of {list(choices)}.{closest(value, choices)}"
+
+
+def run_env_command(args: argparse.Namespace) -> int:
+    """Run the episodes of ``args``; returns the exit status (2 for a user error)."""
+    from .browser import BrowserEnv, ChromiumMissingError
+    from .browser.agents import RandomAgent, ScriptedAgent, run_episode
+    from .browser.tasks import TASKS
+
+    for kind, value, choices in (
+        ("task", args.task, tuple(TASKS)),
+        ("policy", args.policy, ("random", "scripted")),
+    ):
+        msg = _check(kind, value, choices)
+        if msg:
+            print(f"synth env browser: {msg}", file=sys.stderr)
+            return 2
+    if args.policy == "scripted" and args.task == "explore":
+        print("synth env browser: the scripted policy needs a goal task "
+              "(form, navigate or select); use --policy random for explore.", file=sys.stderr)
+        return 2
+    kwargs = dict(task=args.task, level=args.level, observation_mode=args.observation_mode,
+                  action_mode=args.action_mode, max_steps=args.max_steps,
+                  start_url=args.start_url)
+    try:
+        env = BrowserEnv(**kwargs)
+    except (ValueError, ChromiumMissingError) as exc:
+        print(f"synth env browser: {exc}", file=sys.stderr)
+        return 2
+    results = []
+    try:
+        agent = RandomAgent(env, seed=args.seed) if args.policy == "random" else ScriptedAgent(env)
+        for ep in range(args.episodes):
+            recorder = _Recorder(args.record / f"episode_{ep:03d}") if args.record else None
+            res = run_episode(env, agent, seed=args.seed + ep,
+                              on_step=recorder.on_step(env) if recorder else None)
+            if recorder:
+                recorder.close()
+            results.append(res)
+            print(f"episode {ep}: success={res['success']} steps={res['steps']} "
+                  f"return={res['return']:.2f}")
+    finally:
+        env.close()
+    summary = {
+        "task": args.task, "level": args.level, "policy": args.policy,
+        "episodes": len(results),
+        "success_rate": float(np.mean([r["success"] for r in results])) if results else 0.0,
+        "results": results,
+    }
+    if args.record:
+        args.record.mkdir(parents=True, exist_ok=True)
+        (args.record / "summary.json").write_text(json.dumps(summary, indent=2))
+        print(f"recorded {len(results)} episode(s) under {args.record}/")
+    return 0
+
+
+class _Recorder:
+    """Writes one episode's frames (PNG) and steps (JSON lines)."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        folder.mkdir(parents=True, exist_ok=True)
+        self.steps = open(folder / "steps.jsonl", "w")
+        self.t = 0
+
+    def on_step(self, env):
+        from PIL import Image
+
+        names = env.unwrapped.codec.names()
+
+        def record(obs, info, action, reward):
+            frame = env.render() if env.render_mode else env.unwrapped.render()
+            panels = [frame]
+            crops = [obs] if isinstance(obs, np.ndarray) else list(obs.values())
+            for c in crops:
+                if c.shape != frame.shape:
+                    scale = max(1, frame.shape[0] // (2 * c.shape[0]))
+                    big = np.kron(c, np.ones((scale, scale, 1), dtype=np.uint8))
+                    pad = np.full((frame.shape[0], big.shape[1], 3), 40, np.uint8)
+                    pad[: big.shape[0]] = big[: frame.shape[0]]
+                    panels.append(pad)
+            Image.fromarray(np.concatenate(panels, axis=1)).save(
+                self.folder / f"frame_{self.t:04d}.png"
+            )
+            if action is None:
+                act = None
+            elif np.ndim(action) == 0:
+                act = names[int(action)]
+            else:
+                act = [int(v) for v in np.asarray(action)[:2]] + [names[int(np.asarray(action)[2])]]
+            row = {"t": self.t, "action": act, "reward": float(reward), "url": info["url"],
+                   "is_success": bool(info["is_success"]), "cursor": list(info["cursor"]),
+                   "warning": info["warning"]}
+            self.steps.write(json.dumps(row) + "\n")
+            self.t += 1
+
+        return record
+
+    def close(self):
+        self.steps.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m synth.envs.cli``."""
+    parser = argparse.ArgumentParser(prog="python -m synth.envs.cli")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_env_parser(sub)
+    # Standalone, the ``env`` level is implicit: ``python -m synth.envs.cli browser ...``.
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] != "env":
+        argv = ["env"] + argv
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
