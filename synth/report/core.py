@@ -175,12 +175,14 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
         md += [f"## Masking check `{name}`", "", "| condition | success (%) | episodes | key |", "|---|---|---|---|"]
         for cond in ("unmasked", "top", "random"):
             if f"success_{cond}" in m:
-                md.append(f"| {cond} | {100 * m[f'success_{cond}']:.1f} | {m.get('episodes', '-')} | `{run.key[:12]}` |")
-        md.append("")
+                md.append(f"| {cond} | {100 * m[f'success_{cond}']:.1f} | {m.get(f'episodes_{cond}', '-')} | `{run.key[:12]}` |")
+        md += ["", f"Top: the {100 * m.get('fraction', 0.2):.0f}% most salient input components of each frame set to "
+               f"{m.get('mask_value')}; random: as many random components. Paper: FourRooms top-masked 4% vs random "
+               "~39% (unmasked mid-fifties); MemoryS13 0% vs ~53%.", ""]
         data.setdefault("masking", {})[name] = m
 
     for name in by_stage.get("saliency", []):
-        fig = _copy_figure(runs[name], "saliency.png", dest, name)
+        fig = _copy_figure(runs[name], "saliency_phases.png", dest, name)
         if fig:
             md += [f"## Saliency `{name}` (Fig. 5.9 analogue)", "", f"![saliency]({fig})", ""]
 
