@@ -10,6 +10,7 @@ import argparse
 import json
 import logging
 import shutil
+import signal
 import sys
 import time
 from pathlib import Path
@@ -260,6 +261,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -267,6 +272,9 @@ def main(argv: list[str] | None = None) -> int:
     args.verbose = getattr(args, "verbose", False)
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="synth: %(message)s", stream=sys.stderr)
+    # SIGTERM unwinds like Ctrl-C: a non-resumable stage's work folder is removed, a resumable
+    # one keeps its checkpoint, and the lock is released
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(args.fn(args) or 0)
     except SynthError as exc:
