@@ -100,6 +100,61 @@ stages:
   evaluate_k6: {stage: evaluate, inputs: {student: finetune_k6}}
   evaluate_hmm: {stage: evaluate, inputs: {student: finetune_hmm}}
   evaluate_distilled: {stage: evaluate, inputs: {student: distill}}
+  # ---- a teacher of the paper's strength (paper: 21.5%): the same recipe stopped early on S3R3 ----
+  teacher_weak:
+    stage: teacher
+    env_id: MiniGrid-KeyCorridorS3R3-v0
+    t_max: 200
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 400000}
+      - {env_id: MiniGrid-KeyCorridorS3R2-v0, steps: 600000}
+      - {env_id: MiniGrid-KeyCorridorS3R3-v0, steps: 32768}
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+  rollouts_weak: {stage: rollouts, frames: 76000, inputs: {teacher: teacher_weak}}
+  saliency_weak: {stage: saliency, norm: max, inputs: {teacher: teacher_weak, rollouts: rollouts_weak}}
+  regimes_weak: {stage: regimes, feature: saliency, inputs: {rollouts: rollouts_weak, saliency: saliency_weak}}
+  regimes_weak_random: {stage: regimes, feature: random, match_k: true, inputs: {rollouts: rollouts_weak, saliency: saliency_weak, reference: regimes_weak}}
+  regimes_weak_raw: {stage: regimes, feature: raw, match_k: true, inputs: {rollouts: rollouts_weak, saliency: saliency_weak, reference: regimes_weak}}
+  regimes_weak_hidden: {stage: regimes, feature: hidden, match_k: true, inputs: {rollouts: rollouts_weak, saliency: saliency_weak, reference: regimes_weak}}
+  regimes_weak_nosmooth: {stage: regimes, feature: saliency, smoothing: false, match_k: true, inputs: {rollouts: rollouts_weak, saliency: saliency_weak, reference: regimes_weak}}
+  distill_weak: {stage: distill, inputs: {teacher: teacher_weak, rollouts: rollouts_weak, regimes: regimes_weak}}
+  distill_weak_random: {stage: distill, inputs: {teacher: teacher_weak, rollouts: rollouts_weak, regimes: regimes_weak_random}}
+  distill_weak_raw: {stage: distill, inputs: {teacher: teacher_weak, rollouts: rollouts_weak, regimes: regimes_weak_raw}}
+  distill_weak_hidden: {stage: distill, inputs: {teacher: teacher_weak, rollouts: rollouts_weak, regimes: regimes_weak_hidden}}
+  distill_weak_nosmooth: {stage: distill, inputs: {teacher: teacher_weak, rollouts: rollouts_weak, regimes: regimes_weak_nosmooth}}
+  monolithic_weak: {stage: monolithic, inputs: {teacher: teacher_weak, rollouts: rollouts_weak, regimes: regimes_weak}}
+  finetune_weak: {stage: finetune, inputs: {student: distill_weak, teacher: teacher_weak}, total_timesteps: 1000000}
+  finetune_weak_random: {stage: finetune, inputs: {student: distill_weak_random, teacher: teacher_weak}, total_timesteps: 1000000}
+  finetune_weak_raw: {stage: finetune, inputs: {student: distill_weak_raw, teacher: teacher_weak}, total_timesteps: 1000000}
+  finetune_weak_hidden: {stage: finetune, inputs: {student: distill_weak_hidden, teacher: teacher_weak}, total_timesteps: 1000000}
+  finetune_weak_nosmooth: {stage: finetune, inputs: {student: distill_weak_nosmooth, teacher: teacher_weak}, total_timesteps: 1000000}
+  finetune_weak_mono_std:
+    stage: finetune
+    inputs: {student: monolithic_weak, teacher: teacher_weak}
+    student: monolithic
+    total_timesteps: 1000000
+  finetune_weak_mono_teacher:
+    stage: finetune
+    inputs: {student: monolithic_weak, teacher: teacher_weak}
+    student: monolithic
+    total_timesteps: 1000000
+    learning_rate: 0.0003
+    n_steps: 2048
+    batch_size: 256
+    n_epochs: 4
+    ent_coef: 0.01
+    imitation_coef: 0.0
+    balance_coef: 0.0
+  evaluate_weak: {stage: evaluate, inputs: {student: finetune_weak, teacher: teacher_weak}}
+  evaluate_weak_random: {stage: evaluate, inputs: {student: finetune_weak_random, teacher: teacher_weak}}
+  evaluate_weak_raw: {stage: evaluate, inputs: {student: finetune_weak_raw, teacher: teacher_weak}}
+  evaluate_weak_hidden: {stage: evaluate, inputs: {student: finetune_weak_hidden, teacher: teacher_weak}}
+  evaluate_weak_nosmooth: {stage: evaluate, inputs: {student: finetune_weak_nosmooth, teacher: teacher_weak}}
+  evaluate_weak_mono_std: {stage: evaluate, inputs: {student: finetune_weak_mono_std, teacher: teacher_weak}}
+  evaluate_weak_mono_teacher: {stage: evaluate, inputs: {student: finetune_weak_mono_teacher, teacher: teacher_weak}}
 report:
   labels:
     evaluate: Saliency graph (ours)
@@ -121,10 +176,22 @@ report:
     evaluate_k5: K=5
     evaluate_k6: K=6
     evaluate_hmm: HMM segmentation (K=2, H=10)
+    evaluate_weak: Saliency graph (ours)
+    evaluate_weak_random: Random decomposition
+    evaluate_weak_raw: Raw observation clustering
+    evaluate_weak_hidden: Hidden-state clustering
+    evaluate_weak_nosmooth: No temporal smoothing
+    evaluate_weak_mono_std: Monolithic (std. HP)
+    evaluate_weak_mono_teacher: Monolithic (teacher HP)
   tables:
-    "Table 5.4 analogue: KeyCorridorS3R3":
-      [evaluate, evaluate_random, evaluate_raw, evaluate_hidden, evaluate_nosmooth, evaluate_mono_std,
-       evaluate_mono_teacher, evaluate_distilled]
+    "Table 5.4 analogue: KeyCorridorS3R3, best teacher":
+      teacher: teacher
+      rows: [evaluate, evaluate_random, evaluate_raw, evaluate_hidden, evaluate_nosmooth, evaluate_mono_std,
+             evaluate_mono_teacher, evaluate_distilled]
+    "Table 5.4 analogue: KeyCorridorS3R3, teacher of the paper's strength":
+      teacher: teacher_weak
+      rows: [evaluate_weak, evaluate_weak_random, evaluate_weak_raw, evaluate_weak_hidden, evaluate_weak_nosmooth,
+             evaluate_weak_mono_std, evaluate_weak_mono_teacher]
     "Table 5.5 analogue: commitment horizon H (selected K)": [evaluate_h1, evaluate_h5, evaluate_h10, evaluate_h20, evaluate_h50]
     "Table 5.5 analogue: number of specialists K (H=10) (Fig. 5.13 analogue)": [evaluate_k2, evaluate_k3, evaluate_k4, evaluate_k5, evaluate_k6]
     "Table 5.5 analogue: DDO-style latent-variable baseline": [evaluate_hmm]

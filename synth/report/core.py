@@ -152,7 +152,7 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
     for name, run in runs.items():
         by_stage[run.stage].append(name)
 
-    teacher_row = None
+    teacher_rows: dict[str, dict] = {}
     for name in by_stage.get("teacher", []):
         m, run = runs[name].metrics, runs[name]
         md += [f"## Teacher `{name}`", "",
@@ -166,7 +166,7 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
         if fig:
             md += [f"![teacher learning curve]({fig})", ""]
         ref = m.get("reference_mode", "sampled")
-        teacher_row = {"return": m.get(f"return_{ref}"), "success_pct": 100 * m.get(f"success_{ref}", 0.0),
+        teacher_rows[name] = {"return": m.get(f"return_{ref}"), "success_pct": 100 * m.get(f"success_{ref}", 0.0),
                        "key": run.key[:12]}
         data.setdefault("teacher", {})[name] = m
 
@@ -208,10 +208,16 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
         groups[match["row"] if match else name].append(name)
     tables = pipe.report.get("tables") or {"Evaluation (Table 5.4 analogue)": list(groups)}
     data["evaluation"] = {}
-    for t_index, (title, wanted) in enumerate(tables.items()):
+    for t_index, (title, spec) in enumerate(tables.items()):
+        # a table is a list of rows, or {rows: [...], teacher: NODE} to name its reference teacher
+        wanted = spec.get("rows", []) if isinstance(spec, dict) else list(spec)
+        if isinstance(spec, dict):
+            teacher_row = teacher_rows.get(spec.get("teacher", ""))
+        else:  # by default the first table carries the (first) teacher's reference row
+            teacher_row = next(iter(teacher_rows.values()), None) if t_index == 0 else None
         present = [row for row in wanted if row in groups]
         absent = [row for row in wanted if row not in groups]
-        show_teacher = teacher_row is not None and t_index == 0
+        show_teacher = teacher_row is not None
         if not present and not show_teacher:
             continue
         md += [f"## {title}", "",
