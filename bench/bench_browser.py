@@ -3,6 +3,7 @@
     python bench/bench_browser.py speed  [--steps 300] [--out reports/browser]
     python bench/bench_browser.py agents [--episodes 50] [--levels 0 1 2 3 4]
     python bench/bench_browser.py ppo    [--timesteps 30000] [--n-envs 4]
+    python bench/bench_browser.py replot [--level 0]   # curve vs agents.csv's random agent
 
 ``speed`` prints steps/s for one instance in each observation mode (cursor nudges, the
 commonest action, and a random action mix) with the per-step split (action, events,
@@ -133,7 +134,8 @@ def cmd_ppo(args) -> None:
     # Random-agent baseline on the same level, same episode length.
     env = gym.make(env_id)
     try:
-        rnd = [run_episode(env, RandomAgent(env, seed=1), seed=50_000 + s)["success"]
+        agent = RandomAgent(env, seed=1)  # one agent: its action stream continues across episodes
+        rnd = [run_episode(env, agent, seed=50_000 + s)["success"]
                for s in range(args.random_episodes)]
     finally:
         env.close()
@@ -207,6 +209,37 @@ def _plot(episodes_csv: Path, random_success: float, png: Path, env_id: str) -> 
     fig.savefig(png, dpi=120)
 
 
+def cmd_replot(args) -> None:
+    """Re-draw the learning curve against a random-agent success measured separately."""
+    if args.random_success is not None:
+        random_success, source = args.random_success, args.random_source
+    else:
+        rows = list(csv.DictReader(open(args.out / "agents.csv")))
+        match = [r for r in rows if r["agent"] == "random" and int(r["level"]) == args.level]
+        if not match:
+            raise SystemExit(f"no random-agent row for level {args.level} in agents.csv")
+        random_success = float(match[0]["success"])
+        source = f"agents.csv: random agent, level {args.level}, {match[0]['episodes']} episodes"
+    env_id = f"BrowserEnv-Form-L{args.level}-v0"
+    _plot(args.out / "ppo_episodes.csv", random_success, args.out / "ppo_learning_curve.png", env_id)
+    summary_path = args.out / "ppo_summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    eps = list(csv.DictReader(open(args.out / "ppo_episodes.csv")))
+    summary.update({
+        "env_id": env_id,
+        "timesteps_logged": int(eps[-1]["timesteps"]),
+        "episodes": len(eps),
+        "wall_s_logged": float(eps[-1]["wall_s"]),
+        "first_100_success": float(np.mean([int(r["success"]) for r in eps[:100]])),
+        "ppo_success_last_100_episodes": float(np.mean([int(r["success"]) for r in eps[-100:]])),
+        "ppo_mean_length_last_100": float(np.mean([int(r["length"]) for r in eps[-100:]])),
+    })
+    summary["random_success"] = random_success
+    summary["random_success_source"] = source
+    summary_path.write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+
+
 def _write(path: Path, rows: list[dict]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     keys = sorted({k for r in rows for k in r})
@@ -233,9 +266,13 @@ def main(argv=None) -> int:
     o.add_argument("--level", type=int, default=0)
     o.add_argument("--seed", type=int, default=0)
     o.add_argument("--random-episodes", type=int, default=200)
+    r = sub.add_parser("replot")
+    r.add_argument("--level", type=int, default=0)
+    r.add_argument("--random-success", type=float, default=None)
+    r.add_argument("--random-source", default="given on the command line")
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo}[args.cmd](args)
+    {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo, "replot": cmd_replot}[args.cmd](args)
     return 0
 
 

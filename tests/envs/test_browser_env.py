@@ -10,6 +10,7 @@ import sys
 import textwrap
 import time
 import warnings
+import weakref
 
 import gymnasium as gym
 import numpy as np
@@ -21,7 +22,7 @@ from synth.envs.browser import BrowserEnv, ChromiumMissingError
 from synth.envs.browser.agents import RandomAgent, ScriptedAgent, run_episode
 
 from synth.envs.browser._watchdog import instance_pids as profile_pids
-from synth.envs.browser.chromium import chromium_pids
+from synth.envs.browser.chromium import chromium_pids as _all_chromium_pids
 
 pytestmark = [pytest.mark.browser, pytest.mark.usefixtures("warm_driver")]
 
@@ -45,6 +46,42 @@ def local_site(tmp_path):
     )
     (tmp_path / "leak.html").write_text("<!doctype html><p>leak</p>")
     return tmp_path
+
+
+def chromium_pids() -> set[int]:
+    """Chromium processes that no *other* live BrowserEnv instance owns.
+
+    Other instances (a vector env in another test, a training run beside the suite) carry
+    their own profile folder on their command lines; anything else that appears and stays
+    would be a leak of the instance under test.
+    """
+    out = set()
+    for pid in _all_chromium_pids():
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                cmd = fh.read()
+        except OSError:
+            continue
+        for arg in cmd.split(b"\0"):
+            if b"synth-browserenv-" in arg:
+                folder = arg.split(b"=", 1)[-1].split(b"/crash")[0]
+                if os.path.isdir(folder) and not _mine(folder):
+                    break
+        else:
+            out.add(pid)
+    return out
+
+
+_OURS: set[bytes] = set()
+
+
+def _mine(folder: bytes) -> bool:
+    return folder in _OURS
+
+
+def _track(profile: str) -> str:
+    _OURS.add(profile.encode())
+    return profile
 
 
 def _action(env, name):
@@ -321,7 +358,7 @@ def test_close_leaves_no_process():
     before = chromium_pids()
     env = gym.make("BrowserEnv-v0")
     env.reset(seed=0)
-    profile = env.unwrapped.profile_dir
+    profile = _track(env.unwrapped.profile_dir)
     assert len(profile_pids(profile)) >= 3  # browser, helpers, watchdog
     assert chromium_pids() - before
     env.close()
@@ -333,10 +370,20 @@ def test_close_leaves_no_process():
 
 def test_garbage_collected_env_leaves_no_process():
     before = chromium_pids()
-    env = gym.make("BrowserEnv-v0")
-    profile = env.unwrapped.profile_dir
-    del env
+    def start_and_drop() -> str:
+        # In its own frame: Playwright inspects the caller's stack, and CPython 3.11 then
+        # keeps a snapshot of that frame's locals (the env) alive until the frame ends.
+        env = gym.make("BrowserEnv-v0")
+        env.reset(seed=0)
+        refs.append(weakref.ref(env.unwrapped))
+        profile = _track(env.unwrapped.profile_dir)
+        assert profile_pids(profile)  # running now
+        return profile
+
+    refs = []
+    profile = start_and_drop()
     gc.collect()
+    assert refs[0]() is None, "the env was not garbage-collected"
     deadline = time.monotonic() + 10
     while profile_pids(profile) and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -357,7 +404,7 @@ def test_killed_parent_leaves_no_process(tmp_path):
     before = chromium_pids()
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     try:
-        profile = proc.stdout.readline().strip()
+        profile = _track(proc.stdout.readline().strip())
         assert profile and profile_pids(profile)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)

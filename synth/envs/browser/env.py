@@ -323,7 +323,7 @@ class BrowserEnv(gym.Env):
                     else f"{what} failed: {str(exc).splitlines()[0]}"
                 )
                 self._restart(why)
-        raise AssertionError("unreachable")
+        raise RuntimeError("unreachable: the retry loop returns or raises")
 
     # ------------------------------------------------------------------ episode state
 
@@ -398,7 +398,7 @@ class BrowserEnv(gym.Env):
             pass
 
     def _sync_events(
-        self, loads_before: int, url_before: str, after_frames: bool = False
+        self, loads_before: int, url_before: str, after_frames: bool = False, quiet: bool = False
     ) -> tuple[list[dict], bool]:
         """Collect the events of the step, waiting for a navigation it started to load.
 
@@ -408,6 +408,10 @@ class BrowserEnv(gym.Env):
         """
         page = self._chromium.page
         drains = []
+        if quiet and self._loads == loads_before and page.url == url_before:
+            # A nudge with no button held changes nothing a drain reports except the hovered
+            # link, which the page pushes; skipping the round trip saves ~3 ms a step.
+            return drains, False
         for i in range(4):
             d = self._drain(after_frames and i == 0)
             if d is not None and not d.get("lost"):
@@ -560,7 +564,8 @@ class BrowserEnv(gym.Env):
             t0 = time.perf_counter()
             self._apply(op, pos)
             t1 = time.perf_counter()
-            drains, navigated = self._sync_events(loads, url, op.kind == "scroll")
+            quiet = op.kind == "move" and not self._held
+            drains, navigated = self._sync_events(loads, url, op.kind == "scroll", quiet)
             t2 = time.perf_counter()
             frame = self._capture()
             t3 = time.perf_counter()
@@ -616,6 +621,8 @@ class BrowserEnv(gym.Env):
         if drains:
             self._url = drains[-1]["url"]
         for e in self._events:
+            if e.get("type") == "hover":
+                self._hover = e.get("href") or None
             if e.get("type") == "click":
                 self._clicked = {
                     "text": e.get("text") or "",

@@ -62,6 +62,11 @@
     "mouseover",
     (e) => {
       const t = e.target instanceof Element ? e.target.closest("a[href]") : null;
+      const href = t ? t.href : null;
+      if (href !== (state.hover && state.hover.href)) {
+        // Pushed: a plain cursor nudge is not followed by a drain.
+        emit({ type: "hover", href: href || "", text: t ? textOf(t) : "" });
+      }
       state.hover = t ? { href: t.href, text: textOf(t), rect: rectOf(t) } : null;
     },
     true
