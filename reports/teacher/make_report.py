@@ -51,7 +51,7 @@ def teacher_rows(root: Path) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--root", default="runs")
-    parser.add_argument("--defaults-log", default=None, help="config of the in-progress SB3-defaults run, if any")
+    parser.add_argument("--bench", nargs="*", default=[], help="outputs of bench/bench_*.py to quote verbatim")
     args = parser.parse_args()
     root = Path(args.root)
     teachers = teacher_rows(root)
@@ -104,6 +104,10 @@ def main() -> None:
         x = m["metrics"]
         lines.append(f"| {x['env_id']} | {x['success_unmasked']:.1%} | {x['success_top']:.1%} | {x['success_random']:.1%} | "
                      f"{x['episodes_top']} | {PAPER_MASKING.get(x['env_id'], '')} | `{m['key'][:12]}` |")
+    if args.bench:
+        lines += ["", "## Benchmarks (bench/, this shared 2-core machine; outputs quoted verbatim)", ""]
+        for path in args.bench:
+            lines += [f"`{Path(path).name}`:", "", "```", Path(path).read_text().strip(), "```", ""]
     (HERE / "REPORT.md").write_text("\n".join(lines) + "\n")
     print((HERE / "REPORT.md").read_text())
 

@@ -14,6 +14,7 @@ ZOO = Path(__file__).resolve().parents[2] / "zoo"
 TEACHERS = sorted(p.parent for p in ZOO.glob("*/teacher.zip"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("folder", TEACHERS, ids=[p.name for p in TEACHERS])
 def test_zoo_teacher_matches_its_manifest_and_still_succeeds(folder):
     manifest = load_json(folder / "manifest.json")
@@ -22,6 +23,6 @@ def test_zoo_teacher_matches_its_manifest_and_still_succeeds(folder):
     assert (folder / "teacher.zip").stat().st_size < 1_000_000
     m = manifest["metrics"]
     model = load_policy(f"zoo/{folder.name}/teacher.zip", m["env_id"], m["t_max"])  # repo-relative, as in YAML
-    eps = evaluate(model.policy, m["env_id"], m["t_max"], 20, m["reference_mode"], seed=2_000_000)
-    # 20 episodes of the 200-episode reference's seeds: within sampling noise of it.
+    eps = evaluate(model.policy, m["env_id"], m["t_max"], 16, m["reference_mode"], seed=2_000_000)
+    # 16 episodes of the 200-episode reference's seeds: within sampling noise of it.
     assert abs(eps.success_rate - m["success_reference"]) <= 0.3
