@@ -151,7 +151,8 @@ def describe(run: Run) -> str:
     """The Table 5.3 analogue and segment statistics."""
     m = run.metrics
     table = pd.read_csv(run.file("regimes.csv"))
-    lines = [f"K={m['k']} (silhouette-selected: {m['selected_k']}), silhouette {m['silhouette']:.3f}, "
+    sil = "n/a" if m["silhouette"] is None else f"{m['silhouette']:.3f}"  # undefined for random labels
+    lines = [f"K={m['k']} (silhouette-selected: {m['selected_k']}), silhouette {sil}, "
              f"{m['frames']} frames in {m['episodes']} episodes, feature {m['feature']}, method {m['method']}",
              table.to_string(index=False, float_format=lambda x: f"{x:.1f}"),
              f"mean segment length raw {m['mean_segment_raw']:.2f} -> smoothed {m['mean_segment_smoothed']:.2f}; "

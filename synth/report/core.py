@@ -190,8 +190,9 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
         run, m = runs[name], runs[name].metrics
         table = pd.read_csv(run.file("regimes.csv"))
         md += [f"## Regimes `{name}` (Table 5.3 analogue)", "",
-               f"feature **{m['feature']}**, method **{m['method']}**, K={m['k']} (silhouette-selected: "
-               f"{m['selected_k']}), silhouette {m['silhouette']:.3f}, {m['frames']} frames, key `{run.key[:12]}`. "
+               f"feature **{m['feature']}**, method **{m['method']}**, smoothing {'on' if m.get('smoothing', True) else 'off'}, "
+               f"K={m['k']} (silhouette-selected: {m['selected_k']}), silhouette "
+               f"{'n/a' if m['silhouette'] is None else format(m['silhouette'], '.3f')}, {m['frames']} frames, key `{run.key[:12]}`. "
                f"Mean segment length raw {m['mean_segment_raw']:.2f} -> smoothed {m['mean_segment_smoothed']:.2f}; "
                f"switches per 100 steps {m['switches_per_100_raw']:.1f} -> {m['switches_per_100_smoothed']:.1f}. "
                "Paper (KeyCorridorS3R3): K=5, silhouette 0.295, sizes 10.4 / 50.8 / 11.0 / 24.7 / 3.0 %.", "",
