@@ -134,20 +134,29 @@
     // Like drain(), after two animation frames: a wheel scroll lands asynchronously.
     drainAfterFrames() {
       return new Promise((resolve) => {
-        const done = () => resolve(window.__synth.drain());
+        const done = () => resolve(window.__synth.drain());  // drain() never throws
         const timer = setTimeout(done, 200);  // hidden pages get no frames
         requestAnimationFrame(() => requestAnimationFrame(() => { clearTimeout(timer); done(); }));
       });
     },
-    // Called by Python once per step.
+    // Called by Python once per step. A document half-replaced by a navigation can make the
+    // reads below throw; that is reported as a lost drain, not as a browser failure.
     drain() {
+      try {
+        return this._drain();
+      } catch (e) {
+        return { lost: true, navigating: true, error: String(e) };
+      }
+    },
+    _drain() {
       const x = window.scrollX, y = window.scrollY;
       const out = {
         url: location.href,
         ready: document.readyState,
         scroll: [x, y],
         scrollDelta: [x - state.lastX, y - state.lastY],
-        docHeight: document.documentElement.scrollHeight,
+        // documentElement is null for a moment while a new document replaces the old one.
+        docHeight: document.documentElement ? document.documentElement.scrollHeight : 0,
         hover: state.hover,
         navigating: state.navigating,
         selection: null,
@@ -166,7 +175,7 @@
         state.linksSent = true;
         out.links = links();
       }
-      const f = document.activeElement;
+      const f = document.activeElement;  // null while a document is being replaced
       if (f && f !== document.body) out.focus = { tag: f.tagName.toLowerCase(), name: f.name || "" };
       return out;
     },
