@@ -276,7 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     # one keeps its checkpoint, and the lock is released
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        return int(args.fn(args) or 0)
+        handler = getattr(args, "fn", None) or args.func  # `synth env` registers `func`
+        return int(handler(args) or 0)
     except SynthError as exc:
         if args.verbose:
             raise
