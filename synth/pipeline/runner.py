@@ -163,6 +163,7 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
             if not matched:
                 raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {path.stem}. "
                                   f"Stages: {', '.join(stages)}")
+            log.info("--set %s.%s applies to %s", node, key, ", ".join(matched))
             for name in matched:
                 stages[name][key] = value
             continue
