@@ -31,7 +31,7 @@ def label(config: dict) -> str:
     phases = " -> ".join(f"{p['env_id'].removeprefix('MiniGrid-').removesuffix('-v0')} {p['steps'] / 1e6:g}M"
                          for p in config["curriculum"])
     return (f"{phases}; ent {config['ent_coef']}, {config['n_epochs']} epochs, batch {config['batch_size']}, "
-            f"{config['architecture']}, seed {config['seed']}")
+            f"{config['n_envs']} envs x {config['n_steps']}, {config['architecture']}, seed {config['seed']}")
 
 
 def teacher_rows(root: Path) -> list[dict]:
@@ -51,6 +51,7 @@ def teacher_rows(root: Path) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--root", default="runs")
+    parser.add_argument("--note", action="append", default=[], help="a paragraph added under the curves")
     parser.add_argument("--bench", nargs="*", default=[], help="outputs of bench/bench_*.py to quote verbatim")
     args = parser.parse_args()
     root = Path(args.root)
@@ -63,7 +64,8 @@ def main() -> None:
         if t["state"] != "finished":
             continue
         m, c = t["metrics"], t["config"]
-        lines.append(f"| {m['env_id']} | {label(c)} | {m['total_timesteps']:,} | {m.get('best_timesteps', 0):,} | "
+        recipe = f"loaded {m['loaded_from']}" if "loaded_from" in m else label(c)
+        lines.append(f"| {m['env_id']} | {recipe} | {m['total_timesteps']:,} | {m.get('best_timesteps', 0):,} | "
                      f"{m['success_greedy']:.1%} | {m['success_sampled']:.1%} | {m.get('fps', float('nan')):.0f} | "
                      f"`{t['key']}` |")
     lines += ["", "Paper: KeyCorridorS3R3 teacher 21.5% over 200 episodes at 3M steps.", ""]
@@ -82,6 +84,8 @@ def main() -> None:
         if "KeyCorridorS3R3" not in env:
             continue
         name = label(t["config"]) if t["config"] else f"{t['key']} (still training)"
+        if t["config"] is None and len(curve) and curve["phase_env"].nunique() == 1:
+            name = f"{t['key']} (still training, {curve['phase_env'].iloc[0]} only)"
         axes[0].plot(curve["timesteps"], curve["val_success"], marker=".", label=name)
         axes[1].plot(curve["wall_s"] / 60, curve["val_success"], marker=".", label=name)
     axes[0].set_xlabel("env steps")
@@ -95,15 +99,20 @@ def main() -> None:
     plt.close(fig)
     lines += ["![learning curves](learning_curves.png)", "",
               "Validation: 40 episodes on KeyCorridorS3R3 in sampled mode every ~100k steps; the curve of a run "
-              "still training is read from its checkpoint state.", ""]
+              "still training is read from its checkpoint state.", "", *[p + "\n" for p in args.note]]
 
     lines += ["## Masking validation (top-20% salient vs random-20%, same count, mask value 0)", "",
-              "| env | unmasked | top-20% | random-20% | episodes each | paper | key |", "|---|---|---|---|---|---|---|"]
+              "| env | teacher | unmasked | top-20% | random-20% | episodes each | paper | key |",
+              "|---|---|---|---|---|---|---|---|"]
     for manifest_path in sorted((root / "masking").glob("*/manifest.json")):
         m = load_json(manifest_path)
         x = m["metrics"]
-        lines.append(f"| {x['env_id']} | {x['success_unmasked']:.1%} | {x['success_top']:.1%} | {x['success_random']:.1%} | "
-                     f"{x['episodes_top']} | {PAPER_MASKING.get(x['env_id'], '')} | `{m['key'][:12]}` |")
+        teacher = load_json(root / "teacher" / m["inputs"]["teacher"]["key"][:16] / "manifest.json")["metrics"]
+        who = (f"loaded {Path(teacher['loaded_from']).name}" if "loaded_from" in teacher
+               else f"{teacher['total_timesteps'] / 1e6:.2f}M steps")
+        lines.append(f"| {x['env_id']} | {who} | {x['success_unmasked']:.1%} | {x['success_top']:.1%} | "
+                     f"{x['success_random']:.1%} | {x['episodes_top']} | {PAPER_MASKING.get(x['env_id'], '')} | "
+                     f"`{m['key'][:12]}` |")
     if args.bench:
         lines += ["", "## Benchmarks (bench/, this shared 2-core machine; outputs quoted verbatim)", ""]
         for path in args.bench:
