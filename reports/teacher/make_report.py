@@ -86,14 +86,14 @@ def main() -> None:
         name = label(t["config"]) if t["config"] else f"{t['key']} (still training)"
         if t["config"] is None and len(curve) and curve["phase_env"].nunique() == 1:
             name = f"{t['key']} (still training, {curve['phase_env'].iloc[0]} only)"
-        axes[0].plot(curve["timesteps"], curve["val_success"], marker=".", label=name)
-        axes[1].plot(curve["wall_s"] / 60, curve["val_success"], marker=".", label=name)
+        axes[0].plot(curve["timesteps"], curve["val_success"], marker=".", label=name if len(name) < 70 else name[:67] + "...")
+        axes[1].plot(curve["wall_s"] / 60, curve["val_success"], marker=".", label=name if len(name) < 70 else name[:67] + "...")
     axes[0].set_xlabel("env steps")
     axes[1].set_xlabel("training wall clock (min, this shared 2-core machine)")
     for ax in axes:
         ax.set_ylabel("validation success on KeyCorridorS3R3 (sampled)")
         ax.set_ylim(-0.02, 1.02)
-    axes[0].legend(fontsize=6, loc="upper left")
+    axes[0].legend(fontsize=6, loc="center right")
     fig.tight_layout()
     fig.savefig(HERE / "learning_curves.png", dpi=110)
     plt.close(fig)
