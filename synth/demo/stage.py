@@ -7,7 +7,7 @@ from synth.artifacts import load_json, save_json
 from synth.demo.config import DemoConfig
 from synth.demo.core import build_demo_graph
 from synth.environments import make_env
-from synth.graph import Executor, format_trace, trace_metrics
+from synth.graph import Executor, format_metrics, format_trace, trace_metrics
 from synth.graph.trace import CallRecord
 from synth.pipeline.registry import StageContext, stage, summary
 from synth.pipeline.store import Run
@@ -45,13 +45,9 @@ def _records(run: Run, episode: int = 0) -> list[CallRecord]:
 def describe(run: Run) -> str:
     """First episode's call trace and the headline trace metrics."""
     m = run.metrics
-    usage = ", ".join(f"{k} {v:.0%}" for k, v in m["usage"].items())
     return (f"episode 0 call trace:\n{format_trace(_records(run))}\n\n"
             f"success rate {m['success_rate']:.2f} over {m['episodes']} episodes, mean return "
-            f"{m['return_mean']:.3f}, mean length {m['length_mean']:.1f}\n"
-            f"usage: {usage}; usage entropy {m['usage_entropy']:.3f}, collapse {m['collapse']:.3f}\n"
-            f"switch rate {m['switch_rate']:.3f}/step, mean call {m['call_duration_mean']:.1f} steps, "
-            f"forced returns {m['forced_return_pct']:.1f}%")
+            f"{m['return_mean']:.3f}, mean length {m['length_mean']:.1f}\n{format_metrics(m)}")
 
 
 __all__ = ["run", "describe"]

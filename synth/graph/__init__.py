@@ -24,6 +24,7 @@ from synth.graph.trace import (
     collapse_score,
     decision_entropy,
     forced_return_pct,
+    format_metrics,
     format_trace,
     switch_count,
     switch_rate,
@@ -36,6 +37,6 @@ __all__ = [
     "RETURN", "CallContext", "CallRecord", "CallTransition", "CallableUnit", "Commitment",
     "Delegate", "EpisodeResult", "Executor", "PolicyGraph", "Return", "RouterUnit", "SB3Unit",
     "Session", "TorchUnit", "Unit", "UnitBuffer", "as_unit", "call_durations", "collapse_score",
-    "decision_entropy", "forced_return_pct", "format_trace", "switch_count", "switch_rate",
+    "decision_entropy", "forced_return_pct", "format_metrics", "format_trace", "switch_count", "switch_rate",
     "trace_metrics", "two_level_graph", "usage_entropy", "usage_shares",
 ]

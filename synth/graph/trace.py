@@ -205,6 +205,15 @@ def trace_metrics(episodes: Sequence[Any], units: Sequence[str]) -> dict[str, An
     }
 
 
+def format_metrics(m: dict[str, Any]) -> str:
+    """The routing-behaviour part of :func:`trace_metrics` as two readable lines."""
+    usage = ", ".join(f"{u} {p:.0%}" for u, p in m["usage"].items())
+    return (f"usage: {usage}; usage entropy {m['usage_entropy']:.3f}, collapse {m['collapse']:.3f}, "
+            f"decision entropy {m['decision_entropy']:.3f}\n"
+            f"switch rate {m['switch_rate']:.3f}/step, mean call {m['call_duration_mean']:.1f} steps, "
+            f"forced returns {m['forced_return_pct']:.1f}%")
+
+
 def format_trace(records: Sequence[CallRecord]) -> str:
     """The call trace as an indented, human-readable table."""
     lines = [f"{'step':>9}  {'dur':>4}  {'reward':>7}  {'ended':<11}  call"]

@@ -10,7 +10,7 @@ from synth.artifacts import load_state_dict, save_json, save_state_dict
 from synth.distill.core import student_graph
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.distill.stage import load_student, save_student
-from synth.graph import Executor, PolicyGraph, TorchUnit, format_trace, trace_metrics, two_level_graph
+from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format_trace, trace_metrics, two_level_graph
 from synth.pipeline.registry import StageContext, stage, summary
 from synth.pipeline.store import Run
 from synth.routing.config import EvaluateConfig, FinetuneConfig
@@ -184,12 +184,8 @@ def describe_finetune(run: Run) -> str:
 @summary("evaluate")
 def describe_evaluate(run: Run) -> str:
     m = run.metrics
-    usage = ", ".join(f"{u} {p:.0%}" for u, p in m["usage"].items())
     return (f"{m['kind']} K={m['k']} H={m['horizon']} over {m['episodes']} episodes ({m['mode']}): "
-            f"success {m['success_pct']:.1f}%, return {m['return_mean']:.3f}, decision entropy "
-            f"{m['decision_entropy']:.3f}, collapse {m['collapse']:.3f}\nusage: {usage}; switch rate "
-            f"{m['switch_rate']:.3f}/step, mean call {m['call_duration_mean']:.1f} steps, forced returns "
-            f"{m['forced_return_pct']:.0f}%")
+            f"success {m['success_pct']:.1f}%, return {m['return_mean']:.3f}\n{format_metrics(m)}")
 
 
 __all__ = ["finetune", "evaluate", "build_graph"]
