@@ -7,6 +7,7 @@ caller. Units are plain callables, torch modules or SB3 policies, adapted by :fu
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -108,8 +109,6 @@ class CallableUnit(Unit):
         self.fn = fn
         self.can_act = can_act
         try:
-            import inspect
-
             self._wants_ctx = len(inspect.signature(fn).parameters) >= 2
         except (TypeError, ValueError):
             self._wants_ctx = True

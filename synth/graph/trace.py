@@ -219,7 +219,7 @@ def format_trace(records: Sequence[CallRecord]) -> str:
     lines = [f"{'step':>9}  {'dur':>4}  {'reward':>7}  {'ended':<11}  call"]
     for r in records:
         span = f"{r.start_step}-{r.end_step}"
-        tag = f"  (effect achieved)" if r.effect_achieved else ""
+        tag = "  (effect achieved)" if r.effect_achieved else ""
         lines.append(f"{span:>9}  {r.duration:>4}  {r.reward:>7.3f}  {str(r.ended):<11}  "
                      f"{'  ' * r.depth}{r.unit}{'' if r.caller is None else ' <- ' + r.caller}{tag}")
     return "\n".join(lines)

@@ -369,8 +369,8 @@ def pipeline_status(pipeline: Pipeline, verify: bool = True) -> list[StatusRow]:
             if n.spec.headline and n.spec.headline in run.metrics:
                 value = run.metrics[n.spec.headline]
                 headline = f"{n.spec.headline}={value:.4g}" if isinstance(value, float) else f"{n.spec.headline}={value}"
-        elif store_running := pipeline.store.is_running(n.spec.name, key):
-            state = "running" if store_running else ""
+        elif pipeline.store.is_running(n.spec.name, key):
+            state = "running"
         elif pipeline.store.has_partial(n.spec.name, key):
             state = "interrupted"
             detail = "resumes on next run" if n.spec.resumable else "restarts on next run"
