@@ -1,4 +1,4 @@
-description: KeyCorridorS3R3 (Section 5.6) - teacher 3M steps (curriculum), T_max 200, rollouts, saliency, masking, regimes and baselines, distillation, fine-tuning (Table 5.4 rows at 1M steps, Table 5.5 sweeps at 200k), evaluation over 200 episodes.
+description: KeyCorridorS3R3 (Section 5.6) - teacher 3M steps (curriculum), T_max 200, rollouts, saliency, masking, regimes and baselines, distillation, fine-tuning (Table 5.4 rows at 1M steps, Table 5.5 sweeps at 50k), evaluation over 200 episodes.
 seed: 0
 stages:
   teacher:
@@ -69,17 +69,17 @@ stages:
     imitation_coef: 0.0
     balance_coef: 0.0
   # ---- Table 5.5 sweeps, at a reduced fine-tuning budget (stated in the report) ----
-  finetune_h1: {stage: finetune, inputs: {student: distill}, horizon: 1, total_timesteps: 200000}
-  finetune_h5: {stage: finetune, inputs: {student: distill}, horizon: 5, total_timesteps: 200000}
-  finetune_h20: {stage: finetune, inputs: {student: distill}, horizon: 20, total_timesteps: 200000}
-  finetune_h50: {stage: finetune, inputs: {student: distill}, horizon: 50, total_timesteps: 200000}
-  finetune_h10: {stage: finetune, inputs: {student: distill}, horizon: 10, total_timesteps: 200000}
-  finetune_k2: {stage: finetune, inputs: {student: distill_k2}, total_timesteps: 200000}
-  finetune_k3: {stage: finetune, inputs: {student: distill_k3}, total_timesteps: 200000}
-  finetune_k4: {stage: finetune, inputs: {student: distill_k4}, total_timesteps: 200000}
-  finetune_k5: {stage: finetune, inputs: {student: distill_k5}, total_timesteps: 200000}
-  finetune_k6: {stage: finetune, inputs: {student: distill_k6}, total_timesteps: 200000}
-  finetune_hmm: {stage: finetune, inputs: {student: distill_hmm}, total_timesteps: 200000}
+  finetune_h1: {stage: finetune, inputs: {student: distill}, horizon: 1, total_timesteps: 50000}
+  finetune_h5: {stage: finetune, inputs: {student: distill}, horizon: 5, total_timesteps: 50000}
+  finetune_h20: {stage: finetune, inputs: {student: distill}, horizon: 20, total_timesteps: 50000}
+  finetune_h50: {stage: finetune, inputs: {student: distill}, horizon: 50, total_timesteps: 50000}
+  finetune_h10: {stage: finetune, inputs: {student: distill}, horizon: 10, total_timesteps: 50000}
+  finetune_k2: {stage: finetune, inputs: {student: distill_k2}, total_timesteps: 50000}
+  finetune_k3: {stage: finetune, inputs: {student: distill_k3}, total_timesteps: 50000}
+  finetune_k4: {stage: finetune, inputs: {student: distill_k4}, total_timesteps: 50000}
+  finetune_k5: {stage: finetune, inputs: {student: distill_k5}, total_timesteps: 50000}
+  finetune_k6: {stage: finetune, inputs: {student: distill_k6}, total_timesteps: 50000}
+  finetune_hmm: {stage: finetune, inputs: {student: distill_hmm}, total_timesteps: 50000}
   # ---- evaluation: 200 episodes in the teacher's reference mode ----
   evaluate: {stage: evaluate, inputs: {student: finetune}}
   evaluate_random: {stage: evaluate, inputs: {student: finetune_random}}
@@ -100,6 +100,17 @@ stages:
   evaluate_k6: {stage: evaluate, inputs: {student: finetune_k6}}
   evaluate_hmm: {stage: evaluate, inputs: {student: finetune_hmm}}
   evaluate_distilled: {stage: evaluate, inputs: {student: distill}}
+  # ---- SB3's default PPO settings with the same CNN, S3R3 only, 3M steps: the baseline curve of the teacher report ----
+  teacher_sb3_defaults:
+    stage: teacher
+    env_id: MiniGrid-KeyCorridorS3R3-v0
+    t_max: 200
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-KeyCorridorS3R3-v0, steps: 3000000}
+    ent_coef: 0.0
+    n_epochs: 10
+    batch_size: 64
   # ---- a teacher of the paper's strength (paper: 21.5%): the same recipe stopped early on S3R3 ----
   teacher_weak:
     stage: teacher

@@ -41,8 +41,10 @@ class FinetuneConfig:
     """Gradient clipping per unit."""
     imitation_coef: float = 0.1
     """Weight of the auxiliary KL(pi_teacher || pi_unit) on visited states; 0 turns it off."""
-    balance_coef: float = 0.01
-    """Router load-balancing weight: Switch-style K * sum_i f_i P_i over each router minibatch."""
+    balance_coef: float = 0.1
+    """Router load-balancing weight: Switch-style K * sum_i f_i P_i over each router minibatch (1 when
+    uniform, K when collapsed). 0.01 let the KeyCorridor router collapse (0.97) by ~400k steps; 0.1 held
+    it at 0.03 with the same success (docs/ARTIFACTS.md, finetune)."""
     horizon: int | None = None
     """Commitment horizon H; None keeps the distilled graph's H."""
     checkpoint_every: int = 10
