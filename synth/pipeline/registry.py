@@ -50,6 +50,7 @@ class StageSpec:
     headline: str | None
     resumable: bool
     description: str
+    files: Callable[[Any], dict[str, Any]] | None = None
     summarize: list[Callable[[Run], str]] = field(default_factory=list, compare=False)
 
     @property
@@ -100,7 +101,8 @@ class StageContext:
 
 
 def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str = "1",
-          headline: str | None = None, resumable: bool = False):
+          headline: str | None = None, resumable: bool = False,
+          files: Callable[[Any], dict[str, Any]] | None = None):
     """Register ``fn(ctx) -> metrics`` as the stage ``name``.
 
     Args:
@@ -111,6 +113,8 @@ def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str =
         version: Code version, part of the cache key.
         headline: Metric shown by ``synth status``.
         resumable: Keep the work folder of a killed run so the stage can resume from it.
+        files: ``fn(config) -> {field: path}`` for config fields that name external files; the
+            sha256 of each file's content becomes part of the cache key.
     """
     if not dataclasses.is_dataclass(config):
         raise TypeError(f"stage {name}: config must be a dataclass type, got {config!r}")
@@ -118,7 +122,7 @@ def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str =
     def decorate(fn):
         _REGISTRY[name] = StageSpec(
             name=name, fn=fn, config=config, inputs=tuple(inputs), version=str(version),
-            headline=headline, resumable=resumable,
+            headline=headline, resumable=resumable, files=files,
             description=(fn.__doc__ or "").strip().split("\n")[0],
         )
         return fn

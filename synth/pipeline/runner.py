@@ -31,6 +31,7 @@ from typing import Any
 
 import yaml
 
+from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
 from synth.pipeline.config import build_config, config_to_dict, parse_override
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
@@ -73,8 +74,20 @@ class Pipeline:
         if node not in self._keys:
             n = self.nodes[node]
             upstream = {slot: self.key(src) for slot, src in sorted(n.inputs.items())}
-            self._keys[node] = compute_key(n.spec.name, n.spec.version, n.config_dict, upstream)
+            self._keys[node] = compute_key(n.spec.name, n.spec.version, n.config_dict, upstream,
+                                           self._file_hashes(n))
         return self._keys[node]
+
+    def _file_hashes(self, n: Node) -> dict[str, str]:
+        """sha256 of the external files a node's config names (see ``stage(files=...)``)."""
+        if n.spec.files is None:
+            return {}
+        hashes = {}
+        for field_name, path in sorted(n.spec.files(n.config).items()):
+            if not Path(path).is_file():
+                raise ConfigError(f"{n.name}.{field_name}: no such file: {path}")
+            hashes[field_name] = sha256_file(path)
+        return hashes
 
     def node(self, name: str) -> Node:
         if name not in self.nodes:

@@ -36,16 +36,21 @@ TRACKED_PACKAGES = (
 )
 
 
-def compute_key(stage: str, version: str, config: dict[str, Any], inputs: dict[str, str]) -> str:
+def compute_key(stage: str, version: str, config: dict[str, Any], inputs: dict[str, str],
+                files: dict[str, str] | None = None) -> str:
     """sha256 of the canonical JSON of everything that determines a run's outputs.
+
+    ``files`` maps config fields naming external files (e.g. ``teacher.load``) to the sha256 of
+    their content, so a file replaced under the same path gives a new key; left out when empty,
+    so stages without such fields keep their keys.
 
     >>> compute_key("demo", "1", {"k": 1}, {}) == compute_key("demo", "1", {"k": 1}, {})
     True
     """
-    blob = json.dumps(
-        {"stage": stage, "version": version, "config": config, "inputs": inputs},
-        sort_keys=True, separators=(",", ":"),
-    )
+    payload = {"stage": stage, "version": version, "config": config, "inputs": inputs}
+    if files:
+        payload["files"] = files
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()
 
 

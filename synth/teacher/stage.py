@@ -189,7 +189,13 @@ class _Trainer:
         return model
 
 
-@stage("teacher", config=TeacherConfig, inputs=(), version="1", headline="success_sampled", resumable=True)
+def _loaded_files(cfg: TeacherConfig) -> dict[str, Path]:
+    """``teacher.load`` is keyed on the file's content, not only its path."""
+    return {"load": model_path(cfg.load)} if cfg.load is not None else {}
+
+
+@stage("teacher", config=TeacherConfig, inputs=(), version="1", headline="success_sampled", resumable=True,
+       files=_loaded_files)
 def run(ctx: StageContext) -> dict:
     """Train a PPO teacher on MiniGrid (or load an SB3 .zip), freeze the best checkpoint, evaluate it."""
     cfg: TeacherConfig = ctx.config
