@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from synth.errors import ConfigError
+from synth.pipeline.config import check_positive
 
 
 @dataclass(frozen=True)
@@ -27,8 +28,6 @@ class DemoConfig:
     def __post_init__(self):
         if "DoorKey" not in self.env_id:
             raise ConfigError(f"env_id: the demo's specialists need a DoorKey env, got {self.env_id!r}")
-        for name in ("episodes", "k_max", "max_steps"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        check_positive(self, "episodes", "k_max", "max_steps")
         if not 0 <= self.k_min <= self.k_max:
             raise ConfigError(f"k_min: expected 0 <= k_min <= k_max={self.k_max}, got {self.k_min}")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from synth.errors import ConfigError
+from synth.pipeline.config import check_positive
 
 Norm = Literal["max", "sum", "none"]
 ActionMode = Literal["sampled", "greedy"]
@@ -24,9 +25,7 @@ class SaliencyConfig:
     """Successful episodes shown in the Fig. 5.9-like figure (one row per phase frame)."""
 
     def __post_init__(self):
-        for name in ("batch_size", "figure_episodes"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        check_positive(self, "batch_size", "figure_episodes")
 
 
 @dataclass(frozen=True)
@@ -49,6 +48,4 @@ class MaskingConfig:
     def __post_init__(self):
         if not 0.0 < self.fraction < 1.0:
             raise ConfigError(f"fraction: expected a value in (0, 1), got {self.fraction}")
-        for name in ("episodes", "n_parallel"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        check_positive(self, "episodes", "n_parallel")

@@ -13,6 +13,7 @@ from typing import Literal
 
 from synth.errors import ConfigError
 from synth.environments import resolve_env_id
+from synth.pipeline.config import check_positive
 
 Architecture = Literal["cnn", "mlp"]
 ActionMode = Literal["sampled", "greedy"]
@@ -98,10 +99,8 @@ class TeacherConfig:
         resolve_env_id(self.env_id)
         if not self.curriculum and self.load is None:
             raise ConfigError("curriculum: needs at least one {env_id, steps} phase (or set `load`)")
-        for name in ("t_max", "n_envs", "n_steps", "batch_size", "n_epochs", "validate_every",
-                     "validate_episodes", "eval_episodes", "torch_threads"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        check_positive(self, "t_max", "n_envs", "n_steps", "batch_size", "n_epochs", "validate_every",
+                       "validate_episodes", "eval_episodes", "torch_threads")
         if self.batch_size > self.n_steps * self.n_envs:
             raise ConfigError(f"batch_size: expected at most n_steps * n_envs = {self.n_steps * self.n_envs}, "
                               f"got {self.batch_size}")
@@ -140,6 +139,4 @@ class RolloutsConfig:
     """Episode i is reset with seed ``seed * 1_000_003 + i``; actions are sampled from a generator seeded ``seed``."""
 
     def __post_init__(self):
-        for name in ("frames", "n_parallel"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        check_positive(self, "frames", "n_parallel")

@@ -77,4 +77,5 @@ def test_cli_runs_the_quick_chain_and_inspects_it(tmp_path):
     assert "top" in shown.stdout and "random" in shown.stdout and "29 of 147" in shown.stdout
     bad = subprocess.run([str(synth), "run", "teacher", "-p", "quick", "--root", str(tmp_path),
                           "--set", "teacher.load=nope/missing.zip"], capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 2 and "cannot read teacher" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert bad.stderr.strip() == "synth: error: teacher.load: no such file: nope/missing.zip"
