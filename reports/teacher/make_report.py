@@ -48,6 +48,60 @@ def teacher_rows(root: Path) -> list[dict]:
     return rows
 
 
+THRESHOLDS = (0.25, 0.5, 0.9)
+
+
+def threshold_table(teachers: list[dict]) -> list[str]:
+    """Env steps and training wall clock at which each run's validation success first reached a threshold."""
+    lines = ["### Time to a validation success", "",
+             "First validation at or above each level (env steps / training minutes on this machine); "
+             "`-` where the run never got there.", "",
+             "| env | run | state | steps trained | " + " | ".join(f">= {t:.0%}" for t in THRESHOLDS) + " | key |",
+             "|---|---|---|---|" + "---|" * len(THRESHOLDS) + "---|"]
+    for t in teachers:
+        curve = t["curve"]
+        if curve is None or curve.empty or "loaded_from" in t["metrics"]:
+            continue
+        env = t["metrics"].get("env_id") or curve["phase_env"].iloc[-1]
+        name = label(t["config"]) if t["config"] else "(config in the run's .ckpt, still training)"
+        cells = []
+        for level in THRESHOLDS:
+            hit = curve[curve["val_success"] >= level]
+            cells.append("-" if hit.empty else
+                         f"{int(hit['timesteps'].iloc[0]):,} / {hit['wall_s'].iloc[0] / 60:.1f} min")
+        lines.append(f"| {env} | {name} | {t['state']} | {int(curve['timesteps'].iloc[-1]):,} | "
+                     + " | ".join(cells) + f" | `{t['key']}` |")
+    return lines + [""]
+
+
+def other_curves(teachers: list[dict]) -> list[str]:
+    """One panel per other env: the validation curves of its finished teacher runs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [t for t in teachers if t["state"] == "finished" and t["curve"] is not None and not t["curve"].empty
+            and "KeyCorridorS3R3" not in t["metrics"]["env_id"]]
+    envs = sorted({t["metrics"]["env_id"] for t in runs})
+    if not envs:
+        return []
+    fig, axes = plt.subplots(1, len(envs), figsize=(4.2 * len(envs), 3.4), squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        for t in runs:
+            if t["metrics"]["env_id"] == env:
+                ax.plot(t["curve"]["timesteps"], t["curve"]["val_success"], marker=".", label=f"`{t['key']}`")
+        ax.set_title(env.removeprefix("MiniGrid-"), fontsize=9)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("validation success")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(HERE / "learning_curves_other.png", dpi=110)
+    plt.close(fig)
+    return ["![learning curves of the other teachers](learning_curves_other.png)", ""]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--root", default="runs")
@@ -99,7 +153,10 @@ def main() -> None:
     plt.close(fig)
     lines += ["![learning curves](learning_curves.png)", "",
               "Validation: 40 episodes on KeyCorridorS3R3 in sampled mode every ~100k steps; the curve of a run "
-              "still training is read from its checkpoint state.", "", *[p + "\n" for p in args.note]]
+              "still training is read from its checkpoint state.", ""]
+    lines += threshold_table(teachers)
+    lines += other_curves(teachers)
+    lines += [p + "\n" for p in args.note]
 
     lines += ["## Masking validation (top-20% salient vs random-20%, same count, mask value 0)", "",
               "| env | teacher | unmasked | top-20% | random-20% | episodes each | paper | key |",
