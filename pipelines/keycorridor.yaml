@@ -166,6 +166,16 @@ stages:
   evaluate_weak_nosmooth: {stage: evaluate, inputs: {student: finetune_weak_nosmooth, teacher: teacher_weak}}
   evaluate_weak_mono_std: {stage: evaluate, inputs: {student: finetune_weak_mono_std, teacher: teacher_weak}}
   evaluate_weak_mono_teacher: {stage: evaluate, inputs: {student: finetune_weak_mono_teacher, teacher: teacher_weak}}
+  # ---- more fine-tuning seeds for the rows the paper's claim rests on (graph vs monolithic), weak teacher ----
+  finetune_weak_s1: {stage: finetune, inputs: {student: distill_weak, teacher: teacher_weak}, total_timesteps: 1000000, seed: 1}
+  finetune_weak_mono_std_s1:
+    stage: finetune
+    inputs: {student: monolithic_weak, teacher: teacher_weak}
+    student: monolithic
+    total_timesteps: 1000000
+    seed: 1
+  evaluate_weak_s1: {stage: evaluate, inputs: {student: finetune_weak_s1, teacher: teacher_weak}, seed: 1}
+  evaluate_weak_mono_std_s1: {stage: evaluate, inputs: {student: finetune_weak_mono_std_s1, teacher: teacher_weak}, seed: 1}
 report:
   labels:
     evaluate: Saliency graph (ours)
