@@ -176,6 +176,15 @@ stages:
     seed: 1
   evaluate_weak_s1: {stage: evaluate, inputs: {student: finetune_weak_s1, teacher: teacher_weak}, seed: 1}
   evaluate_weak_mono_std_s1: {stage: evaluate, inputs: {student: finetune_weak_mono_std_s1, teacher: teacher_weak}, seed: 1}
+  finetune_weak_s2: {stage: finetune, inputs: {student: distill_weak, teacher: teacher_weak}, total_timesteps: 1000000, seed: 2}
+  finetune_weak_mono_std_s2:
+    stage: finetune
+    inputs: {student: monolithic_weak, teacher: teacher_weak}
+    student: monolithic
+    total_timesteps: 1000000
+    seed: 2
+  evaluate_weak_s2: {stage: evaluate, inputs: {student: finetune_weak_s2, teacher: teacher_weak}, seed: 2}
+  evaluate_weak_mono_std_s2: {stage: evaluate, inputs: {student: finetune_weak_mono_std_s2, teacher: teacher_weak}, seed: 2}
 report:
   labels:
     evaluate: Saliency graph (ours)
