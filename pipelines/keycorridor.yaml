@@ -216,12 +216,20 @@ report:
   tables:
     "Table 5.4 analogue: KeyCorridorS3R3, best teacher":
       teacher: teacher
+      paper: "5.4"
       rows: [evaluate, evaluate_random, evaluate_raw, evaluate_hidden, evaluate_nosmooth, evaluate_mono_std,
              evaluate_mono_teacher, evaluate_distilled]
     "Table 5.4 analogue: KeyCorridorS3R3, teacher of the paper's strength":
       teacher: teacher_weak
+      paper: "5.4"
       rows: [evaluate_weak, evaluate_weak_random, evaluate_weak_raw, evaluate_weak_hidden, evaluate_weak_nosmooth,
              evaluate_weak_mono_std, evaluate_weak_mono_teacher]
-    "Table 5.5 analogue: commitment horizon H (selected K)": [evaluate_h1, evaluate_h5, evaluate_h10, evaluate_h20, evaluate_h50]
-    "Table 5.5 analogue: number of specialists K (H=10) (Fig. 5.13 analogue)": [evaluate_k2, evaluate_k3, evaluate_k4, evaluate_k5, evaluate_k6]
-    "Table 5.5 analogue: DDO-style latent-variable baseline": [evaluate_hmm]
+    "Table 5.5 analogue: commitment horizon H (selected K)":
+      paper: "5.5"
+      rows: [evaluate_h1, evaluate_h5, evaluate_h10, evaluate_h20, evaluate_h50]
+    "Table 5.5 analogue: number of specialists K (H=10) (Fig. 5.13 analogue)":
+      paper: "5.5"
+      rows: [evaluate_k2, evaluate_k3, evaluate_k4, evaluate_k5, evaluate_k6]
+    "Table 5.5 analogue: DDO-style latent-variable baseline":
+      paper: "5.5"
+      rows: [evaluate_hmm]

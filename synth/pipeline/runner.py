@@ -16,7 +16,9 @@ A pipeline file::
 ``stage`` (default: the node's name) and ``inputs`` (default: each slot from the node of
 the same name) are reserved; every other key is a config field of the stage. An optional
 top-level ``report: {labels: {row: "Row label"}, tables: {"Title": [row, ...]}}`` names and
-groups the rows of ``synth report`` without touching any run's key.
+groups the rows of ``synth report`` without touching any run's key; a table may also be
+``{rows: [...], teacher: NODE, paper: "5.4"}`` to name its reference teacher and the chapter's
+table whose numbers stand beside ours (``synth.report.core.PAPER_TABLES``).
 """
 
 from __future__ import annotations
@@ -163,6 +165,12 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
             or not isinstance(report.get("labels", {}), dict) or not isinstance(report.get("tables", {}), dict)):
         raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}` and `tables: {{title: [row, ...]}}` "
                           "(rows are evaluate stages, without a _s<seed> suffix)")
+    for title, spec in (report.get("tables") or {}).items():
+        if isinstance(spec, dict) and not set(spec) - {"rows", "teacher", "paper"} and isinstance(spec.get("rows"), list):
+            continue
+        if not isinstance(spec, list):
+            raise ConfigError(f"{path}: report table {title!r} expects a list of rows or "
+                              "{rows: [...], teacher: NODE, paper: TABLE}")
     stages = raw.get("stages") or {}
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")

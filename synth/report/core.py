@@ -23,16 +23,27 @@ from synth.artifacts import save_json
 from synth.pipeline.runner import Pipeline, cached_run
 from synth.pipeline.store import Run
 
-#: Reference numbers quoted from the chapter (Table 5.4), shown beside ours.
-PAPER_TABLE_5_4 = {
-    "Teacher (reference)": "0.190 / 21.5",
-    "Saliency graph (ours)": "0.248 / 28.5",
-    "Random decomposition": "0.162 / 18.5",
-    "Raw observation clustering": "0.162 / 17.0",
-    "Hidden-state clustering": "0.147 / 16.8",
-    "No temporal smoothing": "0.055 / 7.0",
-    "Monolithic (std. HP)": "0.000 / 0.0",
-    "Monolithic (teacher HP)": "0.000 / 0.0",
+#: Reference numbers quoted from the chapter, by table and row label: "return / SR % / collapse".
+#: A report table names its paper table with ``paper: "5.4"`` in the pipeline's ``report.tables``.
+PAPER_TABLES = {
+    "5.4": {
+        "Teacher (reference)": "0.190 / 21.5 / —",
+        "Saliency graph (ours)": "0.248 ± 0.062 / 28.5 ± 7.4 / 0.31",
+        "Random decomposition": "0.162 ± 0.001 / 18.5 ± 0.0 / 0.16",
+        "Raw observation clustering": "0.162 ± 0.018 / 17.0 ± 1.8 / 0.28",
+        "Hidden-state clustering": "0.147 ± 0.039 / 16.8 ± 3.7 / 0.14",
+        "No temporal smoothing": "0.055 ± 0.028 / 7.0 ± 3.4 / 0.38",
+        "Monolithic (std. HP)": "0.000 / 0.0 / —",
+        "Monolithic (teacher HP)": "0.000 / 0.0 / —",
+    },
+    "5.5": {  # the paper's H sweep is on its K=5 graph
+        "H=1": "0.213 / 24.0 / 0.54", "H=5": "0.277 / 31.5 / 0.60", "H=10": "0.273 / 31.0 / 0.44",
+        "H=20": "0.267 / 30.5 / 0.50", "H=50": "0.270 / 31.5 / 0.56",
+        "K=2": "0.473 ± 0.031 / 54.2 ± 3.4 / 0.39", "K=3": "0.324 ± 0.009 / 37.0 ± 1.0 / 0.41",
+        "K=4": "0.273 ± 0.054 / 31.3 ± 6.3 / 0.32", "K=5": "0.248 ± 0.062 / 28.5 ± 7.4 / 0.31",
+        "K=6": "0.227 / 26.0 / 0.31",
+        "HMM segmentation (K=2, H=10)": "0.398 ± 0.038 / 45.7 ± 4.3 / —",
+    },
 }
 
 SEED_SUFFIX = re.compile(r"^(?P<row>.+)_s(?P<seed>\d+)$")
@@ -216,17 +227,22 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
             teacher_row = teacher_rows.get(spec.get("teacher", ""))
         else:  # by default the first table carries the (first) teacher's reference row
             teacher_row = next(iter(teacher_rows.values()), None) if t_index == 0 else None
+        paper = PAPER_TABLES.get(str(spec.get("paper", ""))) if isinstance(spec, dict) else (
+            PAPER_TABLES["5.4"] if not pipe.report.get("tables") else None)
         present = [row for row in wanted if row in groups]
         absent = [row for row in wanted if row not in groups]
         show_teacher = teacher_row is not None
         if not present and not show_teacher:
             continue
-        md += [f"## {title}", "",
-               "| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | K | H | fine-tune steps | seeds | keys |",
-               "|---|---|---|---|---|---|---|---|---|---|---|"]
+        header = "| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | K | H | fine-tune steps | seeds | keys |"
+        rule = "|---|---|---|---|---|---|---|---|---|---|---|"
+        if paper:
+            header, rule = header + " paper: return / SR (%) / collapse |", rule + "---|"
+        cite = (lambda label: f" {paper.get(label, '—')} |") if paper else (lambda label: "")
+        md += [f"## {title}", "", header, rule]
         if show_teacher:
             md.append(f"| Teacher (reference) | {teacher_row['return']:.3f} | {teacher_row['success_pct']:.1f} | — | — | — "
-                      f"| — | — | — | 1 | `{teacher_row['key']}` |")
+                      f"| — | — | — | 1 | `{teacher_row['key']}` |" + cite("Teacher (reference)"))
         episodes = mode = None
         for row in present:
             nodes = groups[row]
@@ -242,7 +258,7 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
                       f"{_fmt(r['decision_entropy']) if graph else '—'} | {_fmt(r['collapse'], 2) if graph else '—'} | "
                       f"{_fmt(r['switch_rate']) if graph else '—'} | {ms[0]['k'] if graph else '—'} | "
                       f"{ms[0]['horizon'] if graph else '—'} | {', '.join(map(str, r['finetune_steps']))} | {len(nodes)} | "
-                      f"{', '.join(f'`{k}`' for k in r['keys'])} |")
+                      f"{', '.join(f'`{k}`' for k in r['keys'])} |" + cite(_row_label(row, pipe)))
         md.append("")
         if episodes is not None:
             md.append(f"Rows evaluated over {episodes} episodes per seed, actions {mode} (the teacher's reference mode).")
@@ -251,9 +267,9 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
         fig = _sweep_figure(present, groups, runs, dest, t_index)
         if fig:
             md += ["", f"![{title}: success and return against the swept value]({fig})"]
-        if t_index == 0:
-            md.append("Paper (KeyCorridorS3R3, Table 5.4, return / SR %): "
-                      + "; ".join(f"{k} {v}" for k, v in PAPER_TABLE_5_4.items()) + ".")
+        if paper:
+            md.append(f"Paper column: the chapter's Table {spec.get('paper', '5.4') if isinstance(spec, dict) else '5.4'} "
+                      "(KeyCorridorS3R3, mean ± std over its seeds where it gives one), by row label.")
         md.append("")
     for row, nodes in groups.items():
         fig = _copy_figure(runs[nodes[0]], "call_trace.png", dest, nodes[0])

@@ -56,3 +56,27 @@ def test_cli_end_to_end_teacher_to_report(tmp_path):
     status = subprocess.run([sys.executable, "-m", "synth.cli", "status", "-p", str(TINY)],
                             env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path).stdout
     assert status.count("cached") == 9 and "missing" not in status and "stale" not in status
+
+
+def test_report_table_names_its_paper_table_and_bad_specs_are_refused(tiny_runs, tmp_path):
+    import yaml
+
+    from synth.errors import ConfigError
+    from synth.pipeline.runner import load_pipeline
+    from synth.report.core import PAPER_TABLES
+
+    pipe, runs = tiny_runs
+    raw = yaml.safe_load(TINY.read_text())
+    raw["report"] = {"labels": {"evaluate": "Saliency graph (ours)"},
+                     "tables": {"Mine": {"rows": ["evaluate"], "teacher": "teacher", "paper": "5.4"}}}
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    text = build_report(load_pipeline(str(path), root=str(pipe.store.root)), tmp_path / "out").read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| Saliency graph (ours) |"))
+    assert row.endswith(f"`{runs['evaluate'].key[:12]}` | {PAPER_TABLES['5.4']['Saliency graph (ours)']} |")
+    assert "| Teacher (reference) |" in text and "paper: return / SR (%) / collapse" in text
+
+    raw["report"]["tables"]["Mine"] = {"rows": ["evaluate"], "papr": "5.4"}
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError, match="report table 'Mine' expects"):
+        load_pipeline(str(path), root=str(pipe.store.root))
