@@ -227,8 +227,8 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
             teacher_row = teacher_rows.get(spec.get("teacher", ""))
         else:  # by default the first table carries the (first) teacher's reference row
             teacher_row = next(iter(teacher_rows.values()), None) if t_index == 0 else None
-        paper = PAPER_TABLES.get(str(spec.get("paper", ""))) if isinstance(spec, dict) else (
-            PAPER_TABLES["5.4"] if not pipe.report.get("tables") else None)
+        # the chapter's numbers only where a table names its paper table (a pipeline on another env has none)
+        paper = PAPER_TABLES.get(str(spec.get("paper", ""))) if isinstance(spec, dict) else None
         present = [row for row in wanted if row in groups]
         absent = [row for row in wanted if row not in groups]
         show_teacher = teacher_row is not None
@@ -268,7 +268,7 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
         if fig:
             md += ["", f"![{title}: success and return against the swept value]({fig})"]
         if paper:
-            md.append(f"Paper column: the chapter's Table {spec.get('paper', '5.4') if isinstance(spec, dict) else '5.4'} "
+            md.append(f"Paper column: the chapter's Table {spec['paper']} "
                       "(KeyCorridorS3R3, mean ± std over its seeds where it gives one), by row label.")
         md.append("")
     for row, nodes in groups.items():
