@@ -90,7 +90,7 @@ def other_curves(teachers: list[dict]) -> list[str]:
     for ax, env in zip(axes[0], envs):
         for t in runs:
             if t["metrics"]["env_id"] == env:
-                ax.plot(t["curve"]["timesteps"], t["curve"]["val_success"], marker=".", label=f"`{t['key']}`")
+                ax.plot(t["curve"]["timesteps"], t["curve"]["val_success"], marker=".", label=t["key"])
         ax.set_title(env.removeprefix("MiniGrid-"), fontsize=9)
         ax.set_xlabel("env steps")
         ax.set_ylabel("validation success")
