@@ -111,6 +111,21 @@ stages:
     ent_coef: 0.0
     n_epochs: 10
     batch_size: 64
+  # ---- the same recipe with 16 envs x 1024 steps per update (faster PPO, bench_teacher.py): time to the same validation success ----
+  teacher_16envs:
+    stage: teacher
+    env_id: MiniGrid-KeyCorridorS3R3-v0
+    t_max: 200
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 400000}
+      - {env_id: MiniGrid-KeyCorridorS3R2-v0, steps: 600000}
+      - {env_id: MiniGrid-KeyCorridorS3R3-v0, steps: 2000000}
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+    n_envs: 16
+    n_steps: 1024
   # ---- a teacher of the paper's strength (paper: 21.5%): the same recipe stopped early on S3R3 ----
   teacher_weak:
     stage: teacher

@@ -34,7 +34,26 @@ def label(config: dict) -> str:
             f"{config['n_envs']} envs x {config['n_steps']}, {config['architecture']}, seed {config['seed']}")
 
 
+PIPELINES = ("keycorridor", "fourrooms", "unlockpickup", "memory")
+
+
+def node_configs(root: Path) -> dict[str, tuple[str, dict]]:
+    """Key -> (pipeline.node, config) of every teacher node of the paper pipelines, so a run still
+    training (whose work folder holds no manifest yet) is named and described by its config."""
+    from synth.pipeline.config import config_to_dict
+    from synth.pipeline.runner import load_pipeline
+
+    found = {}
+    for name in PIPELINES:
+        pipe = load_pipeline(name, root=str(root))
+        for node, n in pipe.nodes.items():
+            if n.spec.name == "teacher":
+                found[pipe.key(node)[:12]] = (f"{name}.{node}", config_to_dict(n.config))
+    return found
+
+
 def teacher_rows(root: Path) -> list[dict]:
+    named = node_configs(root)
     rows = []
     for manifest_path in sorted((root / "teacher").glob("*/manifest.json")):
         m = load_json(manifest_path)
@@ -43,8 +62,11 @@ def teacher_rows(root: Path) -> list[dict]:
                      "state": "finished", "path": manifest_path.parent})
     for state_path in sorted((root / "teacher").glob(".work-*/.ckpt/state.json")):
         state = load_json(state_path)
-        rows.append({"key": state_path.parts[-3].removeprefix(".work-")[:12], "config": None, "metrics": {},
+        key = state_path.parts[-3].removeprefix(".work-")[:12]
+        rows.append({"key": key, "config": named.get(key, (None, None))[1], "metrics": {},
                      "curve": pd.DataFrame(state["curve"]), "state": "training", "path": state_path})
+    for row in rows:
+        row["node"] = named.get(row["key"], ("-", None))[0]
     return rows
 
 
@@ -56,20 +78,20 @@ def threshold_table(teachers: list[dict]) -> list[str]:
     lines = ["### Time to a validation success", "",
              "First validation at or above each level (env steps / training minutes on this machine); "
              "`-` where the run never got there.", "",
-             "| env | run | state | steps trained | " + " | ".join(f">= {t:.0%}" for t in THRESHOLDS) + " | key |",
-             "|---|---|---|---|" + "---|" * len(THRESHOLDS) + "---|"]
+             "| env | node | run | state | steps trained | " + " | ".join(f">= {t:.0%}" for t in THRESHOLDS) + " | key |",
+             "|---|---|---|---|---|" + "---|" * len(THRESHOLDS) + "---|"]
     for t in teachers:
         curve = t["curve"]
         if curve is None or curve.empty or "loaded_from" in t["metrics"]:
             continue
         env = t["metrics"].get("env_id") or curve["phase_env"].iloc[-1]
-        name = label(t["config"]) if t["config"] else "(config in the run's .ckpt, still training)"
+        name = label(t["config"]) if t["config"] else "(not a pipeline node; config in the run's .ckpt)"
         cells = []
         for level in THRESHOLDS:
             hit = curve[curve["val_success"] >= level]
             cells.append("-" if hit.empty else
                          f"{int(hit['timesteps'].iloc[0]):,} / {hit['wall_s'].iloc[0] / 60:.1f} min")
-        lines.append(f"| {env} | {name} | {t['state']} | {int(curve['timesteps'].iloc[-1]):,} | "
+        lines.append(f"| {env} | `{t['node']}` | {name} | {t['state']} | {int(curve['timesteps'].iloc[-1]):,} | "
                      + " | ".join(cells) + f" | `{t['key']}` |")
     return lines + [""]
 
@@ -137,11 +159,9 @@ def main() -> None:
         env = t["metrics"].get("env_id") or curve["phase_env"].iloc[-1]
         if "KeyCorridorS3R3" not in env:
             continue
-        name = label(t["config"]) if t["config"] else f"{t['key']} (still training)"
-        if t["config"] is None and len(curve) and curve["phase_env"].nunique() == 1:
-            name = f"{t['key']} (still training, {curve['phase_env'].iloc[0]} only)"
-        axes[0].plot(curve["timesteps"], curve["val_success"], marker=".", label=name if len(name) < 70 else name[:67] + "...")
-        axes[1].plot(curve["wall_s"] / 60, curve["val_success"], marker=".", label=name if len(name) < 70 else name[:67] + "...")
+        name = f"{t['node']} ({t['key']}{', still training' if t['state'] != 'finished' else ''})"
+        axes[0].plot(curve["timesteps"], curve["val_success"], marker=".", label=name)
+        axes[1].plot(curve["wall_s"] / 60, curve["val_success"], marker=".", label=name)
     axes[0].set_xlabel("env steps")
     axes[1].set_xlabel("training wall clock (min, this shared 2-core machine)")
     for ax in axes:
