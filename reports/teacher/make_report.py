@@ -84,7 +84,7 @@ def threshold_table(teachers: list[dict]) -> list[str]:
         curve = t["curve"]
         if curve is None or curve.empty or "loaded_from" in t["metrics"]:
             continue
-        env = t["metrics"].get("env_id") or curve["phase_env"].iloc[-1]
+        env = t["metrics"].get("env_id") or (t["config"] or {}).get("env_id") or curve["phase_env"].iloc[-1]
         name = label(t["config"]) if t["config"] else "(not a pipeline node; config in the run's .ckpt)"
         cells = []
         for level in THRESHOLDS:
@@ -156,7 +156,7 @@ def main() -> None:
         curve = t["curve"]
         if curve is None or curve.empty:
             continue
-        env = t["metrics"].get("env_id") or curve["phase_env"].iloc[-1]
+        env = t["metrics"].get("env_id") or (t["config"] or {}).get("env_id") or curve["phase_env"].iloc[-1]
         if "KeyCorridorS3R3" not in env:
             continue
         name = f"{t['node']} ({t['key']}{', still training' if t['state'] != 'finished' else ''})"
