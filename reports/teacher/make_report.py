@@ -67,6 +67,9 @@ def teacher_rows(root: Path) -> list[dict]:
                      "curve": pd.DataFrame(state["curve"]), "state": "training", "path": state_path})
     for row in rows:
         row["node"] = named.get(row["key"], ("-", None))[0]
+        # a training run has no metrics yet: its env is its config's, else its current curriculum phase
+        row["env"] = (row["metrics"].get("env_id") or (row["config"] or {}).get("env_id")
+                      or row["curve"]["phase_env"].iloc[-1])
     return rows
 
 
@@ -84,7 +87,7 @@ def threshold_table(teachers: list[dict]) -> list[str]:
         curve = t["curve"]
         if curve is None or curve.empty or "loaded_from" in t["metrics"]:
             continue
-        env = t["metrics"].get("env_id") or (t["config"] or {}).get("env_id") or curve["phase_env"].iloc[-1]
+        env = t["env"]
         name = label(t["config"]) if t["config"] else "(not a pipeline node; config in the run's .ckpt)"
         cells = []
         for level in THRESHOLDS:
@@ -104,14 +107,14 @@ def other_curves(teachers: list[dict]) -> list[str]:
     import matplotlib.pyplot as plt
 
     runs = [t for t in teachers if t["state"] == "finished" and t["curve"] is not None and not t["curve"].empty
-            and "KeyCorridorS3R3" not in t["metrics"]["env_id"]]
-    envs = sorted({t["metrics"]["env_id"] for t in runs})
+            and "KeyCorridorS3R3" not in t["env"]]
+    envs = sorted({t["env"] for t in runs})
     if not envs:
         return []
     fig, axes = plt.subplots(1, len(envs), figsize=(4.2 * len(envs), 3.4), squeeze=False)
     for ax, env in zip(axes[0], envs):
         for t in runs:
-            if t["metrics"]["env_id"] == env:
+            if t["env"] == env:
                 ax.plot(t["curve"]["timesteps"], t["curve"]["val_success"], marker=".", label=t["key"])
         ax.set_title(env.removeprefix("MiniGrid-"), fontsize=9)
         ax.set_xlabel("env steps")
@@ -156,7 +159,7 @@ def main() -> None:
         curve = t["curve"]
         if curve is None or curve.empty:
             continue
-        env = t["metrics"].get("env_id") or (t["config"] or {}).get("env_id") or curve["phase_env"].iloc[-1]
+        env = t["env"]
         if "KeyCorridorS3R3" not in env:
             continue
         name = f"{t['node']} ({t['key']}{', still training' if t['state'] != 'finished' else ''})"

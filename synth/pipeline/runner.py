@@ -166,9 +166,8 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
         raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}` and `tables: {{title: [row, ...]}}` "
                           "(rows are evaluate stages, without a _s<seed> suffix)")
     for title, spec in (report.get("tables") or {}).items():
-        if isinstance(spec, dict) and not set(spec) - {"rows", "teacher", "paper"} and isinstance(spec.get("rows"), list):
-            continue
-        if not isinstance(spec, list):
+        as_dict = isinstance(spec, dict) and set(spec) <= {"rows", "teacher", "paper"} and isinstance(spec.get("rows"), list)
+        if not (as_dict or isinstance(spec, list)):
             raise ConfigError(f"{path}: report table {title!r} expects a list of rows or "
                               "{rows: [...], teacher: NODE, paper: TABLE}")
     stages = raw.get("stages") or {}
