@@ -18,9 +18,9 @@ import torch
 
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.graph import Executor, two_level_graph
-from synth.routing.config import FinetuneConfig
-from synth.routing.finetune import GraphPPO
-from synth.teacher.core import make_teacher_env
+from synth.finetune.config import FinetuneConfig
+from synth.finetune.trainer import GraphPPO
+from synth.envs.minigrid import make_teacher_env
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 

@@ -27,8 +27,8 @@ from sklearn.cluster import KMeans, MiniBatchKMeans
 from sklearn.metrics import adjusted_rand_score
 from threadpoolctl import threadpool_limits
 
-from synth.cluster import RegimesConfig, discover_regimes
-from synth.cluster.core import (
+from synth.regimes import RegimesConfig, discover_regimes
+from synth.regimes.core import (
     episode_starts_from_lengths,
     fit_pca,
     hmm_segment,

@@ -17,7 +17,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 from synth.saliency.core import saliency_maps
-from synth.teacher.core import action_probs, make_teacher_env, policy_kwargs
+from synth.envs.minigrid import make_teacher_env
+from synth.teacher.core import action_probs, policy_kwargs
 
 
 def frames(n: int) -> np.ndarray:

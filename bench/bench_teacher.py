@@ -24,7 +24,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-from synth.teacher.core import make_teacher_env, policy_kwargs
+from synth.envs.minigrid import make_teacher_env
+from synth.teacher.core import policy_kwargs
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 VARIANTS = {

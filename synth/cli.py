@@ -34,7 +34,7 @@ def _common(p: argparse.ArgumentParser, pipeline_required: bool = True) -> None:
                    help="pipeline name (pipelines/NAME.yaml) or path to a YAML file")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.KEY=VALUE",
                    help="override a config value (repeatable); VALUE is read as YAML")
-    p.add_argument("--root", help="runs root (default: the pipeline's `root`, $SYNTH_RUNS or ./runs)")
+    p.add_argument("--root", help="runs root (default: $SYNTH_RUNS, else the pipeline's `root`, else ./runs)")
 
 
 def cmd_run(args) -> int:
@@ -68,7 +68,7 @@ def cmd_status(args) -> int:
 def _find_run(args):
     from synth.pipeline.registry import all_stages
     from synth.pipeline.runner import cached_run, load_pipeline
-    from synth.pipeline.store import Store
+    from synth.pipeline.store import Store, runs_root
 
     target = args.target
     if args.pipeline:
@@ -81,9 +81,7 @@ def _find_run(args):
             return run
         store = pipe.store
     else:
-        import os
-
-        store = Store(args.root or os.environ.get("SYNTH_RUNS") or "runs")
+        store = Store(runs_root(args.root))
     stages = all_stages()
     if target in stages:
         runs = store.runs(target)
@@ -132,24 +130,13 @@ def cmd_clean(args) -> int:
     from synth.pipeline.runner import load_pipeline
 
     pipe = load_pipeline(args.pipeline, args.overrides, args.root)
-    current = {(n.spec.name, pipe.key(name)[:16]) for name, n in pipe.nodes.items()}
     doomed: list[Path] = []
+    for stage in dict.fromkeys(n.spec.name for n in pipe.nodes.values()):
+        doomed += [p.path for p in pipe.store.partials(stage) if not p.running]
     for name, n in pipe.nodes.items():
-        folder = pipe.store.root / n.spec.name
-        if not folder.is_dir():
-            continue
-        for path in sorted(folder.iterdir()):
-            if path.name.startswith(".work-") and not pipe.store.is_running(n.spec.name, path.name[6:]):
-                doomed.append(path)
-                continue
-            manifest = path / "manifest.json"
-            if path.name.startswith(".") or not manifest.is_file():
-                continue
-            meta = json.loads(manifest.read_text())
-            if meta.get("pipeline") != pipe.name or meta.get("node") != name:
-                continue
-            if args.all or (n.spec.name, path.name) not in current:
-                doomed.append(path)
+        current = pipe.key(name)
+        doomed += [r.path for r in pipe.store.node_runs(n.spec.name, pipe.name, name)
+                   if args.all or r.key != current]
     for path in dict.fromkeys(doomed):
         print(("would remove " if args.dry_run else "removing ") + str(path))
         if not args.dry_run:
@@ -206,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="no progress bars or info logs")
     flags.add_argument("--verbose", "-v", action="store_true", default=argparse.SUPPRESS,
                        help="debug logs and tracebacks")
-    parser = argparse.ArgumentParser(prog="synth", description="Policy graphs: synthesis and hard routing.",
+    parser = argparse.ArgumentParser(prog="synth", description="Policy graphs: synthesis of specialist units from a teacher.",
                                      parents=[flags])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_parser = sub.add_parser
@@ -249,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="run a hand-built policy graph on MiniGrid and print its call trace")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="demo.KEY=VALUE")
-    p.add_argument("--root", help="runs root (default ./runs)")
+    p.add_argument("--root", help="runs root (default: $SYNTH_RUNS, else ./runs)")
     p.set_defaults(fn=cmd_demo)
 
     try:

@@ -10,7 +10,7 @@ from collections import deque
 
 import numpy as np
 
-from synth.graph import RETURN, Delegate, PolicyGraph, Return, RouterUnit, Unit
+from synth.graph import RETURN, PolicyGraph, Return, RouterUnit, Unit
 
 LEFT, RIGHT, FORWARD, PICKUP, TOGGLE = 0, 1, 2, 3, 5
 DIRS = [(1, 0), (0, 1), (-1, 0), (0, -1)]  # MiniGrid agent_dir 0..3: right, down, left, up

@@ -6,7 +6,7 @@ from __future__ import annotations
 from synth.artifacts import load_json, save_json
 from synth.demo.config import DemoConfig
 from synth.demo.core import build_demo_graph
-from synth.environments import make_env
+from synth.envs.minigrid import make_env
 from synth.graph import Executor, format_metrics, format_trace, trace_metrics
 from synth.graph.trace import CallRecord
 from synth.pipeline.registry import StageContext, stage, summary

@@ -1,13 +1,20 @@
-"""Interface environments (BrowserEnv; FilesEnv later), registered with Gymnasium on import.
+"""Every environment synth makes, registered with Gymnasium on import.
+
+* :mod:`synth.envs.minigrid`: MiniGrid as the teacher sees it (``synth/<name>-Egocentric-v0``)
+  and :func:`~synth.envs.minigrid.make_env`, which makes any registered id with a clear error;
+* :mod:`synth.envs.browser`: BrowserEnv, a real Chromium (``BrowserEnv-*``);
+* :mod:`synth.envs.common`: pointer, fovea and action code shared by the interface envs.
 
 >>> import gymnasium as gym, synth.envs
->>> "BrowserEnv-Form-L0-v0" in gym.registry
+>>> "BrowserEnv-Form-L0-v0" in gym.registry and "synth/KeyCorridorS3R3-Egocentric-v0" in gym.registry
 True
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
+
+from synth.envs.minigrid import register_teacher_envs
 
 _BROWSER = "synth.envs.browser.env:BrowserEnv"
 
@@ -52,7 +59,7 @@ def register_envs() -> list[str]:
         # Episode length is the env's own (``max_steps``): it reports ``truncated`` itself, so
         # no TimeLimit wrapper is stacked on top.
         gym.register(id=env_id, entry_point=_BROWSER, kwargs=dict(kwargs), nondeterministic=True)
-    return list(BROWSER_VARIANTS)
+    return [*register_teacher_envs(), *BROWSER_VARIANTS]
 
 
 register_envs()

@@ -29,9 +29,9 @@ STAGE_MODULES = (
     "synth.demo.stage",
     "synth.teacher.stage",
     "synth.saliency.stage",
-    "synth.cluster.stage",
+    "synth.regimes.stage",
     "synth.distill.stage",
-    "synth.routing.stage",
+    "synth.finetune.stage",
 )
 
 _REGISTRY: dict[str, StageSpec] = {}

@@ -4,7 +4,7 @@ A pipeline file::
 
     description: one line
     seed: 0                 # default for every node whose config has a `seed` field
-    root: runs              # optional; else --root, $SYNTH_RUNS or ./runs
+    root: runs              # optional: --root and $SYNTH_RUNS beat it; else ./runs
     stages:
       teacher: {env_id: MiniGrid-KeyCorridorS3R1-v0, total_timesteps: 50000}
       rollouts: {}                       # stage `rollouts`, input `teacher` from node teacher
@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import fnmatch
 import logging
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +36,7 @@ from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
 from synth.pipeline.config import build_config, config_to_dict, parse_override
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
-from synth.pipeline.store import Run, RunWriter, Store, compute_key
+from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
 
 log = logging.getLogger("synth")
 
@@ -146,7 +145,7 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
     Args:
         name: Pipeline name (searched in :func:`pipeline_search_path`) or a YAML path.
         overrides: ``node.key=value`` strings (``--set``), applied before validation.
-        root: Runs root; beats the file's ``root`` and ``$SYNTH_RUNS``.
+        root: Runs root (``--root``); see :func:`synth.pipeline.store.runs_root` for the order.
     """
     path = find_pipeline(name)
     try:
@@ -192,7 +191,7 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
                               f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
         stages[node][key] = value
     seed = raw.get("seed")
-    root_dir = root or os.environ.get("SYNTH_RUNS") or raw.get("root") or "runs"
+    root_dir = runs_root(root, raw.get("root"))
     nodes: dict[str, Node] = {}
     for node_name, entry in stages.items():
         spec = get_stage(str(entry.pop("stage", node_name)))
@@ -258,8 +257,7 @@ def _diff(old: Any, new: Any, prefix: str) -> list[str]:
 def why_rerun(pipeline: Pipeline, node: str) -> str:
     """DVC-style reason a node has no cached run: what changed since its last run."""
     n = pipeline.nodes[node]
-    previous = [r for r in pipeline.store.runs(n.spec.name)
-                if r.manifest.get("node") == node and r.manifest.get("pipeline") == pipeline.name]
+    previous = pipeline.store.node_runs(n.spec.name, pipeline.name, node)
     if not previous:
         return "no previous run"
     last = previous[-1].manifest

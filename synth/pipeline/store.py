@@ -28,6 +28,18 @@ from synth.errors import ArtifactError
 
 MANIFEST = "manifest.json"
 KEY_DIR_LEN = 16
+WORK_PREFIX, LOCK_PREFIX = ".work-", ".lock-"
+DEFAULT_ROOT = "runs"
+
+
+def runs_root(cli_root: str | os.PathLike | None = None,
+              pipeline_root: str | os.PathLike | None = None) -> Path:
+    """The runs root, first of: ``--root``, ``$SYNTH_RUNS``, the pipeline file's ``root``, ``./runs``.
+
+    >>> str(runs_root("elsewhere", "ignored"))
+    'elsewhere'
+    """
+    return Path(cli_root or os.environ.get("SYNTH_RUNS") or pipeline_root or DEFAULT_ROOT)
 
 #: Distributions whose versions every manifest records.
 TRACKED_PACKAGES = (
@@ -87,6 +99,20 @@ def file_table(folder: Path) -> list[dict[str, Any]]:
 
 
 @dataclass(frozen=True)
+class Partial:
+    """The work folder of a run that has not finished: in progress (locked) or interrupted."""
+
+    stage: str
+    key_prefix: str
+    path: Path
+    running: bool
+
+    def checkpoint(self, name: str) -> Path:
+        """Path of a file in the partial run's checkpoint folder (it may not exist)."""
+        return self.path / ".ckpt" / name
+
+
+@dataclass(frozen=True)
 class Run:
     """A finished run in the store."""
 
@@ -134,10 +160,14 @@ class Store:
         return self.root / stage / key[:KEY_DIR_LEN]
 
     def work_dir(self, stage: str, key: str) -> Path:
-        return self.root / stage / f".work-{key[:KEY_DIR_LEN]}"
+        return self.root / stage / f"{WORK_PREFIX}{key[:KEY_DIR_LEN]}"
 
     def lock_path(self, stage: str, key: str) -> Path:
-        return self.root / stage / f".lock-{key[:KEY_DIR_LEN]}"
+        return self.root / stage / f"{LOCK_PREFIX}{key[:KEY_DIR_LEN]}"
+
+    def stages(self) -> list[str]:
+        """Names of the stage folders under the root."""
+        return sorted(p.name for p in self.root.glob("*") if p.is_dir()) if self.root.is_dir() else []
 
     def get(self, stage: str, key: str) -> Run | None:
         """The finished run for ``(stage, key)``, or None."""
@@ -153,11 +183,10 @@ class Store:
         return Run(stage=manifest["stage"], key=manifest["key"], path=path, manifest=manifest)
 
     def runs(self, stage: str | None = None) -> list[Run]:
-        """All finished runs (of one stage, or all), oldest first."""
-        folders = [self.root / stage] if stage else sorted(p for p in self.root.glob("*") if p.is_dir())
+        """All finished runs (of one stage, or all), oldest first; unreadable manifests are passed over."""
         found = []
-        for folder in folders:
-            for path in sorted(folder.glob("*")):
+        for name in [stage] if stage else self.stages():
+            for path in sorted((self.root / name).glob("*")):
                 if path.name.startswith(".") or not (path / MANIFEST).is_file():
                     continue
                 try:
@@ -165,6 +194,20 @@ class Store:
                 except ArtifactError:
                     continue
         return sorted(found, key=lambda r: r.manifest.get("finished", ""))
+
+    def node_runs(self, stage: str, pipeline: str, node: str) -> list[Run]:
+        """Finished runs of one pipeline node (any config), oldest first."""
+        return [r for r in self.runs(stage)
+                if r.manifest.get("pipeline") == pipeline and r.manifest.get("node") == node]
+
+    def partials(self, stage: str | None = None) -> list[Partial]:
+        """Work folders of runs not finished (of one stage, or all), each marked running or not."""
+        found = []
+        for name in [stage] if stage else self.stages():
+            for path in sorted((self.root / name).glob(f"{WORK_PREFIX}*")):
+                prefix = path.name.removeprefix(WORK_PREFIX)
+                found.append(Partial(name, prefix, path, self.is_running(name, prefix)))
+        return found
 
     def find(self, key_prefix: str) -> list[Run]:
         """Finished runs whose key starts with ``key_prefix``."""

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from synth.artifacts import load_npz, save_json, save_npz
+from synth.envs.minigrid import make_teacher_env
 from synth.pipeline.registry import StageContext, stage, summary
 from synth.pipeline.store import Run
 from synth.saliency.config import MaskingConfig, SaliencyConfig
@@ -21,9 +22,9 @@ from synth.saliency.core import (
     apply_mask, masked_count, random_fraction_mask, saliency_maps, top_fraction_mask,
 )
 from synth.teacher.core import (
-    action_probs, choose_actions, make_teacher_env, probs_and_hidden, run_episodes, torch_threads,
+    HELD_OUT_SEED, action_probs, choose_actions, probs_and_hidden, run_episodes, torch_threads,
 )
-from synth.teacher.stage import HELD_OUT_SEED, teacher_of
+from synth.teacher.loading import teacher_of
 
 CHANNELS = ("object", "colour", "state")
 ACTIONS = ("left", "right", "forward", "pickup", "drop", "toggle", "done")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from synth.errors import ConfigError
-from synth.environments import resolve_env_id
+from synth.envs.minigrid import resolve_env_id
 from synth.pipeline.config import check_positive
 
 Architecture = Literal["cnn", "mlp"]

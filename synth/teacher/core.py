@@ -3,7 +3,7 @@
 No paths and no prints here: the stage functions in :mod:`synth.teacher.stage` do the I/O.
 
 The teacher sees MiniGrid's 7x7x3 egocentric image (object, colour, state index per cell,
-indexed ``[x, y, channel]`` as MiniGrid encodes it). :class:`EgocentricImage` keeps the raw
+indexed ``[x, y, channel]`` as MiniGrid encodes it). :class:`synth.envs.minigrid.EgocentricImage` keeps the raw
 integer codes with tight bounds, so SB3 neither transposes nor divides them by 255: the
 policy's input is exactly the observation, and a saliency map has the observation's shape.
 """
@@ -17,44 +17,17 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 import torch
+from minigrid.core.constants import OBJECT_TO_IDX
 from gymnasium import spaces
-from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from synth.environments import make_env
+from synth.envs.minigrid import make_teacher_env
 
-#: Largest code per channel of MiniGrid's image encoding (object, colour, door state).
-CHANNEL_MAX = (max(OBJECT_TO_IDX.values()), max(COLOR_TO_IDX.values()), max(STATE_TO_IDX.values()))
 HIDDEN_DIM = 64
 """Width of the teacher's last hidden layer (the "64-unit layer" stored in D)."""
-
-
-class EgocentricImage(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """MiniGrid's egocentric ``image`` alone, as uint8 codes bounded per channel.
-
-    Unlike minigrid's ``ImgObsWrapper`` (bounds 0..255) the space is not an SB3 "image
-    space", so SB3 feeds the codes to the network unchanged, in the ``(7, 7, 3)`` layout.
-    """
-
-    def __init__(self, env: gym.Env):
-        gym.utils.RecordConstructorArgs.__init__(self)
-        gym.ObservationWrapper.__init__(self, env)
-        shape = env.observation_space["image"].shape
-        high = np.broadcast_to(np.array(CHANNEL_MAX, dtype=np.uint8), shape).copy()
-        self.observation_space = spaces.Box(low=0, high=high, shape=shape, dtype=np.uint8)
-
-    def observation(self, observation):
-        return observation["image"]
-
-
-def make_teacher_env(env_id: str, t_max: int) -> gym.Env:
-    """The env a teacher trains and is evaluated on: ``env_id`` with ``max_steps=t_max``.
-
-    >>> make_teacher_env("KeyCorridorS3R1", 200).observation_space.shape
-    (7, 7, 3)
-    """
-    return EgocentricImage(make_env(env_id, max_steps=t_max))
+#: Offsets of the episode seeds of each use of the target env, so they never overlap.
+VALIDATION_SEED, EVALUATION_SEED, HELD_OUT_SEED = 1_000_000, 2_000_000, 3_000_000
 
 
 class PaperCNN(BaseFeaturesExtractor):
@@ -293,3 +266,26 @@ def carried_object(env: gym.Env) -> dict[str, int]:
     """The object index the agent carries (0 when empty): marks phases such as "has the key"."""
     carrying = env.unwrapped.carrying
     return {"carrying": OBJECT_TO_IDX[carrying.type] if carrying is not None else 0}
+
+
+def dataset_arrays(eps: Episodes) -> dict[str, np.ndarray]:
+    """The arrays of ``rollouts.npz`` from recorded episodes (see docs/ARTIFACTS.md)."""
+    lengths = eps.episode_length
+    episode_index = np.repeat(np.arange(len(lengths), dtype=np.int32), lengths)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    step_index = (np.arange(lengths.sum()) - np.repeat(starts, lengths)).astype(np.int32)
+    return {
+        "obs": eps.steps["obs"].astype(np.uint8),
+        "actions": eps.steps["actions"].astype(np.int64),
+        "rewards": eps.steps["rewards"].astype(np.float32),
+        "episode_starts": step_index == 0,
+        "step_index": step_index,
+        "episode_index": episode_index,
+        "probs": eps.steps["probs"].astype(np.float32),
+        "hidden": eps.steps["hidden"].astype(np.float32),
+        "carrying": eps.steps["carrying"].astype(np.int8),
+        "episode_success": eps.episode_success,
+        "episode_return": eps.episode_return,
+        "episode_length": lengths,
+        "episode_seed": eps.episode_seed,
+    }

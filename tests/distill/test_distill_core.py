@@ -68,7 +68,7 @@ def test_distill_is_seeded():
 
 
 def test_student_graph_respects_horizon_in_minigrid():
-    from synth.teacher.core import make_teacher_env
+    from synth.envs.minigrid import make_teacher_env
 
     env = make_teacher_env("MiniGrid-KeyCorridorS3R1-v0", 60)
     graph = student_graph(RouterNet("cnn", OBS, 3), [PolicyNet("cnn", OBS, 7) for _ in range(3)],

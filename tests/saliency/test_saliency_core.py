@@ -13,7 +13,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from synth.saliency.core import (
     apply_mask, masked_count, normalise, random_fraction_mask, saliency_maps, top_fraction_mask,
 )
-from synth.teacher.core import action_probs, make_teacher_env, policy_kwargs
+from synth.envs.minigrid import make_teacher_env
+from synth.teacher.core import action_probs, policy_kwargs
 
 
 def test_saliency_of_a_linear_softmax_policy_is_the_analytic_gradient():

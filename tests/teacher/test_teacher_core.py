@@ -13,10 +13,9 @@ from synth.errors import ConfigError
 from synth.pipeline.config import build_config
 from synth.teacher.config import TeacherConfig
 from synth.teacher.core import (
-    HIDDEN_DIM, MemorylessMLP, PaperCNN, choose_actions, make_teacher_env, policy_actor, policy_kwargs,
+    HIDDEN_DIM, MemorylessMLP, dataset_arrays, PaperCNN, choose_actions, make_teacher_env, policy_actor, policy_kwargs,
     probs_and_hidden, run_episodes,
 )
-from synth.teacher.stage import dataset_arrays
 
 
 @pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")

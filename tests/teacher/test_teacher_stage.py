@@ -18,7 +18,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from synth.artifacts import load_json, load_npz
 from synth.errors import StageError
-from synth.teacher.stage import load_policy
+from synth.teacher.loading import load_policy
 
 from tiny_teacher import run_quick
 

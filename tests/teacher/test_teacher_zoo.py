@@ -8,7 +8,7 @@ import pytest
 
 from synth.artifacts import load_json, sha256_file
 from synth.teacher.core import evaluate
-from synth.teacher.stage import load_policy
+from synth.teacher.loading import load_policy
 
 ZOO = Path(__file__).resolve().parents[2] / "zoo"
 TEACHERS = sorted(p.parent for p in ZOO.glob("*/teacher.zip"))

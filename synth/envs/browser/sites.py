@@ -340,7 +340,7 @@ def generate_web(
                 rng.randint(0, len(paras)),
                 f"<p>Elsewhere: <a href='http://{other}/'>{other.split('.')[0]} home</a>.</p>",
             )
-            web.add_page(h, s, titles[(h, s)], f"<nav><a href='/'>home</a></nav>" + "".join(paras))
+            web.add_page(h, s, titles[(h, s)], "<nav><a href='/'>home</a></nav>" + "".join(paras))
             web.sentences[(h, s)] = sents
         if h.startswith("forms."):
             web.add_form(

@@ -1,4 +1,4 @@
-"""The synthesis stages after saliency, on the tiny pipeline (real training, tiny budgets)."""
+"""The finetune and evaluate stages on the tiny pipeline (real training, tiny budgets)."""
 
 import os
 import signal
@@ -9,9 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from synth.artifacts import load_json, load_npz
-from synth.distill.stage import load_student
-from synth.distill.nets import param_count
+from synth.artifacts import load_json
 from synth.pipeline.runner import load_pipeline, pipeline_status
 
 from pathlib import Path
@@ -19,20 +17,6 @@ from pathlib import Path
 TINY = Path(__file__).parents[1] / "data" / "tiny.yaml"
 
 pytestmark = pytest.mark.slow
-
-
-def test_regimes_labels_and_tables(tiny_runs):
-    pipe, runs = tiny_runs
-    reg = runs["regimes"]
-    labels = load_npz(reg.file("labels.npz"))
-    frames = runs["rollouts"].metrics["frames"]
-    assert labels["labels"].shape == labels["raw_labels"].shape == (frames,)
-    assert reg.metrics["k"] in (2, 3) and reg.metrics["selected_k"] == reg.metrics["k"]
-    assert reg.metrics["pca_variance_kept"] >= 0.95
-    assert abs(sum(reg.metrics["sizes_pct"]) - 100) < 1e-6
-    assert reg.metrics["mean_segment_smoothed"] >= reg.metrics["mean_segment_raw"]
-    for fig in ("pca.png", "timelines.png"):
-        assert reg.file(fig).stat().st_size > 1000
 
 
 def test_distilled_graph_respects_horizon_in_evaluation(tiny_runs):
@@ -45,23 +29,6 @@ def test_distilled_graph_respects_horizon_in_evaluation(tiny_runs):
         assert all(c["duration"] == h and c["ended"] == "forced" for c in calls[:-1])
         assert calls[-1]["ended"] == "episode_end" and 1 <= calls[-1]["duration"] <= h
     assert runs["evaluate"].metrics["forced_return_pct"] == 100.0
-
-
-def test_monolithic_matches_pool_parameters(tiny_runs):
-    _, runs = tiny_runs
-    _, specialists, meta = load_student(runs["distill"])
-    pool = sum(param_count(s) for s in specialists)
-    _, (mono,), mono_meta = load_student(runs["monolithic"])
-    assert abs(param_count(mono) - pool) / pool < 0.05
-    assert runs["monolithic"].metrics["pool_params"] == pool
-    assert runs["evaluate_mono"].metrics["kind"] == "monolithic"
-
-
-def test_distillation_reduced_kl(tiny_runs):
-    _, runs = tiny_runs
-    rows = load_json(runs["distill"].file("distill.json"))["specialists"]
-    trained = [r for r in rows if r["val_frames"] > 0]
-    assert trained and all(r["kl_after"] < r["kl_before"] for r in trained)
 
 
 def test_finetune_checkpoints_and_resumes_after_sigkill(tiny_runs, tmp_path):

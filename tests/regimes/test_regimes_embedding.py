@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synth.cluster.core import (
+from synth.regimes.core import (
     fit_pca,
     flatten_features,
     kmeans_sweep,

@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # the heavy imports are deferred to the functions that need t
     from hmmlearn.hmm import GaussianHMM
     from sklearn.decomposition import PCA
 
-    from synth.cluster.config import RegimesConfig
+    from synth.regimes.config import RegimesConfig
 
 
 # --------------------------------------------------------------------------------------------

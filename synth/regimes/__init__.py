@@ -1,10 +1,10 @@
 """Regime discovery (Section 5.6): features -> PCA -> K-means over K (or HMM, or random) ->
-per-episode smoothing. The maths lives in :mod:`synth.cluster.core`, the config in
-:mod:`synth.cluster.config`.
+per-episode smoothing. The maths lives in :mod:`synth.regimes.core`, the config in
+:mod:`synth.regimes.config`.
 """
 
-from synth.cluster.config import RegimesConfig
-from synth.cluster.core import (
+from synth.regimes.config import RegimesConfig
+from synth.regimes.core import (
     KMeansSweep,
     Regimes,
     SegmentStats,

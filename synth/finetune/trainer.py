@@ -30,7 +30,7 @@ from torch import nn
 
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.graph import Delegate, Executor, PolicyGraph, Unit, two_level_graph
-from synth.routing.config import FinetuneConfig
+from synth.finetune.config import FinetuneConfig
 
 
 def _log_softmax_np(logits: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from synth.cluster.core import (
+from synth.regimes.core import (
     episode_lengths,
     episode_slices,
     episode_starts_from_lengths,

@@ -9,19 +9,19 @@ import torch
 from synth.artifacts import load_state_dict, save_json, save_state_dict
 from synth.distill.core import student_graph
 from synth.distill.nets import PolicyNet, RouterNet
-from synth.distill.stage import load_student, save_student
+from synth.distill.loading import load_student, save_student
 from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format_trace, trace_metrics, two_level_graph
 from synth.pipeline.registry import StageContext, stage, summary
 from synth.pipeline.store import Run
-from synth.routing.config import EvaluateConfig, FinetuneConfig
-from synth.routing.finetune import GraphPPO
+from synth.finetune.config import EvaluateConfig, FinetuneConfig
+from synth.finetune.trainer import GraphPPO
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
 
 
 def _teacher_probs_fn(ctx: StageContext):
     from synth.teacher.core import action_probs
-    from synth.teacher.stage import TEACHER_FILE, load_policy
+    from synth.teacher.loading import TEACHER_FILE, load_policy
 
     policy = load_policy(ctx.inputs["teacher"].file(TEACHER_FILE)).policy
 
@@ -46,7 +46,7 @@ def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon:
        headline="success_rate_last", resumable=True)
 def finetune(ctx: StageContext) -> dict:
     """PPO on the whole graph: router on call-level transitions, specialists on unit-local steps."""
-    from synth.teacher.core import make_teacher_env
+    from synth.envs.minigrid import make_teacher_env
 
     cfg: FinetuneConfig = ctx.config
     torch.set_num_threads(cfg.torch_threads)
@@ -110,7 +110,7 @@ def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
 @stage("evaluate", config=EvaluateConfig, inputs=("student", "teacher"), version="1", headline="success_rate")
 def evaluate(ctx: StageContext) -> dict:
     """Run the student graph for N episodes in the teacher's reference mode and measure its traces."""
-    from synth.teacher.core import make_teacher_env
+    from synth.envs.minigrid import make_teacher_env
 
     cfg: EvaluateConfig = ctx.config
     torch.set_num_threads(1)
@@ -145,7 +145,7 @@ def _call_trace_strip(ctx, graph, meta, cfg, episodes) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from synth.teacher.core import make_teacher_env
+    from synth.envs.minigrid import make_teacher_env
 
     pick = next((i for i, e in enumerate(episodes) if e.success), 0)
     env = make_teacher_env(meta["env_id"], meta["t_max"])

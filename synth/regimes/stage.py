@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 
 from synth.artifacts import load_npz, save_json, save_npz
-from synth.cluster.config import RegimesConfig
-from synth.cluster.core import discover_regimes, episode_lengths, regime_table, segment_stats
+from synth.regimes.config import RegimesConfig
+from synth.regimes.core import discover_regimes, episode_lengths, regime_table, segment_stats
 from synth.errors import StageError
 from synth.pipeline.registry import StageContext, stage, summary
 from synth.pipeline.store import Run

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from synth.cluster import RegimesConfig, discover_regimes
-from synth.cluster.core import episode_starts_from_lengths, segments, smooth_labels
+from synth.regimes import RegimesConfig, discover_regimes
+from synth.regimes.core import episode_starts_from_lengths, segments, smooth_labels
 from synth.errors import ConfigError
 
 
@@ -24,7 +24,7 @@ def test_every_field_has_a_docstring():
     import ast
     import inspect
 
-    import synth.cluster.config as module
+    import synth.regimes.config as module
 
     tree = ast.parse(inspect.getsource(module))
     body = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "RegimesConfig").body

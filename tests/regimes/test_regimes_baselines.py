@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from synth.cluster.core import (
+from synth.regimes.core import (
     episode_slices,
     episode_starts_from_lengths,
     hmm_segment,

@@ -1,0 +1,130 @@
+"""MiniGrid as the teacher sees it, and one place to make any environment by id.
+
+MiniGrid ids may be written short: ``KeyCorridorS3R3`` means ``MiniGrid-KeyCorridorS3R3-v0``;
+an unknown id is one :class:`~synth.errors.ConfigError` line with the closest registered id.
+
+## Teacher view (``synth/MiniGrid-Egocentric-v0`` and the named variants below)
+
+The MiniGrid env wrapped in :class:`EgocentricImage`, with MiniGrid's own ``max_steps`` set to
+the teacher's episode limit ``t_max``: exactly what the teacher, the students and the
+fine-tuning stages see.
+
+### Action Space
+MiniGrid's ``Discrete(7)``: left, right, forward, pickup, drop, toggle, done.
+
+### Observation Space
+``Box(0, CHANNEL_MAX, (7, 7, 3), uint8)``: the egocentric 7x7 view, one (object, colour,
+state) code triple per cell, indexed ``[x, y, channel]`` as MiniGrid encodes it.
+
+### Rewards
+MiniGrid's: ``1 - 0.9 * (step_count / max_steps)`` on success, else 0.
+
+### Termination
+Terminated on success (or on failure where the task has one); truncated at ``t_max`` steps.
+
+### Registered Configurations
+``synth/MiniGrid-Egocentric-v0`` (``env_id`` and ``t_max`` as kwargs) and, at the chapter's
+``t_max``, ``synth/<name>-Egocentric-v0`` for each of :data:`TEACHER_ENVS`:
+
+>>> import gymnasium as gym, synth.envs
+>>> gym.make("synth/KeyCorridorS3R3-Egocentric-v0").observation_space.shape
+(7, 7, 3)
+>>> env = gym.make("synth/MiniGrid-Egocentric-v0", env_id="FourRooms", t_max=100)
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
+
+from synth.errors import ConfigError, did_you_mean
+
+
+def _register_all() -> None:
+    importlib.import_module("minigrid")  # registers MiniGrid-* ids
+    importlib.import_module("synth.envs")  # the teacher view, BrowserEnv and friends
+
+
+def resolve_env_id(env_id: str) -> str:
+    """Full registered id for ``env_id`` (short MiniGrid names accepted).
+
+    Raises:
+        ConfigError: Unknown id, with the closest registered one suggested.
+    """
+    _register_all()
+    if env_id in gym.registry:
+        return env_id
+    long = f"MiniGrid-{env_id}-v0"
+    if long in gym.registry:
+        return long
+    names = list(gym.registry)
+    short = [n.removeprefix("MiniGrid-").removesuffix("-v0") for n in names if n.startswith("MiniGrid-")]
+    # a short name gets a short suggestion (not the BabyAI twin of the MiniGrid env)
+    first, second = (short, names) if "-v" not in env_id else (names, short)
+    hint = did_you_mean(env_id, first) or did_you_mean(env_id, second)
+    raise ConfigError(f"unknown env id `{env_id}`.{hint} (MiniGrid ids look like "
+                      "MiniGrid-KeyCorridorS3R3-v0 or KeyCorridorS3R3)")
+
+
+def make_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gym.make`` with id resolution and a one-line error for bad ids."""
+    return gym.make(resolve_env_id(env_id), **kwargs)
+
+
+#: Largest code per channel of MiniGrid's image encoding (object, colour, door state).
+CHANNEL_MAX = (max(OBJECT_TO_IDX.values()), max(COLOR_TO_IDX.values()), max(STATE_TO_IDX.values()))
+
+
+class EgocentricImage(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """MiniGrid's egocentric ``image`` alone, as uint8 codes bounded per channel.
+
+    Unlike minigrid's ``ImgObsWrapper`` (bounds 0..255) the space is not an SB3 "image
+    space", so SB3 feeds the codes to the network unchanged, in the ``(7, 7, 3)`` layout.
+    """
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        shape = env.observation_space["image"].shape
+        high = np.broadcast_to(np.array(CHANNEL_MAX, dtype=np.uint8), shape).copy()
+        self.observation_space = spaces.Box(low=0, high=high, shape=shape, dtype=np.uint8)
+
+    def observation(self, observation):
+        return observation["image"]
+
+
+def make_teacher_env(env_id: str, t_max: int) -> gym.Env:
+    """The env a teacher trains and is evaluated on: ``env_id`` with ``max_steps=t_max``.
+
+    >>> make_teacher_env("KeyCorridorS3R1", 200).observation_space.shape
+    (7, 7, 3)
+    """
+    return EgocentricImage(make_env(env_id, max_steps=t_max))
+
+
+#: The chapter's MiniGrid envs (and the quick pipeline's) with the episode limit used for them.
+TEACHER_ENVS: dict[str, int] = {
+    "KeyCorridorS3R1": 200,
+    "KeyCorridorS3R3": 200,
+    "FourRooms": 300,
+    "Unlock": 500,
+    "UnlockPickup": 500,
+    "MemoryS13": 200,
+}
+
+
+def register_teacher_envs() -> list[str]:
+    """Register the teacher's view as Gymnasium ids (idempotent); returns the ids."""
+    ids = {"synth/MiniGrid-Egocentric-v0": {}}
+    ids.update({f"synth/{name}-Egocentric-v0": {"env_id": name, "t_max": t_max}
+                for name, t_max in TEACHER_ENVS.items()})
+    for env_id, kwargs in ids.items():
+        if env_id not in gym.registry:
+            # MiniGrid reports truncation itself (max_steps = t_max): no TimeLimit on top
+            gym.register(id=env_id, entry_point="synth.envs.minigrid:make_teacher_env", kwargs=kwargs)
+    return list(ids)

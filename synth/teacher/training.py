@@ -1,0 +1,174 @@
+"""Training a teacher: PPO through its curriculum, with periodic validation, best-checkpoint
+selection and checkpoints a killed run resumes from.
+
+The stage (:mod:`synth.teacher.stage`) only builds a :class:`TeacherTrainer` over its work
+folder and writes what it returns.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from synth.artifacts import load_json, save_json
+from synth.envs.minigrid import make_teacher_env, resolve_env_id
+from synth.teacher.config import TeacherConfig
+from synth.teacher.core import VALIDATION_SEED, evaluate, policy_kwargs
+
+log = logging.getLogger(__name__)
+
+CURVE_COLUMNS = ["timesteps", "phase_env", "val_success", "val_return", "train_return", "wall_s"]
+
+
+def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
+    """The teacher's vectorised training env for one curriculum phase."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    cls = SubprocVecEnv if cfg.vec_env == "subproc" else DummyVecEnv
+    return make_vec_env(make_teacher_env, n_envs=cfg.n_envs, seed=seed, vec_env_cls=cls,
+                        env_kwargs={"env_id": env_id, "t_max": cfg.t_max})
+
+
+def new_model(cfg: TeacherConfig, env, tensorboard_log: str | None = None):
+    """A fresh SB3 PPO with the config's hyperparameters."""
+    from stable_baselines3 import PPO
+
+    return PPO("MlpPolicy", env, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps,
+               batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, gamma=cfg.gamma,
+               gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
+               vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm,
+               policy_kwargs=policy_kwargs(cfg.architecture), seed=cfg.seed, device="cpu", verbose=0,
+               tensorboard_log=tensorboard_log)
+
+
+def save_atomic(model, path: Path) -> None:
+    """``model.save`` to a temporary name, then renamed: a kill never leaves half a zip."""
+    tmp = path.with_name(path.stem + ".tmp.zip")
+    model.save(tmp)
+    os.replace(tmp, path)
+
+
+class ValidationCallback(BaseCallback):
+    """Validates and checkpoints at the start of a rollout once ``validate_every`` steps have
+    passed, collects finished episodes' returns and advances the trainer's progress bar."""
+
+    def __init__(self, trainer: TeacherTrainer, phase: str):
+        super().__init__()
+        self.trainer, self.phase = trainer, phase
+
+    def _on_rollout_start(self) -> None:
+        if self.model.num_timesteps >= self.trainer.state["next_validation"]:
+            self.trainer.validate_and_checkpoint(self.model, self.phase)
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", ()):
+            if "episode" in info:
+                self.trainer.recent_returns.append(float(info["episode"]["r"]))
+        if self.trainer.bar is not None:
+            self.trainer.bar.update(self.training_env.num_envs)
+        return True
+
+
+class TeacherTrainer:
+    """PPO through the curriculum with validation and checkpoints in ``ckpt``.
+
+    Args:
+        cfg: The teacher config.
+        ckpt: Checkpoint folder (``last.zip``, ``best.zip``, ``state.json``); a run that finds
+            ``last.zip`` there resumes from it.
+        progress: ``progress(total=, desc=, unit=)`` returning a tqdm-like bar, or None.
+        tensorboard_log: Folder for SB3's TensorBoard event files, or None.
+    """
+
+    def __init__(self, cfg: TeacherConfig, ckpt: Path, progress: Callable | None = None,
+                 tensorboard_log: str | None = None):
+        self.cfg, self.ckpt, self.progress, self.tensorboard_log = cfg, ckpt, progress, tensorboard_log
+        self.ckpt.mkdir(parents=True, exist_ok=True)
+        state_path = self.ckpt / "state.json"
+        self.state = load_json(state_path) if state_path.is_file() else {
+            "next_validation": 0, "best": None, "curve": [], "train_seconds": 0.0,
+            "resumes": 0,
+        }
+        self.recent_returns: list[float] = []
+        self.bar = None
+        self._t0 = time.time()
+
+    @property
+    def resuming(self) -> bool:
+        return (self.ckpt / "last.zip").is_file()
+
+    def validate_and_checkpoint(self, model, phase: str) -> None:
+        """Evaluate on the target env, keep the best checkpoint, write the last one and the state."""
+        cfg = self.cfg
+        t = int(model.num_timesteps)
+        val = evaluate(model.policy, cfg.env_id, cfg.t_max, cfg.validate_episodes, cfg.reference_mode,
+                       seed=VALIDATION_SEED + cfg.seed)
+        elapsed = self.state["train_seconds"] + time.time() - self._t0
+        row = {"timesteps": t, "phase_env": phase, "val_success": val.success_rate,
+               "val_return": float(val.episode_return.mean()),
+               "train_return": float(np.mean(self.recent_returns)) if self.recent_returns else None,
+               "wall_s": round(elapsed, 1)}
+        self.state["curve"].append(row)
+        self.recent_returns = []
+        if model.logger is not None:
+            model.logger.record("validation/success", row["val_success"])
+            model.logger.record("validation/return", row["val_return"])
+        score = [val.success_rate, row["val_return"]]
+        if self.state["best"] is None or score > self.state["best"]["score"]:
+            self.state["best"] = {"score": score, "timesteps": t}
+            save_atomic(model, self.ckpt / "best.zip")
+        save_atomic(model, self.ckpt / "last.zip")
+        self.state["next_validation"] = t + cfg.validate_every
+        self.state["train_seconds"] = elapsed
+        self._t0 = time.time()
+        save_json(self.ckpt / "state.json.tmp", self.state)
+        os.replace(self.ckpt / "state.json.tmp", self.ckpt / "state.json")
+        log.info("teacher: %d steps (%s) validation success %.2f return %.3f", t, phase,
+                 val.success_rate, row["val_return"])
+
+    def _model_for_phase(self, model, env, end: int):
+        """The model to train in a phase: loaded from ``last.zip`` on resume, fresh, or reused."""
+        from stable_baselines3 import PPO
+
+        if model is not None:
+            model.set_env(env)
+            return model
+        if not self.resuming:
+            return new_model(self.cfg, env, self.tensorboard_log)
+        model = PPO.load(self.ckpt / "last.zip", env=env, device="cpu",
+                         tensorboard_log=self.tensorboard_log)
+        if self.bar is not None:
+            self.bar.update(int(model.num_timesteps))
+        return model
+
+    def train(self):
+        """Train through every curriculum phase (resuming if a checkpoint exists); return the last model."""
+        cfg = self.cfg
+        model = None
+        if self.resuming:
+            self.state["resumes"] += 1
+            log.info("teacher: resuming from checkpoint at %d steps", self.state["curve"][-1]["timesteps"])
+        if self.progress is not None:
+            self.bar = self.progress(total=cfg.total_timesteps, desc="teacher", unit="step")
+        for index, (phase, end) in enumerate(zip(cfg.curriculum, cfg.phase_ends)):
+            if model is not None and model.num_timesteps >= end:
+                continue
+            # A resumed run reseeds its envs (the episodes in flight at the kill are lost).
+            env = vec_env(cfg, phase.env_id, cfg.seed + 1000 * index + 100_000 * self.state["resumes"])
+            model = self._model_for_phase(model, env, end)
+            if model.num_timesteps < end:
+                model.learn(end - model.num_timesteps, callback=ValidationCallback(self, resolve_env_id(phase.env_id)),
+                            reset_num_timesteps=False, tb_log_name="teacher")
+            env.close()
+        if not self.state["curve"] or self.state["curve"][-1]["timesteps"] < model.num_timesteps:
+            self.validate_and_checkpoint(model, resolve_env_id(cfg.curriculum[-1].env_id))
+        if self.bar is not None:
+            self.bar.close()
+        return model
