@@ -59,37 +59,54 @@ def executor_rate(n_envs: int, steps: int, k: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def ppo_rate(n_envs: int, steps: int, k: int) -> tuple[float, float]:
+def make_trainer(n_envs: int, k: int, steps: int) -> GraphPPO:
     cfg = FinetuneConfig(total_timesteps=steps, n_envs=n_envs, n_steps=128, imitation_coef=0.0)
     specs = [PolicyNet("cnn", (7, 7, 3), 7) for _ in range(k)]
-    trainer = GraphPPO(RouterNet("cnn", (7, 7, 3), k), specs, lambda i: make_teacher_env(ENV, 200), cfg, horizon=10)
+    return GraphPPO(RouterNet("cnn", (7, 7, 3), k), specs, lambda i: make_teacher_env(ENV, 200), cfg, horizon=10)
+
+
+def ppo_rate(trainer: GraphPPO, steps: int) -> tuple[float, float]:
+    """(collect + update, collect only) steps/s over ``steps`` steps of an existing trainer."""
     collect = update = 0.0
-    for _ in range(cfg.updates):
+    per = trainer.cfg.n_envs * trainer.cfg.n_steps
+    for _ in range(max(1, steps // per)):
         t0 = time.perf_counter()
         buf = trainer.collect()
         t1 = time.perf_counter()
         trainer.update(buf)
         collect += t1 - t0
         update += time.perf_counter() - t1
-    done = cfg.updates * n_envs * cfg.n_steps
+    done = max(1, steps // per) * per
     return done / (collect + update), done / collect
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=8192)
+    parser.add_argument("--steps", type=int, default=8192, help="steps of each measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of interleaved measurements")
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--k", type=int, default=5)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    raw = raw_rate(args.n_envs, args.steps)
-    ex = executor_rate(args.n_envs, args.steps, args.k)
-    ppo, collect = ppo_rate(args.n_envs, args.steps, args.k)
-    print(f"{ENV}, {args.n_envs} envs, {args.steps} steps each measurement, torch threads 1")
-    print(f"raw env, random actions      {raw:8.0f} steps/s   1.00")
-    print(f"executor, random units (K={args.k}) {ex:8.0f} steps/s   {ex / raw:.2f} of raw")
-    print(f"GraphPPO collection only     {collect:8.0f} steps/s   {collect / raw:.2f} of raw")
-    print(f"GraphPPO collect + update    {ppo:8.0f} steps/s   {ppo / raw:.2f} of raw")
+    trainer = make_trainer(args.n_envs, args.k, args.steps)
+    rows = []
+    # the measurements alternate, round after round, so a change of machine load hits all of them
+    for _ in range(args.rounds):
+        raw = raw_rate(args.n_envs, args.steps)
+        ex = executor_rate(args.n_envs, args.steps, args.k)
+        ppo, collect = ppo_rate(trainer, args.steps)
+        rows.append((raw, ex, collect, ppo))
+    raw, ex, collect, ppo = np.median(np.array(rows), axis=0)
+    ratios = np.median(np.array([[r[1] / r[0], r[2] / r[0], r[3] / r[0]] for r in rows]), axis=0)
+    forwards = trainer.forwards
+    print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
+          f"median of {args.rounds} interleaved rounds, torch threads 1")
+    print(f"raw env, random actions          {raw:8.0f} steps/s   1.00")
+    print(f"executor, random units           {ex:8.0f} steps/s   {ratios[0]:.2f} of raw")
+    print(f"GraphPPO collection only         {collect:8.0f} steps/s   {ratios[1]:.2f} of raw")
+    print(f"GraphPPO collect + update        {ppo:8.0f} steps/s   {ratios[2]:.2f} of raw")
+    print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
+          f"router {forwards['router'] / forwards['steps']:.3f}")
 
 
 if __name__ == "__main__":

@@ -181,6 +181,7 @@ stages:
   evaluate_weak_nosmooth: {stage: evaluate, inputs: {student: finetune_weak_nosmooth, teacher: teacher_weak}}
   evaluate_weak_mono_std: {stage: evaluate, inputs: {student: finetune_weak_mono_std, teacher: teacher_weak}}
   evaluate_weak_mono_teacher: {stage: evaluate, inputs: {student: finetune_weak_mono_teacher, teacher: teacher_weak}}
+  evaluate_weak_distilled: {stage: evaluate, inputs: {student: distill_weak, teacher: teacher_weak}}
   # ---- more fine-tuning seeds for the rows the paper's claim rests on (graph vs monolithic), weak teacher ----
   finetune_weak_s1: {stage: finetune, inputs: {student: distill_weak, teacher: teacher_weak}, total_timesteps: 1000000, seed: 1}
   finetune_weak_mono_std_s1:
@@ -228,6 +229,7 @@ report:
     evaluate_weak_nosmooth: No temporal smoothing
     evaluate_weak_mono_std: Monolithic (std. HP)
     evaluate_weak_mono_teacher: Monolithic (teacher HP)
+    evaluate_weak_distilled: Saliency graph before fine-tuning
   tables:
     "Table 5.4 analogue: KeyCorridorS3R3, best teacher":
       teacher: teacher
@@ -238,7 +240,7 @@ report:
       teacher: teacher_weak
       paper: "5.4"
       rows: [evaluate_weak, evaluate_weak_random, evaluate_weak_raw, evaluate_weak_hidden, evaluate_weak_nosmooth,
-             evaluate_weak_mono_std, evaluate_weak_mono_teacher]
+             evaluate_weak_mono_std, evaluate_weak_mono_teacher, evaluate_weak_distilled]
     "Table 5.5 analogue: commitment horizon H (selected K)":
       paper: "5.5"
       rows: [evaluate_h1, evaluate_h5, evaluate_h10, evaluate_h20, evaluate_h50]

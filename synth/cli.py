@@ -120,6 +120,10 @@ def cmd_inspect(args) -> int:
     for fn in get_stage(m["stage"]).summarize:
         print()
         print(fn(run))
+    from synth.pipeline.store import TENSORBOARD_DIR
+
+    if (run.path / TENSORBOARD_DIR).is_dir():
+        print(f"\ntensorboard logs: {run.path / TENSORBOARD_DIR}  (tensorboard --logdir {run.path / TENSORBOARD_DIR})")
     figures = [f["path"] for f in m.get("files", []) if f["path"].endswith(".png")]
     if figures:
         print("\nfigures:\n" + "\n".join(f"  {run.path / p}" for p in figures))

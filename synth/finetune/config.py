@@ -45,6 +45,11 @@ class FinetuneConfig:
     """Router load-balancing weight: Switch-style K * sum_i f_i P_i over each router minibatch (1 when
     uniform, K when collapsed). 0.01 let the KeyCorridor router collapse (0.97) by ~400k steps; 0.1 held
     it at 0.03 with the same success (docs/ARTIFACTS.md, finetune)."""
+    target_kl: float | None = None
+    """Stop a module's PPO epochs early once its mean approx KL over an epoch exceeds this (CleanRL's
+    ``target_kl``); None never stops."""
+    anneal_lr: bool = False
+    """Anneal every learning rate linearly to 0 over the updates (CleanRL's ``anneal_lr``)."""
     horizon: int | None = None
     """Commitment horizon H; None keeps the distilled graph's H."""
     checkpoint_every: int = 10
@@ -59,6 +64,8 @@ class FinetuneConfig:
     def __post_init__(self):
         check_positive(self, "total_timesteps", "n_envs", "n_steps", "n_epochs", "batch_size", "checkpoint_every",
                        "torch_threads")
+        if self.target_kl is not None and self.target_kl <= 0:
+            raise ConfigError(f"target_kl: expected a positive value or null, got {self.target_kl}")
         if self.horizon is not None and self.horizon < 1:
             raise ConfigError(f"horizon: expected a positive integer or null, got {self.horizon}")
         for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes"):

@@ -12,11 +12,12 @@ from synth.distill.nets import PolicyNet, RouterNet
 from synth.distill.loading import load_student, save_student
 from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format_trace, trace_metrics, two_level_graph
 from synth.pipeline.registry import StageContext, stage, summary
-from synth.pipeline.store import Run
+from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.finetune.config import EvaluateConfig, FinetuneConfig
 from synth.finetune.trainer import GraphPPO
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
+
 
 
 def _teacher_probs_fn(ctx: StageContext):
@@ -42,7 +43,7 @@ def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon:
     return two_level_graph(lambda obs, ctx: np.zeros(1), {"s0": unit}, horizon=horizon)
 
 
-@stage("finetune", config=FinetuneConfig, inputs=("student", "teacher"), version="1",
+@stage("finetune", config=FinetuneConfig, inputs=("student", "teacher"), version="2",
        headline="success_rate_last", resumable=True)
 def finetune(ctx: StageContext) -> dict:
     """PPO on the whole graph: router on call-level transitions, specialists on unit-local steps."""
@@ -59,25 +60,7 @@ def finetune(ctx: StageContext) -> dict:
     if ckpt.is_file():
         trainer.load_state_dict(load_state_dict(ckpt))
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
-    bar = ctx.progress(total=cfg.updates * cfg.n_envs * cfg.n_steps, desc="finetune", unit="step")
-    bar.update(trainer.state.steps)
-    recent: list[tuple[float, bool]] = []
-    while trainer.state.update < cfg.updates:
-        buf = trainer.collect()
-        losses = trainer.update(buf)
-        trainer.state.update += 1
-        trainer.state.steps += cfg.n_envs * cfg.n_steps
-        bar.update(cfg.n_envs * cfg.n_steps)
-        recent = (recent + buf["episodes"])[-100:]
-        if trainer.state.update % cfg.checkpoint_every == 0 or trainer.state.update == cfg.updates:
-            trainer.state.curve.append({
-                "steps": trainer.state.steps, "update": trainer.state.update,
-                "train_success": float(np.mean([s for _, s in recent])) if recent else 0.0,
-                "train_return": float(np.mean([r for r, _ in recent])) if recent else 0.0,
-                **{k: float(v) for k, v in losses.items()},
-            })
-            save_state_dict(ckpt, trainer.state_dict())
-    bar.close()
+    _train(ctx, trainer, ckpt)
     trainer.close()
     meta = {**meta, "horizon": horizon, "finetuned_steps": trainer.state.steps}
     save_student(ctx.out, router, specialists, meta)
@@ -87,6 +70,41 @@ def finetune(ctx: StageContext) -> dict:
     last = trainer.state.curve[-1] if trainer.state.curve else {}
     return {"steps": trainer.state.steps, "updates": trainer.state.update, "horizon": horizon,
             "success_rate_last": last.get("train_success", 0.0), "return_last": last.get("train_return", 0.0)}
+
+
+def _train(ctx: StageContext, trainer: GraphPPO, ckpt) -> None:
+    """Collect and update until the budget is spent; TensorBoard scalars every update, a curve row
+    and a checkpoint every ``checkpoint_every`` updates (the same values in both)."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    cfg: FinetuneConfig = ctx.config
+    per = cfg.n_envs * cfg.n_steps
+    bar = ctx.progress(total=cfg.updates * per, desc="finetune", unit="step")
+    bar.update(trainer.state.steps)
+    recent: list[tuple[float, bool]] = []
+    writer = SummaryWriter(log_dir=str(ctx.out / TENSORBOARD_DIR))
+    try:
+        while trainer.state.update < cfg.updates:
+            buf = trainer.collect()
+            stats = trainer.update(buf)
+            trainer.state.update += 1
+            trainer.state.steps += per
+            bar.update(per)
+            recent = (recent + buf["episodes"])[-100:]
+            stats = {"train_success": float(np.mean([s for _, s in recent])) if recent else 0.0,
+                     "train_return": float(np.mean([r for r, _ in recent])) if recent else 0.0,
+                     "unit_forwards_per_step": trainer.forwards["unit"] / max(trainer.forwards["steps"], 1),
+                     "router_forwards_per_step": trainer.forwards["router"] / max(trainer.forwards["steps"], 1),
+                     **{k: float(v) for k, v in stats.items()}}
+            for name, value in stats.items():
+                writer.add_scalar(name if "/" in name else f"train/{name}", value, trainer.state.steps)
+            if trainer.state.update % cfg.checkpoint_every == 0 or trainer.state.update == cfg.updates:
+                trainer.state.curve.append({"steps": trainer.state.steps, "update": trainer.state.update, **stats})
+                save_state_dict(ckpt, trainer.state_dict())
+                writer.flush()
+    finally:
+        writer.close()
+        bar.close()
 
 
 def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:

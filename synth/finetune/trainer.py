@@ -1,21 +1,30 @@
-"""PPO fine-tuning of a flat student graph, executed by the policy-graph executor.
+"""GraphPPO: PPO over a policy graph executed by the policy-graph executor.
 
 Each sub-environment has its own :class:`~synth.graph.Session`, so commitment, forced
-returns and the router's call-level transitions come from the executor itself. Networks run
-batched over the sub-environments once per step; the units of the executed graph read their
-row of those outputs and sample from it.
+returns and the router's call-level transitions come from the executor itself. Collection
+forwards only what acts: the router on the envs whose call is due (batched), and each unit
+on the envs it acts in (one batched forward per acting unit; an idle unit is not forwarded).
+The counters in :attr:`GraphPPO.forwards` count those rows.
 
-Updates (after every rollout of ``n_envs * n_steps`` steps):
+Updates (after every rollout of ``n_envs * n_steps`` steps), maths in :mod:`synth.finetune.core`:
 
-* specialists: PPO-clip on the steps each one acted (its unit-local buffer), advantages from
-  GAE over each environment's step sequence using the acting unit's value head, plus
+* units: PPO-clip on each one's own buffer (the steps it acted, in minibatches of
+  ``batch_size``), advantages from unit-local GAE
+  (:func:`~synth.finetune.core.segment_gae`: a unit's segment bootstraps from its own value of
+  the state it returns in; truncation bootstraps, termination does not), plus
   ``imitation_coef * KL(pi_teacher || pi_unit)`` on the visited states;
-* router: once per epoch, PPO-clip on all completed calls ``(s_call, i, R, done, s_return, dt)`` with the
-  macro-step TD error ``R + gamma**dt V(s_return) (1 - done) - V(s_call)`` and GAE across the
-  calls of an episode, plus ``balance_coef * K * sum_i f_i P_i`` (Switch Transformer's
-  load-balancing loss: f_i the share of calls routed to i, P_i the mean routing probability).
+* router: PPO-clip on the calls completed in the rollout, call-level GAE with ``gamma**dt``,
+  plus ``balance_coef * K * sum_i f_i P_i``.
 
-Episodes that hit T_max are treated as ends (no bootstrap), as in CleanRL.
+**Calls across rollouts.** A call still open when a rollout ends stays open; it is trained in
+the rollout in which it returns. The log-probability and value of every call are recomputed
+at the start of the update that uses it, with the router as it stands then (for a call made
+in the same rollout that is the router that made it, so nothing changes). The stored
+log-probability of a straddling call would belong to a router that no longer exists and make
+its PPO ratio meaningless; closing it at the boundary instead would bootstrap from the
+router's value of a state where the router does not decide, and split one decision into two
+transitions. The cost: a straddling call's ratio is taken against the current router, though
+an older one sampled it (at most one call per env per rollout, ``H / n_steps`` of the calls).
 """
 
 from __future__ import annotations
@@ -25,27 +34,30 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from synth.distill.nets import PolicyNet, RouterNet
-from synth.graph import Delegate, Executor, PolicyGraph, Unit, two_level_graph
 from synth.finetune.config import FinetuneConfig
+from synth.finetune.core import (
+    balance_loss, call_gae, explained_variance, imitation_kl, normalise, ppo_terms, sample_categorical,
+    segment_ends, segment_gae, usage_shares,
+)
+from synth.graph import Delegate, Executor, PolicyGraph, Unit, two_level_graph
 
 
-def _log_softmax_np(logits: np.ndarray) -> np.ndarray:
-    z = logits - logits.max(axis=-1, keepdims=True)
-    return z - np.log(np.exp(z).sum(axis=-1, keepdims=True))
+@dataclass(frozen=True)
+class _Deferred:
+    """What a unit returns to the executor during collection: its action is sampled afterwards."""
+
+    unit: int
 
 
-class _BatchedSpecialist(Unit):
-    """A specialist of the executed graph that reads its env's row of the batched logits."""
-
-    def __init__(self, trainer: GraphPPO, k: int):
-        self.trainer, self.k = trainer, k
+class _BatchedUnit(Unit):
+    def __init__(self, k: int):
+        self.k = k
 
     def _decide(self, obs, ctx):
-        return self.trainer._sample_action(self.k)
+        return _Deferred(self.k)
 
 
 class _BatchedRouter(Unit):
@@ -55,19 +67,20 @@ class _BatchedRouter(Unit):
         self.trainer = trainer
 
     def _decide(self, obs, ctx):
-        return Delegate(f"s{self.trainer._sample_route()}")
+        return Delegate(f"s{self.trainer._route(obs)}")
 
 
 @dataclass
-class _Call:
+class Call:
+    """A router decision: opened at the call, completed when the callee returns."""
+
     env: int
     obs: np.ndarray
     choice: int
-    logp: float
-    value: float
     reward: float = 0.0
     dt: int = 0
-    done: bool = False
+    terminated: bool = False
+    episode_end: bool = False
     s_return: np.ndarray | None = None
 
 
@@ -81,14 +94,14 @@ class TrainState:
 
 
 class GraphPPO:
-    """PPO over a router + K specialists (K = 1 and ``router=None``: a monolithic student).
+    """PPO over a router + K units (K = 1 and ``router=None``: a monolithic student).
 
     Args:
         router: Router network, or None for a single-unit graph.
-        specialists: Specialist networks.
+        specialists: Unit networks (``logits_and_value(obs) -> (logits, value)``).
         env_fn: ``env_fn(i) -> gym.Env`` for sub-environment ``i``.
         config: Hyperparameters.
-        horizon: Commitment horizon H.
+        horizon: Commitment horizon H (``k_min = k_max = H``).
         teacher_probs: ``f(obs_batch uint8) -> (N, A) probs`` for the imitation term, or None.
     """
 
@@ -104,218 +117,256 @@ class GraphPPO:
         self.horizon = horizon
         self.teacher_probs = teacher_probs if config.imitation_coef > 0 else None
         self.modules: list[nn.Module] = self.specialists + ([router] if router is not None else [])
-        self.optimizers = [torch.optim.Adam(m.parameters(), lr=config.learning_rate, eps=1e-5)
+        self.optimizers = [torch.optim.Adam(m.parameters(), lr=config.learning_rate, eps=1e-5, fused=True)
                            for m in self.modules]
         self.rng = np.random.default_rng(config.seed)
         torch.manual_seed(config.seed)
         self.envs = [env_fn(i) for i in range(config.n_envs)]
-        self.graph = self._graph()
+        specs = {f"s{i}": _BatchedUnit(i) for i in range(self.k)}
+        self.graph: PolicyGraph = two_level_graph(_BatchedRouter(self), specs, horizon=horizon)
         self.executor = Executor(self.graph, gamma=config.gamma, record_buffers=False)
         self.state = TrainState()
+        #: Rows forwarded during collection: ``unit`` (every unit together), ``router``, ``steps``.
+        self.forwards = {"unit": 0, "router": 0, "steps": 0}
         self._episode_seed = config.seed * 1_000_003
-        self._obs = np.stack([self._reset(i) for i in range(config.n_envs)])
-        self.sessions = [self.executor.start(self._obs[i]) for i in range(config.n_envs)]
-        self.open_calls: list[list[_Call]] = [[] for _ in range(config.n_envs)]
-        self._seen_calls = [0] * config.n_envs
+        self._start_episodes()
 
     # -- execution --------------------------------------------------------------------------
-    def _graph(self) -> PolicyGraph:
-        specs = {f"s{i}": _BatchedSpecialist(self, i) for i in range(self.k)}
-        return two_level_graph(_BatchedRouter(self), specs, horizon=self.horizon)
+    def _start_episodes(self) -> None:
+        self._obs = np.stack([self._reset(i) for i in range(self.cfg.n_envs)])
+        self.sessions = [self.executor.start(self._obs[i]) for i in range(self.cfg.n_envs)]
+        self.open_calls: list[list[Call]] = [[] for _ in range(self.cfg.n_envs)]
+        self._seen_calls = [0] * self.cfg.n_envs
 
     def _reset(self, i: int) -> np.ndarray:
         self._episode_seed += 1
         obs, _ = self.envs[i].reset(seed=self._episode_seed)
         return obs
 
-    def _sample(self, logits: np.ndarray) -> tuple[int, float]:
-        logp = _log_softmax_np(logits)
-        choice = int(self.rng.choice(len(logp), p=np.exp(logp) / np.exp(logp).sum()))
-        return choice, float(logp[choice])
-
-    def _sample_action(self, k: int) -> int:
-        i = self._env_i
-        action, logp = self._sample(self._spec_logits[k][i])
-        self._step_unit, self._step_logp, self._step_value = k, logp, float(self._spec_values[k][i])
-        return action
-
-    def _sample_route(self) -> int:
+    def _route(self, obs: np.ndarray) -> int:
+        """The router's decision for the env being stepped (its logits prepared, else forwarded alone)."""
         i = self._env_i
         if self.router is None:
             return 0
-        choice, logp = self._sample(self._router_logits[i])
-        self.open_calls[i].append(_Call(i, self._obs[i].copy(), choice, logp, float(self._router_values[i])))
-        return choice
+        logits = self._router_logits.get(i)
+        if logits is None:  # a call the trainer could not foresee (a unit's own Return)
+            logits = self._forward_router(obs[None])[0]
+        choice, _ = sample_categorical(logits[None], self.rng)
+        self.open_calls[i].append(Call(i, np.array(obs, copy=True), int(choice[0])))
+        return int(choice[0])
 
     @torch.no_grad()
-    def _forward_all(self, obs: np.ndarray) -> None:
-        x = torch.as_tensor(obs)
-        outs = [m.logits_and_value(x) for m in self.specialists]
-        self._spec_logits = [o[0].numpy().astype(np.float64) for o in outs]
-        self._spec_values = [o[1].numpy() for o in outs]
-        if self.router is not None:
-            logits, values = self.router.logits_and_value(x)
-            self._router_logits, self._router_values = logits.numpy().astype(np.float64), values.numpy()
+    def _forward_router(self, obs: np.ndarray) -> np.ndarray:
+        self.forwards["router"] += len(obs)
+        return self.router(torch.as_tensor(obs)).numpy().astype(np.float64)
 
-    def collect(self) -> dict[str, np.ndarray]:
+    @torch.no_grad()
+    def _act_units(self, obs: np.ndarray, units: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Actions, their log-probs and the acting unit's values: each acting unit forwarded once,
+        on its rows only; one sampling call for all rows."""
+        logits, values = None, np.zeros(len(obs), np.float32)
+        for k in np.unique(units):
+            rows = np.flatnonzero(units == k)
+            out, value = self.specialists[k].logits_and_value(torch.as_tensor(obs[rows]))
+            if logits is None:
+                logits = np.zeros((len(obs), out.shape[1]), np.float64)
+            logits[rows], values[rows] = out.numpy(), value.numpy()
+            self.forwards["unit"] += len(rows)
+        actions, logp = sample_categorical(logits, self.rng)
+        return actions, logp.astype(np.float32), values
+
+    def _choose_units(self, obs: np.ndarray) -> np.ndarray:
+        """Run every session to its acting unit (routing where a call is due); the units' indices."""
+        due = [i for i, s in enumerate(self.sessions) if s.call_due] if self.router is not None else []
+        self._router_logits = dict(zip(due, self._forward_router(obs[due]))) if due else {}
+        units = np.zeros(len(obs), np.int64)
+        for i, session in enumerate(self.sessions):
+            self._env_i = i
+            units[i] = session.act(obs[i]).unit
+        return units
+
+    def _close_calls(self, i: int) -> None:
+        """Fill the open calls of env ``i`` that the executor has just completed."""
+        session = self.sessions[i]
+        new = session.call_buffers[self.graph.root][self._seen_calls[i]:]
+        self._seen_calls[i] += len(new)
+        for tr in new:
+            if self.router is None:
+                continue
+            call = self.open_calls[i].pop(0)
+            call.reward, call.dt, call.s_return = float(tr.reward), int(tr.dt), tr.s_return
+            call.terminated, call.episode_end = bool(tr.done), tr.ended == "episode_end"
+            self._finished.append(call)
+
+    def collect(self) -> dict:
         """One rollout of ``n_steps`` per env; returns the step arrays and completed calls."""
+        # oneDNN's set-up costs more than a tiny net's forward on a handful of rows (87 vs 217 us
+        # per forward on 2 rows, bench/bench_finetune.py); minibatch updates keep it
+        previous = torch.backends.mkldnn.enabled
+        torch.backends.mkldnn.enabled = False
+        try:
+            return self._collect()
+        finally:
+            torch.backends.mkldnn.enabled = previous
+
+    def _collect(self) -> dict:
         n, e = self.cfg.n_steps, self.cfg.n_envs
-        obs_shape = self._obs.shape[1:]
-        buf = {
-            "obs": np.zeros((n, e, *obs_shape), dtype=np.uint8), "actions": np.zeros((n, e), np.int64),
-            "logp": np.zeros((n, e), np.float32), "values": np.zeros((n, e), np.float32),
-            "rewards": np.zeros((n, e), np.float32), "dones": np.zeros((n, e), np.float32),
-            "units": np.zeros((n, e), np.int64),
-        }
-        teacher = []
-        finished: list[_Call] = []
+        shape = self._obs.shape[1:]
+        buf = {"obs": np.zeros((n, e, *shape), np.uint8), "next_obs": np.zeros((n, e, *shape), np.uint8),
+               "actions": np.zeros((n, e), np.int64), "logp": np.zeros((n, e), np.float32),
+               "values": np.zeros((n, e), np.float32), "rewards": np.zeros((n, e), np.float32),
+               "terminated": np.zeros((n, e), bool), "dones": np.zeros((n, e), bool),
+               "units": np.zeros((n, e), np.int64)}
+        self._finished: list[Call] = []
         episodes = []
         for t in range(n):
-            self._forward_all(self._obs)
-            if self.teacher_probs is not None:
-                teacher.append(self.teacher_probs(self._obs))
+            buf["obs"][t] = self._obs
+            units = self._choose_units(self._obs)
+            actions, buf["logp"][t], buf["values"][t] = self._act_units(self._obs, units)
+            buf["units"][t], buf["actions"][t] = units, actions
             for i in range(e):
-                self._env_i = i
                 session = self.sessions[i]
-                action = session.act(self._obs[i])
-                next_obs, reward, terminated, truncated, info = self.envs[i].step(action)
+                session.resolve(int(actions[i]))
+                next_obs, reward, terminated, truncated, _ = self.envs[i].step(int(actions[i]))
                 session.observe(reward, next_obs, terminated, truncated)
-                # calls end in act() (forced return at H) or in observe() (episode end)
-                new = session.call_buffers["router"][self._seen_calls[i]:]
-                self._seen_calls[i] += len(new)
-                for tr in new:
-                    call = self.open_calls[i].pop(0) if self.router is not None else None
-                    if call is not None:
-                        call.reward, call.dt, call.done, call.s_return = tr.reward, tr.dt, tr.done or tr.truncated, tr.s_return
-                        finished.append(call)
-                buf["obs"][t, i] = self._obs[i]
-                buf["actions"][t, i] = action
-                buf["logp"][t, i], buf["values"][t, i] = self._step_logp, self._step_value
-                buf["units"][t, i] = self._step_unit
-                buf["rewards"][t, i] = reward
-                done = terminated or truncated
-                buf["dones"][t, i] = float(done)
-                if done:
+                self._close_calls(i)
+                buf["next_obs"][t, i], buf["rewards"][t, i] = next_obs, reward
+                buf["terminated"][t, i], buf["dones"][t, i] = terminated, terminated or truncated
+                if terminated or truncated:
                     episodes.append((float(session.trace[0].reward), bool(reward > 0)))
                     next_obs = self._reset(i)
                     self.sessions[i] = self.executor.start(next_obs)
                     self._seen_calls[i] = 0
                 self._obs[i] = next_obs
-        self._forward_all(self._obs)
-        last_units = buf["units"][-1]
-        buf["last_values"] = np.array([self._spec_values[last_units[i]][i] for i in range(e)], np.float32)
-        buf["teacher"] = np.stack(teacher) if teacher else None
-        buf["calls"] = finished
-        buf["episodes"] = episodes
+        self.forwards["steps"] += n * e
+        buf["calls"], buf["episodes"] = self._finished, episodes
         return buf
 
     # -- learning ---------------------------------------------------------------------------
-    def _gae(self, buf) -> tuple[np.ndarray, np.ndarray]:
-        g, lam = self.cfg.gamma, self.cfg.gae_lambda
-        adv = np.zeros_like(buf["rewards"])
-        last = np.zeros(self.cfg.n_envs, np.float32)
-        for t in reversed(range(self.cfg.n_steps)):
-            next_v = buf["last_values"] if t == self.cfg.n_steps - 1 else buf["values"][t + 1]
-            nonterminal = 1.0 - buf["dones"][t]
-            delta = buf["rewards"][t] + g * next_v * nonterminal - buf["values"][t]
-            last = delta + g * lam * nonterminal * last
-            adv[t] = last
-        return adv, adv + buf["values"]
+    @torch.no_grad()
+    def _unit_targets(self, buf) -> tuple[np.ndarray, np.ndarray]:
+        """Unit-local advantages and returns; bootstrap values of segment ends forwarded here, by
+        the units as they were during collection (they have not been updated since)."""
+        ends = segment_ends(buf["units"], buf["dones"])
+        need = ends & ~buf["terminated"]
+        next_values = np.zeros_like(buf["values"])
+        for k in range(self.k):
+            rows = need & (buf["units"] == k)
+            if rows.any():
+                next_values[rows] = self.specialists[k].logits_and_value(torch.as_tensor(buf["next_obs"][rows]))[1].numpy()
+        return segment_gae(buf["rewards"], buf["values"], next_values, buf["terminated"].astype(np.float32),
+                           ends, self.cfg.gamma, self.cfg.gae_lambda)
 
     @torch.no_grad()
-    def _router_targets(self, calls: list[_Call]) -> tuple[np.ndarray, np.ndarray]:
-        g, lam = self.cfg.gamma, self.cfg.gae_lambda
-        v_next = self.router.logits_and_value(torch.as_tensor(np.stack([c.s_return for c in calls])))[1].numpy()
+    def _router_targets(self, calls: list[Call]) -> dict[str, np.ndarray]:
+        """Log-probs, values, advantages and returns of the completed calls under the current router."""
+        logits, values = self.router.logits_and_value(torch.as_tensor(np.stack([c.obs for c in calls])))
+        next_values = self.router.logits_and_value(torch.as_tensor(np.stack([c.s_return for c in calls])))[1].numpy()
+        choices = np.array([c.choice for c in calls])
+        logp = torch.log_softmax(logits, -1).numpy()[np.arange(len(calls)), choices]
+        values = values.numpy()
         adv = np.zeros(len(calls), np.float32)
-        by_env: dict[int, list[int]] = {}
-        for j, c in enumerate(calls):
-            by_env.setdefault(c.env, []).append(j)
-        for idxs in by_env.values():
-            running = 0.0
-            for j in reversed(idxs):
-                c = calls[j]
-                discount = g ** c.dt * (1.0 - float(c.done))
-                delta = c.reward + discount * v_next[j] - c.value
-                running = delta + discount * lam * running
-                adv[j] = running
-        values = np.array([c.value for c in calls], np.float32)
-        return adv, adv + values
+        for env in {c.env for c in calls}:
+            idx = [j for j, c in enumerate(calls) if c.env == env]
+            ends = np.array([calls[j].episode_end for j in idx])
+            ends[-1] = True
+            adv[idx] = call_gae(np.array([calls[j].reward for j in idx]), values[idx], next_values[idx],
+                                np.array([calls[j].dt for j in idx]), np.array([calls[j].terminated for j in idx]),
+                                ends, self.cfg.gamma, self.cfg.gae_lambda)[0]
+        return {"obs": np.stack([c.obs for c in calls]), "choices": choices, "logp": logp.astype(np.float32),
+                "values": values, "adv": adv, "returns": adv + values}
 
-    def _ppo_terms(self, logits, values, actions, old_logp, adv, returns):
-        logp_all = F.log_softmax(logits, dim=-1)
-        logp = logp_all.gather(1, actions[:, None]).squeeze(1)
-        ratio = torch.exp(logp - old_logp)
-        clip = self.cfg.clip_range
-        policy = -torch.min(ratio * adv, torch.clamp(ratio, 1 - clip, 1 + clip) * adv).mean()
-        value = F.mse_loss(values, returns)
-        entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
-        return policy + self.cfg.vf_coef * value - self.cfg.ent_coef * entropy, logp_all
+    def _teacher(self, obs: np.ndarray) -> np.ndarray | None:
+        if self.teacher_probs is None:
+            return None
+        return np.concatenate([self.teacher_probs(obs[i:i + 4096]) for i in range(0, len(obs), 4096)])
+
+    def _anneal(self) -> None:
+        if self.cfg.anneal_lr:
+            frac = 1.0 - self.state.update / self.cfg.updates
+            for opt in self.optimizers:
+                for group in opt.param_groups:
+                    group["lr"] = frac * self.cfg.learning_rate
 
     def update(self, buf) -> dict[str, float]:
-        """PPO epochs over the rollout; returns mean losses."""
-        cfg = self.cfg
-        adv, returns = self._gae(buf)
+        """PPO epochs over the rollout; returns losses and per-module diagnostics."""
+        self._anneal()
+        adv, returns = self._unit_targets(buf)
         flat = lambda a: a.reshape(-1, *a.shape[2:])  # noqa: E731
-        obs, actions, old_logp = flat(buf["obs"]), flat(buf["actions"]), flat(buf["logp"])
-        units, adv_f, ret_f = flat(buf["units"]), flat(adv), flat(returns)
-        teacher = flat(buf["teacher"]) if buf["teacher"] is not None else None
+        steps = {"obs": flat(buf["obs"]), "actions": flat(buf["actions"]), "logp": flat(buf["logp"]),
+                 "units": flat(buf["units"]), "adv": flat(adv), "returns": flat(returns),
+                 "values": flat(buf["values"]), "teacher": self._teacher(flat(buf["obs"]))}
+        stats = _Stats()
+        for k in range(self.k):
+            mask = steps["units"] == k
+            stats.set(f"unit{k}/usage", float(mask.mean()))
+            stats.set(f"unit{k}/explained_variance",
+                      explained_variance(steps["values"][mask], steps["returns"][mask]) if mask.any() else float("nan"))
         calls = buf["calls"] if self.router is not None else []
-        if calls:
-            r_adv, r_ret = self._router_targets(calls)
-            r_obs = torch.as_tensor(np.stack([c.obs for c in calls]))
-            r_act = torch.as_tensor([c.choice for c in calls])
-            r_logp = torch.as_tensor([c.logp for c in calls], dtype=torch.float32)
-        stats = {"loss_units": 0.0, "loss_router": 0.0, "imitation_kl": 0.0, "balance": 0.0}
-        n = len(obs)
-        batches = 0
-        spec_opts = self.optimizers[:self.k]
-        for _ in range(cfg.n_epochs):
-            order = self.rng.permutation(n)
-            for start in range(0, n, cfg.batch_size):
-                idx = order[start:start + cfg.batch_size]
-                loss = torch.zeros(())
-                b_adv = torch.as_tensor(adv_f[idx])
-                b_adv = (b_adv - b_adv.mean()) / (b_adv.std() + 1e-8) if len(idx) > 1 else b_adv
-                for k, net in enumerate(self.specialists):
-                    mask = units[idx] == k
-                    if not mask.any():
-                        continue
-                    sel = idx[mask]
-                    logits, values = net.logits_and_value(torch.as_tensor(obs[sel]))
-                    terms, logp_all = self._ppo_terms(logits, values, torch.as_tensor(actions[sel]),
-                                                      torch.as_tensor(old_logp[sel]), b_adv[torch.as_tensor(mask)],
-                                                      torch.as_tensor(ret_f[sel]))
-                    share = mask.mean()
-                    loss = loss + share * terms
-                    if teacher is not None:
-                        p_t = torch.as_tensor(teacher[sel], dtype=torch.float32)
-                        kl = (p_t * (torch.log(p_t.clamp_min(1e-8)) - logp_all)).sum(-1).mean()
-                        loss = loss + share * cfg.imitation_coef * kl
-                        stats["imitation_kl"] += kl.item() * share
-                stats["loss_units"] += loss.item()
-                self._step(loss, self.specialists, spec_opts)
-                batches += 1
-            if calls:  # the router's call-level batch is small: one step per epoch on all of it
-                logits, values = self.router.logits_and_value(r_obs)
-                ra = torch.as_tensor(r_adv)
-                ra = (ra - ra.mean()) / (ra.std() + 1e-8) if len(ra) > 1 else ra
-                terms, logp_all = self._ppo_terms(logits, values, r_act, r_logp, ra, torch.as_tensor(r_ret))
-                f = torch.bincount(r_act, minlength=self.k).float() / len(r_act)
-                balance = self.k * (f * logp_all.exp().mean(0)).sum()
-                router_loss = terms + cfg.balance_coef * balance
-                self._step(router_loss, [self.router], self.optimizers[self.k:])
-                stats["loss_router"] += router_loss.item() / cfg.n_epochs
-                stats["balance"] += balance.item() / cfg.n_epochs
-        stats["loss_units"] /= max(batches, 1)
-        stats["imitation_kl"] /= max(batches, 1)
-        return stats
+        route = self._router_targets(calls) if calls else None
+        if route is not None:
+            stats.set("router/explained_variance", explained_variance(route["values"], route["returns"]))
+            for k, share in enumerate(usage_shares(route["choices"], self.k)):
+                stats.set(f"router/usage{k}", float(share))
+        stopped: set[str] = set()
+        for _ in range(self.cfg.n_epochs):
+            epoch = _Stats()
+            self._unit_epoch(steps, epoch, stopped)
+            if route is not None and "router" not in stopped:
+                self._router_epoch(route, epoch)
+            stats.absorb(epoch)
+            if self.cfg.target_kl is not None:
+                stopped |= {name for name in ["router", *(f"unit{k}" for k in range(self.k))]
+                            if epoch.mean(f"{name}/approx_kl") > self.cfg.target_kl}
+        return stats.summary()
+
+    def _unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
+        """One PPO epoch of every unit over its own buffer (the steps it acted), in minibatches."""
+        cfg = self.cfg
+        for k, net in enumerate(self.specialists):
+            rows = np.flatnonzero(steps["units"] == k)
+            if len(rows) == 0 or f"unit{k}" in stopped:
+                continue
+            order = self.rng.permutation(rows)
+            for start in range(0, len(order), cfg.batch_size):
+                sel = order[start:start + cfg.batch_size]
+                logits, values = net.logits_and_value(torch.as_tensor(steps["obs"][sel]))
+                t = ppo_terms(logits, values, torch.as_tensor(steps["actions"][sel]), torch.as_tensor(steps["logp"][sel]),
+                              normalise(torch.as_tensor(steps["adv"][sel])), torch.as_tensor(steps["returns"][sel]),
+                              cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+                loss = t.loss
+                if steps["teacher"] is not None:
+                    kl = imitation_kl(torch.as_tensor(steps["teacher"][sel], dtype=torch.float32), t.logp_all)
+                    loss = loss + cfg.imitation_coef * kl
+                    stats.add(f"unit{k}/imitation_kl", kl.item())
+                    stats.add("imitation_kl", kl.item())
+                self._step(loss, [net], [self.optimizers[k]])
+                stats.add_terms(f"unit{k}", t)
+                stats.add("loss_units", loss.item())
+
+    def _router_epoch(self, route: dict, stats: _Stats) -> None:
+        cfg = self.cfg
+        order = self.rng.permutation(len(route["obs"]))
+        for start in range(0, len(order), cfg.batch_size):
+            idx = order[start:start + cfg.batch_size]
+            choices = torch.as_tensor(route["choices"][idx])
+            logits, values = self.router.logits_and_value(torch.as_tensor(route["obs"][idx]))
+            t = ppo_terms(logits, values, choices, torch.as_tensor(route["logp"][idx]),
+                          normalise(torch.as_tensor(route["adv"][idx])), torch.as_tensor(route["returns"][idx]),
+                          cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+            balance = balance_loss(choices, t.logp_all.exp(), self.k)
+            loss = t.loss + cfg.balance_coef * balance
+            self._step(loss, [self.router], self.optimizers[self.k:])
+            stats.add_terms("router", t)
+            stats.add("loss_router", loss.item())
+            stats.add("balance", balance.item())
 
     def _step(self, loss: torch.Tensor, modules: list[nn.Module], optimizers: list) -> None:
         for opt in optimizers:
-            opt.zero_grad()
+            opt.zero_grad(set_to_none=True)
         loss.backward()
         for m in modules:
-            nn.utils.clip_grad_norm_(m.parameters(), self.cfg.max_grad_norm)
+            nn.utils.clip_grad_norm_(m.parameters(), self.cfg.max_grad_norm, foreach=True)
         for opt in optimizers:
             opt.step()
 
@@ -326,7 +377,7 @@ class GraphPPO:
             "optimizers": [o.state_dict() for o in self.optimizers],
             "update": self.state.update, "steps": self.state.steps, "curve": self.state.curve,
             "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-            "episode_seed": self._episode_seed,
+            "episode_seed": self._episode_seed, "forwards": dict(self.forwards),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -338,11 +389,43 @@ class GraphPPO:
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
         self._episode_seed = state["episode_seed"]
-        self._obs = np.stack([self._reset(i) for i in range(self.cfg.n_envs)])
-        self.sessions = [self.executor.start(self._obs[i]) for i in range(self.cfg.n_envs)]
-        self.open_calls = [[] for _ in range(self.cfg.n_envs)]
-        self._seen_calls = [0] * self.cfg.n_envs
+        self.forwards = dict(state.get("forwards", self.forwards))
+        self._start_episodes()  # episodes in flight at the kill are lost; new ones start
 
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+class _Stats:
+    """Running means of named scalars over minibatches and epochs."""
+
+    def __init__(self):
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self.fixed: dict[str, float] = {}
+
+    def set(self, name: str, value: float) -> None:
+        self.fixed[name] = value
+
+    def add(self, name: str, value: float) -> None:
+        self.sums[name] = self.sums.get(name, 0.0) + value
+        self.counts[name] = self.counts.get(name, 0) + 1
+
+    def add_terms(self, prefix: str, t) -> None:
+        for name in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction"):
+            self.add(f"{prefix}/{name}", getattr(t, name))
+
+    def mean(self, name: str) -> float:
+        return self.sums[name] / self.counts[name] if self.counts.get(name) else float("-inf")
+
+    def absorb(self, other: _Stats) -> None:
+        for name, value in other.sums.items():
+            self.sums[name] = self.sums.get(name, 0.0) + value
+            self.counts[name] = self.counts.get(name, 0) + other.counts[name]
+
+    def summary(self) -> dict[str, float]:
+        out = {name: self.sums[name] / self.counts[name] for name in self.sums}
+        for name in ("loss_units", "loss_router", "balance", "imitation_kl"):
+            out.setdefault(name, 0.0)
+        return {**out, **self.fixed}

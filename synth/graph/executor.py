@@ -129,6 +129,25 @@ class Session:
                            last_callee=frame.last_callee, return_refused=refused)
 
     # -- stepping -------------------------------------------------------------------------
+    @property
+    def call_due(self) -> bool:
+        """True when the next :meth:`act` starts at a routing decision of the root's callee level:
+        the episode has just begun, or the active call has reached ``k_max`` and will be
+        force-returned. A unit's own early Return cannot be foreseen, so False does not rule
+        out a routing decision; batched callers use this to prepare the router's inputs."""
+        top = self.stack[-1]
+        return len(self.stack) == 1 or (top.k_max is not None and top.steps >= top.k_max)
+
+    def resolve(self, action: Any) -> None:
+        """Replace the action the last :meth:`act` returned.
+
+        A unit of a batched trainer may return a placeholder so that every session first picks
+        its acting unit and the acting units are then forwarded once each, on their envs only.
+        """
+        if self._pending_action is None:
+            raise GraphError("resolve() called before act()")
+        self._pending_action = action
+
     def act(self, obs: Any) -> Any:
         """Run routing decisions until a unit emits an environment action; return it."""
         if self.done:

@@ -29,6 +29,9 @@ from synth.errors import ArtifactError
 MANIFEST = "manifest.json"
 KEY_DIR_LEN = 16
 WORK_PREFIX, LOCK_PREFIX = ".work-", ".lock-"
+#: A run's TensorBoard folder: kept with the run, left out of its file table (event files hold
+#: wall-clock times, so hashing them would make two identical runs differ).
+TENSORBOARD_DIR = "tb"
 DEFAULT_ROOT = "runs"
 
 
@@ -92,7 +95,7 @@ def file_table(folder: Path) -> list[dict[str, Any]]:
     rows = []
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
         rel = path.relative_to(folder).as_posix()
-        if rel == MANIFEST or rel.startswith(".ckpt/"):
+        if rel == MANIFEST or rel.startswith((".ckpt/", f"{TENSORBOARD_DIR}/")):
             continue
         rows.append({"path": rel, "size": path.stat().st_size, "sha256": sha256_file(path)})
     return rows

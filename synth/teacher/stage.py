@@ -21,7 +21,7 @@ import pandas as pd
 from synth.artifacts import save_json, save_npz, sha256_file
 from synth.envs.minigrid import make_teacher_env, resolve_env_id
 from synth.pipeline.registry import StageContext, stage, summary
-from synth.pipeline.store import Run
+from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.teacher.config import RolloutsConfig, TeacherConfig
 from synth.teacher.core import (
     EVALUATION_SEED, carried_object, dataset_arrays, evaluate, policy_actor, run_episodes, torch_threads,
@@ -56,7 +56,8 @@ def _teacher(ctx: StageContext, cfg: TeacherConfig) -> dict:
         metrics.update(loaded_from=str(cfg.load), loaded_sha256=sha256_file(model_path(cfg.load)),
                        total_timesteps=int(model.num_timesteps))
     else:
-        trainer = TeacherTrainer(cfg, ctx.out / ".ckpt", progress=ctx.progress)
+        trainer = TeacherTrainer(cfg, ctx.out / ".ckpt", progress=ctx.progress,
+                                 tensorboard_log=str(ctx.out / TENSORBOARD_DIR))
         t0 = time.time()
         final = trainer.train()
         state = trainer.state

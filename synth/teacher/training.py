@@ -117,9 +117,10 @@ class TeacherTrainer:
                "wall_s": round(elapsed, 1)}
         self.state["curve"].append(row)
         self.recent_returns = []
-        if model.logger is not None:
-            model.logger.record("validation/success", row["val_success"])
-            model.logger.record("validation/return", row["val_return"])
+        logger = getattr(model, "_logger", None)  # set once learn() has begun
+        if logger is not None:  # written with SB3's next dump, beside its rollout/ and train/ scalars
+            logger.record("validation/success", row["val_success"])
+            logger.record("validation/return", row["val_return"])
         score = [val.success_rate, row["val_return"]]
         if self.state["best"] is None or score > self.state["best"]["score"]:
             self.state["best"] = {"score": score, "timesteps": t}

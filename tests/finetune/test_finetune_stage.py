@@ -59,3 +59,21 @@ def test_finetune_checkpoints_and_resumes_after_sigkill(tiny_runs, tmp_path):
     curve = pd.read_csv(run.file("curve.csv"))
     assert list(curve["update"]) == list(range(1, len(curve) + 1))
     assert np.isfinite(curve["loss_units"]).all()
+
+
+def test_tensorboard_logs_for_teacher_and_finetune(tiny_runs):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    _, runs = tiny_runs
+    ft = EventAccumulator(str(runs["finetune"].path / "tb"))
+    ft.Reload()
+    scalars = ft.Tags()["scalars"]
+    assert {"router/approx_kl", "unit0/explained_variance", "train/train_success"} <= set(scalars)
+    updates = runs["finetune"].metrics["updates"]
+    assert len(ft.Scalars("router/approx_kl")) == updates  # one point per update
+    (teacher_dir,) = (runs["teacher"].path / "tb").iterdir()
+    te = EventAccumulator(str(teacher_dir))
+    te.Reload()
+    assert "validation/success" in te.Tags()["scalars"] and "train/approx_kl" in te.Tags()["scalars"]
+    listed = [f["path"] for f in runs["finetune"].manifest["files"]]
+    assert not any(p.startswith("tb/") for p in listed)  # logs, not hashed artifacts

@@ -1,0 +1,194 @@
+"""The maths of the shared graph trainer, as pure functions on arrays and tensors.
+
+A policy graph is trained with PPO at two levels (Section 5.3's training template):
+
+* each **unit** on its own steps. Its advantage is GAE over its *segment*: the contiguous
+  steps it acted. A segment ends where the unit stops acting (it returned and another unit was
+  called, the episode ended, or the rollout ended); there the TD target bootstraps from that
+  unit's own value of the state it left in (:func:`segment_gae`), never from the value head of
+  whichever unit acts next. Termination bootstraps nothing; truncation (T_max) bootstraps, as
+  SB3 does since its ``TimeLimit.truncated`` fix.
+* the **router** on call-level macro-transitions ``(s_call, i, R, d, s_return, dt)``, with
+  ``R`` the reward discounted within the call and ``gamma**dt`` between calls
+  (:func:`call_gae`).
+
+Then the loss terms: PPO's clipped surrogate with its diagnostics (:func:`ppo_terms`), the
+Switch-style load-balancing loss on the router (:func:`balance_loss`) and the imitation KL to
+the teacher (:func:`imitation_kl`). Each is checked by hand in ``tests/finetune/test_finetune_core.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+
+def segment_ends(units: np.ndarray, dones: np.ndarray) -> np.ndarray:
+    """Where each acting unit's segment ends, for ``(T, E)`` arrays of acting unit and episode end.
+
+    A step ends a segment when the episode ends there, the next step is acted by another unit,
+    or it is the rollout's last step.
+
+    >>> segment_ends(np.array([[0], [0], [1], [1]]), np.zeros((4, 1), bool))[:, 0].tolist()
+    [False, True, False, True]
+    """
+    ends = np.ones_like(dones, dtype=bool)
+    ends[:-1] = dones[:-1].astype(bool) | (units[1:] != units[:-1])
+    return ends
+
+
+def segment_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,
+                terminated: np.ndarray, ends: np.ndarray, gamma: float,
+                lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-local GAE over ``(T, E)`` step arrays (or ``(T,)`` for one env).
+
+    Args:
+        rewards: Reward of each step.
+        values: The acting unit's value of the state it acted in.
+        next_values: The acting unit's value of the state after the step; read only where a
+            segment ends and the episode did not terminate.
+        terminated: The episode terminated at this step (no bootstrap).
+        ends: The step ends its unit's segment (see :func:`segment_ends`); inside a segment the
+            target bootstraps from ``values[t + 1]``, the same unit's value.
+        gamma: Discount.
+        lam: GAE lambda.
+
+    Returns:
+        ``(advantages, returns)``, with ``returns = advantages + values`` (SB3's convention).
+    """
+    adv = np.zeros_like(rewards, dtype=np.float32)
+    running = np.zeros(rewards.shape[1:], np.float32)
+    for t in reversed(range(len(rewards))):
+        inside = ~ends[t]
+        following = values[t + 1] if t + 1 < len(rewards) else next_values[t]
+        bootstrap = np.where(inside, following, next_values[t] * (1.0 - terminated[t]))
+        delta = rewards[t] + gamma * bootstrap - values[t]
+        running = delta + gamma * lam * inside * running
+        adv[t] = running
+    return adv, adv + values
+
+
+def call_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, dts: np.ndarray,
+             terminated: np.ndarray, ends: np.ndarray, gamma: float,
+             lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Call-level GAE over one env's completed calls, in order.
+
+    ``delta_j = R_j + gamma**dt_j * V(s_return_j) * (1 - terminated_j) - V(s_call_j)`` and
+    ``A_j = delta_j + gamma**dt_j * lam * A_{j+1}`` within a chain of consecutive calls.
+
+    Args:
+        rewards: ``R_j``, the reward discounted within the call (``sum_i gamma^i r_i``).
+        values: ``V(s_call_j)`` under the router.
+        next_values: ``V(s_return_j)`` under the router (bootstrap unless terminated).
+        dts: Environment steps the call lasted.
+        terminated: The episode terminated inside the call (truncation still bootstraps).
+        ends: The chain ends after call ``j`` (last call of its episode, or the last
+            completed call of the rollout).
+        gamma: Discount per environment step.
+        lam: GAE lambda per call.
+
+    Returns:
+        ``(advantages, returns)``.
+    """
+    adv = np.zeros(len(rewards), np.float32)
+    running = 0.0
+    for j in reversed(range(len(rewards))):
+        discount = gamma ** float(dts[j])
+        if ends[j]:
+            running = 0.0
+        delta = rewards[j] + discount * next_values[j] * (1.0 - float(terminated[j])) - values[j]
+        running = delta + discount * lam * running
+        adv[j] = running
+    return adv, adv + np.asarray(values, np.float32)
+
+
+def normalise(adv: torch.Tensor) -> torch.Tensor:
+    """Advantages scaled to zero mean and unit std (left as they are for a single sample)."""
+    if len(adv) < 2:
+        return adv
+    return (adv - adv.mean()) / (adv.std() + 1e-8)
+
+
+@dataclass
+class PPOTerms:
+    """The PPO loss of one module on one minibatch, with CleanRL's diagnostics."""
+
+    loss: torch.Tensor
+    policy_loss: float
+    value_loss: float
+    entropy: float
+    approx_kl: float
+    clip_fraction: float
+    logp_all: torch.Tensor
+
+
+def ppo_terms(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor, old_logp: torch.Tensor,
+              adv: torch.Tensor, returns: torch.Tensor, clip_range: float, vf_coef: float,
+              ent_coef: float) -> PPOTerms:
+    """Clipped surrogate + value loss - entropy bonus, and ``approx_kl`` (Schulman's k3
+    estimator ``(r - 1) - log r``) and the share of clipped ratios.
+
+    ``adv`` is used as given (normalise before).
+    """
+    logp_all = F.log_softmax(logits, dim=-1)
+    logp = logp_all.gather(1, actions[:, None]).squeeze(1)
+    log_ratio = logp - old_logp
+    ratio = log_ratio.exp()
+    policy = -torch.min(ratio * adv, ratio.clamp(1 - clip_range, 1 + clip_range) * adv).mean()
+    value = F.mse_loss(values, returns)  # SB3's unclipped value loss
+    entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
+    with torch.no_grad():
+        approx_kl = ((ratio - 1) - log_ratio).mean().item()
+        clipped = ((ratio - 1).abs() > clip_range).float().mean().item()
+    return PPOTerms(loss=policy + vf_coef * value - ent_coef * entropy, policy_loss=policy.item(),
+                    value_loss=value.item(), entropy=entropy.item(), approx_kl=approx_kl,
+                    clip_fraction=clipped, logp_all=logp_all)
+
+
+def balance_loss(choices: torch.Tensor, probs: torch.Tensor, k: int) -> torch.Tensor:
+    """Switch Transformer's load-balancing loss ``K * sum_i f_i P_i``.
+
+    ``f_i`` is the share of calls routed to unit ``i`` and ``P_i`` the mean routing probability
+    of ``i``: 1 at uniform usage, ``K`` when every call goes to one unit with probability 1.
+
+    >>> round(balance_loss(torch.tensor([0, 1]), torch.tensor([[.5, .5], [.5, .5]]), 2).item(), 6)
+    1.0
+    """
+    f = torch.bincount(choices, minlength=k).float() / len(choices)
+    return k * (f * probs.mean(0)).sum()
+
+
+def imitation_kl(teacher_probs: torch.Tensor, logp_all: torch.Tensor) -> torch.Tensor:
+    """Mean ``KL(pi_teacher || pi_unit)`` over a batch, from teacher probabilities and unit log-probs."""
+    p = teacher_probs.clamp_min(1e-8)
+    return (teacher_probs * (p.log() - logp_all)).sum(-1).mean()
+
+
+def explained_variance(predicted: np.ndarray, target: np.ndarray) -> float:
+    """``1 - Var[target - predicted] / Var[target]`` (nan when the target is constant), as SB3 has it."""
+    var = np.var(target)
+    return float("nan") if var == 0 else float(1 - np.var(target - predicted) / var)
+
+
+def usage_shares(choices: np.ndarray, k: int) -> np.ndarray:
+    """Share of ``choices`` that went to each of ``k`` units (zeros when there are none)."""
+    counts = np.bincount(np.asarray(choices, np.int64), minlength=k).astype(np.float64)
+    return counts / counts.sum() if counts.sum() else counts
+
+
+def sample_categorical(logits: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """One sample per row of ``(N, A)`` logits by inverse CDF, and its log-probability.
+
+    >>> a, lp = sample_categorical(np.array([[0.0, -np.inf]]), np.random.default_rng(0))
+    >>> a.tolist(), lp.tolist()
+    ([0], [0.0])
+    """
+    z = logits - logits.max(axis=1, keepdims=True)
+    logp = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+    cdf = np.cumsum(np.exp(logp), axis=1)
+    u = rng.random(len(logits))[:, None] * cdf[:, -1:]
+    choice = np.minimum((u >= cdf).sum(axis=1), logits.shape[1] - 1)
+    return choice, logp[np.arange(len(logits)), choice]

@@ -1,0 +1,113 @@
+"""GraphPPO on a real MiniGrid env: what it forwards, how calls and truncations reach the update."""
+
+import numpy as np
+import pytest
+import torch
+
+from synth.distill.nets import PolicyNet, RouterNet
+from synth.envs.minigrid import make_teacher_env
+from synth.finetune.config import FinetuneConfig
+from synth.finetune.trainer import GraphPPO
+
+ENV, SHAPE = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3)
+
+
+def trainer(k=3, horizon=4, t_max=30, n_envs=3, n_steps=20, **cfg):
+    torch.manual_seed(0)
+    config = FinetuneConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps,
+                            imitation_coef=0.0, batch_size=32, **cfg)
+    units = [PolicyNet("cnn", SHAPE, 7) for _ in range(k)]
+    return GraphPPO(RouterNet("cnn", SHAPE, k), units, lambda i: make_teacher_env(ENV, t_max), config, horizon)
+
+
+def count_rows(module):
+    rows = []
+    module.register_forward_hook(lambda m, args, out: rows.append(len(args[0])))
+    return rows
+
+
+def test_only_the_acting_unit_is_forwarded():
+    tr = trainer(k=3)
+    rows = [count_rows(net.encoder) for net in tr.specialists]
+    router_rows = count_rows(tr.router)
+    buf = tr.collect()
+    steps = tr.cfg.n_envs * tr.cfg.n_steps
+    for k in range(3):  # unit k saw exactly the rows it acted on
+        assert sum(rows[k]) == int((buf["units"] == k).sum())
+    assert sum(sum(r) for r in rows) == steps == tr.forwards["unit"] == tr.forwards["steps"]
+    opened = len(buf["calls"]) + sum(len(c) for c in tr.open_calls)
+    assert sum(router_rows) == tr.forwards["router"] == opened  # one router row per call, no more
+
+
+def test_calls_cover_each_step_once_and_respect_the_horizon():
+    tr = trainer(horizon=4, t_max=30)
+    covered = np.zeros(tr.cfg.n_envs, int)
+    for _ in range(3):
+        buf = tr.collect()
+        for call in buf["calls"]:
+            assert 1 <= call.dt <= 4
+            assert call.dt == 4 or call.episode_end
+            covered[call.env] += call.dt
+        assert all(len(c) <= 1 for c in tr.open_calls)  # at most the current call is open
+    for i, session in enumerate(tr.sessions):  # the open call holds the steps since it began
+        if tr.open_calls[i]:
+            covered[i] += session.t - session.trace[-1].start_step
+    assert covered.tolist() == [3 * tr.cfg.n_steps] * tr.cfg.n_envs
+
+
+def test_a_call_straddling_two_rollouts_is_trained_with_the_current_router():
+    tr = trainer(horizon=7, n_steps=10)
+    tr.collect()
+    straddling = [c[0] for c in tr.open_calls]
+    with torch.no_grad():  # the router changes between the rollouts (as an update would change it)
+        for p in tr.router.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    buf = tr.collect()
+    assert any(c in buf["calls"] for c in straddling)
+    route = tr._router_targets(buf["calls"])
+    with torch.no_grad():
+        logits, values = tr.router.logits_and_value(torch.as_tensor(route["obs"]))
+    expected = torch.log_softmax(logits, -1).numpy()[np.arange(len(route["obs"])), route["choices"]]
+    np.testing.assert_allclose(route["logp"], expected, rtol=1e-5)
+    np.testing.assert_allclose(route["values"], values.numpy(), rtol=1e-5)
+
+
+def test_truncation_is_not_termination_and_bootstraps_from_the_final_state():
+    tr = trainer(k=2, t_max=6, n_steps=14)  # KeyCorridor is never solved in 6 random steps
+    buf = tr.collect()
+    assert buf["dones"].sum() >= tr.cfg.n_envs * 2 and not buf["terminated"].any()
+    adv, returns = tr._unit_targets(buf)
+    t, i = np.argwhere(buf["dones"])[0]
+    unit = tr.specialists[buf["units"][t, i]]
+    with torch.no_grad():
+        v_final = unit.logits_and_value(torch.as_tensor(buf["next_obs"][t, i][None]))[1].item()
+    expected = buf["rewards"][t, i] + tr.cfg.gamma * v_final - buf["values"][t, i]
+    assert adv[t, i] == pytest.approx(expected, rel=1e-4, abs=1e-6)
+    calls = [c for c in buf["calls"] if c.episode_end]
+    assert calls and not any(c.terminated for c in calls)  # the router bootstraps there too
+
+
+def test_update_reports_per_module_diagnostics_and_target_kl_stops_epochs():
+    tr = trainer(k=2, n_epochs=4)
+    stats = tr.update(tr.collect())
+    for name in ("router", "unit0", "unit1"):
+        for metric in ("approx_kl", "clip_fraction", "entropy", "value_loss"):
+            assert np.isfinite(stats[f"{name}/{metric}"])
+    assert stats["unit0/usage"] + stats["unit1/usage"] == pytest.approx(1.0)
+    assert stats["router/usage0"] + stats["router/usage1"] == pytest.approx(1.0)
+    tiny = trainer(k=2, n_epochs=4, target_kl=1e-9, learning_rate=1e-2)
+    counts = [0]
+    original = tiny._router_epoch
+    tiny._router_epoch = lambda route, stats: (counts.__setitem__(0, counts[0] + 1), original(route, stats))
+    tiny.update(tiny.collect())
+    # approx KL is measured before each minibatch step (as CleanRL does): the first epoch sees the
+    # rollout's own router (KL 0), the second sees it moved past target_kl, and no third runs
+    assert counts[0] == 2
+
+
+def test_anneal_lr_reaches_zero_on_the_last_update():
+    tr = trainer(k=2, anneal_lr=True)
+    tr.state.update = tr.cfg.updates - 1
+    tr.update(tr.collect())
+    assert all(g["lr"] == pytest.approx(tr.cfg.learning_rate / tr.cfg.updates) for o in tr.optimizers
+               for g in o.param_groups)
