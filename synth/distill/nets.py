@@ -7,6 +7,7 @@ and return action logits; ``value`` gives the critic used by PPO fine-tuning.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -22,7 +23,13 @@ class ConvEncoder(nn.Module):
         self.out_dim = hidden
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.fc(self.conv(obs.float().permute(0, 3, 1, 2)))
+        # the layers' own functional ops, called directly: the same arithmetic as running the
+        # Sequential modules, without their call overhead, which is half the time of a forward on
+        # the few rows a fine-tuning step sees (tests/distill/test_distill_core.py pins equality)
+        conv1, conv2, fc = self.conv[0], self.conv[2], self.fc[0]
+        h = F.relu(F.conv2d(obs.float().permute(0, 3, 1, 2), conv1.weight, conv1.bias))
+        h = F.relu(F.conv2d(h, conv2.weight, conv2.bias)).flatten(1)
+        return F.relu(F.linear(h, fc.weight, fc.bias))
 
 
 class MLPEncoder(nn.Module):
@@ -63,7 +70,7 @@ class PolicyNet(nn.Module):
 
     def logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.encoder(obs)
-        return self.pi(h), self.v(h).squeeze(-1)
+        return F.linear(h, self.pi.weight, self.pi.bias), F.linear(h, self.v.weight, self.v.bias).squeeze(-1)
 
 
 class RouterNet(nn.Module):

@@ -77,3 +77,16 @@ def test_student_graph_respects_horizon_in_minigrid():
     calls = [r for r in result.trace if r.caller == "router"]
     assert all(r.duration == 7 and r.ended == "forced" for r in calls[:-1])
     assert calls[-1].duration <= 7 and sum(r.duration for r in calls) == result.length
+
+
+def test_conv_encoder_equals_its_layers_run_as_modules():
+    from synth.distill.nets import PolicyNet
+
+    torch.manual_seed(3)
+    net = PolicyNet("cnn", (7, 7, 3), 7)
+    obs = torch.randint(0, 11, (5, 7, 7, 3), dtype=torch.uint8)
+    enc = net.encoder
+    expected_h = enc.fc(enc.conv(obs.float().permute(0, 3, 1, 2)))
+    logits, value = net.logits_and_value(obs)
+    assert torch.equal(enc(obs), expected_h)  # bit for bit: the same ops, called directly
+    assert torch.equal(logits, net.pi(expected_h)) and torch.equal(value, net.v(expected_h).squeeze(-1))

@@ -20,16 +20,22 @@ def trainer(k=3, horizon=4, t_max=30, n_envs=3, n_steps=20, **cfg):
     return GraphPPO(RouterNet("cnn", SHAPE, k), units, lambda i: make_teacher_env(ENV, t_max), config, horizon)
 
 
-def count_rows(module):
-    rows = []
-    module.register_forward_hook(lambda m, args, out: rows.append(len(args[0])))
+def count_rows(net, method="logits_and_value"):
+    """Rows seen by every call of ``net.method`` (wrapped on the instance)."""
+    rows, original = [], getattr(net, method)
+
+    def counted(obs):
+        rows.append(len(obs))
+        return original(obs)
+
+    setattr(net, method, counted)
     return rows
 
 
 def test_only_the_acting_unit_is_forwarded():
     tr = trainer(k=3)
-    rows = [count_rows(net.encoder) for net in tr.specialists]
-    router_rows = count_rows(tr.router)
+    rows = [count_rows(net) for net in tr.specialists]
+    router_rows = count_rows(tr.router, "forward")
     buf = tr.collect()
     steps = tr.cfg.n_envs * tr.cfg.n_steps
     for k in range(3):  # unit k saw exactly the rows it acted on
