@@ -29,9 +29,13 @@ def _age(seconds: float | None) -> str:
     return f"{seconds:.0f}s"
 
 
-def _common(p: argparse.ArgumentParser, pipeline_required: bool = True) -> None:
-    p.add_argument("-p", "--pipeline", required=pipeline_required,
-                   help="pipeline name (pipelines/NAME.yaml) or path to a YAML file")
+def _common(p: argparse.ArgumentParser, pipeline_required: bool = True, repeat_pipeline: bool = False) -> None:
+    if repeat_pipeline:
+        p.add_argument("-p", "--pipeline", action="append", required=True,
+                       help="pipeline name or YAML path; repeat it for a report over several pipelines")
+    else:
+        p.add_argument("-p", "--pipeline", required=pipeline_required,
+                       help="pipeline name (pipelines/NAME.yaml) or path to a YAML file")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.KEY=VALUE",
                    help="override a config value (repeatable); VALUE is read as YAML")
     p.add_argument("--root", help="runs root (default: $SYNTH_RUNS, else the pipeline's `root`, else ./runs)")
@@ -180,8 +184,8 @@ def cmd_report(args) -> int:
     from synth.pipeline.runner import load_pipeline
     from synth.report.core import build_report
 
-    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
-    path = build_report(pipe, args.out)
+    pipes = [load_pipeline(name, args.overrides, args.root) for name in args.pipeline]
+    path = build_report(pipes, args.out, name=args.name)
     print(f"wrote {path}")
     return 0
 
@@ -225,8 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="only list what would be removed")
     p.set_defaults(fn=cmd_clean)
 
-    p = sub.add_parser("report", help="write reports/<pipeline>/REPORT.md from the cached runs")
-    _common(p)
+    p = sub.add_parser("report", help="write reports/<pipeline>/REPORT.md from the cached runs (or one "
+                       "report over several pipelines: -p A -p B --name NAME)")
+    _common(p, repeat_pipeline=True)
+    p.add_argument("--name", help="the report's folder under --out (default: the pipeline's name; "
+                   "required with several pipelines)")
     p.add_argument("--out", default="reports", help="parent folder of the report (default: reports)")
     p.set_defaults(fn=cmd_report)
 

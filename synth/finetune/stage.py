@@ -11,10 +11,12 @@ from synth.distill.core import student_graph
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.distill.loading import load_student, save_student
 from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format_trace, trace_metrics, two_level_graph
-from synth.pipeline.registry import StageContext, stage, summary
+from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
 from synth.finetune.config import EvaluateConfig, FinetuneConfig
+from synth.finetune.report import evaluation_section
 from synth.finetune.trainer import GraphPPO
+from synth.report.context import ReportContext
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
 
@@ -181,11 +183,28 @@ def describe_finetune(run: Run) -> str:
             f"success {m['success_rate_last']:.3f}, return {m['return_last']:.3f}")
 
 
+@report_section("finetune")
+def report_finetune(ctx: ReportContext) -> list[str]:
+    """The learning curve of each fine-tuning node."""
+    md: list[str] = []
+    for name in ctx.nodes("finetune"):
+        fig = ctx.figure(ctx.runs[name], "learning_curve.png", name)
+        if fig:
+            md += [f"## Fine-tuning `{name}`", "", f"![fine-tuning curve]({fig})", ""]
+    return md
+
+
 @summary("evaluate")
 def describe_evaluate(run: Run) -> str:
     m = run.metrics
     return (f"{m['kind']} K={m['k']} H={m['horizon']} over {m['episodes']} episodes ({m['mode']}): "
             f"success {m['success_pct']:.1f}%, return {m['return_mean']:.3f}\n{format_metrics(m)}")
+
+
+@report_section("evaluate")
+def report_evaluate(ctx: ReportContext) -> list[str]:
+    """Table 5.4 / 5.5 analogues (``report.tables`` of the pipeline) and the call traces."""
+    return evaluation_section(ctx)
 
 
 __all__ = ["finetune", "evaluate", "build_graph"]

@@ -23,6 +23,7 @@ from synth.errors import StageError, did_you_mean
 
 if TYPE_CHECKING:
     from synth.pipeline.store import Run
+    from synth.report.context import ReportContext
 
 #: Modules that define the built-in stages, imported on first use of the registry.
 STAGE_MODULES = (
@@ -52,6 +53,8 @@ class StageSpec:
     description: str
     files: Callable[[Any], dict[str, Any]] | None = None
     summarize: list[Callable[[Run], str]] = field(default_factory=list, compare=False)
+    report: list[Callable[[ReportContext], list[str]]] = field(default_factory=list, compare=False)
+    report_across: list[Callable[[ReportContext], list[str]]] = field(default_factory=list, compare=False)
 
     @property
     def required_inputs(self) -> tuple[str, ...]:
@@ -135,6 +138,29 @@ def summary(name: str):
 
     def decorate(fn):
         _REGISTRY[name].summarize.append(fn)
+        return fn
+
+    return decorate
+
+
+def report_section(name: str, *, across: bool = False):
+    """Register ``fn(ctx) -> lines`` as stage ``name``'s section of ``synth report``.
+
+    ``synth report`` calls the sections of a pipeline's stages in pipeline order (the order of
+    each stage's first node) and joins the Markdown lines they return; a section returns ``[]``
+    when it has nothing to show. ``ctx`` is a :class:`synth.report.context.ReportContext`:
+    ``ctx.nodes(stage)`` are the finished nodes of that stage, ``ctx.runs[node]`` their runs.
+
+    Args:
+        name: The stage whose section this is (registered before, by :func:`stage`).
+        across: A section of the report over several pipelines (``synth report -p A -p B
+            --name N``), which reads every run of the pipelines' nodes of this stage
+            (``ctx.node_runs(stage)``), not only the current ones.
+    """
+
+    def decorate(fn):
+        spec = _REGISTRY[name]
+        (spec.report_across if across else spec.report).append(fn)
         return fn
 
     return decorate

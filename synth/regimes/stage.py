@@ -11,8 +11,10 @@ from synth.artifacts import load_npz, save_json, save_npz
 from synth.regimes.config import RegimesConfig
 from synth.regimes.core import discover_regimes, episode_lengths, regime_table, segment_stats
 from synth.errors import StageError
-from synth.pipeline.registry import StageContext, stage, summary
+from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
+from synth.report.context import ReportContext, markdown_table, short_key
+from synth.report.paper import paper_entry
 
 ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
 DOOR, KEY = 4, 5  # MiniGrid OBJECT_TO_IDX
@@ -160,3 +162,37 @@ def describe(run: Run) -> str:
     if "silhouette_by_k" in m:
         lines.append("silhouette by K: " + ", ".join(f"K={k}: {s:.3f}" for k, s in m["silhouette_by_k"].items()))
     return "\n".join(lines)
+
+
+def paper_regimes(env_id: str | None) -> str:
+    """Table 5.3 in one sentence where the chapter's env is ``env_id``, else ""."""
+    entry = paper_entry("5.3", env_id)
+    if entry is None:
+        return ""
+    rows = list(entry.rows.values())
+    sizes = " / ".join(r["share_pct"] for r in rows)
+    names = ", ".join(r["interpretation"] for r in rows)
+    return (f"Paper ({entry.short_env}, {entry.source}): {entry.note}, silhouette {rows[0]['silhouette']}, "
+            f"sizes {sizes} % ({names}).")
+
+
+@report_section("regimes")
+def report(ctx: ReportContext) -> list[str]:
+    """Each regimes node: the Table 5.3 analogue, segment statistics, PCA and timeline figures."""
+    md: list[str] = []
+    for name in ctx.nodes("regimes"):
+        run, m = ctx.runs[name], ctx.runs[name].metrics
+        sil = "n/a" if m["silhouette"] is None else format(m["silhouette"], ".3f")  # undefined for random labels
+        md += [f"## Regimes `{name}` (Table 5.3 analogue)", "",
+               f"feature **{m['feature']}**, method **{m['method']}**, smoothing {'on' if m.get('smoothing', True) else 'off'}, "
+               f"K={m['k']} (silhouette-selected: {m['selected_k']}), silhouette {sil}, {m['frames']} frames, "
+               f"key `{short_key(run)}`. Mean segment length raw {m['mean_segment_raw']:.2f} -> smoothed "
+               f"{m['mean_segment_smoothed']:.2f}; switches per 100 steps {m['switches_per_100_raw']:.1f} -> "
+               f"{m['switches_per_100_smoothed']:.1f}. {paper_regimes(ctx.env_of(run))}".rstrip(), "",
+               markdown_table(pd.read_csv(run.file("regimes.csv"))), ""]
+        for fig_name, title in (("pca.png", "Fig. 5.10 analogue"), ("timelines.png", "Fig. 5.11 analogue")):
+            fig = ctx.figure(run, fig_name, name)
+            if fig:
+                md += [f"![{title}]({fig})", ""]
+        ctx.data.setdefault("regimes", {})[name] = m
+    return md

@@ -15,8 +15,10 @@ import pandas as pd
 
 from synth.artifacts import load_npz, save_json, save_npz
 from synth.envs.minigrid import make_teacher_env
-from synth.pipeline.registry import StageContext, stage, summary
+from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
+from synth.report.context import ReportContext, short_key
+from synth.report.paper import paper_entry
 from synth.saliency.config import MaskingConfig, SaliencyConfig
 from synth.saliency.core import (
     apply_mask, masked_count, random_fraction_mask, saliency_maps, top_fraction_mask,
@@ -136,6 +138,17 @@ def describe(run: Run) -> str:
     return text
 
 
+@report_section("saliency")
+def report(ctx: ReportContext) -> list[str]:
+    """Each saliency node's figure: observations beside their saliency across episode phases."""
+    md: list[str] = []
+    for name in ctx.nodes("saliency"):
+        fig = ctx.figure(ctx.runs[name], "saliency_phases.png", name)
+        if fig:
+            md += [f"## Saliency `{name}` (Fig. 5.9 analogue)", "", f"![saliency]({fig})", ""]
+    return md
+
+
 def masking_actor(policy, condition: str, cfg: MaskingConfig, norm: str, mode: str,
                   rng: np.random.Generator):
     """An ``act`` function that masks each observation before the teacher acts on it.
@@ -205,6 +218,67 @@ def describe_masking(run: Run) -> str:
     for c in ("unmasked", "top", "random"):
         lines.append(f"{c:>10}  {m[f'success_{c}']:7.1%}  {m[f'episodes_{c}']:8d}")
     return "\n".join(lines)
+
+
+def paper_masking(env_id: str | None) -> str:
+    """The chapter's masking result on ``env_id`` in words, "" where it reports none.
+
+    >>> paper_masking("MiniGrid-FourRooms-v0")
+    'unmasked mid-fifties, top 4%, random ~39%'
+    >>> paper_masking("MiniGrid-KeyCorridorS3R1-v0")
+    ''
+    """
+    entry = paper_entry("masking", env_id)
+    if entry is None:
+        return ""
+    row = entry.rows.get("success_pct", {})
+    parts = [f"{c} {row[c]}{'%' if row[c][-1].isdigit() else ''}" for c in entry.columns if row.get(c, "—") != "—"]
+    return "; ".join(p for p in (", ".join(parts), entry.note) if p)
+
+
+@report_section("masking")
+def report_masking(ctx: ReportContext) -> list[str]:
+    """Each masking node: success unmasked, top-salient masked and randomly masked."""
+    md: list[str] = []
+    for name in ctx.nodes("masking"):
+        run = ctx.runs[name]
+        m = run.metrics
+        md += [f"## Masking check `{name}`", "", "| condition | success (%) | episodes | key |", "|---|---|---|---|"]
+        for cond in ("unmasked", "top", "random"):
+            if f"success_{cond}" in m:
+                md.append(f"| {cond} | {100 * m[f'success_{cond}']:.1f} | {m.get(f'episodes_{cond}', '-')} | `{short_key(run)}` |")
+        md += ["", f"Top: the {100 * m.get('fraction', 0.2):.0f}% most salient input components of each frame set to "
+               f"{m.get('mask_value')}; random: as many random components."]
+        paper = paper_masking(ctx.env_of(run))
+        if paper:
+            md[-1] += f" Paper ({ctx.env_of(run)}, Section 5.6): {paper}."
+        md.append("")
+        ctx.data.setdefault("masking", {})[name] = m
+    return md
+
+
+@report_section("masking", across=True)
+def report_masking_across(ctx: ReportContext) -> list[str]:
+    """Every masking run of the report's pipelines, one row each, beside the chapter's result on its env."""
+    rows = []
+    for nr in ctx.node_runs("masking"):
+        x = nr.run.metrics
+        ref = nr.run.manifest["inputs"]["teacher"]
+        store = next(p.store for p in ctx.pipes if p.name == nr.pipeline)
+        teacher = store.get(ref["stage"], ref["key"])
+        tm = teacher.metrics if teacher is not None else {}
+        who = (f"loaded {Path(tm['loaded_from']).name}" if "loaded_from" in tm
+               else f"{tm['total_timesteps'] / 1e6:.2f}M steps" if "total_timesteps" in tm else f"`{ref['key'][:12]}`")
+        rows.append(f"| {x['env_id']} | `{nr.name}` | {who} | {x['fraction']:.0%} set to {x['mask_value']} | "
+                    f"{x['success_unmasked']:.1%} | {x['success_top']:.1%} | "
+                    f"{x['success_random']:.1%} | {x['episodes_top']} | {paper_masking(x['env_id']) or '—'} | "
+                    f"`{short_key(nr)}` |")
+        ctx.data.setdefault("masking", {})[short_key(nr)] = {"node": nr.name, "metrics": x}
+    if not rows:
+        return []
+    return ["## Masking validation (top salient vs random, same count)", "",
+            "| env | node | teacher | masked | unmasked | top | random | episodes each | paper (Section 5.6) | key |",
+            "|---|---|---|---|---|---|---|---|---|---|", *rows, ""]
 
 
 __all__ = ["run", "describe", "masking", "describe_masking", "render_observation", "masking_actor"]

@@ -20,12 +20,14 @@ import pandas as pd
 
 from synth.artifacts import save_json, save_npz, sha256_file
 from synth.envs.minigrid import make_teacher_env, resolve_env_id
-from synth.pipeline.registry import StageContext, stage, summary
+from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
+from synth.report.context import ReportContext, short_key
 from synth.teacher.config import RolloutsConfig, TeacherConfig
 from synth.teacher.core import (
     EVALUATION_SEED, carried_object, dataset_arrays, evaluate, policy_actor, run_episodes, torch_threads,
 )
+from synth.teacher.report import paper_teacher_line, teacher_section_across
 from synth.teacher.loading import TEACHER_FILE, load_policy, model_path, teacher_of
 from synth.teacher.training import CURVE_COLUMNS, TeacherTrainer
 
@@ -123,6 +125,34 @@ def describe(run: Run) -> str:
     if (run.path / "learning_curve.png").is_file():
         lines.append(f"learning curve: {run.path / 'learning_curve.png'}")
     return "\n".join(lines)
+
+
+@report_section("teacher")
+def report(ctx: ReportContext) -> list[str]:
+    """Each teacher node: greedy and sampled evaluation, reference mode, learning curve."""
+    md: list[str] = []
+    for name in ctx.nodes("teacher"):
+        run = ctx.runs[name]
+        m = run.metrics
+        md += [f"## Teacher `{name}`", "",
+               "| env | budget (steps) | mode | return | success (%) | episodes | key |", "|---|---|---|---|---|---|---|"]
+        for mode in ("greedy", "sampled"):
+            md.append(f"| {m.get('env_id')} | {m.get('total_timesteps', m.get('steps', '-'))} | {mode} | "
+                      f"{m.get(f'return_{mode}', float('nan')):.3f} | {100 * m.get(f'success_{mode}', float('nan')):.1f} | "
+                      f"{m.get('eval_episodes', '-')} | `{short_key(run)}` |")
+        md += ["", f"Later stages roll the teacher out **{m.get('reference_mode')}** (its reference mode).", ""]
+        md += paper_teacher_line(m.get("env_id"))
+        fig = ctx.figure(run, "learning_curve.png", name)
+        if fig:
+            md += [f"![teacher learning curve]({fig})", ""]
+        ctx.data.setdefault("teacher", {})[name] = m
+    return md
+
+
+@report_section("teacher", across=True)
+def report_across(ctx: ReportContext) -> list[str]:
+    """Every run of the report's teacher nodes: references, learning curves, time to a validation success."""
+    return teacher_section_across(ctx)
 
 
 @stage("rollouts", config=RolloutsConfig, inputs=("teacher",), version="1", headline="frames")

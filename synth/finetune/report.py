@@ -1,0 +1,196 @@
+"""The evaluation tables of ``synth report`` (Table 5.4 and 5.5 analogues) and their figures.
+
+Evaluate nodes whose names differ only by a ``_s<seed>`` suffix are one row, mean ± std over
+those seeds. The pipeline's ``report.tables`` groups rows into tables; a table may name its
+reference teacher (a row on top) and the chapter's table whose numbers stand beside ours, which
+they do only where the table's runs are on the env the chapter measured (``paper.yaml``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections import defaultdict
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.pipeline.store import Run
+from synth.report.context import ReportContext, fmt_mean_std, short_key
+from synth.report.paper import PaperEntry, paper_entry
+
+SEED_SUFFIX = re.compile(r"^(?P<row>.+)_s(?P<seed>\d+)$")
+
+#: How the paper column names the fields of ``paper.yaml`` rows.
+PAPER_TITLES = {"return": "return", "sr_pct": "SR (%)", "entropy": "entropy", "collapse": "collapse"}
+
+HEADER = ("| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | K | H "
+          "| fine-tune steps | seeds | keys |")
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """One table of the report: its rows (evaluate nodes without seed suffix), teacher and paper table."""
+
+    title: str
+    rows: list[str]
+    teacher: str | None
+    paper: str | None
+
+
+def seed_groups(nodes: list[str]) -> dict[str, list[str]]:
+    """Evaluate nodes by row: ``x``, ``x_s1``, ``x_s2`` are seeds of row ``x``.
+
+    >>> seed_groups(["a", "a_s1", "b_s2"])
+    {'a': ['a', 'a_s1'], 'b': ['b_s2']}
+    """
+    groups: dict[str, list[str]] = defaultdict(list)
+    for name in nodes:
+        match = SEED_SUFFIX.match(name)
+        groups[match["row"] if match else name].append(name)
+    return dict(groups)
+
+
+def table_specs(ctx: ReportContext, groups: dict[str, list[str]]) -> list[TableSpec]:
+    """The pipeline's ``report.tables``; by default one table of every row under the first teacher."""
+    teachers = ctx.nodes("teacher")
+    tables = ctx.pipe.report.get("tables") or {"Evaluation (Table 5.4 analogue)": list(groups)}
+    specs = []
+    for index, (title, spec) in enumerate(tables.items()):
+        if isinstance(spec, dict):  # {rows: [...], teacher: NODE, paper: TABLE}
+            specs.append(TableSpec(title, list(spec.get("rows", [])), spec.get("teacher"),
+                                   str(spec["paper"]) if spec.get("paper") is not None else None))
+        else:  # a list of rows: the first table carries the (first) teacher's reference row
+            specs.append(TableSpec(title, list(spec), teachers[0] if teachers and index == 0 else None, None))
+    return specs
+
+
+def _finetune_steps(ctx: ReportContext, evaluate_node: str) -> int:
+    """Fine-tuning steps behind an evaluated student (0 when it was evaluated straight after distillation)."""
+    ref = ctx.runs[evaluate_node].manifest.get("inputs", {}).get("student", {})
+    student = ctx.runs.get(ref.get("node", ""))
+    if student is None or student.stage != "finetune":
+        return 0
+    return int(student.metrics.get("steps", 0))
+
+
+def _row_numbers(ctx: ReportContext, nodes: list[str]) -> dict:
+    ms = [ctx.runs[n].metrics for n in nodes]
+    return {"return": [x["return_mean"] for x in ms], "success_pct": [x["success_pct"] for x in ms],
+            "decision_entropy": [x["decision_entropy"] for x in ms], "collapse": [x["collapse"] for x in ms],
+            "switch_rate": [x["switch_rate"] for x in ms], "keys": [ctx.runs[n].key[:12] for n in nodes],
+            "finetune_steps": sorted({_finetune_steps(ctx, n) for n in nodes})}
+
+
+def _row_line(label: str, r: dict, first: dict, seeds: int) -> str:
+    graph = first.get("kind") == "graph"
+    dash = "—"
+    return (f"| {label} | {fmt_mean_std(r['return'])} | {fmt_mean_std(r['success_pct'], 1)} | "
+            f"{fmt_mean_std(r['decision_entropy']) if graph else dash} | {fmt_mean_std(r['collapse'], 2) if graph else dash} | "
+            f"{fmt_mean_std(r['switch_rate']) if graph else dash} | {first['k'] if graph else dash} | "
+            f"{first['horizon'] if graph else dash} | {', '.join(map(str, r['finetune_steps']))} | {seeds} | "
+            f"{', '.join(f'`{k}`' for k in r['keys'])} |")
+
+
+def _teacher_line(run: Run) -> str:
+    m = run.metrics
+    ref = m.get("reference_mode", "sampled")
+    return (f"| Teacher (reference) | {m.get(f'return_{ref}'):.3f} | {100 * m.get(f'success_{ref}', 0.0):.1f} | — | — | — "
+            f"| — | — | — | 1 | `{short_key(run)}` |")
+
+
+def _table_env(ctx: ReportContext, teacher: Run | None, present: list[str], groups: dict[str, list[str]]) -> str | None:
+    """The env of a table's runs: its teacher's, else its first row's."""
+    run = teacher or (ctx.runs[groups[present[0]][0]] if present else None)
+    return ctx.env_of(run) if run is not None else None
+
+
+def render_table(ctx: ReportContext, spec: TableSpec, groups: dict[str, list[str]], index: int) -> list[str]:
+    """One evaluation table: teacher row, a row per condition, the paper column where env and table match."""
+    teacher = ctx.runs.get(spec.teacher) if spec.teacher else None
+    present = [row for row in spec.rows if row in groups]
+    absent = [row for row in spec.rows if row not in groups]
+    if not present and teacher is None:
+        return []
+    cite: PaperEntry | None = paper_entry(spec.paper, _table_env(ctx, teacher, present, groups)) if spec.paper else None
+    header, rule = HEADER, "|---" * 11 + "|"
+    if cite:
+        header += f" paper: {' / '.join(PAPER_TITLES.get(c, c) for c in cite.columns)} |"
+        rule += "---|"
+    suffix = (lambda label: f" {cite.cell(label)} |") if cite else (lambda label: "")
+    md = [f"## {spec.title}", "", header, rule]
+    if teacher is not None:
+        md.append(_teacher_line(teacher) + suffix("Teacher (reference)"))
+    first = None
+    for row in present:
+        nodes = groups[row]
+        first = ctx.runs[nodes[0]].metrics
+        numbers = _row_numbers(ctx, nodes)
+        ctx.data.setdefault("evaluation", {})[row] = numbers
+        md.append(_row_line(ctx.label(row), numbers, first, len(nodes)) + suffix(ctx.label(row)))
+    md.append("")
+    if first is not None:
+        md.append(f"Rows evaluated over {first['episodes']} episodes per seed, actions {first['mode']} "
+                  "(the teacher's reference mode).")
+    if absent:
+        md.append(f"Not run yet in this table: {', '.join(ctx.label(a) for a in absent)}.")
+    fig = sweep_figure(ctx, present, groups, index)
+    if fig:
+        md += ["", f"![{spec.title}: success and return against the swept value]({fig})"]
+    if cite:
+        md.append(f"Paper column: the chapter's {cite.source}, by row label.")
+    return md + [""]
+
+
+def _sweep_axis(ms: dict[str, list[dict]]) -> str | None:
+    """``k`` or ``horizon`` when the rows take distinct values of one and share the other."""
+    for axis, other in (("k", "horizon"), ("horizon", "k")):
+        values = [m[0].get(axis) for m in ms.values()]
+        if None not in values and len(set(values)) == len(values) and len({m[0].get(other) for m in ms.values()}) == 1:
+            return axis
+    return None
+
+
+def sweep_figure(ctx: ReportContext, rows: list[str], groups: dict[str, list[str]], index: int) -> str | None:
+    """Success and return against K or H when the rows of a table sweep one of them (Fig. 5.13)."""
+    if len(rows) < 3:
+        return None
+    ms = {row: [ctx.runs[n].metrics for n in groups[row]] for row in rows}
+    axis = _sweep_axis(ms)
+    if axis is None:
+        return None
+
+    def draw(path) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        order = sorted(rows, key=lambda r: ms[r][0][axis])
+        x = [ms[r][0][axis] for r in order]
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+        for key, label in (("success_rate", "success rate"), ("return_mean", "return")):
+            mean = [np.mean([m[key] for m in ms[r]]) for r in order]
+            std = [np.std([m[key] for m in ms[r]]) for r in order]
+            ax.errorbar(x, mean, yerr=std, marker="o", capsize=3, label=label)
+        ax.set_xlabel("number of specialists K" if axis == "k" else "commitment horizon H")
+        ax.set_xticks(x)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+
+    return ctx.save_figure(f"sweep_{index}_{axis}.png", draw)
+
+
+def evaluation_section(ctx: ReportContext) -> list[str]:
+    """Every evaluation table of the pipeline, then the call trace of each row's first seed."""
+    groups = seed_groups(ctx.nodes("evaluate"))
+    md: list[str] = []
+    ctx.data["evaluation"] = {}
+    for index, spec in enumerate(table_specs(ctx, groups)):
+        md += render_table(ctx, spec, groups, index)
+    for nodes in groups.values():
+        fig = ctx.figure(ctx.runs[nodes[0]], "call_trace.png", nodes[0])
+        if fig:
+            md += [f"### Call trace of `{nodes[0]}` (Fig. 5.12 analogue)", "", f"![call trace]({fig})", ""]
+    return md
