@@ -15,10 +15,11 @@ A pipeline file::
 
 ``stage`` (default: the node's name) and ``inputs`` (default: each slot from the node of
 the same name) are reserved; every other key is a config field of the stage. An optional
-top-level ``report: {labels: {row: "Row label"}, tables: {"Title": [row, ...]}}`` names and
-groups the rows of ``synth report`` without touching any run's key; a table may also be
-``{rows: [...], teacher: NODE, paper: "5.4"}`` to name its reference teacher and the chapter's
-table whose numbers stand beside ours (``synth.report.core.PAPER_TABLES``).
+top-level ``report: {labels: {row: "Row label"}, tables: {"Title": [row, ...]}, notes: [...]}``
+names and groups the rows of ``synth report`` and adds paragraphs under its header, without
+touching any run's key; a table may also be ``{rows: [...], teacher: NODE, paper: "5.4"}`` to
+name its reference teacher and the chapter's table whose numbers stand beside ours where the
+runs' env is the chapter's (``synth/report/paper.yaml``).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
 log = logging.getLogger("synth")
 
 RESERVED = ("stage", "inputs")
+TOP_LEVEL = ("stages", "seed", "root", "description", "report")
 
 
 @dataclass
@@ -148,81 +150,97 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
         root: Runs root (``--root``); see :func:`synth.pipeline.store.runs_root` for the order.
     """
     path = find_pipeline(name)
+    raw = _read_pipeline_file(path)
+    report = _check_report(path, raw.get("report") or {})
+    stages = raw.get("stages") or {}
+    if not isinstance(stages, dict) or not stages:
+        raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
+    stages = {k: dict(v or {}) for k, v in stages.items()}
+    for text in overrides:
+        _apply_override(path, stages, text)
+    seed = raw.get("seed")
+    nodes = {node_name: _build_node(node_name, entry, stages, seed) for node_name, entry in stages.items()}
+    return Pipeline(name=path.stem, path=path, nodes=_topo_order(nodes), store=Store(runs_root(root, raw.get("root"))),
+                    description=str(raw.get("description", "")), report=report,
+                    overrides=tuple(overrides))
+
+
+def _read_pipeline_file(path: Path) -> dict:
     try:
         raw = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
         raise ConfigError(f"cannot parse {path}: {exc}".replace("\n", " ")) from None
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: expected a mapping with a `stages` key")
-    top_level = ["stages", "seed", "root", "description", "report"]
-    unknown = set(raw) - set(top_level)
+    unknown = set(raw) - set(TOP_LEVEL)
     if unknown:
         key = sorted(unknown)[0]
-        raise ConfigError(f"{path}: unknown top-level key `{key}`.{did_you_mean(key, top_level)}")
-    report = raw.get("report") or {}
-    if (not isinstance(report, dict) or set(report) - {"labels", "tables"}
-            or not isinstance(report.get("labels", {}), dict) or not isinstance(report.get("tables", {}), dict)):
-        raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}` and `tables: {{title: [row, ...]}}` "
-                          "(rows are evaluate stages, without a _s<seed> suffix)")
+        raise ConfigError(f"{path}: unknown top-level key `{key}`.{did_you_mean(key, TOP_LEVEL)}")
+    return raw
+
+
+def _check_report(path: Path, report: Any) -> dict:
+    """The ``report`` block: row labels, tables of rows, and notes (paragraphs printed under the header)."""
+    if (not isinstance(report, dict) or set(report) - {"labels", "tables", "notes"}
+            or not isinstance(report.get("labels", {}), dict) or not isinstance(report.get("tables", {}), dict)
+            or not isinstance(report.get("notes", []), list)):
+        raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}`, `tables: {{title: [row, ...]}}` "
+                          "(rows are evaluate stages, without a _s<seed> suffix) and `notes: [paragraph, ...]`")
     for title, spec in (report.get("tables") or {}).items():
         as_dict = isinstance(spec, dict) and set(spec) <= {"rows", "teacher", "paper"} and isinstance(spec.get("rows"), list)
         if not (as_dict or isinstance(spec, list)):
             raise ConfigError(f"{path}: report table {title!r} expects a list of rows or "
                               "{rows: [...], teacher: NODE, paper: TABLE}")
-    stages = raw.get("stages") or {}
-    if not isinstance(stages, dict) or not stages:
-        raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
-    stages = {k: dict(v or {}) for k, v in stages.items()}
-    for text in overrides:
-        node, key, value = parse_override(text)
-        if key in RESERVED:
-            raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
-        if any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
-            matched = fnmatch.filter(stages, node)
-            if not matched:
-                raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {path.stem}. "
-                                  f"Stages: {', '.join(stages)}")
-            log.info("--set %s.%s applies to %s", node, key, ", ".join(matched))
-            for name in matched:
-                stages[name][key] = value
-            continue
-        if node not in stages:
-            raise ConfigError(f"--set {node}.{key}: pipeline {path.stem} has no stage `{node}`."
-                              f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
-        stages[node][key] = value
-    seed = raw.get("seed")
-    root_dir = runs_root(root, raw.get("root"))
-    nodes: dict[str, Node] = {}
-    for node_name, entry in stages.items():
-        spec = get_stage(str(entry.pop("stage", node_name)))
-        wiring = entry.pop("inputs", {}) or {}
-        if not isinstance(wiring, dict):
-            raise ConfigError(f"{node_name}.inputs: expected a mapping of slot to stage, got {wiring!r}")
-        for slot in wiring:
-            if slot not in spec.input_slots:
-                raise ConfigError(f"{node_name}.inputs: stage {spec.name} has no input `{slot}`."
-                                  f"{did_you_mean(slot, spec.input_slots)} Inputs: {', '.join(spec.input_slots) or 'none'}")
-        inputs: dict[str, str] = {}
-        for slot_decl in spec.inputs:
-            slot = slot_decl.rstrip("?")
-            src = wiring.get(slot, slot if slot in stages and slot != node_name else None)
-            if src is None:
-                if slot_decl.endswith("?"):
-                    continue
-                raise ConfigError(f"{node_name}: stage {spec.name} needs input `{slot}`; add a stage named "
-                                  f"{slot} or `inputs: {{{slot}: NODE}}`")
-            if src not in stages:
-                raise ConfigError(f"{node_name}.inputs.{slot}: no stage `{src}` in the pipeline."
-                                  f"{did_you_mean(src, stages)}")
-            inputs[slot] = src
-        if seed is not None and "seed" in {f for f in spec.config.__dataclass_fields__} and "seed" not in entry:
-            entry["seed"] = seed
-        config = build_config(spec.config, entry, node_name)
-        nodes[node_name] = Node(node_name, spec, config, inputs)
-    ordered = _topo_order(nodes)
-    return Pipeline(name=path.stem, path=path, nodes=ordered, store=Store(root_dir),
-                    description=str(raw.get("description", "")), report=report,
-                    overrides=tuple(overrides))
+    return report
+
+
+def _apply_override(path: Path, stages: dict[str, dict], text: str) -> None:
+    """One ``--set node.key=value`` (``node`` may be a glob over node names)."""
+    node, key, value = parse_override(text)
+    if key in RESERVED:
+        raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
+    if any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
+        matched = fnmatch.filter(stages, node)
+        if not matched:
+            raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {path.stem}. "
+                              f"Stages: {', '.join(stages)}")
+        log.info("--set %s.%s applies to %s", node, key, ", ".join(matched))
+        for name in matched:
+            stages[name][key] = value
+        return
+    if node not in stages:
+        raise ConfigError(f"--set {node}.{key}: pipeline {path.stem} has no stage `{node}`."
+                          f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
+    stages[node][key] = value
+
+
+def _build_node(node_name: str, entry: dict, stages: dict[str, dict], seed: Any) -> Node:
+    """One node: its stage, its input wiring (checked against the stage's slots) and validated config."""
+    entry = dict(entry)
+    spec = get_stage(str(entry.pop("stage", node_name)))
+    wiring = entry.pop("inputs", {}) or {}
+    if not isinstance(wiring, dict):
+        raise ConfigError(f"{node_name}.inputs: expected a mapping of slot to stage, got {wiring!r}")
+    for slot in wiring:
+        if slot not in spec.input_slots:
+            raise ConfigError(f"{node_name}.inputs: stage {spec.name} has no input `{slot}`."
+                              f"{did_you_mean(slot, spec.input_slots)} Inputs: {', '.join(spec.input_slots) or 'none'}")
+    inputs: dict[str, str] = {}
+    for slot_decl in spec.inputs:
+        slot = slot_decl.rstrip("?")
+        src = wiring.get(slot, slot if slot in stages and slot != node_name else None)
+        if src is None:
+            if slot_decl.endswith("?"):
+                continue
+            raise ConfigError(f"{node_name}: stage {spec.name} needs input `{slot}`; add a stage named "
+                              f"{slot} or `inputs: {{{slot}: NODE}}`")
+        if src not in stages:
+            raise ConfigError(f"{node_name}.inputs.{slot}: no stage `{src}` in the pipeline."
+                              f"{did_you_mean(src, stages)}")
+        inputs[slot] = src
+    if seed is not None and "seed" in {f for f in spec.config.__dataclass_fields__} and "seed" not in entry:
+        entry["seed"] = seed
+    return Node(node_name, spec, build_config(spec.config, entry, node_name), inputs)
 
 
 def _topo_order(nodes: dict[str, Node]) -> dict[str, Node]:

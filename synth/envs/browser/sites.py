@@ -303,76 +303,63 @@ def generate_web(
             f"{pages_per_domain} and {paragraphs}."
         )
     gen = TextGen(int(seed))
-    rng = gen.rng
     web = Web(seed=seed)
     hosts = [f"{d}.{TLD}" for d in DOMAIN_NAMES[:n_domains]]
     slugs = {h: [f"/p/{gen.word()}-{i}" for i in range(pages_per_domain)] for h in hosts}
     titles = {(h, s): gen.title() for h in hosts for s in slugs[h]}
+    # one pass per host in this order (index, pages, forms): the seed's draws depend on it
     for h in hosts:
-        name = h.split(".")[0].capitalize()
-        items = "".join(
-            f"<li><a href='{s}'>{html.escape(titles[(h, s)])}</a></li>" for s in slugs[h]
-        )
-        others = "".join(f"<a href='http://{o}/'>{o.split('.')[0]}</a>" for o in hosts if o != h)
-        intro = " ".join(gen.paragraph(3))
-        extra = ""
-        if h.startswith("forms."):
-            extra = "<p><a href='/form/contact/0'>Contact form</a> <a href='/form/signup/0'>Sign up</a></p>"
-        web.add_page(
-            h,
-            "/",
-            f"{name} home",
-            f"<nav>{others}</nav><p>{intro}</p>{extra}<ul>{items}</ul>",
-        )
-        web.sentences[(h, "/")] = []
+        _add_index_page(web, gen, h, hosts, slugs[h], titles)
         for s in slugs[h]:
-            paras, sents = [], []
-            for _ in range(paragraphs):
-                ps = gen.paragraph(rng.randint(3, 6))
-                sents += ps
-                text = html.escape(" ".join(ps))
-                if rng.random() < 0.5:
-                    target = rng.choice(slugs[h])
-                    text += f" See <a href='{target}'>{html.escape(titles[(h, target)])}</a>."
-                paras.append(f"<p>{text}</p>")
-            other = rng.choice([o for o in hosts if o != h] or [h])
-            paras.insert(
-                rng.randint(0, len(paras)),
-                f"<p>Elsewhere: <a href='http://{other}/'>{other.split('.')[0]} home</a>.</p>",
-            )
-            web.add_page(h, s, titles[(h, s)], "<nav><a href='/'>home</a></nav>" + "".join(paras))
-            web.sentences[(h, s)] = sents
+            _add_text_page(web, gen, h, s, hosts, slugs[h], titles, paragraphs)
         if h.startswith("forms."):
-            web.add_form(
-                Form(
-                    "contact",
-                    "Contact",
-                    (
-                        (
-                            FormField("name", "Name", "text", rng.choice(FORM_TOKENS)),
-                            FormField("agree", "Agree", "checkbox", "on"),
-                        ),
-                    ),
-                    host=h,
-                )
-            )
-            web.add_form(
-                Form(
-                    "signup",
-                    "Sign up",
-                    (
-                        (FormField("user", "User", "text", rng.choice(FORM_TOKENS)),),
-                        (
-                            FormField(
-                                "colour",
-                                "Colour",
-                                "select",
-                                rng.choice(FORM_CHOICES[:4]),
-                                FORM_CHOICES[:4],
-                            ),
-                        ),
-                    ),
-                    host=h,
-                )
-            )
+            _add_forms(web, gen.rng, h)
     return web
+
+
+def _add_index_page(web: Web, gen: TextGen, h: str, hosts: list[str], slugs: list[str],
+                    titles: dict[tuple[str, str], str]) -> None:
+    """A domain's index: links to the other domains, an intro, its pages (and the forms)."""
+    name = h.split(".")[0].capitalize()
+    items = "".join(f"<li><a href='{s}'>{html.escape(titles[(h, s)])}</a></li>" for s in slugs)
+    others = "".join(f"<a href='http://{o}/'>{o.split('.')[0]}</a>" for o in hosts if o != h)
+    intro = " ".join(gen.paragraph(3))
+    extra = ""
+    if h.startswith("forms."):
+        extra = "<p><a href='/form/contact/0'>Contact form</a> <a href='/form/signup/0'>Sign up</a></p>"
+    web.add_page(h, "/", f"{name} home", f"<nav>{others}</nav><p>{intro}</p>{extra}<ul>{items}</ul>")
+    web.sentences[(h, "/")] = []
+
+
+def _add_text_page(web: Web, gen: TextGen, h: str, s: str, hosts: list[str], slugs: list[str],
+                   titles: dict[tuple[str, str], str], paragraphs: int) -> None:
+    """A page of long text with links inside it to its domain and one to another domain."""
+    rng = gen.rng
+    paras, sents = [], []
+    for _ in range(paragraphs):
+        ps = gen.paragraph(rng.randint(3, 6))
+        sents += ps
+        text = html.escape(" ".join(ps))
+        if rng.random() < 0.5:
+            target = rng.choice(slugs)
+            text += f" See <a href='{target}'>{html.escape(titles[(h, target)])}</a>."
+        paras.append(f"<p>{text}</p>")
+    other = rng.choice([o for o in hosts if o != h] or [h])
+    paras.insert(
+        rng.randint(0, len(paras)),
+        f"<p>Elsewhere: <a href='http://{other}/'>{other.split('.')[0]} home</a>.</p>",
+    )
+    web.add_page(h, s, titles[(h, s)], "<nav><a href='/'>home</a></nav>" + "".join(paras))
+    web.sentences[(h, s)] = sents
+
+
+def _add_forms(web: Web, rng, h: str) -> None:
+    """The ``forms`` domain's contact form (one page) and sign-up form (two pages)."""
+    web.add_form(Form("contact", "Contact", (
+        (FormField("name", "Name", "text", rng.choice(FORM_TOKENS)),
+         FormField("agree", "Agree", "checkbox", "on")),
+    ), host=h))
+    web.add_form(Form("signup", "Sign up", (
+        (FormField("user", "User", "text", rng.choice(FORM_TOKENS)),),
+        (FormField("colour", "Colour", "select", rng.choice(FORM_CHOICES[:4]), FORM_CHOICES[:4]),),
+    ), host=h))
