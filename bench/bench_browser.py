@@ -10,7 +10,8 @@ commonest action, and a random action mix) with the per-step split (action, even
 screenshot, observe), then the total steps/s of 1, 2 and 4 instances side by side in an
 ``AsyncVectorEnv``. ``agents`` measures the random and scripted agents' success on the form
 task. ``ppo`` trains SB3 PPO (CnnPolicy, zoomed 96x96) on the easiest form level and plots
-its success against the random agent's. Every command writes CSV (and PNG) under ``--out``.
+its success against the random agent's. Every command writes CSV (and PNG) under ``--out``,
+each file with ``<file>.provenance.json`` beside it (command, commit, packages, machine, date).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import synth.envs  # noqa: F401
+from _provenance import write_beside  # bench/_provenance.py, beside this script
 
 OUT = Path("reports/browser")
 
@@ -183,6 +185,8 @@ def cmd_ppo(args) -> None:
         "first_100_success": float(np.mean([int(r["success"]) for r in rows[:100]])),
     }
     (args.out / "ppo_summary.json").write_text(json.dumps(summary, indent=2))
+    for name in ("ppo_summary.json", "ppo_episodes.csv", "ppo_learning_curve.png", "ppo_form_l0.zip"):
+        write_beside(args.out / name)
     print(json.dumps(summary, indent=2), flush=True)
 
 
@@ -237,6 +241,8 @@ def cmd_replot(args) -> None:
     summary["random_success"] = random_success
     summary["random_success_source"] = source
     summary_path.write_text(json.dumps(summary, indent=2))
+    for path in (summary_path, args.out / "ppo_learning_curve.png"):
+        write_beside(path)
     print(json.dumps(summary, indent=2))
 
 
@@ -247,7 +253,8 @@ def _write(path: Path, rows: list[dict]) -> None:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    print(f"wrote {path}")
+    write_beside(path)
+    print(f"wrote {path} (provenance beside it)")
 
 
 def main(argv=None) -> int:

@@ -5,7 +5,7 @@ Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random a
 call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, and the
 ratios of (2) and (3) to (1).
 
-    python bench/bench_finetune.py [--steps 4096] [--k 5]
+    python bench/bench_finetune.py [--steps 4096] [--k 5] [--out FILE]
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from synth.graph import Executor, two_level_graph
 from synth.finetune.config import FinetuneConfig
 from synth.finetune.trainer import GraphPPO
 from synth.envs.minigrid import make_teacher_env
+
+from _provenance import tee_output  # bench/_provenance.py, beside this script
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 
@@ -80,16 +82,19 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=8192)
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--k", type=int, default=5)
+    parser.add_argument("--out", help="also write the output to this file, with its provenance "
+                        "(command, commit, packages, machine, date) in OUT.provenance.json beside it")
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    raw = raw_rate(args.n_envs, args.steps)
-    ex = executor_rate(args.n_envs, args.steps, args.k)
-    ppo, collect = ppo_rate(args.n_envs, args.steps, args.k)
-    print(f"{ENV}, {args.n_envs} envs, {args.steps} steps each measurement, torch threads 1")
-    print(f"raw env, random actions      {raw:8.0f} steps/s   1.00")
-    print(f"executor, random units (K={args.k}) {ex:8.0f} steps/s   {ex / raw:.2f} of raw")
-    print(f"GraphPPO collection only     {collect:8.0f} steps/s   {collect / raw:.2f} of raw")
-    print(f"GraphPPO collect + update    {ppo:8.0f} steps/s   {ppo / raw:.2f} of raw")
+    with tee_output(args.out):
+        torch.set_num_threads(1)
+        raw = raw_rate(args.n_envs, args.steps)
+        ex = executor_rate(args.n_envs, args.steps, args.k)
+        ppo, collect = ppo_rate(args.n_envs, args.steps, args.k)
+        print(f"{ENV}, {args.n_envs} envs, {args.steps} steps each measurement, torch threads 1")
+        print(f"raw env, random actions      {raw:8.0f} steps/s   1.00")
+        print(f"executor, random units (K={args.k}) {ex:8.0f} steps/s   {ex / raw:.2f} of raw")
+        print(f"GraphPPO collection only     {collect:8.0f} steps/s   {collect / raw:.2f} of raw")
+        print(f"GraphPPO collect + update    {ppo:8.0f} steps/s   {ppo / raw:.2f} of raw")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ Ratios are PPO steps/s over raw steps/s of the same vector env kind, measured in
 pairs so that both see the same machine load. Wall-clock time to reach a given validation
 success is in the teacher runs' ``curve.csv`` (``wall_s``) and reports/teacher. Usage::
 
-    python bench/bench_teacher.py [--reps 3] [--subproc]
+    python bench/bench_teacher.py [--reps 3] [--subproc] [--out reports/teacher/bench_teacher.txt]
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from synth.envs.minigrid import make_teacher_env
 from synth.teacher.core import policy_kwargs
+
+from _provenance import tee_output  # bench/_provenance.py, beside this script
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 VARIANTS = {
@@ -84,20 +86,23 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument("--subproc", action="store_true", help="also measure SubprocVecEnv")
     parser.add_argument("--only", default="", help="run only variants whose name contains this")
+    parser.add_argument("--out", help="also write the output to this file, with its provenance "
+                        "(command, commit, packages, machine, date) in OUT.provenance.json beside it")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    kinds = ["dummy", "subproc"] if args.subproc else ["dummy"]
-    print(f"{ENV}, {args.n_envs} envs (unless named), torch threads {args.threads}, n_steps 2048, {args.reps} interleaved "
-          f"raw/PPO pairs per variant (medians)")
-    for kind in kinds:
-        for name, kwargs in VARIANTS.items():
-            if args.only not in name:
-                continue
-            kwargs = {"n_envs": args.n_envs, **kwargs}
-            raws, ppos = measure(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
-            ratio = float(np.median(np.array(ppos) / np.array(raws)))
-            print(f"[{kind}] {name:<44} raw {np.median(raws):7.0f} steps/s  PPO {np.median(ppos):7.0f} steps/s  "
-                  f"ratio {ratio:.2f}")
+    with tee_output(args.out):
+        torch.set_num_threads(args.threads)
+        kinds = ["dummy", "subproc"] if args.subproc else ["dummy"]
+        print(f"{ENV}, {args.n_envs} envs (unless named), torch threads {args.threads}, n_steps 2048, {args.reps} interleaved "
+              f"raw/PPO pairs per variant (medians)")
+        for kind in kinds:
+            for name, kwargs in VARIANTS.items():
+                if args.only not in name:
+                    continue
+                kwargs = {"n_envs": args.n_envs, **kwargs}
+                raws, ppos = measure(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
+                ratio = float(np.median(np.array(ppos) / np.array(raws)))
+                print(f"[{kind}] {name:<44} raw {np.median(raws):7.0f} steps/s  PPO {np.median(ppos):7.0f} steps/s  "
+                      f"ratio {ratio:.2f}")
 
 
 if __name__ == "__main__":

@@ -248,3 +248,12 @@ report:
     "Table 5.5 analogue: DDO-style latent-variable baseline":
       paper: "5.5"
       rows: [evaluate_hmm]
+  notes:
+    - >-
+      The SB3-default-settings baseline is the node `teacher_sb3_defaults`: KeyCorridorS3R3 only (no
+      curriculum), SB3's PPO defaults (ent_coef 0, 10 epochs, batch 64, lr 3e-4, 2048 steps per env) with
+      the same CNN, 8 envs, seed 0, 3M steps; its curve is in the teacher report
+      (`synth report -p keycorridor -p fourrooms -p unlockpickup -p memory --name teacher`).
+    - >-
+      The weak teacher `teacher_weak` is the same recipe stopped after 32,768 KeyCorridorS3R3 steps: a
+      teacher of the paper's strength, used by the second Table 5.4 analogue.

@@ -87,6 +87,48 @@ def system_info() -> dict[str, Any]:
     }
 
 
+#: Suffix of the provenance record written beside a benchmark's output (``speed.csv.provenance.json``).
+PROVENANCE_SUFFIX = ".provenance.json"
+
+
+def source_commit(folder: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The git commit of the synth checkout (``commit``) and whether its tracked files differ (``dirty``).
+
+    Both are None when the package does not sit in a git checkout (an installed wheel).
+    """
+    import subprocess
+
+    folder = Path(folder) if folder else Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=folder,
+                                capture_output=True, text=True, timeout=10, check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit, "dirty": bool(status.strip())}
+
+
+def provenance(command: list[str] | None = None) -> dict[str, Any]:
+    """What a run manifest records about where a result came from, for outputs made outside the store.
+
+    Args:
+        command: The command line that made the output (default: this process's ``sys.argv``).
+
+    Returns:
+        ``command`` (run in ``cwd``), ``commit``, ``dirty``, ``date``, ``packages`` and ``system`` (machine, CPUs,
+        load average when the output was written).
+    """
+    import shlex
+
+    argv = list(sys.argv if command is None else command)
+    system = system_info()
+    if hasattr(os, "getloadavg"):
+        system["load_average_1min"] = round(os.getloadavg()[0], 2)
+    return {"command": " ".join(shlex.quote(a) for a in ["python", *argv]), "cwd": os.getcwd(), **source_commit(),
+            "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "packages": package_versions(), "system": system}
+
+
 def file_table(folder: Path) -> list[dict[str, Any]]:
     """Every file under ``folder`` (but the manifest) with size and sha256, sorted by path."""
     rows = []

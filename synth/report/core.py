@@ -22,10 +22,8 @@ from synth import __version__
 from synth.artifacts import load_json, save_json
 from synth.errors import ConfigError
 from synth.pipeline.runner import Pipeline, cached_run
+from synth.pipeline.store import PROVENANCE_SUFFIX
 from synth.report.context import ReportContext, short_key
-
-#: Suffix of the provenance record a bench/ script writes beside each output (see bench/_provenance.py).
-PROVENANCE_SUFFIX = ".provenance.json"
 
 
 def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path = "reports",
