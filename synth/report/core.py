@@ -39,6 +39,7 @@ def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path = "re
         ConfigError: Several pipelines and no ``name``.
     """
     pipes = (pipes,) if isinstance(pipes, Pipeline) else tuple(pipes)
+    pipes = tuple({(p.name, p.path): p for p in pipes}.values())  # `-p a -p a` is one pipeline
     across = len(pipes) > 1
     if across and not name:
         raise ConfigError(f"a report over several pipelines ({', '.join(p.name for p in pipes)}) needs "

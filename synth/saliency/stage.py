@@ -249,9 +249,10 @@ def report_masking(ctx: ReportContext) -> list[str]:
                 md.append(f"| {cond} | {100 * m[f'success_{cond}']:.1f} | {m.get(f'episodes_{cond}', '-')} | `{short_key(run)}` |")
         md += ["", f"Top: the {100 * m.get('fraction', 0.2):.0f}% most salient input components of each frame set to "
                f"{m.get('mask_value')}; random: as many random components."]
-        paper = paper_masking(ctx.env_of(run))
+        env_id = ctx.env_of(run)
+        paper = paper_masking(env_id)
         if paper:
-            md[-1] += f" Paper ({ctx.env_of(run)}, Section 5.6): {paper}."
+            md[-1] += f" Paper ({env_id.removeprefix('MiniGrid-').removesuffix('-v0')}, Section 5.6): {paper}."
         md.append("")
         ctx.data.setdefault("masking", {})[name] = m
     return md

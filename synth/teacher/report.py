@@ -119,7 +119,7 @@ def plot_curves(teachers: list[dict], path) -> None:
     fig, axes = plt.subplots(len(envs), 2, figsize=(11, 3.4 * len(envs)), squeeze=False)
     for (ax_steps, ax_wall), env in zip(axes, envs):
         for t in (t for t in with_curve if t["env"] == env):
-            label = f"{t['nr'].node} ({short_key(t['nr'])}{', still training' if t['state'] != 'finished' else ''})"
+            label = f"{t['nr'].name} ({short_key(t['nr'])}{', still training' if t['state'] != 'finished' else ''})"
             ax_steps.plot(t["curve"]["timesteps"], t["curve"]["val_success"], marker=".", label=label)
             ax_wall.plot(t["curve"]["wall_s"] / 60, t["curve"]["val_success"], marker=".", label=label)
         ax_steps.set_xlabel("env steps")
