@@ -9,18 +9,19 @@ from __future__ import annotations
 
 import contextlib
 import sys
+import time
 from pathlib import Path
 
 from synth.artifacts import save_json
 from synth.pipeline.store import PROVENANCE_SUFFIX, provenance
 
 
-def write_beside(path: str | Path) -> Path:
-    """Write ``<path>.provenance.json`` for the output ``path`` just written; return its path."""
+def write_beside(path: str | Path, record: dict | None = None) -> Path:
+    """Write ``<path>.provenance.json`` for the output ``path`` (``record``: default, taken now); return its path."""
     path = Path(path)
-    record = path.with_name(path.name + PROVENANCE_SUFFIX)
-    save_json(record, provenance())
-    return record
+    target = path.with_name(path.name + PROVENANCE_SUFFIX)
+    save_json(target, record or provenance())
+    return target
 
 
 class _Tee:
@@ -49,10 +50,12 @@ def tee_output(path: str | Path | None):
         return
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    record = provenance()  # taken before the run: the machine's load when it started
     with open(path, "w") as handle:
         stdout, sys.stdout = sys.stdout, _Tee(sys.stdout, handle)
         try:
             yield
         finally:
             sys.stdout = stdout
-    print(f"wrote {path} and {write_beside(path).name}")
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    print(f"wrote {path} and {write_beside(path, record).name}")

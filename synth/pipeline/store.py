@@ -92,7 +92,7 @@ PROVENANCE_SUFFIX = ".provenance.json"
 
 
 def source_commit(folder: str | os.PathLike | None = None) -> dict[str, Any]:
-    """The git commit of the synth checkout (``commit``) and whether its tracked files differ (``dirty``).
+    """The git commit of the synth checkout (``commit``) and whether its tracked files but ``reports/`` differ (``dirty``).
 
     Both are None when the package does not sit in a git checkout (an installed wheel).
     """
@@ -102,7 +102,8 @@ def source_commit(folder: str | os.PathLike | None = None) -> dict[str, Any]:
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True,
                                 timeout=10, check=True).stdout.strip()
-        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=folder,
+        # outputs under reports/ are what a benchmark writes, not the code that made them
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!reports"], cwd=folder,
                                 capture_output=True, text=True, timeout=10, check=True).stdout
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None}
