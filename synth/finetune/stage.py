@@ -186,12 +186,7 @@ def describe_finetune(run: Run) -> str:
 @report_section("finetune")
 def report_finetune(ctx: ReportContext) -> list[str]:
     """The learning curve of each fine-tuning node."""
-    md: list[str] = []
-    for name in ctx.nodes("finetune"):
-        fig = ctx.figure(ctx.runs[name], "learning_curve.png", name)
-        if fig:
-            md += [f"## Fine-tuning `{name}`", "", f"![fine-tuning curve]({fig})", ""]
-    return md
+    return ctx.figure_sections("finetune", "learning_curve.png", "Fine-tuning `{node}`", "fine-tuning curve")
 
 
 @summary("evaluate")

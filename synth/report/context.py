@@ -81,6 +81,18 @@ class ReportContext:
             return None
         return self.save_figure(f"{prefix}_{name}", lambda target: shutil.copyfile(src, target))
 
+    def figure_sections(self, stage: str, name: str, heading: str, alt: str) -> list[str]:
+        """One section per node of ``stage`` whose run has the figure ``name``: ``## heading`` then the figure.
+
+        ``heading`` is a format string of the node name, e.g. ``"Fine-tuning `{node}`"``.
+        """
+        md: list[str] = []
+        for node in self.nodes(stage):
+            fig = self.figure(self.runs[node], name, node)
+            if fig:
+                md += [f"## {heading.format(node=node)}", "", f"![{alt}]({fig})", ""]
+        return md
+
     def save_figure(self, name: str, write: Callable[[Path], Any]) -> str:
         """Write a figure the report itself draws (``write(path)``) and return its file name."""
         write(self.dest / name)

@@ -141,12 +141,7 @@ def describe(run: Run) -> str:
 @report_section("saliency")
 def report(ctx: ReportContext) -> list[str]:
     """Each saliency node's figure: observations beside their saliency across episode phases."""
-    md: list[str] = []
-    for name in ctx.nodes("saliency"):
-        fig = ctx.figure(ctx.runs[name], "saliency_phases.png", name)
-        if fig:
-            md += [f"## Saliency `{name}` (Fig. 5.9 analogue)", "", f"![saliency]({fig})", ""]
-    return md
+    return ctx.figure_sections("saliency", "saliency_phases.png", "Saliency `{node}` (Fig. 5.9 analogue)", "saliency")
 
 
 def masking_actor(policy, condition: str, cfg: MaskingConfig, norm: str, mode: str,
