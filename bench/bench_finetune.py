@@ -5,7 +5,7 @@ Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random a
 call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, and the
 ratios of (2) and (3) to (1).
 
-    python bench/bench_finetune.py [--steps 4096] [--k 5]
+    python bench/bench_finetune.py [--steps 4096] [--k 5] [--out FILE]
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from synth.graph import Executor, two_level_graph
 from synth.finetune.config import FinetuneConfig
 from synth.finetune.trainer import GraphPPO
 from synth.envs.minigrid import make_teacher_env
+
+from _provenance import tee_output  # bench/_provenance.py, beside this script
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 
@@ -86,27 +88,30 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="rounds of interleaved measurements")
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--k", type=int, default=5)
+    parser.add_argument("--out", help="also write the output to this file, with its provenance "
+                        "(command, commit, packages, machine, date) in OUT.provenance.json beside it")
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    trainer = make_trainer(args.n_envs, args.k, args.steps)
-    rows = []
-    # the measurements alternate, round after round, so a change of machine load hits all of them
-    for _ in range(args.rounds):
-        raw = raw_rate(args.n_envs, args.steps)
-        ex = executor_rate(args.n_envs, args.steps, args.k)
-        ppo, collect = ppo_rate(trainer, args.steps)
-        rows.append((raw, ex, collect, ppo))
-    raw, ex, collect, ppo = np.median(np.array(rows), axis=0)
-    ratios = np.median(np.array([[r[1] / r[0], r[2] / r[0], r[3] / r[0]] for r in rows]), axis=0)
-    forwards = trainer.forwards
-    print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
-          f"median of {args.rounds} interleaved rounds, torch threads 1")
-    print(f"raw env, random actions          {raw:8.0f} steps/s   1.00")
-    print(f"executor, random units           {ex:8.0f} steps/s   {ratios[0]:.2f} of raw")
-    print(f"GraphPPO collection only         {collect:8.0f} steps/s   {ratios[1]:.2f} of raw")
-    print(f"GraphPPO collect + update        {ppo:8.0f} steps/s   {ratios[2]:.2f} of raw")
-    print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
-          f"router {forwards['router'] / forwards['steps']:.3f}")
+    with tee_output(args.out):
+        torch.set_num_threads(1)
+        trainer = make_trainer(args.n_envs, args.k, args.steps)
+        rows = []
+        # the measurements alternate, round after round, so a change of machine load hits all of them
+        for _ in range(args.rounds):
+            raw = raw_rate(args.n_envs, args.steps)
+            ex = executor_rate(args.n_envs, args.steps, args.k)
+            ppo, collect = ppo_rate(trainer, args.steps)
+            rows.append((raw, ex, collect, ppo))
+        raw, ex, collect, ppo = np.median(np.array(rows), axis=0)
+        ratios = np.median(np.array([[r[1] / r[0], r[2] / r[0], r[3] / r[0]] for r in rows]), axis=0)
+        forwards = trainer.forwards
+        print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
+              f"median of {args.rounds} interleaved rounds, torch threads 1")
+        print(f"raw env, random actions          {raw:8.0f} steps/s   1.00")
+        print(f"executor, random units           {ex:8.0f} steps/s   {ratios[0]:.2f} of raw")
+        print(f"GraphPPO collection only         {collect:8.0f} steps/s   {ratios[1]:.2f} of raw")
+        print(f"GraphPPO collect + update        {ppo:8.0f} steps/s   {ratios[2]:.2f} of raw")
+        print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
+              f"router {forwards['router'] / forwards['steps']:.3f}")
 
 
 if __name__ == "__main__":
