@@ -192,3 +192,27 @@ def test_metric_functions_by_hand():
     assert collapse_score(shares) == pytest.approx(0.0)
     assert collapse_score([0.9, 0.1, 0.0]) == pytest.approx(1 - usage_entropy([0.9, 0.1]) / np.log(3))
     assert switch_rate([["a", "b", "b"], ["b", "a"]]) == pytest.approx(2 / 5)
+
+
+def test_call_due_marks_every_routing_decision_and_resolve_replaces_the_action(counting_env):
+    env = counting_env(length=12)
+    decisions = []
+
+    def scores(obs, ctx):
+        decisions.append(int(obs[0]))
+        return [0.0, 1.0]
+
+    graph = two_level_graph(scores, [always(0), always(0)], horizon=4)
+    obs, _ = env.reset()
+    session = Executor(graph).start(obs)
+    due = []
+    while not session.done:
+        due.append(session.call_due)
+        placeholder = session.act(obs)
+        session.resolve(placeholder + 2)  # the batched caller's real action
+        obs, reward, terminated, truncated, _ = env.step(2)
+        session.observe(reward, obs, terminated, truncated)
+    assert [t for t, d in enumerate(due) if d] == decisions == [0, 4, 8]
+    assert env.actions == [2] * 12
+    with pytest.raises(GraphError, match="resolve\\(\\) called before act\\(\\)"):
+        Executor(graph).start(obs).resolve(1)
