@@ -518,11 +518,8 @@ class BrowserEnv(gym.Env):
         t0 = time.perf_counter()
         drains, frame = self._guarded(go, "reset")
         self._events.clear()  # clicks of the previous page do not belong to this episode
-        info, _ = self._absorb([d for d in drains if d], navigated=True, clicked_now=False)
-        self._visited.add(_page_key(self._url))
-        info["novel_page"] = True
+        info = self._open([d for d in drains if d])
         info["timing_ms"] = {"reset": (time.perf_counter() - t0) * 1000}
-        info["reward_terms"] = {k: 0.0 for k in self.weights}
         info["action_name"] = "reset"
         self._frame = frame
         return self._observe(frame), info
@@ -583,13 +580,7 @@ class BrowserEnv(gym.Env):
                 return [self._drain()], True, self._capture()
 
             drains, navigated, frame = self._guarded(recover, "recovery")
-        clicked_now = any(e.get("type") == "click" for e in self._events)
-        info, terms = self._absorb(drains, navigated, clicked_now)
-        outcome: Outcome = self.task.evaluate(info, self.server.submissions())
-        terms["task"] = outcome.reward
-        reward = float(sum(self.weights[k] * v for k, v in terms.items()))
-        info["is_success"] = bool(outcome.success)
-        info["reward_terms"] = terms
+        reward, outcome, info = self._judge(drains, navigated)
         info["action_name"] = op.name
         info["timing_ms"] = timing
         t = time.perf_counter()
@@ -598,6 +589,25 @@ class BrowserEnv(gym.Env):
         self._frame = frame
         truncated = self._steps >= self.max_steps and not outcome.terminated
         return obs, reward, bool(outcome.terminated), bool(truncated), info
+
+    def _open(self, drains: list[dict]) -> dict[str, Any]:
+        """Fold the start page's events in; the start page earns nothing. Returns the info."""
+        info, _ = self._absorb(drains, navigated=True, clicked_now=False)
+        self._visited.add(_page_key(self._url))
+        info["novel_page"] = True
+        info["reward_terms"] = {k: 0.0 for k in self.weights}
+        return info
+
+    def _judge(self, drains: list[dict], navigated: bool) -> tuple[float, Outcome, dict[str, Any]]:
+        """Fold a step's events in and judge it: ``(reward, the task's outcome, info)``."""
+        clicked_now = any(e.get("type") == "click" for e in self._events)
+        info, terms = self._absorb(drains, navigated, clicked_now)
+        outcome: Outcome = self.task.evaluate(info, self.server.submissions())
+        terms["task"] = outcome.reward
+        reward = float(sum(self.weights[k] * v for k, v in terms.items()))
+        info["is_success"] = bool(outcome.success)
+        info["reward_terms"] = terms
+        return reward, outcome, info
 
     def _absorb(self, drains: list[dict], navigated: bool, clicked_now: bool):
         """Fold the step's events into the env's state; return ``(info, reward_terms)``."""
