@@ -9,18 +9,19 @@ BrowserEnv (and the later FilesEnv) expose the same observation and action inter
   operation performed there).
 
 Everything here is pure array / table code with no browser in it, so it is tested on hand-made
-inputs (``tests/envs/test_common.py``).
+inputs (``tests/envs/test_envs_common.py``).
 """
 
 from __future__ import annotations
 
-import difflib
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from gymnasium import spaces
+
+from synth.errors import ConfigError, did_you_mean
 
 ObservationMode = Literal["full", "zoomed", "both"]
 ActionMode = Literal["relative", "absolute"]
@@ -54,18 +55,8 @@ NUDGES: tuple[tuple[str, int, int], ...] = (
 )
 
 
-def closest(name: str, choices: Iterable[str]) -> str:
-    """Return a ``" Did you mean `x`?"`` hint for the closest of ``choices``, or ``""``.
-
-    >>> closest("zoomd", OBSERVATION_MODES)
-    ' Did you mean `zoomed`?'
-    """
-    match = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
-    return f" Did you mean `{match[0]}`?" if match else ""
-
-
 def check_choice(kind: str, value: str, choices: Sequence[str]) -> None:
-    """Raise ``ValueError`` naming the valid choices if ``value`` is not one of them.
+    """Raise :class:`~synth.errors.ConfigError` naming the choices if ``value`` is not one.
 
     Args:
         kind: What the value is, for the message (``"observation_mode"``).
@@ -73,12 +64,17 @@ def check_choice(kind: str, value: str, choices: Sequence[str]) -> None:
         choices: The valid values.
 
     Raises:
-        ValueError: ``value`` is not in ``choices``.
+        ConfigError: ``value`` is not in ``choices`` (with the closest one, if any).
+
+    >>> check_choice("observation_mode", "zoomd", OBSERVATION_MODES)
+    Traceback (most recent call last):
+    ...
+    synth.errors.ConfigError: unknown observation_mode 'zoomd'; expected one of ['full', 'zoomed', 'both']. Did you mean: `zoomed`?
     """
     if value not in choices:
-        raise ValueError(
+        raise ConfigError(
             f"unknown {kind} {value!r}; expected one of {list(choices)}."
-            + closest(str(value), choices)
+            + did_you_mean(str(value), choices)
         )
 
 
@@ -287,9 +283,9 @@ def relative_ops(cursor_step: int, scroll_step: int, keys: Sequence[str]) -> lis
     ['move_up_left', 'click', 'press', 'release', 'scroll_up', 'scroll_down', 'key:Tab']
     """
     if cursor_step <= 0:
-        raise ValueError(f"cursor_step must be a positive number of pixels, got {cursor_step}.")
+        raise ConfigError(f"cursor_step must be a positive number of pixels, got {cursor_step}.")
     if scroll_step <= 0:
-        raise ValueError(f"scroll_step must be a positive number of pixels, got {scroll_step}.")
+        raise ConfigError(f"scroll_step must be a positive number of pixels, got {scroll_step}.")
     nudges = [Op("move", dx=ux * cursor_step, dy=uy * cursor_step) for _, ux, uy in NUDGES]
     return nudges + pointer_ops(scroll_step, keys)
 
@@ -325,7 +321,7 @@ class ActionCodec:
         check_choice("action_mode", mode, ACTION_MODES)
         grid = tuple(grid) if grid is not None else tuple(viewport)
         if len(grid) != 2 or min(grid) < 1:
-            raise ValueError(f"absolute_grid must be two positive integers, got {grid!r}.")
+            raise ConfigError(f"absolute_grid must be two positive integers, got {grid!r}.")
         if mode == "relative":
             ops = relative_ops(cursor_step, scroll_step, keys)
         else:

@@ -123,11 +123,11 @@ def test_check_env_passes_without_warnings(env_id):
 
 
 def test_bad_kwargs_name_the_closest_choice():
-    with pytest.raises(ValueError, match="Did you mean `observation_mode`"):
+    with pytest.raises(ValueError, match="Did you mean: `observation_mode`"):
         BrowserEnv(observation_mod="zoomed")
-    with pytest.raises(ValueError, match="Did you mean `zoomed`"):
+    with pytest.raises(ValueError, match="Did you mean: `zoomed`"):
         BrowserEnv(observation_mode="zoom")
-    with pytest.raises(ValueError, match="Did you mean `scroll`"):
+    with pytest.raises(ValueError, match="Did you mean: `scroll`"):
         BrowserEnv(reward_weights={"scrol": 1.0})
     with pytest.raises(ValueError, match="outside the local web"):
         BrowserEnv(start_url="http://example.com/")

@@ -4,7 +4,8 @@ The events are what the instrumentation's ``drain()`` reports (url, scroll, sele
 go through the env's own absorption and judgement, the code ``reset()`` and ``step()`` run
 after their browser exchange, so every novelty rule is pinned without timing noise. The env
 is real (its server runs) but its Chromium never starts; making one still needs Chromium
-installed, hence the ``browser`` mark.
+installed, hence the ``browser`` mark. The task's reward hook is also tested alone, with
+thresholds other than the defaults.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import pytest
 
 from synth.envs.browser import BrowserEnv
+from synth.envs.browser.tasks import Outcome, make_task
 
 LONG = "The river keeps the town between its two old bridges."
 LONG2 = "A second sentence, long enough to be worth a reward."
@@ -120,3 +122,32 @@ def test_reward_weights_override_the_defaults():
         assert episodes.step(drain(f"{WIKI}/"))[0] == pytest.approx(1.0)
     finally:
         env.close()
+
+
+def _info(url: str, depth: int = 0, selected: tuple[tuple[str, float], ...] = (), **novelty) -> dict:
+    """The fields of a step's info that the reward reads."""
+    return {
+        "url": url,
+        "novel_domain": novelty.get("domain", False),
+        "novel_page": novelty.get("page", False),
+        "scroll": (0, depth),
+        "selection": [text for text, _ in selected],
+        "selection_cover": [cover for _, cover in selected],
+    }
+
+
+def test_task_computes_the_terms_with_its_thresholds():
+    # no browser: the task alone, with thresholds other than the defaults
+    task = make_task("form", 0, min_scroll_px=50, min_selection_chars=5)
+    page = "http://a.synth.test/p/1"
+    task.begin(_info(page, depth=80, selected=(("Seven.", 1.0),)))  # the start page is the baseline
+    terms = task.reward(_info(page, depth=120, selected=(("Seven.", 1.0),)), Outcome())
+    assert terms == {"domain": 0.0, "page": 0.0, "scroll": 0.0, "selection": 0.0, "task": 0.0}
+    terms = task.reward(_info(page, depth=130, selected=(("Short", 1.0), ("Tiny", 1.0)), page=True),
+                        Outcome(reward=1.0, terminated=True, success=True))
+    assert terms == {"domain": 0.0, "page": 1.0, "scroll": 1.0, "selection": 1.0, "task": 1.0}
+    assert task.reward(_info("file:///x", domain=True), Outcome())["domain"] == 0.0
+    assert task.reward(_info("https://b.synth.test/", domain=True), Outcome())["domain"] == 1.0
+    task.begin(_info(page))  # a new episode forgets depths and sentences
+    terms = task.reward(_info(page, depth=50, selected=(("Seven.", 0.5),)), Outcome())
+    assert terms["scroll"] == terms["selection"] == 1.0

@@ -3,12 +3,15 @@
 import http.client
 import urllib.parse
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+import synth.envs  # noqa: F401  (registers the ids)
 from synth.envs.browser.server import LocalWebServer
 from synth.envs.browser.sites import TASK_HOST, generate_web
 from synth.envs.browser.tasks import FormTask, make_task
+from synth.errors import ConfigError
 
 
 def test_same_seed_same_web_different_seed_different_web():
@@ -69,7 +72,24 @@ def test_static_folder_cannot_escape(tmp_path):
 
 
 def test_task_names_and_levels_are_checked():
-    with pytest.raises(ValueError, match="Did you mean `form`"):
+    with pytest.raises(ConfigError, match="Did you mean: `form`"):
         make_task("from")
-    with pytest.raises(ValueError, match="levels 0..4"):
+    with pytest.raises(ConfigError, match="levels 0..4"):
         make_task("form", 7)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"observaton_mode": "zoomed"}, "unknown argument 'observaton_mode'. Did you mean: `observation_mode`"),
+        ({"observation_mode": "zoom"}, "unknown observation_mode 'zoom'.* Did you mean: `zoomed`"),
+        ({"task": "frm"}, "unknown task 'frm'.* Did you mean: `form`"),
+        ({"reward_weights": {"pages": 1.0}}, "unknown reward weight 'pages'.* Did you mean: `page`"),
+        ({"task": "form", "level": 9}, "task 'form' has levels 0..4, got level=9"),
+        ({"max_steps": 0}, "max_steps must be positive, got 0"),
+    ],
+)
+def test_bad_env_kwargs_are_config_errors(kwargs, message):
+    # refused while the config is built, before any Chromium is looked for
+    with pytest.raises(ConfigError, match=message):
+        gym.make("BrowserEnv-v0", **kwargs)

@@ -72,9 +72,9 @@ def test_absolute_codec_grid_maps_to_cell_centres():
 
 
 def test_bad_modes_suggest_the_closest_name():
-    with pytest.raises(ValueError, match="Did you mean `zoomed`"):
+    with pytest.raises(ValueError, match="Did you mean: `zoomed`"):
         observation_space("zoomd", (10, 10), (10, 10))
-    with pytest.raises(ValueError, match="Did you mean `relative`"):
+    with pytest.raises(ValueError, match="Did you mean: `relative`"):
         ActionCodec.build("relativ", (10, 10), 1, 1, [])
     with pytest.raises(ValueError, match="cursor_step"):
         relative_ops(0, 1, [])

@@ -3,10 +3,10 @@
 See :class:`~synth.envs.browser.env.BrowserEnv` and ``docs/BROWSERENV.md``.
 """
 
-from .chromium import ChromiumMissingError
-from .config import BrowserEnvConfig
-from .env import BrowserCrashError, BrowserEnv
-from .tasks import TASKS, make_task
+from synth.envs.browser.chromium import ChromiumMissingError
+from synth.envs.browser.config import BrowserEnvConfig
+from synth.envs.browser.env import BrowserCrashError, BrowserEnv
+from synth.envs.browser.tasks import TASKS, make_task
 
 __all__ = [
     "BrowserCrashError",

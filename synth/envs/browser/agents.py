@@ -12,7 +12,7 @@ from collections import deque
 
 import numpy as np
 
-from .env import BrowserEnv
+from synth.envs.browser.env import BrowserEnv
 
 
 class RandomAgent:

@@ -2,10 +2,10 @@
 
 Each :class:`Chromium` owns a fresh profile folder under the system temp dir, a Chromium
 launched with ``launch_persistent_context`` on it (Debian's ``/usr/bin/chromium``, never a
-downloaded browser), and a watchdog process (:mod:`._watchdog`) that kills the browser and
-removes the folder if the owning Python process disappears without closing it. Every process
-of the instance carries the profile path on its command line, which is how they are found,
-counted and killed.
+downloaded browser), and a watchdog process (:mod:`synth.envs.browser._watchdog`) that kills
+the browser and removes the folder if the owning Python process disappears without closing it.
+Every process of the instance carries the profile path on its command line, which is how they
+are found, counted and killed.
 
 The Playwright driver (one Node process) is shared by the instances of a Python process, as
 Playwright intends; it is started with the first instance and stopped with the last.
@@ -22,9 +22,8 @@ import tempfile
 import threading
 from pathlib import Path
 
+from synth.envs.browser import _watchdog
 from synth.errors import SynthError
-
-from . import _watchdog
 
 log = logging.getLogger(__name__)
 

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
-from ..common import ACTION_MODES, OBSERVATION_MODES, check_choice
-from .chromium import DEFAULT_EXECUTABLE
+from synth.envs.browser.chromium import DEFAULT_EXECUTABLE
+from synth.envs.browser.tasks import TASKS
+from synth.envs.common import ACTION_MODES, OBSERVATION_MODES, check_choice
+from synth.errors import ConfigError, did_you_mean
 
 #: Reward terms and their default weights for the exploration task.
 EXPLORE_WEIGHTS: dict[str, float] = {
@@ -32,7 +33,7 @@ class BrowserEnvConfig:
     """Everything a BrowserEnv instance is built from (the kwargs of ``gymnasium.make``)."""
 
     task: str = "explore"
-    """``explore``, ``form``, ``navigate`` or ``select`` (see :mod:`.tasks`)."""
+    """``explore``, ``form``, ``navigate`` or ``select`` (see :mod:`synth.envs.browser.tasks`)."""
     level: int = 0
     """Difficulty level of the task (0 is the easiest)."""
     observation_mode: Literal["full", "zoomed", "both"] = "full"
@@ -91,8 +92,6 @@ class BrowserEnvConfig:
     """``rgb_array`` or None."""
 
     def __post_init__(self):
-        from .tasks import TASKS
-
         check_choice("task", self.task, tuple(TASKS))
         check_choice("observation_mode", self.observation_mode, OBSERVATION_MODES)
         check_choice("action_mode", self.action_mode, ACTION_MODES)
@@ -102,23 +101,22 @@ class BrowserEnvConfig:
         for name in ("viewport", "full_size", "fovea_size"):
             v = getattr(self, name)
             if len(v) != 2 or any(int(x) < 8 for x in v):
-                raise ValueError(f"{name} must be (width, height), each >= 8, got {v!r}.")
+                raise ConfigError(f"{name} must be (width, height), each >= 8, got {v!r}.")
         for name in ("cursor_step", "scroll_step", "n_domains", "pages_per_domain"):
             if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}.")
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}.")
         if self.max_steps is not None and self.max_steps < 1:
-            raise ValueError(f"max_steps must be positive, got {self.max_steps}.")
+            raise ConfigError(f"max_steps must be positive, got {self.max_steps}.")
         if not 1 <= self.jpeg_quality <= 100:
-            raise ValueError(f"jpeg_quality must be in 1..100, got {self.jpeg_quality}.")
+            raise ConfigError(f"jpeg_quality must be in 1..100, got {self.jpeg_quality}.")
         for name in ("step_timeout_s", "nav_timeout_s", "launch_timeout_s", "stale_after_s"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}.")
+                raise ConfigError(f"{name} must be positive, got {getattr(self, name)!r}.")
         for k in self.reward_weights:
             if k not in EXPLORE_WEIGHTS:
-                close = difflib.get_close_matches(k, list(EXPLORE_WEIGHTS), n=1)
-                hint = f" Did you mean `{close[0]}`?" if close else ""
-                raise ValueError(
-                    f"unknown reward weight {k!r}; expected some of {list(EXPLORE_WEIGHTS)}.{hint}"
+                raise ConfigError(
+                    f"unknown reward weight {k!r}; expected some of {list(EXPLORE_WEIGHTS)}."
+                    + did_you_mean(k, EXPLORE_WEIGHTS)
                 )
 
     @classmethod
@@ -126,19 +124,18 @@ class BrowserEnvConfig:
         """Build from keyword arguments, naming the closest field for a misspelt one.
 
         Raises:
-            ValueError: unknown keyword or invalid value.
+            ConfigError: unknown keyword or invalid value.
 
         >>> BrowserEnvConfig.from_kwargs(observation_mod="zoomed")
         Traceback (most recent call last):
         ...
-        ValueError: BrowserEnv got an unknown argument 'observation_mod'. Did you mean `observation_mode`?
+        synth.errors.ConfigError: BrowserEnv got an unknown argument 'observation_mod'. Did you mean: `observation_mode`?
         """
         names = [f.name for f in fields(cls)]
         for k in kwargs:
             if k not in names:
-                close = difflib.get_close_matches(k, names, n=1)
-                hint = f" Did you mean `{close[0]}`?" if close else f" Valid: {names}."
-                raise ValueError(f"BrowserEnv got an unknown argument {k!r}.{hint}")
+                hint = did_you_mean(k, names) or f" Valid: {names}."
+                raise ConfigError(f"BrowserEnv got an unknown argument {k!r}.{hint}")
         for k in ("viewport", "full_size", "fovea_size", "absolute_grid", "keys"):
             if kwargs.get(k) is not None:
                 kwargs[k] = tuple(kwargs[k])

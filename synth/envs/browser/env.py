@@ -17,12 +17,13 @@ import gymnasium as gym
 import numpy as np
 from PIL import Image
 
-from ..common import ActionCodec, Op, draw_cursor, foveate, observation_space
-from .chromium import Chromium, finalize_chromium
-from .config import BrowserEnvConfig
-from .server import LocalWebServer
-from .sites import LOCAL_HOST, TLD, generate_web
-from .tasks import CursorStart, Episode, Outcome, make_task
+from synth.envs.browser.chromium import Chromium, finalize_chromium
+from synth.envs.browser.config import BrowserEnvConfig
+from synth.envs.browser.server import LocalWebServer
+from synth.envs.browser.sites import LOCAL_HOST, TLD, generate_web
+from synth.envs.browser.tasks import CursorStart, Episode, Outcome, make_task, page_key
+from synth.envs.common import ActionCodec, Op, draw_cursor, foveate, observation_space
+from synth.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -65,11 +66,6 @@ class _Deadline:
 # record, never None.
 _NO_CLICK = {"text": "", "tag": "", "rect": [0, 0, 0, 0], "href": ""}
 _NO_FOCUS = {"tag": "", "name": ""}
-
-
-def _page_key(url: str) -> str:
-    p = urlsplit(url)
-    return f"{p.scheme}://{p.hostname or ''}{p.path or '/'}"
 
 
 class BrowserEnv(gym.Env):
@@ -120,7 +116,9 @@ class BrowserEnv(gym.Env):
     ``scroll`` (0.02) for scrolling at least ``min_scroll_px`` past the deepest point seen on
     the page, ``selection`` (0.1) for each newly selected sentence of at least
     ``min_selection_chars`` characters. Goal tasks default to their own reward only (``task``
-    weight 1.0: 1 on success).
+    weight 1.0: 1 on success). The task computes the terms
+    (:meth:`~synth.envs.browser.tasks.Task.reward`, as Minigrid's ``_reward()``); the env
+    weighs them and reports them in ``info["reward_terms"]``.
 
     ## Starting State
 
@@ -152,13 +150,14 @@ class BrowserEnv(gym.Env):
     * ``BrowserEnv-Form-L{0..4}-v0``: the form task (zoomed 96 x 96), levels 0 to 4.
     * ``BrowserEnv-Navigate-L{0..2}-v0``, ``BrowserEnv-Select-L{0..2}-v0`` (zoomed).
 
-    Any field of :class:`~.config.BrowserEnvConfig` can be passed to ``gymnasium.make``.
+    Any field of :class:`~synth.envs.browser.config.BrowserEnvConfig` can be passed to ``gymnasium.make``.
 
     Args:
-        **kwargs: fields of :class:`~.config.BrowserEnvConfig`.
+        **kwargs: fields of :class:`~synth.envs.browser.config.BrowserEnvConfig`.
 
     Raises:
-        ValueError: an unknown or invalid argument.
+        ConfigError: an unknown or invalid argument (a ``ValueError``), with the closest
+            valid name for a misspelt one.
         ChromiumMissingError: Chromium or playwright is not installed.
     """
 
@@ -167,7 +166,8 @@ class BrowserEnv(gym.Env):
     def __init__(self, **kwargs: Any):
         self.config = cfg = BrowserEnvConfig.from_kwargs(**kwargs)
         self.render_mode = cfg.render_mode
-        self.task = make_task(cfg.task, cfg.level)
+        self.task = make_task(cfg.task, cfg.level, min_scroll_px=cfg.min_scroll_px,
+                              min_selection_chars=cfg.min_selection_chars)
         keys = cfg.keys if cfg.keys is not None else self.task.keys
         self.codec = ActionCodec.build(
             cfg.action_mode, cfg.viewport, cfg.cursor_step, cfg.scroll_step, keys, cfg.absolute_grid
@@ -214,14 +214,14 @@ class BrowserEnv(gym.Env):
     def _local_start(start_url: str | None) -> tuple[Path | None, str | None]:
         if start_url is None or start_url.startswith(("http://", "https://")):
             if start_url and not (urlsplit(start_url).hostname or "").endswith(TLD):
-                raise ValueError(
+                raise ConfigError(
                     f"start_url {start_url!r} is outside the local web; BrowserEnv reaches "
                     f"only *.{TLD} and local files. Pass a local file or folder instead."
                 )
             return None, None
         path = Path(start_url.removeprefix("file://")).expanduser().resolve()
         if not path.exists():
-            raise ValueError(f"start_url {start_url!r}: no such file or folder.")
+            raise ConfigError(f"start_url {start_url!r}: no such file or folder.")
         if path.is_dir():
             return path, "/"
         return path.parent, "/" + path.name
@@ -331,8 +331,6 @@ class BrowserEnv(gym.Env):
         self._visited: set[str] = set()
         self._clicked: dict | None = None
         self._selection: dict = {"text": "", "sentences": []}
-        self._rewarded_sentences: set[str] = set()
-        self._max_scroll: dict[str, int] = {}
         self._links: list[dict] = []
         self._hover: str | None = None
         self._focus: dict | None = None
@@ -472,13 +470,13 @@ class BrowserEnv(gym.Env):
             ``(observation, info)``.
 
         Raises:
-            ValueError: an unknown option.
+            ConfigError: an unknown option.
         """
         super().reset(seed=seed)
         options = dict(options or {})
         start = options.pop("start", None)
         if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; the only one is 'start'.")
+            raise ConfigError(f"unknown reset options {sorted(options)}; the only one is 'start'.")
         cfg = self.config
         rng = self.np_random
         seen = start == "seen" and self._discovered and self._episode is not None
@@ -592,26 +590,26 @@ class BrowserEnv(gym.Env):
 
     def _open(self, drains: list[dict]) -> dict[str, Any]:
         """Fold the start page's events in; the start page earns nothing. Returns the info."""
-        info, _ = self._absorb(drains, navigated=True, clicked_now=False)
-        self._visited.add(_page_key(self._url))
+        info = self._absorb(drains, navigated=True, clicked_now=False)
+        self._visited.add(page_key(self._url))
         info["novel_page"] = True
+        self.task.begin(info)
         info["reward_terms"] = {k: 0.0 for k in self.weights}
         return info
 
     def _judge(self, drains: list[dict], navigated: bool) -> tuple[float, Outcome, dict[str, Any]]:
         """Fold a step's events in and judge it: ``(reward, the task's outcome, info)``."""
         clicked_now = any(e.get("type") == "click" for e in self._events)
-        info, terms = self._absorb(drains, navigated, clicked_now)
+        info = self._absorb(drains, navigated, clicked_now)
         outcome: Outcome = self.task.evaluate(info, self.server.submissions())
-        terms["task"] = outcome.reward
+        terms = self.task.reward(info, outcome)
         reward = float(sum(self.weights[k] * v for k, v in terms.items()))
         info["is_success"] = bool(outcome.success)
         info["reward_terms"] = terms
         return reward, outcome, info
 
-    def _absorb(self, drains: list[dict], navigated: bool, clicked_now: bool):
-        """Fold the step's events into the env's state; return ``(info, reward_terms)``."""
-        terms = {"domain": 0.0, "page": 0.0, "scroll": 0.0, "selection": 0.0}
+    def _absorb(self, drains: list[dict], navigated: bool, clicked_now: bool) -> dict[str, Any]:
+        """Fold the step's events into the env's state (page and domain novelty); return the info."""
         dx = dy = 0
         for d in drains:
             if d.get("links") is not None:
@@ -619,7 +617,7 @@ class BrowserEnv(gym.Env):
                 for link in self._links:
                     host = urlsplit(link["href"]).hostname or ""
                     if host.endswith(TLD):
-                        self._discovered.add(_page_key(link["href"]))
+                        self._discovered.add(page_key(link["href"]))
             if d.get("selection") is not None:
                 self._selection = d["selection"]
             sd = d.get("scrollDelta") or (0, 0)
@@ -642,7 +640,7 @@ class BrowserEnv(gym.Env):
                 }
         self._events.clear()
 
-        key = _page_key(self._url)
+        key = page_key(self._url)
         novel_page = key not in self._visited
         host = urlsplit(self._url).hostname or ""
         novel_domain = bool(host) and host not in self._seen_domains
@@ -650,20 +648,10 @@ class BrowserEnv(gym.Env):
             if novel_page:
                 self._visited.add(key)
                 self._discovered.add(key)
-                terms["page"] = 1.0
             if novel_domain:
                 self._seen_domains.add(host)
-                terms["domain"] = 1.0
-        deepest = self._max_scroll.get(key, 0)
-        if self._scroll[1] >= deepest + self.config.min_scroll_px:
-            self._max_scroll[key] = self._scroll[1]
-            terms["scroll"] = 1.0
         sentences = [s["text"] for s in self._selection.get("sentences", [])]
         covers = [float(s["covered"]) for s in self._selection.get("sentences", [])]
-        for s, c in zip(sentences, covers):
-            if c >= 0.5 and len(s) >= self.config.min_selection_chars and s not in self._rewarded_sentences:
-                self._rewarded_sentences.add(s)
-                terms["selection"] += 1.0
         warning, self._pending_warning = self._pending_warning, None
         blocked = self._blocked[self._blocked_episode_start :]
         info = {
@@ -690,7 +678,7 @@ class BrowserEnv(gym.Env):
             "warning": warning or "",
             "restarts": self._restarts,
         }
-        return info, terms
+        return info
 
     def render(self):
         """The last frame at viewport resolution with the cursor drawn (``rgb_array``)."""

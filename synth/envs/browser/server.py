@@ -1,10 +1,12 @@
-"""The per-instance local HTTP server that serves a generated :class:`~.sites.Web`.
+"""The per-instance local HTTP server that serves a generated
+:class:`~synth.envs.browser.sites.Web`.
 
 One server per env instance, bound to a random free port on 127.0.0.1, running in a daemon
 thread of the env's process. Chromium reaches it as its HTTP proxy, so page URLs carry no
 port (``http://news.synth.test/p/x``) and any request for a host outside the local web that
-gets past the env's request filter is refused here too (and recorded). It picks the site from the ``Host`` header, serves a user's
-folder of HTML under :data:`~.sites.LOCAL_HOST`, and records form submissions so tasks check
+gets past the env's request filter is refused here too (and recorded). It picks the site from
+the ``Host`` header, serves a user's folder of HTML under
+:data:`~synth.envs.browser.sites.LOCAL_HOST`, and records form submissions so tasks check
 success on the server side, from the data the browser actually posted.
 """
 
@@ -19,7 +21,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
 
-from .sites import LOCAL_HOST, TLD, Web
+from synth.envs.browser.sites import LOCAL_HOST, TLD, Web
 
 log = logging.getLogger(__name__)
 

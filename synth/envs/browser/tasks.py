@@ -2,14 +2,16 @@
 
 A task sets an episode up (adds its pages to the generated web, says where the episode starts
 and where the cursor begins) and then consumes each step's info dict (the event stream the
-instrumentation produced) and the local server's record of form submissions to decide reward,
-termination and ``is_success``. The env calls the two hooks; a task never touches the browser.
+instrumentation produced) and the local server's record of form submissions to decide
+termination and ``is_success`` (:meth:`Task.evaluate`) and the step's reward terms
+(:meth:`Task.reward`: the exploration terms and the task's own), as Minigrid's ``_reward()``
+hook does. The env calls the hooks and weighs the terms; a task never touches the browser.
 
 Tasks and their difficulty levels (``level=0`` is the easiest, where a learning agent can
 start):
 
 ``explore``
-    No goal; the exploration reward of the env only. Never terminates.
+    No goal; the exploration reward only. Never terminates.
 ``form`` (the routing study's task)
     Fill the named fields with the given values and submit; success is checked on the server
     from the submitted data. Levels grow the fields per form, pages per form, distractor
@@ -27,11 +29,12 @@ from __future__ import annotations
 import html
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
+from urllib.parse import urlsplit
 
 import numpy as np
 
-from .server import Submission
-from .sites import (
+from synth.envs.browser.server import Submission
+from synth.envs.browser.sites import (
     FORM_CHOICES,
     FORM_TOKENS,
     TASK_HOST,
@@ -41,6 +44,8 @@ from .sites import (
     Web,
     page_html,
 )
+from synth.envs.common import check_choice
+from synth.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -88,26 +93,48 @@ class Outcome:
     success: bool = False
 
 
+def page_key(url: str) -> str:
+    """A page's identity for novelty: scheme, host and path (no query, fragment or port).
+
+    >>> page_key("http://news.synth.test:8123/p/1?x=2#top")
+    'http://news.synth.test/p/1'
+    """
+    p = urlsplit(url)
+    return f"{p.scheme}://{p.hostname or ''}{p.path or '/'}"
+
+
 class Task:
-    """Base class: subclasses set ``name``, ``LEVELS`` and implement the two hooks.
+    """Base class: subclasses set ``name``, ``LEVELS`` and implement ``setup`` and ``evaluate``.
+
+    The exploration reward terms are the same for every task (a goal task weighs them 0 by
+    default), so :meth:`reward` lives here; it keeps the episode's bookkeeping (deepest
+    scroll per page, sentences already rewarded), which :meth:`begin` resets.
 
     Args:
         level: Difficulty level, an index into ``LEVELS``.
+        min_scroll_px: A scroll earns the ``scroll`` term when it reaches this far past the
+            deepest point seen on the page.
+        min_selection_chars: A selected sentence earns the ``selection`` term from this many
+            characters.
 
     Raises:
-        ValueError: unknown level.
+        ConfigError: unknown level.
     """
 
     name: ClassVar[str] = "task"
     LEVELS: ClassVar[tuple[dict[str, Any], ...]] = ({},)
 
-    def __init__(self, level: int = 0):
+    def __init__(self, level: int = 0, *, min_scroll_px: int = 100, min_selection_chars: int = 20):
         if not isinstance(level, (int, np.integer)) or not 0 <= level < len(self.LEVELS):
-            raise ValueError(
+            raise ConfigError(
                 f"task {self.name!r} has levels 0..{len(self.LEVELS) - 1}, got level={level!r}."
             )
         self.level = int(level)
         self.params = dict(self.LEVELS[self.level])
+        self.min_scroll_px = int(min_scroll_px)
+        self.min_selection_chars = int(min_selection_chars)
+        self._deepest: dict[str, int] = {}
+        self._rewarded: set[str] = set()
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -126,6 +153,52 @@ class Task:
     def evaluate(self, info: dict[str, Any], submissions: list[Submission]) -> Outcome:
         """Judge the step from its info dict and the server's submissions."""
         raise NotImplementedError
+
+    def begin(self, info: dict[str, Any]) -> None:
+        """Start an episode's reward bookkeeping on its first page, which earns nothing.
+
+        Its scroll depth and selection are the baseline the episode's steps are measured
+        against (called on every reset, also one that reuses the last episode's web).
+        """
+        self._deepest = {}
+        self._rewarded = set()
+        self.reward(info, Outcome())
+
+    def reward(self, info: dict[str, Any], outcome: Outcome) -> dict[str, float]:
+        """The step's reward terms, unweighted (the env weighs them with ``reward_weights``).
+
+        ``domain`` and ``page`` are 1 for a web page whose host this env instance never saw
+        (``info["novel_domain"]``) and for a page new in the episode (``info["novel_page"]``);
+        ``scroll`` is 1 when the page is scrolled ``min_scroll_px`` past its deepest point so
+        far; ``selection`` counts the newly selected sentences of ``min_selection_chars`` or
+        more that are at least half covered; ``task`` is ``outcome.reward``.
+
+        Args:
+            info: The step's info dict (``url``, ``novel_domain``, ``novel_page``, ``scroll``,
+                ``selection``, ``selection_cover``).
+            outcome: The task's verdict on the step (:meth:`evaluate`).
+
+        Returns:
+            ``{"domain", "page", "scroll", "selection", "task"}`` terms.
+        """
+        url = info["url"]
+        on_web = url.startswith("http")
+        terms = {
+            "domain": 1.0 if on_web and info["novel_domain"] else 0.0,
+            "page": 1.0 if info["novel_page"] else 0.0,
+            "scroll": 0.0,
+            "selection": 0.0,
+        }
+        key, depth = page_key(url), int(info["scroll"][1])
+        if depth >= self._deepest.get(key, 0) + self.min_scroll_px:
+            self._deepest[key] = depth
+            terms["scroll"] = 1.0
+        for sentence, cover in zip(info["selection"], info["selection_cover"]):
+            if cover >= 0.5 and len(sentence) >= self.min_selection_chars and sentence not in self._rewarded:
+                self._rewarded.add(sentence)
+                terms["selection"] += 1.0
+        terms["task"] = outcome.reward
+        return terms
 
 
 class ExploreTask(Task):
@@ -310,16 +383,19 @@ TASKS: dict[str, type[Task]] = {
 }
 
 
-def make_task(name: str, level: int = 0) -> Task:
+def make_task(name: str, level: int = 0, **options: Any) -> Task:
     """Instantiate a task by name.
 
-    Raises:
-        ValueError: unknown name (with the closest valid one) or level.
-    """
-    from ..common import check_choice
+    Args:
+        name: A key of :data:`TASKS`.
+        level: Difficulty level.
+        **options: Reward thresholds (``min_scroll_px``, ``min_selection_chars``).
 
+    Raises:
+        ConfigError: unknown name (with the closest valid one) or level.
+    """
     check_choice("task", name, tuple(TASKS))
-    return TASKS[name](level)
+    return TASKS[name](level, **options)
 
 
 __all__ = [
@@ -334,4 +410,5 @@ __all__ = [
     "Task",
     "make_task",
     "page_html",
+    "page_key",
 ]
