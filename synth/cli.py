@@ -17,7 +17,19 @@ from pathlib import Path
 
 from synth.errors import StageError, SynthError
 
-log = logging.getLogger("synth")
+log = logging.getLogger(__name__)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line, like every other user error.
+
+    argparse prints the whole usage block before the message (``--set`` with no value, a
+    missing ``-p``); the message and a pointer to ``--help`` say the same in one line.
+    Sub-command parsers inherit the class from :meth:`add_subparsers`.
+    """
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
 def _age(seconds: float | None) -> str:
@@ -188,12 +200,12 @@ def cmd_report(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     # --quiet / --verbose work before or after the command (SUPPRESS keeps one from hiding the other)
-    flags = argparse.ArgumentParser(add_help=False)
+    flags = _Parser(add_help=False)
     flags.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS,
                        help="no progress bars or info logs")
     flags.add_argument("--verbose", "-v", action="store_true", default=argparse.SUPPRESS,
                        help="debug logs and tracebacks")
-    parser = argparse.ArgumentParser(prog="synth", description="Policy graphs: synthesis of specialist units from a teacher.",
+    parser = _Parser(prog="synth", description="Policy graphs: synthesis of specialist units from a teacher.",
                                      parents=[flags])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_parser = sub.add_parser
@@ -263,8 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     # one keeps its checkpoint, and the lock is released
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        handler = getattr(args, "fn", None) or args.func  # `synth env` registers `func`
-        return int(handler(args) or 0)
+        return int(args.fn(args) or 0)
     except SynthError as exc:
         if args.verbose:
             raise

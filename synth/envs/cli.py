@@ -1,6 +1,7 @@
 """``synth env browser``: run a few BrowserEnv episodes and record what the agent saw.
 
-The CLI owner wires :func:`add_env_parser` into ``synth``'s sub-commands; it also runs alone:
+``synth env browser ...`` (:func:`add_env_parser` adds it to ``synth``'s sub-commands); it also
+runs alone:
 
     python -m synth.envs.cli browser --episodes 1 --record out/ --task form --policy scripted
 
@@ -20,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from synth.errors import SynthError, did_you_mean
+
 log = logging.getLogger(__name__)
 
 
@@ -30,44 +33,54 @@ def add_env_parser(subparsers) -> argparse.ArgumentParser:
         subparsers: The result of ``parser.add_subparsers()``.
 
     Returns:
-        The ``env`` parser; its ``func`` default is :func:`run_env_command`.
+        The ``env`` parser; its ``fn`` default is :func:`run_env_command`.
     """
     env = subparsers.add_parser("env", help="run an interface environment and record it")
-    kinds = env.add_subparsers(dest="env_kind", required=True)
+    kinds = env.add_subparsers(dest="env_kind", required=True, metavar="KIND")
     b = kinds.add_parser("browser", help="BrowserEnv on a real Chromium")
     b.add_argument("--task", default="form", help="explore | form | navigate | select")
     b.add_argument("--level", type=int, default=0, help="difficulty level (0 = easiest)")
     b.add_argument("--policy", default="scripted", help="random | scripted")
-    b.add_argument("--episodes", type=int, default=1)
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--episodes", type=int, default=1, help="episodes to run (>= 1)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the first episode (>= 0)")
     b.add_argument("--observation-mode", default="zoomed", help="full | zoomed | both")
     b.add_argument("--action-mode", default="relative", help="relative | absolute")
-    b.add_argument("--max-steps", type=int, default=None)
+    b.add_argument("--max-steps", type=int, default=None,
+                   help="steps before truncation (>= 1; default: the task's)")
     b.add_argument("--start-url", default=None, help="a local HTML file or folder to start on")
     b.add_argument("--record", type=Path, default=None, help="folder for frames and steps")
-    env.set_defaults(func=run_env_command)
+    env.set_defaults(fn=run_env_command)
     return env
 
 
 def _check(kind: str, value: str, choices: tuple[str, ...]) -> str | None:
-    from .common import closest
-
     if value in choices:
         return None
-    return f"unknown {kind} {value!r}; expected one of {list(choices)}.{closest(value, choices)}"
+    return f"unknown {kind} {value!r}; expected one of {list(choices)}.{did_you_mean(value, choices)}"
+
+
+def _check_counts(args: argparse.Namespace) -> str | None:
+    """A message naming the first count option below its least value, or None."""
+    # unchecked, --episodes -1 runs range(-1), nothing, and exits 0 as if it had worked
+    for option, value, least in (
+        ("--episodes", args.episodes, 1),
+        ("--max-steps", args.max_steps, 1),
+        ("--seed", args.seed, 0),
+    ):
+        if value is not None and value < least:
+            return f"{option} must be >= {least}, got {value}."
+    return None
 
 
 def run_env_command(args: argparse.Namespace) -> int:
     """Run the episodes of ``args``; returns the exit status (2 for a user error)."""
-    from .browser import BrowserEnv, ChromiumMissingError
-    from .browser.agents import RandomAgent, ScriptedAgent, run_episode
-    from .browser.tasks import TASKS
+    from synth.envs.browser import BrowserEnv
+    from synth.envs.browser.agents import RandomAgent, ScriptedAgent, run_episode
+    from synth.envs.browser.tasks import TASKS
 
-    for kind, value, choices in (
-        ("task", args.task, tuple(TASKS)),
-        ("policy", args.policy, ("random", "scripted")),
-    ):
-        msg = _check(kind, value, choices)
+    checks = [_check("task", args.task, tuple(TASKS)),
+              _check("policy", args.policy, ("random", "scripted")), _check_counts(args)]
+    for msg in checks:
         if msg:
             print(f"synth env browser: {msg}", file=sys.stderr)
             return 2
@@ -80,7 +93,7 @@ def run_env_command(args: argparse.Namespace) -> int:
                   start_url=args.start_url)
     try:
         env = BrowserEnv(**kwargs)
-    except (ValueError, ChromiumMissingError) as exc:
+    except SynthError as exc:  # a bad option value, a missing Chromium
         print(f"synth env browser: {exc}", file=sys.stderr)
         return 2
     results = []
@@ -167,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         argv = ["env"] + argv
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
-    return args.func(args)
+    return args.fn(args)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ from synth.pipeline.config import build_config, config_to_dict, parse_override
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
 from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
 
-log = logging.getLogger("synth")
+log = logging.getLogger(__name__)
 
 RESERVED = ("stage", "inputs")
 

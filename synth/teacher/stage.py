@@ -29,7 +29,7 @@ from synth.teacher.core import (
 from synth.teacher.loading import TEACHER_FILE, load_policy, model_path, teacher_of
 from synth.teacher.training import CURVE_COLUMNS, TeacherTrainer
 
-log = logging.getLogger("synth")
+log = logging.getLogger(__name__)
 
 
 

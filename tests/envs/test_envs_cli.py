@@ -14,7 +14,7 @@ def test_parser_wires_into_a_parent_cli():
     parser = argparse.ArgumentParser(prog="synth")
     add_env_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["env", "browser", "--episodes", "2", "--policy", "random"])
-    assert args.env_kind == "browser" and args.episodes == 2 and callable(args.func)
+    assert args.env_kind == "browser" and args.episodes == 2 and callable(args.fn)
 
 
 def test_bad_choice_is_one_line_with_a_suggestion():
@@ -23,7 +23,29 @@ def test_bad_choice_is_one_line_with_a_suggestion():
         capture_output=True, text=True, timeout=60,
     )
     assert proc.returncode == 2
-    assert "Did you mean `form`?" in proc.stderr and "Traceback" not in proc.stderr
+    assert "Did you mean: `form`?" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--episodes", "-1"], "--episodes must be >= 1, got -1."),
+        (["--episodes", "0"], "--episodes must be >= 1, got 0."),
+        (["--max-steps", "0"], "--max-steps must be >= 1, got 0."),
+        (["--seed", "-3"], "--seed must be >= 0, got -3."),
+        (["--level", "-1"], "task 'form' has levels 0..4, got level=-1."),
+        (["--observation-mode", "zoom"], "Did you mean: `zoomed`?"),
+    ],
+)
+def test_bad_counts_and_values_are_refused_in_one_line(args, message):
+    # through `synth env`, the way a user runs it; refused before any browser starts
+    proc = subprocess.run(
+        [sys.executable, "-m", "synth.cli", "env", "browser", *args],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert proc.returncode == 2, proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("synth env browser: ") and message in lines[0]
 
 
 @pytest.mark.browser

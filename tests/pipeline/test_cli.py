@@ -15,6 +15,19 @@ def test_bad_set_is_one_line_error(toy_pipeline, cli_env):
     assert "Traceback" not in out.stderr
 
 
+def test_set_without_a_value_is_one_line(toy_pipeline, cli_env):
+    out = synth("status", "-p", str(toy_pipeline), "--set", env=cli_env)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "synth status: error: argument --set: expected one argument (see `synth status --help`)"
+    ]
+    out = synth("status", "-p", str(toy_pipeline), "--set", "toy_scale.factor", env=cli_env)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "synth: error: --set expects node.key=value, got 'toy_scale.factor'"
+    ]
+
+
 def test_unknown_stage_and_pipeline(toy_pipeline, cli_env):
     out = synth("run", "toy_scal", "-p", str(toy_pipeline), env=cli_env)
     assert out.returncode == 2 and "Did you mean: `toy_scale`" in out.stderr
