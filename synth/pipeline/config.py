@@ -200,8 +200,12 @@ def describe_config(cls: type) -> list[tuple[str, str, str, str]]:
 def parse_override(text: str) -> tuple[str, str, Any]:
     """Parse ``--set node.key=value`` into ``(node, key, value)``; value is read as YAML.
 
+    The key may be a path below the node (``curriculum.0.steps``, see :func:`set_nested`).
+
     >>> parse_override("regimes.ks=[2,3]")
     ('regimes', 'ks', [2, 3])
+    >>> parse_override("teacher.curriculum.0.steps=5000")
+    ('teacher', 'curriculum.0.steps', 5000)
     """
     if "=" not in text:
         raise ConfigError(f"--set expects node.key=value, got {text!r}")
@@ -216,14 +220,72 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     return node, key, value
 
 
-def set_nested(data: dict[str, Any], dotted: str, value: Any) -> None:
-    """Set ``data[a][b]... = value`` for a dotted key, creating mappings on the way."""
+def set_nested(data: dict[str, Any], dotted: str, value: Any, config: type | None = None,
+               where: str = "") -> None:
+    """Set a value at a dotted path of mapping keys and list indices, before validation.
+
+    A field the mapping does not set yet starts from ``config``'s default for it (as plain
+    values), so a path can reach into a default: ``curriculum.0.steps`` works on a pipeline
+    that leaves the teacher's curriculum at its default. Other missing keys start as empty
+    mappings; unknown fields are left for :func:`build_config` to name.
+
+    Args:
+        data: A node's YAML mapping, changed in place.
+        dotted: The path below the node (``curriculum.0.steps``).
+        value: The value to set (already read as YAML).
+        config: The node's config dataclass, whose field defaults seed missing fields.
+        where: The node's name, for messages.
+
+    Raises:
+        ConfigError: An index out of range or not a number, or a path through a scalar.
+
+    >>> d = {"curriculum": [{"env_id": "A", "steps": 10}]}
+    >>> set_nested(d, "curriculum.0.steps", 5)
+    >>> d
+    {'curriculum': [{'env_id': 'A', 'steps': 5}]}
+    """
+    label = f"--set {where}.{dotted}" if where else f"--set {dotted}"
     parts = dotted.split(".")
-    for part in parts[:-1]:
-        data = data.setdefault(part, {})
-        if not isinstance(data, dict):
-            raise ConfigError(f"--set {dotted}: `{part}` is not a mapping")
-    data[parts[-1]] = value
+    node: Any = data
+    for depth, part in enumerate(parts[:-1]):
+        if isinstance(node, dict) and part not in node:
+            fields = {f.name: f for f in dataclasses.fields(config)} if config and depth == 0 else {}
+            node[part] = config_to_dict(_default(fields[part])) if part in fields else {}
+        node = _step(node, part, parts[:depth], label)
+    if isinstance(node, list):
+        node[_index(node, parts[-1], parts[:-1], label)] = value
+    elif isinstance(node, dict):
+        node[parts[-1]] = value
+    else:
+        _step(node, parts[-1], parts[:-1], label)  # raises: a path through a scalar
+
+
+def _default(f: dataclasses.Field) -> Any:
+    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+        return f.default_factory()  # type: ignore[misc]
+    return None if f.default is dataclasses.MISSING else f.default
+
+
+def _step(node: Any, part: str, above: list[str], label: str) -> Any:
+    """The child ``part`` of a mapping or list reached by the path ``above``."""
+    if isinstance(node, dict):
+        return node[part]
+    if isinstance(node, list):
+        return node[_index(node, part, above, label)]
+    name = ".".join(above) or "the node"
+    raise ConfigError(f"{label}: `{name}` is {node!r}, not a mapping or a list, so it has no `{part}`")
+
+
+def _index(items: list, part: str, above: list[str], label: str) -> int:
+    name = ".".join(above)
+    if not items:
+        raise ConfigError(f"{label}: `{name}` is an empty list, so it has no item `{part}`")
+    if not part.isdigit():
+        raise ConfigError(f"{label}: `{name}` is a list; expected an index 0..{len(items) - 1}, got `{part}`")
+    if int(part) >= len(items):
+        raise ConfigError(f"{label}: index {part} is out of range; `{name}` has {len(items)} item(s) "
+                          f"(0..{len(items) - 1})")
+    return int(part)
 
 
 __all__ = [

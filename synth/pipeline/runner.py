@@ -34,7 +34,7 @@ import yaml
 
 from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
-from synth.pipeline.config import build_config, config_to_dict, parse_override
+from synth.pipeline.config import build_config, config_to_dict, parse_override, set_nested
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
 from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
 
@@ -173,23 +173,7 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
     stages = {k: dict(v or {}) for k, v in stages.items()}
-    for text in overrides:
-        node, key, value = parse_override(text)
-        if key in RESERVED:
-            raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
-        if any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
-            matched = fnmatch.filter(stages, node)
-            if not matched:
-                raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {path.stem}. "
-                                  f"Stages: {', '.join(stages)}")
-            log.info("--set %s.%s applies to %s", node, key, ", ".join(matched))
-            for name in matched:
-                stages[name][key] = value
-            continue
-        if node not in stages:
-            raise ConfigError(f"--set {node}.{key}: pipeline {path.stem} has no stage `{node}`."
-                              f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
-        stages[node][key] = value
+    _apply_overrides(stages, overrides, path.stem)
     seed = raw.get("seed")
     root_dir = runs_root(root, raw.get("root"))
     nodes: dict[str, Node] = {}
@@ -223,6 +207,31 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
     return Pipeline(name=path.stem, path=path, nodes=ordered, store=Store(root_dir),
                     description=str(raw.get("description", "")), report=report,
                     overrides=tuple(overrides))
+
+
+def _apply_overrides(stages: dict[str, dict], overrides: list[str], pipeline: str) -> None:
+    """Apply ``--set node.key=value`` (``node.a.0.b=value`` for a nested path) to the raw stages."""
+    for text in overrides:
+        node, key, value = parse_override(text)
+        if key.split(".")[0] in RESERVED:
+            raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
+        if any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
+            matched = fnmatch.filter(stages, node)
+            if not matched:
+                raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {pipeline}. "
+                                  f"Stages: {', '.join(stages)}")
+            log.info("--set %s.%s applies to %s", node, key, ", ".join(matched))
+        elif node not in stages:
+            raise ConfigError(f"--set {node}.{key}: pipeline {pipeline} has no stage `{node}`."
+                              f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
+        else:
+            matched = [node]
+        for name in matched:
+            if "." in key:  # a path into a list or mapping; missing fields start from their default
+                config = get_stage(str(stages[name].get("stage", name))).config
+                set_nested(stages[name], key, value, config, where=name)
+            else:
+                stages[name][key] = value
 
 
 def _topo_order(nodes: dict[str, Node]) -> dict[str, Node]:
