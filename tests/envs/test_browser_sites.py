@@ -87,6 +87,7 @@ def test_task_names_and_levels_are_checked():
         ({"reward_weights": {"pages": 1.0}}, "unknown reward weight 'pages'.* Did you mean: `page`"),
         ({"task": "form", "level": 9}, "task 'form' has levels 0..4, got level=9"),
         ({"max_steps": 0}, "max_steps must be positive, got 0"),
+        ({"n_domains": 99}, r"n_domains must be in 1\.\.\d+, got 99"),
     ],
 )
 def test_bad_env_kwargs_are_config_errors(kwargs, message):

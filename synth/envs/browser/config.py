@@ -6,6 +6,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from synth.envs.browser.chromium import DEFAULT_EXECUTABLE
+from synth.envs.browser.sites import DOMAIN_NAMES
 from synth.envs.browser.tasks import TASKS
 from synth.envs.common import ACTION_MODES, OBSERVATION_MODES, check_choice
 from synth.errors import ConfigError, did_you_mean
@@ -105,6 +106,8 @@ class BrowserEnvConfig:
         for name in ("cursor_step", "scroll_step", "n_domains", "pages_per_domain"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}.")
+        if self.n_domains > len(DOMAIN_NAMES):  # else the web generator refuses it at make()
+            raise ConfigError(f"n_domains must be in 1..{len(DOMAIN_NAMES)}, got {self.n_domains}.")
         if self.max_steps is not None and self.max_steps < 1:
             raise ConfigError(f"max_steps must be positive, got {self.max_steps}.")
         if not 1 <= self.jpeg_quality <= 100:
