@@ -150,7 +150,8 @@ class BrowserEnv(gym.Env):
     * ``BrowserEnv-Form-L{0..4}-v0``: the form task (zoomed 96 x 96), levels 0 to 4.
     * ``BrowserEnv-Navigate-L{0..2}-v0``, ``BrowserEnv-Select-L{0..2}-v0`` (zoomed).
 
-    Any field of :class:`~synth.envs.browser.config.BrowserEnvConfig` can be passed to ``gymnasium.make``.
+    Any field of :class:`~synth.envs.browser.config.BrowserEnvConfig` can be passed to
+    ``gymnasium.make``.
 
     Args:
         **kwargs: fields of :class:`~synth.envs.browser.config.BrowserEnvConfig`.
