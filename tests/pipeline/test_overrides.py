@@ -46,6 +46,9 @@ def test_set_reaches_into_a_list_of_phases(pipeline, tmp_path):
     # the same config written in the file gives the same key
     written = load_pipeline(pipeline(ONE_PHASE.replace("40000", "5000")), root=str(tmp_path))
     assert written.key("teacher") == after.key("teacher")
+    # a glob over node names takes a path too
+    globbed = load_pipeline(path, ["teach*.curriculum.0.steps=5000"], root=str(tmp_path))
+    assert globbed.key("teacher") == after.key("teacher")
 
 
 def test_set_reaches_into_a_default_the_file_leaves_alone(pipeline, tmp_path):
