@@ -1,8 +1,9 @@
-"""The stage registry: every stage declares its config type, its inputs and a code version.
+"""The stage registry: every stage declares its config type, its inputs and its code.
 
 A stage is a function ``run(ctx) -> metrics`` decorated with :func:`stage`. Its cache key is
-derived from the stage name, the code version declared here, its validated config and its
-inputs' keys, so bump ``version`` whenever a change to the stage alters what it writes.
+derived from the stage name, its validated config, its inputs' keys, the normalised source of
+its module and the synth modules that imports (:mod:`synth.pipeline.code`) and a manual
+``version``, bumped only when outputs change for a reason no module's source shows.
 
 Extra stages (yours, or a test's) are loaded from the modules named in the environment
 variable ``SYNTH_STAGE_MODULES`` (comma separated), the way pytest loads plugins.
@@ -52,6 +53,9 @@ class StageSpec:
     resumable: bool
     description: str
     files: Callable[[Any], dict[str, Any]] | None = None
+    module: str = ""
+    code: Callable[[Any], Iterable[str] | None] | None = None
+    num_cpus: int = 1
     summarize: list[Callable[[Run], str]] = field(default_factory=list, compare=False)
     report: list[Callable[[ReportContext], list[str]]] = field(default_factory=list, compare=False)
     report_across: list[Callable[[ReportContext], list[str]]] = field(default_factory=list, compare=False)
@@ -60,6 +64,11 @@ class StageSpec:
     def required_inputs(self) -> tuple[str, ...]:
         """Input slots the stage cannot run without."""
         return tuple(s for s in self.inputs if not s.endswith("?"))
+
+    def code_modules(self, config: Any) -> tuple[str, ...]:
+        """Modules whose source a run with ``config`` depends on (their imports are followed)."""
+        narrowed = self.code(config) if self.code is not None else None
+        return tuple(narrowed) if narrowed is not None else (self.module,)
 
     @property
     def input_slots(self) -> tuple[str, ...]:
@@ -105,7 +114,8 @@ class StageContext:
 
 def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str = "1",
           headline: str | None = None, resumable: bool = False,
-          files: Callable[[Any], dict[str, Any]] | None = None):
+          files: Callable[[Any], dict[str, Any]] | None = None,
+          code: Callable[[Any], Iterable[str] | None] | None = None, num_cpus: int = 1):
     """Register ``fn(ctx) -> metrics`` as the stage ``name``.
 
     Args:
@@ -113,11 +123,17 @@ def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str =
         config: Frozen dataclass type of the stage's config.
         inputs: Input slot names (a trailing ``?`` marks an optional slot). By default slot
             ``x`` is fed by the pipeline node named ``x``.
-        version: Code version, part of the cache key.
+        version: Manual code version, part of the cache key: the source of the stage's module
+            and what it imports is already (see :mod:`synth.pipeline.code`); bump it when
+            outputs change for another reason.
         headline: Metric shown by ``synth status``.
         resumable: Keep the work folder of a killed run so the stage can resume from it.
         files: ``fn(config) -> {field: path}`` for config fields that name external files; the
             sha256 of each file's content becomes part of the cache key.
+        code: ``fn(config) -> module names | None`` narrows the code a run depends on (e.g. a
+            loaded teacher depends on its loading module only); None keeps the default, the
+            stage's module and its transitive synth imports.
+        num_cpus: CPU cores one run uses, what ``--executor ray`` reserves for it.
     """
     if not dataclasses.is_dataclass(config):
         raise TypeError(f"stage {name}: config must be a dataclass type, got {config!r}")
@@ -125,7 +141,8 @@ def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str =
     def decorate(fn):
         _REGISTRY[name] = StageSpec(
             name=name, fn=fn, config=config, inputs=tuple(inputs), version=str(version),
-            headline=headline, resumable=resumable, files=files,
+            headline=headline, resumable=resumable, files=files, module=fn.__module__, code=code,
+            num_cpus=int(num_cpus),
             description=(fn.__doc__ or "").strip().split("\n")[0],
         )
         return fn

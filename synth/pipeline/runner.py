@@ -35,6 +35,7 @@ import yaml
 
 from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
+from synth.pipeline.code import changed_modules, code_hashes, combined_hash
 from synth.pipeline.config import build_config, config_to_dict, parse_override
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
 from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
@@ -73,13 +74,18 @@ class Pipeline:
     _keys: dict[str, str] = field(default_factory=dict)
 
     def key(self, node: str) -> str:
-        """Cache key of a node: its stage, version, config and upstream keys."""
+        """Cache key of a node: its stage, version, config, upstream keys and code."""
         if node not in self._keys:
             n = self.nodes[node]
             upstream = {slot: self.key(src) for slot, src in sorted(n.inputs.items())}
             self._keys[node] = compute_key(n.spec.name, n.spec.version, n.config_dict, upstream,
-                                           self._file_hashes(n))
+                                           self._file_hashes(n), combined_hash(self.code(node)))
         return self._keys[node]
+
+    def code(self, node: str) -> dict[str, str]:
+        """``{module path: normalised-source hash}`` of the code a node's run depends on."""
+        n = self.nodes[node]
+        return code_hashes(n.spec.code_modules(n.config))
 
     def _file_hashes(self, n: Node) -> dict[str, str]:
         """sha256 of the external files a node's config names (see ``stage(files=...)``)."""
@@ -282,6 +288,12 @@ def why_rerun(pipeline: Pipeline, node: str) -> str:
     reasons = []
     if last.get("version") != n.spec.version:
         reasons.append(f"code version changed: {last.get('version')} -> {n.spec.version}")
+    if "code" not in last:
+        reasons.append("code changed: the previous run predates code-aware keys")
+    else:
+        changed = changed_modules(last["code"], pipeline.code(node))
+        if changed:
+            reasons.append("code changed: " + ", ".join(changed))
     changed = _diff(last.get("config", {}), n.config_dict, node)
     if changed:
         reasons.append("config changed: " + ", ".join(changed))
@@ -360,6 +372,7 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
             "pipeline": pipeline.name,
             "key": key,
             "version": n.spec.version,
+            "code": pipeline.code(n.name),
             "config": n.config_dict,
             "seed": ctx.seed,
             "inputs": {s: {"node": pipeline.nodes[n.name].inputs[s], "stage": r.stage, "key": r.key}

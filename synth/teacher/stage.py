@@ -40,8 +40,13 @@ def _loaded_files(cfg: TeacherConfig) -> dict[str, Path]:
     return {"load": model_path(cfg.load)} if cfg.load is not None else {}
 
 
+def _loaded_code(cfg: TeacherConfig) -> tuple[str, ...] | None:
+    """A loaded teacher depends on the loading code only: it keeps hitting when training code changes."""
+    return ("synth.teacher.loading",) if cfg.load is not None else None
+
+
 @stage("teacher", config=TeacherConfig, inputs=(), version="1", headline="success_sampled", resumable=True,
-       files=_loaded_files)
+       files=_loaded_files, code=_loaded_code)
 def run(ctx: StageContext) -> dict:
     """Train a PPO teacher on MiniGrid (or load an SB3 .zip), freeze the best checkpoint, evaluate it."""
     cfg: TeacherConfig = ctx.config
