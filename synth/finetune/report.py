@@ -1,7 +1,8 @@
 """The evaluation tables of ``synth report`` (Table 5.4 and 5.5 analogues) and their figures.
 
-Evaluate nodes whose names differ only by a ``_s<seed>`` suffix are one row, mean ± std over
-those seeds. The pipeline's ``report.tables`` groups rows into tables; a table may name its
+Evaluate nodes whose names differ only by a ``_s<seed>`` suffix (a ``matrix`` over ``seed``
+names them so) are one row: mean ± sample std [95% t-interval of the mean] over those seeds,
+n in the seeds column. The pipeline's ``report.tables`` groups rows into tables; a table may name its
 reference teacher (a row on top) and the chapter's table whose numbers stand beside ours, which
 they do only where the table's runs are on the env the chapter measured (``paper.yaml``).
 """
@@ -130,7 +131,8 @@ def render_table(ctx: ReportContext, spec: TableSpec, groups: dict[str, list[str
     md.append("")
     if first is not None:
         md.append(f"Rows evaluated over {first['episodes']} episodes per seed, actions {first['mode']} "
-                  "(the teacher's reference mode).")
+                  "(the teacher's reference mode). Rows over several seeds: mean ± sample standard deviation "
+                  "[95% confidence interval of the mean, t-distribution], n in the seeds column.")
     if absent:
         md.append(f"Not run yet in this table: {', '.join(ctx.label(a) for a in absent)}.")
     fig = sweep_figure(ctx, present, groups, index)
@@ -170,7 +172,7 @@ def sweep_figure(ctx: ReportContext, rows: list[str], groups: dict[str, list[str
         fig, ax = plt.subplots(figsize=(5, 3.2))
         for key, label in (("success_rate", "success rate"), ("return_mean", "return")):
             mean = [np.mean([m[key] for m in ms[r]]) for r in order]
-            std = [np.std([m[key] for m in ms[r]]) for r in order]
+            std = [np.std([m[key] for m in ms[r]], ddof=1) if len(ms[r]) > 1 else 0.0 for r in order]
             ax.errorbar(x, mean, yerr=std, marker="o", capsize=3, label=label)
         ax.set_xlabel("number of specialists K" if axis == "k" else "commitment horizon H")
         ax.set_xticks(x)

@@ -14,7 +14,8 @@ A pipeline file::
         feature: raw
 
 ``stage`` (default: the node's name) and ``inputs`` (default: each slot from the node of
-the same name) are reserved; every other key is a config field of the stage. An optional
+the same name) are reserved; every other key is a config field of the stage. ``matrix`` (and
+its ``name`` template) expands a node into a grid of nodes: see :mod:`synth.pipeline.matrix`. An optional
 top-level ``report: {labels: {row: "Row label"}, tables: {"Title": [row, ...]}, notes: [...]}``
 names and groups the rows of ``synth report`` and adds paragraphs under its header, without
 touching any run's key; a table may also be ``{rows: [...], teacher: NODE, paper: "5.4"}`` to
@@ -36,13 +37,14 @@ import yaml
 from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
 from synth.pipeline.code import changed_modules, code_hashes, combined_hash
+from synth.pipeline.matrix import Matrix, expand
 from synth.pipeline.config import build_config, config_to_dict, parse_override
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
 from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
 
 log = logging.getLogger("synth")
 
-RESERVED = ("stage", "inputs")
+RESERVED = ("stage", "inputs", "matrix", "name")
 TOP_LEVEL = ("stages", "seed", "root", "description", "report")
 
 
@@ -71,6 +73,8 @@ class Pipeline:
     description: str = ""
     report: dict = field(default_factory=dict)
     overrides: tuple[str, ...] = ()
+    axes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    matrices: dict[str, Matrix] = field(default_factory=dict)
     _keys: dict[str, str] = field(default_factory=dict)
 
     def key(self, node: str) -> str:
@@ -161,14 +165,21 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
     stages = raw.get("stages") or {}
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
-    stages = {k: dict(v or {}) for k, v in stages.items()}
+    stages = {str(k): dict(v or {}) for k, v in stages.items()}
+    stages, axes, matrices = expand(path, stages, _fields_of)
     for text in overrides:
         _apply_override(path, stages, text)
     seed = raw.get("seed")
     nodes = {node_name: _build_node(node_name, entry, stages, seed) for node_name, entry in stages.items()}
     return Pipeline(name=path.stem, path=path, nodes=_topo_order(nodes), store=Store(runs_root(root, raw.get("root"))),
                     description=str(raw.get("description", "")), report=report,
-                    overrides=tuple(overrides))
+                    overrides=tuple(overrides), axes=axes, matrices=matrices)
+
+
+def _fields_of(stage_name: str) -> tuple[set[str], tuple[str, ...]]:
+    """Config field names and input slots of a stage (what a matrix axis may name)."""
+    spec = get_stage(stage_name)
+    return set(spec.config.__dataclass_fields__), spec.input_slots
 
 
 def _read_pipeline_file(path: Path) -> dict:
@@ -317,6 +328,21 @@ def cached_run(pipeline: Pipeline, node: str, verify: bool = True) -> Run | None
                 f"rerun it with `synth run {node} -p {pipeline.name} --force`"
             )
     return run
+
+
+def dry_run(pipeline: Pipeline, targets: list[str] | None = None, force: list[str] = ()) -> list[tuple[str, str, str]]:
+    """What ``run_pipeline`` would do, without running: ``(node, "run" | "cached", why)`` in order."""
+    if not targets or targets == ["all"]:
+        targets = list(pipeline.nodes)
+    plan = []
+    for name in pipeline.upstream(targets):
+        if name in force:
+            plan.append((name, "run", "forced"))
+        elif cached_run(pipeline, name, verify=False) is not None:
+            plan.append((name, "cached", "didn't change, skipping"))
+        else:
+            plan.append((name, "run", why_rerun(pipeline, name)))
+    return plan
 
 
 def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force: list[str] = (),

@@ -131,17 +131,39 @@ class ReportContext:
         return found
 
 
+def seed_stats(values: list[float]) -> dict[str, float]:
+    """Mean, sample standard deviation, 95% confidence interval of the mean (t-distribution) and n.
+
+    With one value the spread is 0 and the interval is the value itself.
+
+    >>> s = seed_stats([1.0, 2.0, 3.0])
+    >>> s["mean"], s["std"], round(s["ci95_low"], 3), round(s["ci95_high"], 3), s["n"]
+    (2.0, 1.0, -0.484, 4.484, 3)
+    """
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    n = len(x)
+    mean = float(x.mean()) if n else float("nan")
+    if n < 2:
+        return {"mean": mean, "std": 0.0, "ci95_low": mean, "ci95_high": mean, "n": n}
+    std = float(x.std(ddof=1))
+    half = float(stats.t.ppf(0.975, n - 1) * std / np.sqrt(n))
+    return {"mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half, "n": n}
+
+
 def fmt_mean_std(values: list[float], digits: int = 3) -> str:
-    """One value as is, several as mean ± population std, none as ``-``.
+    """One value as is; several as mean ± sample std [95% t-interval of the mean]; none as ``-``.
 
     >>> fmt_mean_std([1.0, 3.0], 1)
-    '2.0 ± 1.0'
+    '2.0 ± 1.4 [-10.7, 14.7]'
     """
     if not values:
         return "-"
     if len(values) == 1:
         return f"{values[0]:.{digits}f}"
-    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
+    s = seed_stats(values)
+    return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f} [{s['ci95_low']:.{digits}f}, {s['ci95_high']:.{digits}f}]"
 
 
 def markdown_table(df: pd.DataFrame) -> str:
