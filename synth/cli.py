@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from synth.errors import StageError, SynthError
+from synth.errors import ConfigError, StageError, SynthError
 
 log = logging.getLogger("synth")
 
@@ -42,7 +42,7 @@ def _common(p: argparse.ArgumentParser, pipeline_required: bool = True, repeat_p
 
 
 def cmd_run(args) -> int:
-    from synth.pipeline.runner import load_pipeline, run_pipeline
+    from synth.pipeline.runner import dry_run, load_pipeline, run_pipeline
 
     pipe = load_pipeline(args.pipeline, args.overrides, args.root)
     targets = args.stages or ["all"]
@@ -50,22 +50,79 @@ def cmd_run(args) -> int:
         if t != "all":
             pipe.node(t)
     force = list(pipe.nodes) if args.force and targets == ["all"] else (targets if args.force else [])
-    runs = run_pipeline(pipe, targets, force=force, quiet=args.quiet)
-    if not args.quiet:
-        for name, run in runs.items():
-            print(f"{name:<24} {run.key[:12]}  {run.path}")
+    if args.jobs < 1:
+        raise ConfigError(f"-j expects a positive number of workers, got {args.jobs}")
+    if args.address and args.executor != "ray":
+        raise ConfigError("--address names a Ray cluster; add --executor ray")
+    if args.dry_run:
+        for node, action, reason in dry_run(pipe, targets, force):
+            print(f"{'would run' if action == 'run' else 'cached':<10} {node:<28} {reason}")
+        return 0
+    if args.jobs == 1 and args.executor == "local":
+        runs = run_pipeline(pipe, targets, force=force, quiet=args.quiet)
+        if not args.quiet:
+            for name, run in runs.items():
+                print(f"{name:<24} {run.key[:12]}  {run.path}")
+        return 0
+    return _run_scheduled(args, pipe, targets, force)
+
+
+def _run_scheduled(args, pipe, targets, force) -> int:
+    from synth.pipeline.scheduler import Display, run_scheduled
+
+    executor = None
+    if args.executor == "ray":
+        from synth.pipeline.ray_executor import RayExecutor
+
+        executor = RayExecutor(pipe, address=args.address)
+    sched = run_scheduled(pipe, targets, jobs=args.jobs, force=force, executor=executor,
+                          display=Display(live=False if args.quiet else None))
+    if sched.failed:
+        errors = "; ".join(f"{n} ({sched.states[n].error})" for n in sched.failed)
+        skipped = f"; not run, an input failed: {', '.join(sched.skipped)}" if sched.skipped else ""
+        print(f"synth: error: failed: {errors}{skipped}", file=sys.stderr)
+        return 1
     return 0
 
 
+def _status_line(row, first: str) -> str:
+    text = " ".join(x for x in (row.headline, row.detail) if x)
+    return f"{first:<24} {row.state:<12} {row.key:<13} {_age(row.age_s):>5}  {text}"
+
+
 def cmd_status(args) -> int:
+    from dataclasses import asdict
+
     from synth.pipeline.runner import load_pipeline, pipeline_status
 
     pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    rows = pipeline_status(pipe)
+    matrix_of = {node: m for m in pipe.matrices.values() for node in m.nodes.values()}
+    if args.json:
+        print(json.dumps({"pipeline": pipe.name, "path": str(pipe.path), "root": str(pipe.store.root),
+                          "nodes": [{**asdict(r), "key": pipe.key(r.node), "axes": pipe.axes.get(r.node, {}),
+                                     "matrix": matrix_of[r.node].template if r.node in matrix_of else None}
+                                    for r in rows]}, indent=2, default=str))
+        return 0
     print(f"pipeline {pipe.name} ({pipe.path}), runs in {pipe.store.root}")
     print(f"{'stage':<24} {'state':<12} {'key':<13} {'age':>5}  headline / detail")
-    for row in pipeline_status(pipe):
-        text = " ".join(x for x in (row.headline, row.detail) if x)
-        print(f"{row.node:<24} {row.state:<12} {row.key:<13} {_age(row.age_s):>5}  {text}")
+    by_node = {r.node: r for r in rows}
+    shown: set[str] = set()
+    for row in rows:
+        m = matrix_of.get(row.node)
+        if m is None:
+            print(_status_line(row, row.node))
+            continue
+        if m.template in shown:
+            continue
+        shown.add(m.template)
+        members = [by_node[n] for n in m.nodes.values() if n in by_node]
+        grid = " x ".join(f"{a}=[{', '.join(map(str, v))}]" for a, v in m.axes.items())
+        cached = sum(r.state == "cached" for r in members)
+        print(f"{m.template}  matrix {grid}: {len(members)} nodes, {cached} cached")
+        for r in members:
+            axes = " ".join(f"{a}={v}" for a, v in pipe.axes[r.node].items())
+            print(f"  {axes:<20} " + _status_line(r, r.node))
     return 0
 
 
@@ -203,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="debug logs and tracebacks")
     parser = argparse.ArgumentParser(prog="synth", description="Policy graphs: synthesis of specialist units from a teacher.",
                                      parents=[flags])
+    from synth import __version__
+
+    parser.add_argument("--version", action="version", version=f"synth {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_parser = sub.add_parser
 
@@ -215,10 +275,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("stages", nargs="*", metavar="STAGE", help="stages to run, with what they need (default: all)")
     _common(p)
     p.add_argument("--force", action="store_true", help="rerun the named stages even if cached")
+    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
+                   help="run every stage whose inputs are ready on N local worker processes (default 1)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="local worker processes, or each stage a Ray task (pip install 'synth[ray]')")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray; default: a local Ray instance)")
+    p.add_argument("--dry-run", action="store_true", help="list what would run and why, run nothing")
     p.set_defaults(fn=cmd_run)
 
-    p = sub.add_parser("status", help="state of each stage of a pipeline")
+    p = sub.add_parser("status", help="state of each stage of a pipeline (matrix nodes grouped by their axes)")
     _common(p)
+    p.add_argument("--json", action="store_true", help="print the state of every node as JSON")
     p.set_defaults(fn=cmd_status)
 
     p = sub.add_parser("inspect", help="show a run: manifest and a stage-specific summary")

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from synth.errors import ConfigError
-from synth.pipeline.runner import load_pipeline, pipeline_status, run_pipeline
+from synth.pipeline.runner import load_pipeline, run_pipeline
 
 DATA = Path(__file__).parent / "data"
 GRID = """\

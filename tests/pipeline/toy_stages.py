@@ -49,3 +49,19 @@ def scale(ctx):
     counts = load_npz(ctx.inputs["toy_count"].file("counts.npz"))["counts"]
     save_npz(ctx.out / "scaled.npz", scaled=counts * ctx.config.factor)
     return {"total": int((counts * ctx.config.factor).sum())}
+
+
+@dataclass(frozen=True)
+class FailConfig:
+    fail: bool = False
+    """Raise instead of finishing (a stage that fails, for the scheduler's tests)."""
+
+
+@stage("toy_fail", config=FailConfig, inputs=("toy_count",), version="1")
+def fail(ctx):
+    """Copy the upstream counts, or fail."""
+    if ctx.config.fail:
+        raise RuntimeError("toy_fail was told to fail")
+    counts = load_npz(ctx.inputs["toy_count"].file("counts.npz"))["counts"]
+    save_npz(ctx.out / "counts.npz", counts=counts)
+    return {}

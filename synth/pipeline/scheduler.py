@@ -1,0 +1,245 @@
+"""The scheduler: run every stage whose inputs are ready, on N workers (``synth run -j N``).
+
+The scheduler only orders stages by their inputs; an executor runs them. A worker runs one node
+exactly as ``synth run NODE`` would (:func:`run_node`: load the pipeline, find the node's inputs
+cached, run it through the store), so keys and artifacts are the same whoever runs it, and a
+killed worker leaves what a killed ``synth run`` leaves: no finished-looking half run, the
+checkpoint of a resumable stage, a released lock. Executors:
+
+- ``local``: N worker processes (multiprocessing ``spawn``, each imports synth once);
+- ``ray``: each stage a Ray task reserving the stage's ``num_cpus`` (:mod:`synth.pipeline.ray_executor`).
+
+A failed stage stops its dependants only; the others run on, and the run ends naming it.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import importlib
+import logging
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from synth.errors import SynthError
+
+log = logging.getLogger("synth")
+
+
+@dataclass(frozen=True)
+class NodeJob:
+    """What a worker needs to run one node of a pipeline (plain values: it crosses processes)."""
+
+    pipeline: str
+    overrides: tuple[str, ...]
+    root: str
+    node: str
+    force: bool
+    modules: tuple[str, ...]
+
+
+def _import_stage_modules(modules: tuple[str, ...]) -> None:
+    for module in modules:
+        importlib.import_module(module)
+
+
+def _worker_init(modules: tuple[str, ...]) -> None:
+    """A worker unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned)."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
+    logging.basicConfig(level=logging.WARNING, format="synth: %(message)s", stream=sys.stderr)
+    _import_stage_modules(modules)
+
+
+def run_node(job: NodeJob) -> dict[str, Any]:
+    """Run one node whose inputs are finished; return its key, path and headline metric."""
+    from synth.pipeline.runner import load_pipeline, run_pipeline
+
+    _import_stage_modules(job.modules)
+    pipe = load_pipeline(job.pipeline, list(job.overrides), job.root)
+    run = run_pipeline(pipe, [job.node], force=[job.node] if job.force else [], quiet=True)[job.node]
+    spec = pipe.nodes[job.node].spec
+    value = run.metrics.get(spec.headline) if spec.headline else None
+    return {"key": run.key, "path": str(run.path), "headline": _headline(spec.headline, value)}
+
+
+def _headline(name: str | None, value: Any) -> str:
+    if name is None or value is None:
+        return ""
+    return f"{name}={value:.4g}" if isinstance(value, float) else f"{name}={value}"
+
+
+class LocalExecutor:
+    """N spawned worker processes."""
+
+    def __init__(self, jobs: int, modules: tuple[str, ...]):
+        ctx = multiprocessing.get_context("spawn")
+        self.pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                                           initargs=(modules,))
+
+    def submit(self, job: NodeJob, num_cpus: int):
+        return self.pool.submit(run_node, job)
+
+    def wait(self, handles: list, timeout: float) -> list:
+        done, _ = cf.wait(handles, timeout=timeout, return_when=cf.FIRST_COMPLETED)
+        return list(done)
+
+    def result(self, handle) -> dict[str, Any]:
+        return handle.result()
+
+    def shutdown(self, cancel: bool) -> None:
+        if cancel:
+            for proc in list(getattr(self.pool, "_processes", {}).values()):
+                if proc.is_alive():
+                    os.kill(proc.pid, signal.SIGTERM)
+        self.pool.shutdown(wait=True, cancel_futures=cancel)
+
+
+@dataclass
+class NodeState:
+    """One row of the live table."""
+
+    node: str
+    stage: str
+    state: str = "waiting"
+    started: float | None = None
+    ended: float | None = None
+    headline: str = ""
+    error: str = ""
+
+    def elapsed(self) -> str:
+        if self.started is None:
+            return "-"
+        return f"{(self.ended or time.time()) - self.started:.0f}s"
+
+
+@dataclass
+class Schedule:
+    """The outcome of :func:`run_scheduled`: every needed node's final state."""
+
+    states: dict[str, NodeState] = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list[str]:
+        return [n for n, s in self.states.items() if s.state == "failed"]
+
+    @property
+    def skipped(self) -> list[str]:
+        return [n for n, s in self.states.items() if s.state == "skipped"]
+
+
+class PipelineFailed(SynthError):
+    """One or more stages failed; their dependants did not run."""
+
+
+def run_scheduled(pipe, targets: list[str] | None, *, jobs: int = 2, force: list[str] = (), executor=None,
+                  display=None) -> Schedule:
+    """Run the targets and what they need, every ready stage at once on ``jobs`` workers.
+
+    Args:
+        pipe: A loaded pipeline (its file, overrides and runs root are what workers load).
+        targets: Node names; None or ``["all"]`` is every node.
+        jobs: Local worker processes (ignored when ``executor`` is given).
+        force: Nodes to rerun even if cached.
+        executor: An executor (default: :class:`LocalExecutor` with ``jobs`` workers).
+        display: ``fn(states)`` called on every change (the live table), or None.
+
+    Raises:
+        KeyboardInterrupt: after stopping every worker (each stage resumes from its checkpoint).
+    """
+    from synth.pipeline.runner import cached_run
+
+    if not targets or targets == ["all"]:
+        targets = list(pipe.nodes)
+    needed = pipe.upstream(targets)
+    sched = Schedule({n: NodeState(n, pipe.nodes[n].spec.name) for n in needed})
+    for name in needed:
+        if name not in force and cached_run(pipe, name) is not None:
+            sched.states[name].state = "cached"
+            run = cached_run(pipe, name, verify=False)
+            sched.states[name].headline = _headline(pipe.nodes[name].spec.headline,
+                                                    run.metrics.get(pipe.nodes[name].spec.headline or ""))
+    if all(s.state == "cached" for s in sched.states.values()):
+        _show(display, sched)
+        return sched
+    modules = tuple(dict.fromkeys(pipe.nodes[n].spec.module for n in needed))
+    executor = executor or LocalExecutor(jobs, modules)
+    handles: dict[Any, str] = {}
+    try:
+        _loop(pipe, sched, executor, handles, modules, force, display)
+    except BaseException:
+        executor.shutdown(cancel=True)
+        raise
+    executor.shutdown(cancel=False)
+    return sched
+
+
+def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force, display) -> None:
+    states = sched.states
+    root = str(pipe.store.root)
+    while True:
+        for name, st in states.items():
+            if st.state != "waiting":
+                continue
+            ups = [states[src].state for src in pipe.nodes[name].inputs.values()]
+            if any(u in ("failed", "skipped") for u in ups):
+                st.state, st.error = "skipped", "an input failed"
+            elif all(u in ("done", "cached") for u in ups):
+                job = NodeJob(str(pipe.path), tuple(pipe.overrides), root, name, name in force, modules)
+                handles[executor.submit(job, pipe.nodes[name].spec.num_cpus)] = name
+                st.state, st.started = "running", time.time()
+        _show(display, sched)
+        if not handles:
+            return
+        for handle in executor.wait(list(handles), timeout=1.0):
+            st = states[handles.pop(handle)]
+            st.ended = time.time()
+            try:
+                out = executor.result(handle)
+            except KeyboardInterrupt:
+                raise
+            except BaseException as exc:  # a stage's failure stops its dependants only
+                st.state, st.error = "failed", f"{type(exc).__name__}: {exc}".splitlines()[0]
+                log.warning("%s failed: %s", st.node, st.error)
+                log.debug("%s failed", st.node, exc_info=exc)
+                continue
+            st.state, st.headline = "done", out["headline"]
+
+
+def _show(display, sched: Schedule) -> None:
+    if display is not None:
+        display(sched.states)
+
+
+class Display:
+    """The live table on a terminal (redrawn in place), plain lines otherwise (one per change)."""
+
+    def __init__(self, stream=None, live: bool | None = None):
+        self.stream = stream or sys.stderr
+        self.live = self.stream.isatty() if live is None else live
+        self._lines = 0
+        self._last: dict[str, str] = {}
+
+    def __call__(self, states: dict[str, NodeState]) -> None:
+        if self.live:
+            rows = [f"{'stage':<28} {'state':<9} {'elapsed':>8}  headline"]
+            rows += [f"{s.node:<28} {s.state:<9} {s.elapsed():>8}  {s.headline or s.error}" for s in states.values()]
+            if self._lines:
+                self.stream.write(f"\x1b[{self._lines}F")
+            self.stream.write("".join(f"\x1b[2K{r}\n" for r in rows))
+            self._lines = len(rows)
+        else:
+            for s in states.values():
+                if self._last.get(s.node) != s.state:
+                    self._last[s.node] = s.state
+                    extra = f" in {s.elapsed()}" if s.state in ("done", "failed") else ""
+                    detail = f"  {s.headline or s.error}" if (s.headline or s.error) else ""
+                    self.stream.write(f"synth: {s.node}: {s.state}{extra}{detail}\n")
+        self.stream.flush()

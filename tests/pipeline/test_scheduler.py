@@ -1,0 +1,98 @@
+"""synth run -j N: every ready stage at once on worker processes; same keys and files as -j 1."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from synth.pipeline.runner import load_pipeline, run_pipeline
+from synth.pipeline.scheduler import run_scheduled
+
+GRID = """\
+seed: 0
+stages:
+  count: {stage: toy_count, matrix: {seed: [0, 1], n: [2, 3]}}
+  scale: {stage: toy_scale, matrix: {seed: [0, 1], n: [2, 3]}, inputs: {toy_count: count}, factor: 3}
+"""
+FAILING = """\
+stages:
+  a: {stage: toy_count, n: 2}
+  bad: {stage: toy_fail, fail: true, inputs: {toy_count: a}}
+  after_bad: {stage: toy_fail, inputs: {toy_count: bad}}
+  good: {stage: toy_scale, inputs: {toy_count: a}}
+"""
+
+
+def synth(*args, env, timeout=240):
+    return subprocess.run([sys.executable, "-m", "synth.cli", *args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def file_table(pipe):
+    return {n: (pipe.key(n), [(f["path"], f["sha256"]) for f in pipe.store.get(pipe.nodes[n].spec.name, pipe.key(n))
+                              .manifest["files"]]) for n in pipe.nodes}
+
+
+def test_two_workers_make_the_same_keys_and_files_as_one(tmp_path):
+    (tmp_path / "grid.yaml").write_text(GRID)
+    one = load_pipeline(str(tmp_path / "grid.yaml"), root=str(tmp_path / "j1"))
+    run_pipeline(one, quiet=True)
+    two = load_pipeline(str(tmp_path / "grid.yaml"), root=str(tmp_path / "j2"))
+    seen = []
+    sched = run_scheduled(two, None, jobs=2, display=lambda states: seen.append({n: s.state for n, s in states.items()}))
+    assert {s.state for s in sched.states.values()} == {"done"}
+    assert file_table(one) == file_table(two)
+    assert sched.states["scale_n3_s1"].headline == "total=9"
+    assert any(sum(v == "running" for v in states.values()) >= 2 for states in seen)  # ready stages ran side by side
+    again = run_scheduled(two, None, jobs=2)
+    assert {s.state for s in again.states.values()} == {"cached"}
+
+
+def test_failed_stage_stops_its_dependants_only(tmp_path, cli_env):
+    (tmp_path / "fail.yaml").write_text(FAILING)
+    out = synth("--quiet", "run", "-j", "2", "-p", str(tmp_path / "fail.yaml"), env=cli_env)
+    assert out.returncode == 1
+    assert ("synth: error: failed: bad (RuntimeError: toy_fail was told to fail); not run, an input failed: after_bad"
+            in out.stderr.splitlines())
+    status = json.loads(synth("status", "--json", "-p", str(tmp_path / "fail.yaml"), env=cli_env).stdout)
+    assert {n["node"]: n["state"] for n in status["nodes"]} == {"a": "cached", "bad": "missing", "after_bad": "missing",
+                                                               "good": "cached"}
+
+
+def test_sigterm_stops_all_workers_and_stages_resume(tmp_path, cli_env):
+    (tmp_path / "slow.yaml").write_text("stages:\n  c1: {stage: toy_count, n: 200, sleep: 0.05}\n"
+                                        "  c2: {stage: toy_count, n: 200, sleep: 0.05, seed: 1}\n")
+    args = [sys.executable, "-m", "synth.cli", "--quiet", "run", "-j", "2", "-p", str(tmp_path / "slow.yaml")]
+    proc = subprocess.Popen(args, env=cli_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    root = tmp_path / "runs" / "toy_count"
+    deadline = time.time() + 180
+    while len(list(root.glob(".work-*/.ckpt/state.json"))) < 2 and time.time() < deadline:
+        time.sleep(0.2)
+    assert len(list(root.glob(".work-*/.ckpt/state.json"))) == 2, "both stages should be running"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err
+    status = json.loads(synth("status", "--json", "-p", str(tmp_path / "slow.yaml"), env=cli_env).stdout)
+    assert {n["state"] for n in status["nodes"]} == {"interrupted"}  # no worker left running, nothing finished
+    assert "Traceback" not in err, err
+    out = synth("--quiet", "run", "-j", "2", "-p", str(tmp_path / "slow.yaml"), env=cli_env)
+    assert out.returncode == 0, out.stderr
+    resumed = [json.loads(p.read_text())["metrics"]["resumed_from"] for p in root.glob("*/manifest.json")]
+    assert len(resumed) == 2 and min(resumed) > 0  # each stage went on from its checkpoint
+
+
+def test_dry_run_version_and_status_json(tmp_path, cli_env):
+    (tmp_path / "grid.yaml").write_text(GRID)
+    dry = synth("run", "-j", "2", "--dry-run", "-p", str(tmp_path / "grid.yaml"), env=cli_env)
+    lines = dry.stdout.splitlines()
+    assert len(lines) == 8 and lines[0].split() == ["would", "run", "count_n2_s0", "no", "previous", "run"]
+    assert not (tmp_path / "runs").exists()
+    assert synth("--version", env=cli_env).stdout.startswith("synth 0.")
+    bad = synth("run", "-j", "0", "-p", str(tmp_path / "grid.yaml"), env=cli_env)
+    assert bad.returncode == 2 and bad.stderr.strip() == "synth: error: -j expects a positive number of workers, got 0"
+    status = json.loads(synth("status", "--json", "-p", str(tmp_path / "grid.yaml"), env=cli_env).stdout)
+    row = next(n for n in status["nodes"] if n["node"] == "scale_n3_s1")
+    assert row["axes"] == {"n": 3, "seed": 1} and row["matrix"] == "scale" and row["state"] == "missing"
+    assert len(row["key"]) == 64
