@@ -11,6 +11,11 @@ $(BIN)/.installed: pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e ".[browser,dev]"
 	touch $@
 
+# Ray for the --executor ray tests: one 80 MB wheel and a few small packages, pinned like the rest
+$(BIN)/.ray: $(BIN)/.installed
+	$(BIN)/pip install -q -c constraints.txt -e ".[ray]"
+	touch $@
+
 setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies
 
 system:  ## Debian packages for the real-component tests (Chromium, Xvfb)
@@ -23,7 +28,7 @@ quick: setup  ## the main job: the whole synthesis chain at small budgets, endin
 demo: setup  ## a hand-built policy graph on MiniGrid, with its call trace
 	$(BIN)/synth demo
 
-test: setup system  ## the whole test suite
+test: setup system $(BIN)/.ray  ## the whole test suite
 	$(BIN)/python -m pytest -q
 
 clean-venv:

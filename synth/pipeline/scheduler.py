@@ -210,6 +210,9 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
                 log.warning("%s failed: %s", st.node, st.error)
                 log.debug("%s failed", st.node, exc_info=exc)
                 continue
+            if out["key"] != pipe.key(st.node):  # a worker with other code or files than this machine's
+                st.state, st.error = "failed", f"the worker made key {out['key'][:12]}, expected {pipe.key(st.node)[:12]}"
+                continue
             st.state, st.headline = "done", out["headline"]
 
 

@@ -1,7 +1,6 @@
 """synth run -j N: every ready stage at once on worker processes; same keys and files as -j 1."""
 
 import json
-import os
 import signal
 import subprocess
 import sys

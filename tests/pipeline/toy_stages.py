@@ -1,5 +1,6 @@
 """Stages used only by the tests: loaded with SYNTH_STAGE_MODULES=toy_stages."""
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -31,7 +32,7 @@ def count(ctx):
     start = load_json(ckpt)["i"] if ckpt.exists() else 0
     for i in range(start, ctx.config.n):
         time.sleep(ctx.config.sleep)
-        save_json(ckpt, {"i": i + 1})
+        save_json(ckpt, {"i": i + 1, "pid": os.getpid()})
     rng = np.random.default_rng(ctx.config.seed)
     save_npz(ctx.out / "counts.npz", counts=np.arange(ctx.config.n), noise=rng.normal(size=3))
     return {"total": int(np.arange(ctx.config.n).sum()), "resumed_from": start}
