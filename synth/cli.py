@@ -162,6 +162,8 @@ def cmd_inspect(args) -> int:
 
     run = _find_run(args)
     m = run.manifest
+    if args.trace:
+        return _export_trace(run, args.trace)
     problems = run.verify()
     if args.json:
         print(json.dumps(m, indent=2, sort_keys=True))
@@ -188,6 +190,22 @@ def cmd_inspect(args) -> int:
     figures = [f["path"] for f in m.get("files", []) if f["path"].endswith(".png")]
     if figures:
         print("\nfigures:\n" + "\n".join(f"  {run.path / p}" for p in figures))
+    return 0
+
+
+def _export_trace(run, out: str) -> int:
+    from synth.artifacts import load_json, save_json
+    from synth.graph.trace import chrome_trace
+
+    if "traces.json" not in {f["path"] for f in run.manifest.get("files", [])}:
+        raise StageError(f"{run.stage} run {run.key[:12]} has no traces.json; --trace exports the call traces "
+                         "of an evaluate (or demo) run")
+    episodes = load_json(run.file("traces.json"))
+    trace = chrome_trace(episodes, name=f"{run.manifest.get('node', run.stage)} {run.key[:12]}")
+    save_json(Path(out), trace)
+    calls = sum(e["ph"] == "X" for e in trace["traceEvents"])
+    print(f"wrote {out}: {calls} calls over {len(episodes)} episodes (open it in https://ui.perfetto.dev "
+          "or chrome://tracing; one track per episode, 1 step = 1 ms)")
     return 0
 
 
@@ -292,6 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("target", metavar="STAGE|KEY")
     _common(p, pipeline_required=False)
     p.add_argument("--json", action="store_true", help="print the raw manifest")
+    p.add_argument("--trace", metavar="OUT.json", help="export the run's call traces as Chrome trace-event JSON "
+                   "(Perfetto, chrome://tracing)")
     p.set_defaults(fn=cmd_inspect)
 
     p = sub.add_parser("clean", help="remove superseded and interrupted runs of a pipeline")

@@ -223,3 +223,47 @@ def format_trace(records: Sequence[CallRecord]) -> str:
         lines.append(f"{span:>9}  {r.duration:>4}  {r.reward:>7.3f}  {str(r.ended):<11}  "
                      f"{'  ' * r.depth}{r.unit}{'' if r.caller is None else ' <- ' + r.caller}{tag}")
     return "\n".join(lines)
+
+
+#: Microseconds per environment step in an exported trace: one step shows as one millisecond.
+TRACE_US_PER_STEP = 1000
+
+_RETURN_KIND = {"returned": "voluntary", "forced": "forced", "depth_limit": "forced", "episode_end": "episode_end"}
+
+
+def chrome_trace(episodes: Sequence[dict[str, Any]], name: str = "synth call traces") -> dict[str, Any]:
+    """Call traces (``traces.json`` records) as Chrome trace-event JSON, for Perfetto or chrome://tracing.
+
+    Each call is a complete (``"ph": "X"``) event on the track (``tid``) of its episode, from its
+    start step for its duration (one environment step is :data:`TRACE_US_PER_STEP` microseconds),
+    so callees nest under their callers; ``args`` hold the unit, caller, depth, reward, how it
+    ended and whether its return was ``voluntary`` or ``forced`` (at ``k_max`` or the depth limit).
+
+    Args:
+        episodes: ``[{"episode": i, "calls": [CallRecord.to_dict(), ...]}, ...]``.
+        name: The process name shown above the tracks.
+
+    >>> t = chrome_trace([{"episode": 0, "calls": [{"unit": "router", "caller": None, "depth": 0,
+    ...     "start_step": 0, "duration": 3, "ended": "episode_end"}]}])
+    >>> [(e["ph"], e["name"], e["ts"], e["dur"], e["tid"]) for e in t["traceEvents"] if e["ph"] == "X"]
+    [('X', 'router', 0, 3000, 0)]
+    """
+    events: list[dict[str, Any]] = [{"ph": "M", "name": "process_name", "pid": 1, "tid": 0, "args": {"name": name}}]
+    calls = []
+    for ep in episodes:
+        tid = int(ep.get("episode", len(events)))
+        events.append({"ph": "M", "name": "thread_name", "pid": 1, "tid": tid, "args": {"name": f"episode {tid}"}})
+        events.append({"ph": "M", "name": "thread_sort_index", "pid": 1, "tid": tid, "args": {"sort_index": tid}})
+        for c in ep.get("calls", []):
+            ended = c.get("ended") or "open"
+            calls.append({
+                "name": c["unit"], "cat": f"depth{c['depth']}", "ph": "X", "pid": 1, "tid": tid,
+                "ts": int(c["start_step"]) * TRACE_US_PER_STEP, "dur": int(c.get("duration", 0)) * TRACE_US_PER_STEP,
+                "args": {"unit": c["unit"], "caller": c.get("caller"), "depth": c["depth"],
+                         "start_step": c["start_step"], "steps": c.get("duration", 0), "reward": c.get("reward", 0.0),
+                         "ended": ended, "return": _RETURN_KIND.get(ended, ended),
+                         "refused_returns": c.get("refused_returns", 0)},
+            })
+    calls.sort(key=lambda e: (e["tid"], e["ts"], -e["dur"], e["args"]["depth"]))  # a caller before its callees
+    return {"traceEvents": events + calls, "displayTimeUnit": "ms",
+            "otherData": {"source": "synth", "time_unit": f"1 environment step = {TRACE_US_PER_STEP} us"}}
