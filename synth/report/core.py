@@ -1,4 +1,4 @@
-"""``synth report``: assemble the sections each stage declares into REPORT.md and report.json.
+"""``synth report``: assemble the sections each stage declares into REPORT.md, REPORT.html and report.json.
 
 Nothing is computed here that a stage did not store: every number is read from a run's
 manifest (or a file the manifest lists) by the stage's own section
@@ -24,6 +24,7 @@ from synth.errors import ConfigError
 from synth.pipeline.runner import Pipeline, cached_run
 from synth.pipeline.store import PROVENANCE_SUFFIX
 from synth.report.context import ReportContext, short_key
+from synth.report.html import write_html
 
 
 def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path = "reports",
@@ -59,6 +60,7 @@ def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path = "re
         md += _provenance(ctx)
     ctx.data["files"] = sorted(ctx.files)
     (ctx.dest / "REPORT.md").write_text("\n".join(md))
+    write_html(ctx, md)
     save_json(ctx.dest / "report.json", ctx.data)
     return ctx.dest / "REPORT.md"
 
@@ -83,7 +85,7 @@ def _clear(dest: Path) -> None:
     listed = load_json(previous).get("files") if previous.is_file() else None
     figures = [dest / f for f in listed] if listed is not None else [
         p for p in dest.glob("*.png") if not p.with_name(p.name + PROVENANCE_SUFFIX).is_file()]
-    for path in [*figures, dest / "REPORT.md", previous]:
+    for path in [*figures, dest / "REPORT.md", dest / "REPORT.html", previous]:
         path.unlink(missing_ok=True)
 
 
