@@ -17,7 +17,8 @@ Which modules count:
   business), ``synth.report`` and each room's ``report`` module (they read runs, they do
   not make them), ``synth.errors`` (message texts) and ``synth/__init__.py`` (the version
   string, which every manifest records anyway);
-- imports under ``if TYPE_CHECKING:`` do not run, so they do not count.
+- imports under ``if TYPE_CHECKING:`` do not run, so they do not count; neither do a stage
+  module's ``@report_section`` and ``@summary`` functions (they read finished runs).
 
 A stage narrows its code set by config with ``@stage(code=fn)``: ``fn(config)`` returns the
 module names the run depends on (their imports are followed as above), or None for the
@@ -49,13 +50,33 @@ def excluded(module: str) -> bool:
     return any(module == p or module.startswith(p + ".") for p in EXCLUDED)
 
 
+#: Decorators of functions that only read runs (``synth report``, ``synth inspect``): left out of the hash.
+READ_ONLY_HOOKS = ("report_section", "summary")
+
+
+def _read_only_hook(node: ast.stmt) -> bool:
+    """A module-level function decorated ``@report_section(...)`` or ``@summary(...)``."""
+    if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+        return False
+    for dec in node.decorator_list:
+        func = dec.func if isinstance(dec, ast.Call) else dec
+        name = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+        if name in READ_ONLY_HOOKS:
+            return True
+    return False
+
+
 def normalised_source(source: str, filename: str = "<module>") -> str:
-    """The parse tree of ``source`` without docstrings, as ``ast.dump`` text.
+    """The parse tree of ``source`` without docstrings or report hooks, as ``ast.dump`` text.
+
+    A stage module's ``@report_section`` and ``@summary`` functions read finished runs and never
+    run inside a stage, so editing a report section does not re-key (and rerun) the stage.
 
     >>> normalised_source('"doc"\\nx = 1  # note') == normalised_source("x = (\\n  1)")
     True
     """
     tree = ast.parse(source, filename)
+    tree.body = [node for node in tree.body if not _read_only_hook(node)]
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
             body = node.body

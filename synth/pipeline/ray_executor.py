@@ -86,7 +86,8 @@ class RayExecutor:
         from dataclasses import replace
 
         job = replace(job, root=str(Path(job.root).resolve()), pipeline=_absolute(job.pipeline))
-        ref = self._remote.options(num_cpus=num_cpus).remote(job)
+        total = int(self.ray.cluster_resources().get("CPU", num_cpus))
+        ref = self._remote.options(num_cpus=min(num_cpus, max(total, 1))).remote(job)  # never more than there is
         self._pending.add(ref)
         return ref
 

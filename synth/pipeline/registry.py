@@ -55,7 +55,7 @@ class StageSpec:
     files: Callable[[Any], dict[str, Any]] | None = None
     module: str = ""
     code: Callable[[Any], Iterable[str] | None] | None = None
-    num_cpus: int = 1
+    num_cpus: int | Callable[[Any], int] = 1
     summarize: list[Callable[[Run], str]] = field(default_factory=list, compare=False)
     report: list[Callable[[ReportContext], list[str]]] = field(default_factory=list, compare=False)
     report_across: list[Callable[[ReportContext], list[str]]] = field(default_factory=list, compare=False)
@@ -69,6 +69,10 @@ class StageSpec:
         """Modules whose source a run with ``config`` depends on (their imports are followed)."""
         narrowed = self.code(config) if self.code is not None else None
         return tuple(narrowed) if narrowed is not None else (self.module,)
+
+    def cpus(self, config: Any) -> int:
+        """CPU cores one run with ``config`` uses (what ``--executor ray`` reserves for it)."""
+        return max(1, int(self.num_cpus(config) if callable(self.num_cpus) else self.num_cpus))
 
     @property
     def input_slots(self) -> tuple[str, ...]:
@@ -115,7 +119,8 @@ class StageContext:
 def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str = "1",
           headline: str | None = None, resumable: bool = False,
           files: Callable[[Any], dict[str, Any]] | None = None,
-          code: Callable[[Any], Iterable[str] | None] | None = None, num_cpus: int = 1):
+          code: Callable[[Any], Iterable[str] | None] | None = None,
+          num_cpus: int | Callable[[Any], int] = 1):
     """Register ``fn(ctx) -> metrics`` as the stage ``name``.
 
     Args:
@@ -133,7 +138,8 @@ def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str =
         code: ``fn(config) -> module names | None`` narrows the code a run depends on (e.g. a
             loaded teacher depends on its loading module only); None keeps the default, the
             stage's module and its transitive synth imports.
-        num_cpus: CPU cores one run uses, what ``--executor ray`` reserves for it.
+        num_cpus: CPU cores one run uses, or ``fn(config) -> cores`` (a teacher with 8
+            subprocess envs uses 8); what ``--executor ray`` reserves for each run.
     """
     if not dataclasses.is_dataclass(config):
         raise TypeError(f"stage {name}: config must be a dataclass type, got {config!r}")
@@ -142,7 +148,7 @@ def stage(name: str, *, config: type, inputs: Iterable[str] = (), version: str =
         _REGISTRY[name] = StageSpec(
             name=name, fn=fn, config=config, inputs=tuple(inputs), version=str(version),
             headline=headline, resumable=resumable, files=files, module=fn.__module__, code=code,
-            num_cpus=int(num_cpus),
+            num_cpus=num_cpus,
             description=(fn.__doc__ or "").strip().split("\n")[0],
         )
         return fn

@@ -193,7 +193,8 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
                 st.state, st.error = "skipped", "an input failed"
             elif all(u in ("done", "cached") for u in ups):
                 job = NodeJob(str(pipe.path), tuple(pipe.overrides), root, name, name in force, modules)
-                handles[executor.submit(job, pipe.nodes[name].spec.num_cpus)] = name
+                node = pipe.nodes[name]
+                handles[executor.submit(job, node.spec.cpus(node.config))] = name
                 st.state, st.started = "running", time.time()
         _show(display, sched)
         if not handles:

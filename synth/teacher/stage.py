@@ -45,8 +45,13 @@ def _loaded_code(cfg: TeacherConfig) -> tuple[str, ...] | None:
     return ("synth.teacher.loading",) if cfg.load is not None else None
 
 
+def _cpus(cfg: TeacherConfig) -> int:
+    """Cores a run uses: one per env with subprocess envs, else its torch threads."""
+    return cfg.n_envs if cfg.vec_env == "subproc" and cfg.load is None else cfg.torch_threads
+
+
 @stage("teacher", config=TeacherConfig, inputs=(), version="1", headline="success_sampled", resumable=True,
-       files=_loaded_files, code=_loaded_code)
+       files=_loaded_files, code=_loaded_code, num_cpus=_cpus)
 def run(ctx: StageContext) -> dict:
     """Train a PPO teacher on MiniGrid (or load an SB3 .zip), freeze the best checkpoint, evaluate it."""
     cfg: TeacherConfig = ctx.config

@@ -76,6 +76,14 @@ def test_normalised_source_ignores_comments_docstrings_and_formatting():
     assert code.source_hash(CORE.replace("x):", "y):").replace("* x", "* y")) != base
 
 
+def test_report_hooks_of_a_stage_module_do_not_count():
+    base = code.source_hash(STAGE)
+    hook = ('\n\n@report_section("toy_edit")\ndef section(ctx):\n    return ["## toy"]\n'
+            '\n\n@registry.summary("toy_edit")\ndef text(run):\n    return "toy"\n')
+    assert code.source_hash(STAGE + hook) == base
+    assert code.source_hash(STAGE + hook.replace("report_section", "stage")) != base  # any other function counts
+
+
 def test_code_set_follows_imports_and_leaves_out_the_runner():
     finetune = code.code_hashes(["synth.finetune.stage"])
     assert {"synth/finetune/stage.py", "synth/finetune/core.py", "synth/graph/executor.py"} <= set(finetune)

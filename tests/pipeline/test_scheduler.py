@@ -95,3 +95,33 @@ def test_dry_run_version_and_status_json(tmp_path, cli_env):
     row = next(n for n in status["nodes"] if n["node"] == "scale_n3_s1")
     assert row["axes"] == {"n": 3, "seed": 1} and row["matrix"] == "scale" and row["state"] == "missing"
     assert len(row["key"]) == 64
+
+
+def test_display_live_table_and_plain_lines():
+    import io
+
+    from synth.pipeline.scheduler import Display, NodeState
+
+    states = {"a": NodeState("a", "toy_count", "running", started=time.time() - 3), "b": NodeState("b", "toy_scale")}
+    live = io.StringIO()
+    table = Display(live, live=True)
+    table(states)
+    states["a"].state, states["a"].ended, states["a"].headline = "done", time.time(), "total=10"
+    table(states)
+    frames = live.getvalue().split("\x1b[3F")  # the second frame moves up over the first's 3 lines
+    assert len(frames) == 2 and "a                            running         3s" in frames[0]
+    assert "a                            done            3s  total=10" in frames[1]
+    plain = io.StringIO()
+    lines = Display(plain, live=False)
+    lines(states)
+    lines(states)  # nothing changed: nothing written
+    assert plain.getvalue().splitlines() == ["synth: a: done in 3s  total=10", "synth: b: waiting"]
+
+
+def test_stages_declare_their_cpu_needs():
+    from synth.pipeline.registry import get_stage
+    from synth.teacher.config import TeacherConfig
+
+    teacher = get_stage("teacher")
+    assert teacher.cpus(TeacherConfig(vec_env="subproc", n_envs=4)) == 4
+    assert teacher.cpus(TeacherConfig()) == 1 and get_stage("toy_count").cpus(None) == 1

@@ -3,6 +3,7 @@
 import io
 import json
 import re
+import threading
 
 import pytest
 
@@ -43,29 +44,43 @@ def test_html_opens_in_chromium_offline_without_errors(demo_report, tmp_path):
     sync_api = pytest.importorskip("playwright.sync_api")
     from PIL import Image
 
-    requests, errors = [], []
-    with sync_api.sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(str(tmp_path / "profile"), executable_path="/usr/bin/chromium",
-                                                   headless=True, args=CHROMIUM_ARGS)
-        try:
-            page = ctx.new_page()
-            page.on("request", lambda r: requests.append(r.url))
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto((demo_report / "REPORT.html").as_uri())
-            page.wait_for_load_state("load")
-            assert page.locator("#v-run option").count() == 2 and page.locator("#v-episode option").count() == 3
-            page.fill("#v-step", "3")
-            page.dispatch_event("#v-step", "input")
-            assert page.inner_text("#v-info").startswith("step 3 / ")
-            shot = Image.open(io.BytesIO(page.locator("#viewer").screenshot())).convert("RGB")
-            table = page.locator("table").last  # provenance: one row per run
-            table.locator("thead th").nth(0).click()  # ascending by node
-            ascending = table.locator("tbody tr td:nth-child(1)").all_inner_texts()
-            table.locator("thead th").nth(0).click()  # descending
-            descending = table.locator("tbody tr td:nth-child(1)").all_inner_texts()
-        finally:
-            ctx.close()
+    requests, errors, out = [], [], {}
+
+    def browse():  # its own thread: the sync API refuses a thread where an asyncio loop runs (other tests')
+        with sync_api.sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(str(tmp_path / "profile"), executable_path="/usr/bin/chromium",
+                                                       headless=True, args=CHROMIUM_ARGS)
+            try:
+                page = ctx.new_page()
+                page.on("request", lambda r: requests.append(r.url))
+                page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.goto((demo_report / "REPORT.html").as_uri())
+                page.wait_for_load_state("load")
+                out["runs"] = page.locator("#v-run option").count()
+                out["episodes"] = page.locator("#v-episode option").count()
+                page.fill("#v-step", "3")
+                page.dispatch_event("#v-step", "input")
+                out["info"] = page.inner_text("#v-info")
+                out["shot"] = page.locator("#viewer").screenshot()
+                table = page.locator("table").last  # provenance: one row per run
+                table.locator("thead th").nth(0).click()  # ascending by node
+                out["ascending"] = table.locator("tbody tr td:nth-child(1)").all_inner_texts()
+                table.locator("thead th").nth(0).click()  # descending
+                out["descending"] = table.locator("tbody tr td:nth-child(1)").all_inner_texts()
+            except BaseException as exc:  # re-raised in the test's thread below
+                out["error"] = exc
+            finally:
+                ctx.close()
+
+    thread = threading.Thread(target=browse)
+    thread.start()
+    thread.join(timeout=180)
+    if "error" in out:
+        raise out["error"]
+    assert out["runs"] == 2 and out["episodes"] == 3 and out["info"].startswith("step 3 / ")
+    shot = Image.open(io.BytesIO(out["shot"])).convert("RGB")
+    ascending, descending = out["ascending"], out["descending"]
     assert errors == []
     assert [u for u in requests if not u.startswith("file://")] == []
     colours = shot.getcolors(maxcolors=1 << 16)
