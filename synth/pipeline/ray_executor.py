@@ -72,10 +72,17 @@ class RayExecutor:
         if not ray.is_initialized():
             if address is None:
                 modules = tuple(dict.fromkeys(n.spec.module for n in pipe.nodes.values())) if pipe else ()
-                path = [*_module_dirs(modules), *os.environ.get("PYTHONPATH", "").split(os.pathsep)]
+                old = os.environ.get("PYTHONPATH")
+                path = [*_module_dirs(modules), *(old or "").split(os.pathsep)]
                 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in dict.fromkeys(path) if p)
-                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
-                         configure_logging=False)
+                try:  # the local instance's workers inherit this environment
+                    ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
+                             configure_logging=False)
+                finally:
+                    if old is None:
+                        os.environ.pop("PYTHONPATH", None)
+                    else:
+                        os.environ["PYTHONPATH"] = old
             else:
                 ray.init(address=address, log_to_driver=False, configure_logging=False)
             self._started = True

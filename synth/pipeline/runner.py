@@ -168,7 +168,7 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
     stages = {str(k): dict(v or {}) for k, v in stages.items()}
     stages, axes, matrices = expand(path, stages, _fields_of)
     for text in overrides:
-        _apply_override(path, stages, text)
+        _apply_override(path, stages, text, matrices)
     seed = raw.get("seed")
     nodes = {node_name: _build_node(node_name, entry, stages, seed) for node_name, entry in stages.items()}
     return Pipeline(name=path.stem, path=path, nodes=_topo_order(nodes), store=Store(runs_root(root, raw.get("root"))),
@@ -211,11 +211,18 @@ def _check_report(path: Path, report: Any) -> dict:
     return report
 
 
-def _apply_override(path: Path, stages: dict[str, dict], text: str) -> None:
-    """One ``--set node.key=value`` (``node`` may be a glob over node names)."""
+def _apply_override(path: Path, stages: dict[str, dict], text: str, matrices: dict[str, Matrix] | None = None) -> None:
+    """One ``--set node.key=value`` (``node`` may be a glob over node names, or a matrix node: all its nodes)."""
     node, key, value = parse_override(text)
     if key in RESERVED:
         raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
+    if matrices and node in matrices and node not in stages:
+        if key in matrices[node].axes:
+            raise ConfigError(f"--set {node}.{key}: `{key}` is an axis of matrix {node}; set one node "
+                              f"({next(iter(matrices[node].nodes.values()))}.{key}=...) or edit the matrix")
+        for name in matrices[node].nodes.values():
+            stages[name][key] = value
+        return
     if any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
         matched = fnmatch.filter(stages, node)
         if not matched:

@@ -47,13 +47,23 @@ def _import_stage_modules(modules: tuple[str, ...]) -> None:
         importlib.import_module(module)
 
 
+_in_stage = False
+
+
 def _worker_init(modules: tuple[str, ...]) -> None:
-    """A worker unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned)."""
+    """A worker unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned).
+
+    Ctrl-C reaches the worker through the scheduler (which sends SIGTERM to each worker), not
+    straight from the terminal; an idle worker just exits.
+    """
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt
+        if _in_stage:
+            raise KeyboardInterrupt
+        os._exit(128 + signum)
 
     signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.basicConfig(level=logging.WARNING, format="synth: %(message)s", stream=sys.stderr)
     _import_stage_modules(modules)
 
@@ -62,9 +72,14 @@ def run_node(job: NodeJob) -> dict[str, Any]:
     """Run one node whose inputs are finished; return its key, path and headline metric."""
     from synth.pipeline.runner import load_pipeline, run_pipeline
 
+    global _in_stage
     _import_stage_modules(job.modules)
     pipe = load_pipeline(job.pipeline, list(job.overrides), job.root)
-    run = run_pipeline(pipe, [job.node], force=[job.node] if job.force else [], quiet=True)[job.node]
+    _in_stage = True
+    try:
+        run = run_pipeline(pipe, [job.node], force=[job.node] if job.force else [], quiet=True)[job.node]
+    finally:
+        _in_stage = False
     spec = pipe.nodes[job.node].spec
     value = run.metrics.get(spec.headline) if spec.headline else None
     return {"key": run.key, "path": str(run.path), "headline": _headline(spec.headline, value)}

@@ -55,6 +55,14 @@ def test_bad_matrix_is_one_clear_line(tmp_path, text, message):
         _pipe(tmp_path, "stages:\n" + text)
 
 
+def test_set_on_a_matrix_node_sets_each_of_its_nodes(tmp_path):
+    pipe = _pipe(tmp_path, GRID, ["scale.factor=7"])
+    assert {pipe.nodes[n].config.factor for n in pipe.matrices["scale"].nodes.values()} == {7}
+    assert {pipe.nodes[n].config.factor for n in ("shared_x1", "shared_x2")} == {1, 2}
+    with pytest.raises(ConfigError, match=r"^--set count.n: `n` is an axis of matrix count; set one node \(count_n2_s0.n=...\)"):
+        _pipe(tmp_path, GRID, ["count.n=5"])
+
+
 def test_status_groups_expanded_nodes_by_matrix(tmp_path, capsys):
     from synth.cli import main
 
