@@ -14,7 +14,8 @@ A pipeline file::
         feature: raw
 
 ``stage`` (default: the node's name) and ``inputs`` (default: each slot from the node of
-the same name) are reserved; every other key is a config field of the stage. An optional
+the same name) are reserved; every other key is a config field of the stage. ``matrix`` (and
+its ``name`` template) expands a node into a grid of nodes: see :mod:`synth.pipeline.matrix`. An optional
 top-level ``report: {labels: {row: "Row label"}, tables: {"Title": [row, ...]}, notes: [...]}``
 names and groups the rows of ``synth report`` and adds paragraphs under its header, without
 touching any run's key; a table may also be ``{rows: [...], teacher: NODE, paper: "5.4"}`` to
@@ -35,13 +36,15 @@ import yaml
 
 from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
+from synth.pipeline.code import changed_modules, code_hashes, combined_hash
 from synth.pipeline.config import build_config, config_to_dict, parse_override, set_nested
+from synth.pipeline.matrix import Matrix, expand
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
 from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
 
 log = logging.getLogger(__name__)
 
-RESERVED = ("stage", "inputs")
+RESERVED = ("stage", "inputs", "matrix", "name")
 TOP_LEVEL = ("stages", "seed", "root", "description", "report")
 
 
@@ -70,16 +73,23 @@ class Pipeline:
     description: str = ""
     report: dict = field(default_factory=dict)
     overrides: tuple[str, ...] = ()
+    axes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    matrices: dict[str, Matrix] = field(default_factory=dict)
     _keys: dict[str, str] = field(default_factory=dict)
 
     def key(self, node: str) -> str:
-        """Cache key of a node: its stage, version, config and upstream keys."""
+        """Cache key of a node: its stage, version, config, upstream keys and code."""
         if node not in self._keys:
             n = self.nodes[node]
             upstream = {slot: self.key(src) for slot, src in sorted(n.inputs.items())}
             self._keys[node] = compute_key(n.spec.name, n.spec.version, n.config_dict, upstream,
-                                           self._file_hashes(n))
+                                           self._file_hashes(n), combined_hash(self.code(node)))
         return self._keys[node]
+
+    def code(self, node: str) -> dict[str, str]:
+        """``{module path: normalised-source hash}`` of the code a node's run depends on."""
+        n = self.nodes[node]
+        return code_hashes(n.spec.code_modules(n.config))
 
     def _file_hashes(self, n: Node) -> dict[str, str]:
         """sha256 of the external files a node's config names (see ``stage(files=...)``)."""
@@ -155,13 +165,20 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
     stages = raw.get("stages") or {}
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
-    stages = {k: dict(v or {}) for k, v in stages.items()}
-    _apply_overrides(stages, overrides, path.stem)
+    stages = {str(k): dict(v or {}) for k, v in stages.items()}
+    stages, axes, matrices = expand(path, stages, _fields_of)
+    _apply_overrides(stages, overrides, path.stem, matrices)
     seed = raw.get("seed")
     nodes = {node_name: _build_node(node_name, entry, stages, seed) for node_name, entry in stages.items()}
     return Pipeline(name=path.stem, path=path, nodes=_topo_order(nodes), store=Store(runs_root(root, raw.get("root"))),
                     description=str(raw.get("description", "")), report=report,
-                    overrides=tuple(overrides))
+                    overrides=tuple(overrides), axes=axes, matrices=matrices)
+
+
+def _fields_of(stage_name: str) -> tuple[set[str], tuple[str, ...]]:
+    """Config field names and input slots of a stage (what a matrix axis may name)."""
+    spec = get_stage(stage_name)
+    return set(spec.config.__dataclass_fields__), spec.input_slots
 
 
 def _read_pipeline_file(path: Path) -> dict:
@@ -222,13 +239,20 @@ def _build_node(node_name: str, entry: dict, stages: dict[str, dict], seed: Any)
     return Node(node_name, spec, build_config(spec.config, entry, node_name), inputs)
 
 
-def _apply_overrides(stages: dict[str, dict], overrides: list[str], pipeline: str) -> None:
-    """Apply ``--set node.key=value`` (``node.a.0.b=value`` for a nested path) to the raw stages."""
+def _apply_overrides(stages: dict[str, dict], overrides: list[str], pipeline: str,
+                     matrices: dict[str, Matrix] | None = None) -> None:
+    """Apply ``--set node.key=value`` (``node.a.0.b=value`` for a nested path) to the raw stages;
+    ``node`` may be a glob over node names, or a matrix node (then every node of its grid)."""
     for text in overrides:
         node, key, value = parse_override(text)
         if key.split(".")[0] in RESERVED:
             raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
-        if any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
+        if matrices and node in matrices and node not in stages:
+            if key.split(".")[0] in matrices[node].axes:
+                raise ConfigError(f"--set {node}.{key}: `{key}` is an axis of matrix {node}; set one node "
+                                  f"({next(iter(matrices[node].nodes.values()))}.{key}=...) or edit the matrix")
+            matched = list(matrices[node].nodes.values())
+        elif any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
             matched = fnmatch.filter(stages, node)
             if not matched:
                 raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {pipeline}. "
@@ -286,6 +310,12 @@ def why_rerun(pipeline: Pipeline, node: str) -> str:
     reasons = []
     if last.get("version") != n.spec.version:
         reasons.append(f"code version changed: {last.get('version')} -> {n.spec.version}")
+    if "code" not in last:
+        reasons.append("code changed: the previous run predates code-aware keys")
+    else:
+        changed = changed_modules(last["code"], pipeline.code(node))
+        if changed:
+            reasons.append("code changed: " + ", ".join(changed))
     changed = _diff(last.get("config", {}), n.config_dict, node)
     if changed:
         reasons.append("config changed: " + ", ".join(changed))
@@ -309,6 +339,21 @@ def cached_run(pipeline: Pipeline, node: str, verify: bool = True) -> Run | None
                 f"rerun it with `synth run {node} -p {pipeline.name} --force`"
             )
     return run
+
+
+def dry_run(pipeline: Pipeline, targets: list[str] | None = None, force: list[str] = ()) -> list[tuple[str, str, str]]:
+    """What ``run_pipeline`` would do, without running: ``(node, "run" | "cached", why)`` in order."""
+    if not targets or targets == ["all"]:
+        targets = list(pipeline.nodes)
+    plan = []
+    for name in pipeline.upstream(targets):
+        if name in force:
+            plan.append((name, "run", "forced"))
+        elif cached_run(pipeline, name, verify=False) is not None:
+            plan.append((name, "cached", "didn't change, skipping"))
+        else:
+            plan.append((name, "run", why_rerun(pipeline, name)))
+    return plan
 
 
 def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force: list[str] = (),
@@ -364,6 +409,7 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
             "pipeline": pipeline.name,
             "key": key,
             "version": n.spec.version,
+            "code": pipeline.code(n.name),
             "config": n.config_dict,
             "seed": ctx.seed,
             "inputs": {s: {"node": pipeline.nodes[n.name].inputs[s], "stage": r.stage, "key": r.key}

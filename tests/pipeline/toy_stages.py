@@ -1,5 +1,6 @@
 """Stages used only by the tests: loaded with SYNTH_STAGE_MODULES=toy_stages."""
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -31,7 +32,7 @@ def count(ctx):
     start = load_json(ckpt)["i"] if ckpt.exists() else 0
     for i in range(start, ctx.config.n):
         time.sleep(ctx.config.sleep)
-        save_json(ckpt, {"i": i + 1})
+        save_json(ckpt, {"i": i + 1, "pid": os.getpid()})
     rng = np.random.default_rng(ctx.config.seed)
     save_npz(ctx.out / "counts.npz", counts=np.arange(ctx.config.n), noise=rng.normal(size=3))
     return {"total": int(np.arange(ctx.config.n).sum()), "resumed_from": start}
@@ -49,3 +50,19 @@ def scale(ctx):
     counts = load_npz(ctx.inputs["toy_count"].file("counts.npz"))["counts"]
     save_npz(ctx.out / "scaled.npz", scaled=counts * ctx.config.factor)
     return {"total": int((counts * ctx.config.factor).sum())}
+
+
+@dataclass(frozen=True)
+class FailConfig:
+    fail: bool = False
+    """Raise instead of finishing (a stage that fails, for the scheduler's tests)."""
+
+
+@stage("toy_fail", config=FailConfig, inputs=("toy_count",), version="1")
+def fail(ctx):
+    """Copy the upstream counts, or fail."""
+    if ctx.config.fail:
+        raise RuntimeError("toy_fail was told to fail")
+    counts = load_npz(ctx.inputs["toy_count"].file("counts.npz"))["counts"]
+    save_npz(ctx.out / "counts.npz", counts=counts)
+    return {}
