@@ -1,0 +1,136 @@
+"""Configs of the `route` and `route_evaluate` stages (Section 5.7, "Training Methodology").
+
+Defaults are the chapter's: K=6, H=10, Adam 3e-4 (eps 1e-5), gradient clipping 0.5, gamma 0.99,
+GAE 0.95, clip range 0.2, value coefficient 0.5, entropy 0.01, 4 epochs, minibatch 32, 2048 steps
+per update (8 envs x 256), 1M steps, usage band [0.10, 0.40] with weights 5 / 10 and coefficient 5.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from synth.errors import ConfigError
+from synth.finetune.config import FinetuneConfig
+from synth.pipeline.config import check_positive
+
+
+@dataclass(frozen=True)
+class RouteConfig:
+    """Train a router over a pool of K units: hard routing, soft MoE or soft top-k."""
+
+    method: Literal["hard", "soft", "topk"] = "hard"
+    """``hard``: one unit acts per call of H steps (policy graph); ``soft``: per-step mixture of all K
+    units; ``topk``: per-step mixture of the ``top_k`` highest-weighted units, only those evaluated."""
+    env_id: str = "KeyCorridorS3R3"
+    """Environment (MiniGrid short names accepted, or a registered id such as ``synth/vizdoom-basic-v0``);
+    ignored when a ``pool`` input is given (the pool's env is used)."""
+    t_max: int | None = None
+    """Episode limit for MiniGrid envs; None uses the chapter's (synth.envs.minigrid.TEACHER_ENVS) or the env's."""
+    k: int | None = None
+    """Number of units K; None: 6 fresh units, or the pool's K."""
+    horizon: int = 10
+    """Commitment horizon H of hard routing (``k_min = k_max = H``)."""
+    top_k: int = 2
+    """Units mixed per step by ``method: topk``."""
+    architecture: Literal["cnn", "mlp", "nature"] = "cnn"
+    """Fresh units' network: ``cnn`` the MiniGrid CNN, ``mlp``, ``nature`` the chapter's CNN (conv 32 8x8 s4,
+    conv 64 4x4 s2, conv 64 3x3 s1, linear 256) for pixel envs. A pool keeps its own."""
+    total_timesteps: int = 1_000_000
+    """Environment steps of training (the chapter: 1M per scenario per seed)."""
+    n_envs: int = 8
+    """Environments stepped side by side."""
+    n_steps: int = 256
+    """Steps per env between updates (8 x 256 = the chapter's 2048 per update)."""
+    n_epochs: int = 4
+    """PPO epochs per update."""
+    batch_size: int = 32
+    """Minibatch size (steps for units and mixtures, calls for the hard router)."""
+    learning_rate: float = 3e-4
+    """Adam learning rate (eps 1e-5)."""
+    gamma: float = 0.99
+    """Discount; hard-router transitions are discounted by gamma**dt."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_range: float = 0.2
+    """PPO clipping epsilon."""
+    ent_coef: float = 0.01
+    """Entropy bonus."""
+    vf_coef: float = 0.5
+    """Value-loss coefficient."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping."""
+    usage_coef: float = 5.0
+    """Anti-collapse coefficient lambda_ac of the usage-threshold penalty on the hard router (0 turns it off)."""
+    min_usage: float = 0.10
+    """Usage below which a unit is penalised."""
+    max_usage: float = 0.40
+    """Usage above which a unit is penalised."""
+    underuse_weight: float = 5.0
+    """Penalty weight per unit of usage below ``min_usage``."""
+    overuse_weight: float = 10.0
+    """Penalty weight per unit of usage above ``max_usage``."""
+    switch_penalty: float = 0.0
+    """Cost subtracted from a hard-router call's reward when it picks another unit than the call
+    before it in the episode (0: off)."""
+    checkpoint_every: int = 5
+    """Updates between checkpoints and learning-curve rows (a killed run resumes from the last one)."""
+    eval_every: int = 30_720
+    """Environment steps between greedy evaluations on the learning curve (the chapter: 30,720)."""
+    eval_episodes: int = 3
+    """Greedy episodes per curve evaluation (the chapter: 3); 0 turns them off."""
+    eval_max_steps: int = 2000
+    """Maximum length of a curve evaluation episode (the chapter: 2000)."""
+    torch_threads: int = 1
+    """torch threads."""
+    seed: int = 0
+    """Seed of the networks, the envs, the sampling and the minibatch order."""
+
+    def __post_init__(self):
+        check_positive(self, "horizon", "top_k", "total_timesteps", "n_envs", "n_steps", "n_epochs", "batch_size",
+                       "checkpoint_every", "eval_every", "eval_max_steps", "torch_threads")
+        if self.k is not None and self.k < 1:
+            raise ConfigError(f"k: expected a positive integer or null, got {self.k}")
+        if self.k is not None and self.method == "topk" and self.top_k > self.k:
+            raise ConfigError(f"top_k: expected at most k={self.k}, got {self.top_k}")
+        if not 0 <= self.min_usage <= self.max_usage <= 1:
+            raise ConfigError(f"min_usage, max_usage: expected 0 <= min <= max <= 1, got {self.min_usage}, "
+                              f"{self.max_usage}")
+        for name in ("usage_coef", "underuse_weight", "overuse_weight", "switch_penalty", "ent_coef", "vf_coef",
+                     "eval_episodes"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name}: expected a value >= 0, got {getattr(self, name)}")
+        if self.t_max is not None and self.t_max < 1:
+            raise ConfigError(f"t_max: expected a positive integer or null, got {self.t_max}")
+
+    @property
+    def updates(self) -> int:
+        """PPO updates: total steps over steps per rollout (rounded up)."""
+        return -(-self.total_timesteps // (self.n_envs * self.n_steps))
+
+    def trainer_config(self) -> FinetuneConfig:
+        """The shared trainer's config: the same PPO numbers, no imitation, no Switch balance
+        (the usage penalty replaces it)."""
+        return FinetuneConfig(
+            total_timesteps=self.total_timesteps, n_envs=self.n_envs, n_steps=self.n_steps, n_epochs=self.n_epochs,
+            batch_size=self.batch_size, learning_rate=self.learning_rate, gamma=self.gamma,
+            gae_lambda=self.gae_lambda, clip_range=self.clip_range, ent_coef=self.ent_coef, vf_coef=self.vf_coef,
+            max_grad_norm=self.max_grad_norm, imitation_coef=0.0, balance_coef=0.0, horizon=self.horizon,
+            checkpoint_every=self.checkpoint_every, torch_threads=self.torch_threads, seed=self.seed)
+
+
+@dataclass(frozen=True)
+class RouteEvaluateConfig:
+    """Run a routed policy for N episodes, counting forward passes and measuring routing behaviour."""
+
+    episodes: int = 100
+    """Evaluation episodes."""
+    mode: Literal["greedy", "sampled"] = "greedy"
+    """Action (and hard-routing decision) selection; the chapter evaluates greedily."""
+    max_steps: int = 2000
+    """Maximum episode length (the chapter: 2000)."""
+    seed: int = 0
+    """Seed of the episodes (offset from the training seeds) and of the sampling."""
+
+    def __post_init__(self):
+        check_positive(self, "episodes", "max_steps")
