@@ -40,13 +40,36 @@ class MLPEncoder(nn.Module):
         return self.net(obs.float())
 
 
+class NatureEncoder(nn.Module):
+    """The chapter's CNN for pixel envs (Section 5.7): conv 32 8x8 s4 -> conv 64 4x4 s2 -> conv 64 3x3 s1
+    -> linear 256 (ReLU each), on channel-first ``(C, H, W)`` frames in [0, 1] (stacked frames as channels)."""
+
+    def __init__(self, obs_shape: tuple[int, int, int], hidden: int = 256, width: float = 1.0):
+        super().__init__()
+        c1, c2 = round(32 * width), round(64 * width)
+        self.conv = nn.Sequential(nn.Conv2d(obs_shape[0], c1, 8, stride=4), nn.ReLU(),
+                                  nn.Conv2d(c1, c2, 4, stride=2), nn.ReLU(),
+                                  nn.Conv2d(c2, c2, 3, stride=1), nn.ReLU(), nn.Flatten())
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, *obs_shape)).shape[1]
+        self.fc = nn.Sequential(nn.Linear(flat, round(hidden * width)), nn.ReLU())
+        self.out_dim = round(hidden * width)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.conv(obs.float()))
+
+
 def make_encoder(architecture: str, obs_shape: tuple[int, ...], width: float = 1.0) -> nn.Module:
-    """Encoder of the teacher's architecture; ``width`` scales every layer (monolithic student)."""
+    """Encoder of the teacher's architecture; ``width`` scales every layer (monolithic student).
+
+    ``nature`` is the chapter's pixel CNN (:class:`NatureEncoder`)."""
+    if architecture == "nature":
+        return NatureEncoder(obs_shape, width=width)
     if architecture == "cnn":
         return ConvEncoder(obs_shape, hidden=round(64 * width), c1=round(16 * width), c2=round(32 * width))
     if architecture == "mlp":
         return MLPEncoder(obs_shape, hidden=round(64 * width))
-    raise ValueError(f"architecture: expected 'cnn' or 'mlp', got {architecture!r}")
+    raise ValueError(f"architecture: expected 'cnn', 'mlp' or 'nature', got {architecture!r}")
 
 
 class PolicyNet(nn.Module):

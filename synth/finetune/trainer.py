@@ -103,11 +103,15 @@ class GraphPPO:
         config: Hyperparameters.
         horizon: Commitment horizon H (``k_min = k_max = H``).
         teacher_probs: ``f(obs_batch uint8) -> (N, A) probs`` for the imitation term, or None.
+        router_loss: ``f(probs, choices) -> scalar`` added to the router's loss on every minibatch
+            (``probs`` the router's ``(N, K)`` distribution at the calls, ``choices`` the units
+            chosen), e.g. route 2's usage-threshold penalty; None adds nothing.
     """
 
     def __init__(self, router: RouterNet | None, specialists: Sequence[PolicyNet],
                  env_fn: Callable[[int], object], config: FinetuneConfig, horizon: int,
-                 teacher_probs: Callable[[np.ndarray], np.ndarray] | None = None):
+                 teacher_probs: Callable[[np.ndarray], np.ndarray] | None = None,
+                 router_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None):
         self.router = router
         self.specialists = list(specialists)
         self.k = len(self.specialists)
@@ -116,6 +120,7 @@ class GraphPPO:
         self.cfg = config
         self.horizon = horizon
         self.teacher_probs = teacher_probs if config.imitation_coef > 0 else None
+        self.router_loss = router_loss
         self.modules: list[nn.Module] = self.specialists + ([router] if router is not None else [])
         self.optimizers = [torch.optim.Adam(m.parameters(), lr=config.learning_rate, eps=1e-5, fused=True)
                            for m in self.modules]
@@ -212,7 +217,8 @@ class GraphPPO:
     def _collect(self) -> dict:
         n, e = self.cfg.n_steps, self.cfg.n_envs
         shape = self._obs.shape[1:]
-        buf = {"obs": np.zeros((n, e, *shape), np.uint8), "next_obs": np.zeros((n, e, *shape), np.uint8),
+        dtype = self._obs.dtype  # uint8 codes (MiniGrid) or float frames in [0, 1] (pixel envs)
+        buf = {"obs": np.zeros((n, e, *shape), dtype), "next_obs": np.zeros((n, e, *shape), dtype),
                "actions": np.zeros((n, e), np.int64), "logp": np.zeros((n, e), np.float32),
                "values": np.zeros((n, e), np.float32), "rewards": np.zeros((n, e), np.float32),
                "terminated": np.zeros((n, e), bool), "dones": np.zeros((n, e), bool),
@@ -354,8 +360,13 @@ class GraphPPO:
             t = ppo_terms(logits, values, choices, torch.as_tensor(route["logp"][idx]),
                           normalise(torch.as_tensor(route["adv"][idx])), torch.as_tensor(route["returns"][idx]),
                           cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
-            balance = balance_loss(choices, t.logp_all.exp(), self.k)
+            probs = t.logp_all.exp()
+            balance = balance_loss(choices, probs, self.k)
             loss = t.loss + cfg.balance_coef * balance
+            if self.router_loss is not None:
+                extra = self.router_loss(probs, choices)
+                loss = loss + extra
+                stats.add("router_extra_loss", extra.item())
             self._step(loss, [self.router], self.optimizers[self.k:])
             stats.add_terms("router", t)
             stats.add("loss_router", loss.item())

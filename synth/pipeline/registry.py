@@ -32,6 +32,7 @@ STAGE_MODULES = (
     "synth.regimes.stage",
     "synth.distill.stage",
     "synth.finetune.stage",
+    "synth.routing.stage",
 )
 
 _REGISTRY: dict[str, StageSpec] = {}

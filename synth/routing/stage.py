@@ -1,0 +1,238 @@
+"""The `route` and `route_evaluate` stages (Section 5.7) and their report section.
+
+`route` trains a router over a pool of K units (fresh, or a distilled graph's specialists from a
+``pool`` input) with the shared graph trainer (:class:`~synth.finetune.trainer.GraphPPO`):
+
+* ``hard``: the two-level policy graph under the executor, ``k_min = k_max = H``; the router on
+  call-level transitions (gamma**dt) plus the usage-threshold penalty, each unit on its own steps;
+  an optional switching penalty on the call rewards;
+* ``soft`` / ``topk``: :class:`~synth.routing.core.MixturePolicy` as the trainer's single unit,
+  router and units trained end to end by PPO on per-step transitions.
+
+Forward passes are counted in collection (module calls). `route_evaluate` runs the trained policy
+for N episodes and measures return, success, counted forward passes per step, parameters, usage
+entropy, switch rate, call durations and forced returns.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pandas as pd
+import torch
+
+from synth.artifacts import load_state_dict, save_json, save_state_dict
+from synth.distill.loading import load_student, save_student
+from synth.distill.nets import PolicyNet, RouterNet
+from synth.finetune.trainer import GraphPPO
+from synth.pipeline.registry import StageContext, stage, summary
+from synth.pipeline.store import TENSORBOARD_DIR, Run
+from synth.routing.config import RouteConfig, RouteEvaluateConfig
+from synth.routing.core import switch_penalties, usage_penalty
+from synth.routing.rollout import RoutedPolicy, counter_for, episode_metrics, load_routed, make_route_env, run_episodes
+
+DEFAULT_K = 6
+
+
+def _pool(ctx: StageContext, cfg: RouteConfig) -> tuple[RouterNet, list[PolicyNet], dict]:
+    """A fresh router over the pool's units (a distilled graph's specialists) or over K fresh units."""
+    torch.manual_seed(cfg.seed)
+    if "pool" in ctx.inputs:
+        _, units, meta = load_student(ctx.inputs["pool"])
+        env_id, t_max, arch = meta["env_id"], meta["t_max"], meta["architecture"]
+        obs_shape, n_actions = tuple(meta["obs_shape"]), meta["n_actions"]
+    else:
+        env_id, t_max, arch = cfg.env_id, cfg.t_max, cfg.architecture
+        env = make_route_env(env_id, t_max)
+        obs_shape, n_actions = env.observation_space.shape, int(env.action_space.n)
+        env.close()
+        units = [PolicyNet(arch, obs_shape, n_actions) for _ in range(cfg.k or DEFAULT_K)]
+    router = RouterNet(arch, obs_shape, len(units))
+    meta = {"kind": "graph", "env_id": env_id, "t_max": t_max, "architecture": arch, "obs_shape": list(obs_shape),
+            "n_actions": n_actions, "k": len(units), "horizon": cfg.horizon, "method": cfg.method,
+            "top_k": cfg.top_k if cfg.method == "topk" else None, "pool": "pool" in ctx.inputs,
+            "reference_mode": "greedy"}
+    return router, units, meta
+
+
+def _trainer(cfg: RouteConfig, policy: RoutedPolicy, meta: dict) -> GraphPPO:
+    env_fn = lambda i: make_route_env(meta["env_id"], meta["t_max"])  # noqa: E731
+    if cfg.method == "hard":
+        def penalty(probs: torch.Tensor, choices: torch.Tensor) -> torch.Tensor:
+            return usage_penalty(probs.mean(0), cfg.min_usage, cfg.max_usage, cfg.underuse_weight,
+                                 cfg.overuse_weight, cfg.usage_coef)
+        return GraphPPO(policy.router, policy.units, env_fn, cfg.trainer_config(), cfg.horizon,
+                        router_loss=penalty if cfg.usage_coef > 0 else None)
+    return GraphPPO(None, [policy.mixture], env_fn, cfg.trainer_config(), cfg.horizon)
+
+
+def apply_switch_penalty(calls: list, last: dict[int, int], cost: float) -> None:
+    """Subtract ``cost`` from each completed call that switched unit; ``last[env]`` carries each env's
+    previous choice across rollouts (-1 after an episode end)."""
+    previous = []
+    for call in calls:
+        previous.append(last.get(call.env, -1))
+        last[call.env] = -1 if call.episode_end else call.choice
+    pen = switch_penalties(np.array([c.choice for c in calls]), np.array(previous), cost)
+    for call, p in zip(calls, pen):
+        call.reward -= float(p)
+
+
+@stage("route", config=RouteConfig, inputs=("pool?",), version="1", headline="train_success_last",
+       resumable=True)
+def route(ctx: StageContext) -> dict:
+    """Train a router over K units: hard routing (policy graph), soft MoE or soft top-k."""
+    cfg: RouteConfig = ctx.config
+    torch.set_num_threads(cfg.torch_threads)
+    router, units, meta = _pool(ctx, cfg)
+    policy = RoutedPolicy(router, units, cfg.method, cfg.horizon, meta["top_k"], meta)
+    trainer = _trainer(cfg, policy, meta)
+    counter = counter_for(router, units)
+    counter.active = False
+    extra = {"rows": dict(counter.rows), "last": {}, "wall_s": 0.0}
+    ckpt = ctx.out / ".ckpt" / "state.pt"
+    if ckpt.is_file():
+        state = load_state_dict(ckpt)
+        trainer.load_state_dict(state["trainer"])
+        extra = state["extra"]
+        counter.rows = dict(extra["rows"])
+        ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
+    _train(ctx, trainer, policy, counter, extra, ckpt)
+    trainer.close()
+    counter.close()
+    save_student(ctx.out, router, units, {**meta, "trained_steps": trainer.state.steps})
+    curve = pd.DataFrame(trainer.state.curve)
+    curve.to_csv(ctx.out / "curve.csv", index=False)
+    _plot_curve(curve, ctx.out / "learning_curve.png", ctx.node)
+    last = trainer.state.curve[-1] if trainer.state.curve else {}
+    steps = max(trainer.state.steps, 1)
+    return {"steps": trainer.state.steps, "updates": trainer.state.update, "method": cfg.method,
+            "env_id": meta["env_id"], "k": meta["k"], "horizon": cfg.horizon, "top_k": meta["top_k"],
+            "pool": meta["pool"], "usage_coef": cfg.usage_coef, "switch_penalty": cfg.switch_penalty,
+            "params": policy.params, "expert_fp_per_step": counter.rows["expert"] / steps,
+            "router_fp_per_step": counter.rows["router"] / steps,
+            "train_success_last": last.get("train_success", 0.0), "train_return_last": last.get("train_return", 0.0),
+            "train_wall_s": extra["wall_s"], "train_steps_per_s": trainer.state.steps / max(extra["wall_s"], 1e-9)}
+
+
+def _train(ctx: StageContext, trainer: GraphPPO, policy: RoutedPolicy, counter, extra: dict, ckpt) -> None:
+    """Collect (counting forwards) and update until the budget is spent; TensorBoard every update, a
+    curve row and a checkpoint every ``checkpoint_every`` updates, greedy episodes every ``eval_every`` steps."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    cfg: RouteConfig = ctx.config
+    per = cfg.n_envs * cfg.n_steps
+    bar = ctx.progress(total=cfg.updates * per, desc=f"route {cfg.method}", unit="step")
+    bar.update(trainer.state.steps)
+    recent: list[tuple[float, bool]] = []
+    writer = SummaryWriter(log_dir=str(ctx.out / TENSORBOARD_DIR))
+    try:
+        while trainer.state.update < cfg.updates:
+            start = time.perf_counter()
+            counter.active = True
+            buf = trainer.collect()
+            counter.active = False
+            if cfg.method == "hard" and cfg.switch_penalty > 0:
+                apply_switch_penalty(buf["calls"], extra["last"], cfg.switch_penalty)
+            stats = trainer.update(buf)
+            extra["wall_s"] += time.perf_counter() - start
+            trainer.state.update += 1
+            trainer.state.steps += per
+            bar.update(per)
+            recent = (recent + buf["episodes"])[-100:]
+            stats = {"train_success": float(np.mean([s for _, s in recent])) if recent else 0.0,
+                     "train_return": float(np.mean([r for r, _ in recent])) if recent else 0.0,
+                     "expert_fp_per_step": counter.rows["expert"] / trainer.state.steps,
+                     "router_fp_per_step": counter.rows["router"] / trainer.state.steps,
+                     **{k: float(v) for k, v in stats.items()}}
+            if cfg.eval_episodes and trainer.state.steps // cfg.eval_every > (trainer.state.steps - per) // cfg.eval_every:
+                stats.update(_greedy_eval(policy, cfg, trainer.state.steps))
+            for name, value in stats.items():
+                writer.add_scalar(name if "/" in name else f"train/{name}", value, trainer.state.steps)
+            if trainer.state.update % cfg.checkpoint_every == 0 or trainer.state.update == cfg.updates:
+                trainer.state.curve.append({"steps": trainer.state.steps, "update": trainer.state.update, **stats})
+                extra["rows"] = dict(counter.rows)
+                save_state_dict(ckpt, {"trainer": trainer.state_dict(), "extra": extra})
+                writer.flush()
+    finally:
+        writer.close()
+        bar.close()
+
+
+def _greedy_eval(policy: RoutedPolicy, cfg: RouteConfig, steps: int) -> dict:
+    """The chapter's periodic evaluation: ``eval_episodes`` greedy episodes of at most ``eval_max_steps``."""
+    env = make_route_env(policy.meta["env_id"], policy.meta["t_max"])
+    eps = run_episodes(policy, env, cfg.eval_episodes, seed=cfg.seed * 1000 + steps // cfg.eval_every, greedy=True,
+                       max_steps=cfg.eval_max_steps)
+    env.close()
+    return {"eval_return": float(np.mean(eps.returns)), "eval_success": float(np.mean(eps.successes))}
+
+
+def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    if len(curve):
+        ax.plot(curve["steps"], curve["train_success"], label="success (last 100 train episodes)")
+        ax.plot(curve["steps"], curve["train_return"], label="return (train)")
+        if "eval_return" in curve:
+            ev = curve.dropna(subset=["eval_return"])
+            ax.plot(ev["steps"], ev["eval_return"], "o-", label="greedy eval return")
+    ax.set_xlabel("env steps")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+@stage("route_evaluate", config=RouteEvaluateConfig, inputs=("policy",), version="1", headline="success_pct")
+def route_evaluate(ctx: StageContext) -> dict:
+    """Run a routed policy for N episodes: return, success, counted forward passes, routing behaviour."""
+    cfg: RouteEvaluateConfig = ctx.config
+    torch.set_num_threads(1)
+    policy = load_routed(ctx.inputs["policy"])
+    env = make_route_env(policy.meta["env_id"], policy.meta["t_max"])
+    start = time.perf_counter()
+    eps = run_episodes(policy, env, cfg.episodes, cfg.seed, cfg.mode == "greedy", cfg.max_steps)
+    wall = time.perf_counter() - start
+    env.close()
+    metrics = episode_metrics(policy, eps)
+    train = ctx.inputs["policy"].metrics
+    metrics.update(env_id=policy.meta["env_id"], mode=cfg.mode, pool=policy.meta.get("pool", False),
+                   trained_steps=train.get("steps"), usage_coef=train.get("usage_coef"),
+                   switch_penalty=train.get("switch_penalty"), eval_steps_per_s=metrics["steps"] / max(wall, 1e-9),
+                   train_expert_fp_per_step=train.get("expert_fp_per_step"),
+                   train_router_fp_per_step=train.get("router_fp_per_step"))
+    save_json(ctx.out / "metrics.json", metrics)
+    pd.DataFrame({"episode": range(len(eps.returns)), "return": eps.returns, "length": eps.lengths,
+                  "success": eps.successes}).to_csv(ctx.out / "episodes.csv", index=False)
+    if eps.durations:
+        values, counts = np.unique(eps.durations, return_counts=True)
+        pd.DataFrame({"duration": values, "calls": counts}).to_csv(ctx.out / "call_durations.csv", index=False)
+        save_json(ctx.out / "traces.json", eps.traces)
+    return metrics
+
+
+@summary("route")
+def describe_route(run: Run) -> str:
+    m = run.metrics
+    return (f"{m['method']} K={m['k']} H={m['horizon']} on {m['env_id']}: {m['steps']} steps; expert FP/step "
+            f"{m['expert_fp_per_step']:.2f}, router FP/step {m['router_fp_per_step']:.3f}; last 100 training "
+            f"episodes: success {m['train_success_last']:.3f}")
+
+
+@summary("route_evaluate")
+def describe_route_evaluate(run: Run) -> str:
+    m = run.metrics
+    return (f"{m['method']} K={m['k']} on {m['env_id']} over {m['episodes']} episodes ({m['mode']}): success "
+            f"{m['success_pct']:.1f}%, return {m['return_mean']:.3f}; FP/step expert {m['expert_fp_per_step']:.2f} "
+            f"router {m['router_fp_per_step']:.3f}; usage entropy {m['usage_entropy']:.3f}, switch rate "
+            f"{m['switch_rate']:.3f}")
+
+
+__all__ = ["route", "route_evaluate", "apply_switch_penalty"]
