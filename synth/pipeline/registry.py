@@ -53,6 +53,7 @@ class StageSpec:
     description: str
     files: Callable[[Any], dict[str, Any]] | None = None
     summarize: list[Callable[[Run], str]] = field(default_factory=list, compare=False)
+    report: list[Callable[..., list[str]]] = field(default_factory=list, compare=False)
 
     @property
     def required_inputs(self) -> tuple[str, ...]:
@@ -136,6 +137,20 @@ def summary(name: str):
 
     def decorate(fn):
         _REGISTRY[name].summarize.append(fn)
+        return fn
+
+    return decorate
+
+
+def report_section(name: str):
+    """Register ``fn(runs, pipe, dest) -> Markdown lines`` as the report section of stage ``name``.
+
+    ``runs`` maps node name to finished run (every node of the pipeline that has one), ``dest`` is
+    the report folder (for figures). ``synth report`` appends the section of each stage that ran.
+    """
+
+    def decorate(fn):
+        _REGISTRY[name].report.append(fn)
         return fn
 
     return decorate

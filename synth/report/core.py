@@ -280,6 +280,12 @@ def build_report(pipe: Pipeline, out_dir: str | Path = "reports") -> Path:
         if fig:
             md += [f"### Fine-tuning `{name}`", "", f"![fine-tuning curve]({fig})", ""]
 
+    from synth.pipeline.registry import all_stages
+
+    for spec in all_stages().values():  # sections the stages declare (synth.pipeline.registry.report_section)
+        if spec.name in by_stage:
+            for section in spec.report:
+                md += section(runs, pipe, dest)
     md += ["## Provenance", "", "| stage | stage type | key | finished | duration (s) |", "|---|---|---|---|---|"]
     for name, run in runs.items():
         m = run.manifest

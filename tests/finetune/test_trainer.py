@@ -111,3 +111,17 @@ def test_anneal_lr_reaches_zero_on_the_last_update():
     tr.update(tr.collect())
     assert all(g["lr"] == pytest.approx(tr.cfg.learning_rate / tr.cfg.updates) for o in tr.optimizers
                for g in o.param_groups)
+
+
+def test_router_loss_hook_is_added_to_the_router_loss():
+    # a hook rewarding the router's probability of unit 0 moves the router towards it; without it nothing does
+    shares = {}
+    for name, hook in (("none", None), ("unit0", lambda probs, choices: -50.0 * probs[:, 0].mean())):
+        tr = trainer(k=3, horizon=2, n_steps=20, learning_rate=3e-3)
+        tr.router_loss = hook
+        obs = torch.as_tensor(tr.collect()["obs"].reshape(-1, *SHAPE))
+        before = torch.softmax(tr.router(obs), -1)[:, 0].mean().item()
+        stats = tr.update(tr.collect())
+        shares[name] = torch.softmax(tr.router(obs), -1)[:, 0].mean().item() - before
+        assert ("router_extra_loss" in stats) == (hook is not None)
+    assert shares["unit0"] > 0.15 and shares["unit0"] > shares["none"] + 0.15
