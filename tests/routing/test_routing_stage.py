@@ -1,0 +1,147 @@
+"""The route and route_evaluate stages: real training on a small MiniGrid task, counted forwards, traces."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from synth.artifacts import load_json
+from synth.errors import ConfigError
+from synth.pipeline.config import build_config
+from synth.pipeline.runner import load_pipeline, run_pipeline
+from synth.routing.config import RouteConfig
+from synth.routing.rollout import EVAL_SEED, make_route_env
+from synth.routing.stage import _band_entropy_floor, apply_switch_penalty
+
+ENV, EPISODES = "Empty-5x5", 30
+
+PIPELINE = """\
+seed: 3
+stages:
+{nodes}
+"""
+
+
+def _nodes(steps: int) -> str:
+    out = []
+    for method in ("hard", "soft", "topk"):
+        out.append(f"  route_{method}: {{stage: route, method: {method}, env_id: {ENV}, total_timesteps: {steps}, "
+                   "n_envs: 4, n_steps: 128, batch_size: 64, eval_every: 1024, checkpoint_every: 2}")
+        out.append(f"  eval_{method}: {{stage: route_evaluate, inputs: {{policy: route_{method}}}, "
+                   f"episodes: {EPISODES}, mode: sampled}}")
+    return "\n".join(out)
+
+
+@pytest.fixture(scope="module")
+def routed(tmp_path_factory):
+    root = tmp_path_factory.mktemp("route_runs")
+    path = root / "route.yaml"
+    path.write_text(PIPELINE.format(nodes=_nodes(6144)))
+    pipe = load_pipeline(str(path), root=str(root / "runs"))
+    return pipe, run_pipeline(pipe, quiet=True)
+
+
+def _random_return(episodes: int, seed: int) -> float:
+    env, rng, total = make_route_env(ENV, None), np.random.default_rng(0), 0.0
+    for i in range(episodes):
+        env.reset(seed=EVAL_SEED + seed * 10_000 + i)
+        done = False
+        while not done:
+            _, r, terminated, truncated, _ = env.step(int(rng.integers(env.action_space.n)))
+            total, done = total + r, terminated or truncated
+    return total / episodes
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["hard", "soft", "topk"])
+def test_each_method_learns_above_random(routed, method):
+    _, runs = routed
+    m = runs[f"eval_{method}"].metrics
+    assert m["episodes"] == EPISODES
+    assert m["return_mean"] > _random_return(EPISODES, seed=3) + 0.1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method, expert, router", [("hard", 1.0, None), ("soft", 6.0, 1.0), ("topk", 2.0, 1.0)])
+def test_counted_forward_passes_per_step(routed, method, expert, router):
+    _, runs = routed
+    ev, tr = runs[f"eval_{method}"].metrics, runs[f"route_{method}"].metrics
+    assert ev["expert_fp_per_step"] == expert and tr["expert_fp_per_step"] == expert
+    if router is not None:
+        assert ev["router_fp_per_step"] == router and tr["router_fp_per_step"] == router
+    else:  # one router row per call: 1/H, plus the calls cut short by episode ends
+        assert 0.1 <= tr["router_fp_per_step"] < 0.2
+        assert ev["router_fp_per_step"] >= 0.1
+    assert ev["params"] == tr["params"] == runs["route_hard"].metrics["params"]  # matched parameter budgets
+
+
+@pytest.mark.slow
+def test_hard_routing_trace_one_unit_per_call_of_h_steps(routed):
+    _, runs = routed
+    ev = runs["eval_hard"]
+    h = ev.metrics["horizon"]
+    for calls in load_json(ev.file("traces.json")):
+        routed_calls = [c for c in calls if c["caller"] == "router"]
+        assert sum(c["duration"] for c in routed_calls) == calls[0]["duration"]  # one active unit per step
+        assert all(c["duration"] == h and c["ended"] == "forced" for c in routed_calls[:-1])
+        assert routed_calls[-1]["ended"] == "episode_end"
+    assert ev.metrics["switch_rate"] <= 1 / h
+    assert ev.metrics["forced_return_pct"] == 100.0
+    assert ev.metrics["usage_entropy"] >= 0 and len(ev.metrics["usage"]) == 6
+    assert (ev.path / "call_durations.csv").is_file()
+
+
+@pytest.mark.slow
+def test_route_writes_curve_tensorboard_and_report(routed, tmp_path):
+    from synth.report.core import build_report
+
+    pipe, runs = routed
+    run = runs["route_hard"]
+    assert {"curve.csv", "student.pt", "student.json", "learning_curve.png"} <= {p.name for p in run.path.iterdir()}
+    assert (run.path / "tb").is_dir()
+    report = build_report(pipe, tmp_path).read_text()
+    assert "Tables 5.8-5.10 analogues" in report and "| eval_topk | Empty-5x5 | Soft top-k |" in report
+    assert runs["eval_soft"].key[:12] in report
+
+
+@pytest.mark.slow
+def test_route_over_a_distilled_pool(tiny_runs, tmp_path):
+    from synth.pipeline.registry import StageContext, get_stage
+
+    _, runs = tiny_runs
+    distill = runs["distill"]  # the synthesis route's graph: its specialists become the pool
+
+    cfg = RouteConfig(method="hard", total_timesteps=512, n_envs=2, n_steps=64, batch_size=64, eval_episodes=0)
+    ctx = StageContext(config=cfg, inputs={"pool": distill}, out=tmp_path, node="route_pool", key="test")
+    metrics = get_stage("route").fn(ctx)
+    meta = load_json(tmp_path / "student.json")
+    assert metrics["k"] == distill.metrics["k"] == meta["k"] and meta["pool"] is True
+    assert meta["env_id"] == load_json(distill.file("student.json"))["env_id"]
+    assert metrics["expert_fp_per_step"] == 1.0
+
+
+def test_switch_penalty_follows_each_env_across_rollouts_and_episodes():
+    call = lambda env, choice, end=False: SimpleNamespace(env=env, choice=choice, episode_end=end, reward=1.0)  # noqa: E731
+    last: dict[int, int] = {}
+    first = [call(0, 1), call(1, 2), call(0, 1), call(0, 3, end=True), call(1, 2)]
+    apply_switch_penalty(first, last, 0.5)
+    assert [c.reward for c in first] == [1.0, 1.0, 1.0, 0.5, 1.0]
+    second = [call(0, 4), call(1, 0)]  # env 0 starts a new episode; env 1 switches across the rollout boundary
+    apply_switch_penalty(second, last, 0.5)
+    assert [c.reward for c in second] == [1.0, 0.5]
+
+
+def test_bad_route_config_is_one_line():
+    with pytest.raises(ConfigError, match="method"):
+        build_config(RouteConfig, {"method": "hardd"}, "route")
+    with pytest.raises(ConfigError, match="Did you mean: `horizon`"):
+        build_config(RouteConfig, {"horizn": 5}, "route")
+    with pytest.raises(ConfigError, match="min_usage, max_usage"):
+        RouteConfig(min_usage=0.5, max_usage=0.4)
+    with pytest.raises(ConfigError, match="top_k: expected at most k=3"):
+        RouteConfig(method="topk", k=3, top_k=4)
+
+
+def test_usage_band_bounds_the_usage_entropy():
+    assert _band_entropy_floor(6) == pytest.approx(-(0.4 * np.log(0.4) + 0.2 * np.log(0.2) + 4 * 0.1 * np.log(0.1)))
+    assert _band_entropy_floor(3) == pytest.approx(-(2 * 0.4 * np.log(0.4) + 0.2 * np.log(0.2)))
