@@ -8,10 +8,10 @@ BIN := $(VENV)/bin
 $(BIN)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -c constraints.txt -e ".[browser,dev]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[browser,dev,vizdoom]"
 	touch $@
 
-setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies
+setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies (ViZDoom included, for its tests)
 
 system:  ## Debian packages for the real-component tests (Chromium, Xvfb)
 	bash scripts/install-system.sh
