@@ -47,7 +47,7 @@ def runs_root(cli_root: str | os.PathLike | None = None,
 #: Distributions whose versions every manifest records.
 TRACKED_PACKAGES = (
     "synth", "torch", "numpy", "gymnasium", "minigrid", "stable-baselines3", "captum",
-    "scikit-learn", "hmmlearn", "pandas", "playwright",
+    "scikit-learn", "hmmlearn", "pandas", "playwright", "vizdoom",
 )
 
 
