@@ -145,3 +145,16 @@ def test_bad_route_config_is_one_line():
 def test_usage_band_bounds_the_usage_entropy():
     assert _band_entropy_floor(6) == pytest.approx(-(0.4 * np.log(0.4) + 0.2 * np.log(0.2) + 4 * 0.1 * np.log(0.1)))
     assert _band_entropy_floor(3) == pytest.approx(-(2 * 0.4 * np.log(0.4) + 0.2 * np.log(0.2)))
+
+
+@pytest.mark.slow
+def test_route_on_vizdoom_with_the_chapters_cnn(tmp_path):
+    text = ("stages:\n"
+            "  route_t: {stage: route, method: topk, env_id: synth/VizdoomBasic-v0, architecture: nature, "
+            "total_timesteps: 128, n_envs: 2, n_steps: 64, batch_size: 32, n_epochs: 1}\n"
+            "  eval_t: {stage: route_evaluate, inputs: {policy: route_t}, episodes: 1}\n")
+    (tmp_path / "vz.yaml").write_text(text)
+    runs = run_pipeline(load_pipeline(str(tmp_path / "vz.yaml"), root=str(tmp_path / "runs")), quiet=True)
+    m = runs["eval_t"].metrics
+    assert m["expert_fp_per_step"] == 2.0 and m["router_fp_per_step"] == 1.0
+    assert m["length_mean"] > 0 and load_json(runs["route_t"].file("student.json"))["obs_shape"] == [4, 84, 84]
