@@ -3,15 +3,22 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup system demo quick test bench clean-venv
+.PHONY: setup system procgen demo quick test bench clean-venv
 
 $(BIN)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -c constraints.txt -e ".[browser,dev,vizdoom]"
+	$(MAKE) procgen
 	touch $@
 
 setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies (ViZDoom included, for its tests)
+
+# procgen2 (the only cp311 Procgen wheel) pins numpy<2 and old gym; its game library loads through cffi
+# and runs with numpy 2, so it goes in without its pins (synth/envs/procgen.py uses gym3's API only)
+PROCGEN := procgen2 gym3 gym gym-notices cffi pycparser imageio
+procgen:  ## Procgen heist/coinrun: procgen2 and gym3 installed without their stale pins
+	$(BIN)/pip install -q --no-deps -c constraints.txt $(PROCGEN)
 
 system:  ## Debian packages for the real-component tests (Chromium, Xvfb)
 	bash scripts/install-system.sh

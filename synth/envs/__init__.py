@@ -3,6 +3,7 @@
 * :mod:`synth.envs.minigrid`: MiniGrid as the teacher sees it (``synth/<name>-Egocentric-v0``)
   and :func:`~synth.envs.minigrid.make_env`, which makes any registered id with a clear error;
 * :mod:`synth.envs.vizdoom`: ViZDoom scenarios as Section 5.7 sees them (``synth/Vizdoom*-v0``);
+* :mod:`synth.envs.procgen`: Procgen heist and coinrun over gym3 (``synth/Procgen*-v0``);
 * :mod:`synth.envs.browser`: BrowserEnv, a real Chromium (``BrowserEnv-*``);
 * :mod:`synth.envs.common`: pointer, fovea and action code shared by the interface envs.
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from synth.envs.minigrid import register_teacher_envs
+from synth.envs.procgen import register_procgen_envs
 from synth.envs.vizdoom import register_vizdoom_envs
 
 _BROWSER = "synth.envs.browser.env:BrowserEnv"
@@ -61,7 +63,7 @@ def register_envs() -> list[str]:
         # Episode length is the env's own (``max_steps``): it reports ``truncated`` itself, so
         # no TimeLimit wrapper is stacked on top.
         gym.register(id=env_id, entry_point=_BROWSER, kwargs=dict(kwargs), nondeterministic=True)
-    return [*register_teacher_envs(), *register_vizdoom_envs(), *BROWSER_VARIANTS]
+    return [*register_teacher_envs(), *register_vizdoom_envs(), *register_procgen_envs(), *BROWSER_VARIANTS]
 
 
 register_envs()
