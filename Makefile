@@ -16,7 +16,7 @@ setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies 
 
 # procgen2 (the only cp311 Procgen wheel) pins numpy<2 and old gym; its game library loads through cffi
 # and runs with numpy 2, so it goes in without its pins (synth/envs/procgen.py uses gym3's API only)
-PROCGEN := procgen2 gym3 gym gym-notices cffi pycparser imageio
+PROCGEN := procgen2 gym3 gym cffi pycparser imageio
 procgen:  ## Procgen heist/coinrun: procgen2 and gym3 installed without their stale pins
 	$(BIN)/pip install -q --no-deps -c constraints.txt $(PROCGEN)
 

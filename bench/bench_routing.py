@@ -121,9 +121,9 @@ def main() -> None:
                        "topk": mixture_step_time(topk, obs, args.steps, rng),
                        "env": env_step_time(args.steps) or float("nan")})
     med = {m: float(np.median([r[m] for r in rounds])) for m in ("hard", "soft", "topk", "env")}
-    ratio = {f"soft_over_hard": float(np.median([r["soft"] / r["hard"] for r in rounds])),
-             f"topk_over_hard": float(np.median([r["topk"] / r["hard"] for r in rounds])),
-             f"soft_over_topk": float(np.median([r["soft"] / r["topk"] for r in rounds]))}
+    ratio = {"soft_over_hard": float(np.median([r["soft"] / r["hard"] for r in rounds])),
+             "topk_over_hard": float(np.median([r["topk"] / r["hard"] for r in rounds])),
+             "soft_over_topk": float(np.median([r["soft"] / r["topk"] for r in rounds]))}
     rows = counted_rows(router, units, args.horizon, args.top_k, obs, args.steps)
     print(f"K={args.k}, H={args.horizon}, top-{args.top_k}, the chapter's CNN on {OBS_SHAPE} frames, batch 1, "
           f"{args.steps} steps per method per round, median of {args.rounds} interleaved rounds, torch threads 1")

@@ -7,7 +7,9 @@ description: >-
   meaningful), ablations (H 5/20, lambda_ac 0, K 3/9, switching penalty 0.05) on Empty-5x5 with one seed. The
   chapter's budget is one --set away, --set 'route_*.total_timesteps=1000000'. Evaluation: 50 episodes per
   run, sampled actions and routing decisions (greedy MiniGrid policies loop at these budgets; the learning
-  curves carry the chapter's 3 greedy episodes every eval_every steps).
+  curves carry the chapter's 3 greedy episodes every eval_every steps). Soft-to-hard: the seed-1 soft MoE on Empty-5x5
+  distilled into a hard router (imitating its dominant unit on 4,096 of its states), then 6,144 steps of hard
+  fine-tuning with commitment.
 seed: 0
 stages:
   route_empty_hard_s1:
@@ -265,6 +267,32 @@ stages:
   eval_empty_hard_switch_s1:
     stage: route_evaluate
     inputs: {policy: route_empty_hard_switch_s1}
+    episodes: 50
+    mode: sampled
+    seed: 1
+  route_distill_empty_s1:
+    stage: route_distill
+    inputs: {soft: route_empty_soft_s1}
+    imitation_steps: 4096
+    seed: 1
+  eval_empty_soft2hard_distilled_s1:
+    stage: route_evaluate
+    inputs: {policy: route_distill_empty_s1}
+    episodes: 50
+    mode: sampled
+    seed: 1
+  route_empty_soft2hard_s1:
+    stage: route
+    method: hard
+    env_id: Empty-5x5
+    inputs: {start: route_distill_empty_s1}
+    total_timesteps: 6144
+    eval_every: 6144
+    checkpoint_every: 1
+    seed: 1
+  eval_empty_soft2hard_s1:
+    stage: route_evaluate
+    inputs: {policy: route_empty_soft2hard_s1}
     episodes: 50
     mode: sampled
     seed: 1

@@ -134,3 +134,28 @@ class RouteEvaluateConfig:
 
     def __post_init__(self):
         check_positive(self, "episodes", "max_steps")
+
+
+@dataclass(frozen=True)
+class RouteDistillConfig:
+    """Distil a trained soft MoE into a hard router: a router trained to pick the mixture's dominant unit."""
+
+    imitation_steps: int = 8192
+    """Environment steps of the soft MoE's own rollouts whose states (and dominant unit) the router imitates."""
+    epochs: int = 10
+    """Cross-entropy epochs over those states."""
+    batch_size: int = 256
+    """Minibatch size."""
+    learning_rate: float = 1e-3
+    """Adam learning rate of the router."""
+    horizon: int = 10
+    """Commitment horizon H of the hard graph it makes."""
+    mode: Literal["greedy", "sampled"] = "sampled"
+    """How the soft MoE acts while its states are collected."""
+    seed: int = 0
+    """Seed of the rollouts, the router's initialisation and the minibatch order."""
+
+    def __post_init__(self):
+        check_positive(self, "imitation_steps", "epochs", "batch_size", "horizon")
+        if self.learning_rate <= 0:
+            raise ConfigError(f"learning_rate: expected a positive value, got {self.learning_rate}")

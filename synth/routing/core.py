@@ -194,3 +194,29 @@ def encoders(modules: Sequence[nn.Module]) -> list[nn.Module]:
     """The module each network runs on every call (its ``encoder`` if it has one), for counting:
     ``logits_and_value`` calls the encoder, not ``forward``."""
     return [getattr(m, "encoder", m) for m in modules]
+
+
+def dominant_units(log_weights: torch.Tensor, indices: torch.Tensor) -> torch.Tensor:
+    """The highest-weighted unit of each row of a mixture (its "responsible" unit).
+
+    >>> dominant_units(torch.log(torch.tensor([[0.2, 0.8]])), torch.tensor([[4, 1]])).tolist()
+    [1]
+    """
+    return indices.gather(1, log_weights.argmax(1, keepdim=True)).squeeze(1)
+
+
+def fit_router(router: nn.Module, obs: torch.Tensor, targets: torch.Tensor, epochs: int, batch_size: int,
+               learning_rate: float, seed: int) -> float:
+    """Train ``router`` by cross-entropy to pick ``targets`` at ``obs``; returns the final accuracy."""
+    gen = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(router.parameters(), lr=learning_rate, eps=1e-5)
+    for _ in range(epochs):
+        order = torch.randperm(len(obs), generator=gen)
+        for start in range(0, len(obs), batch_size):
+            idx = order[start:start + batch_size]
+            loss = F.cross_entropy(router(obs[idx]), targets[idx])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        return float((router(obs).argmax(1) == targets).float().mean())

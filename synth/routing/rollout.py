@@ -172,3 +172,25 @@ def episode_metrics(policy: RoutedPolicy, eps: Episodes) -> dict:
         "total_fp_per_step": fp.get("expert", 0.0) + fp.get("router", 0.0),
         "params": policy.params,
     }
+
+
+@torch.no_grad()
+def mixture_states(policy: RoutedPolicy, env, steps: int, seed: int, greedy: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``steps`` states of the mixture's own episodes and the unit that dominated its mixture at each."""
+    from synth.routing.core import dominant_units
+
+    net, rng = policy.mixture, np.random.default_rng(seed)
+    states, dominant = [], []
+    obs, _ = env.reset(seed=EVAL_SEED // 2 + seed * 10_000)
+    episode = 0
+    while len(states) < steps:
+        logp, _, idx, log_w = net.mix(torch.as_tensor(np.asarray(obs))[None])
+        states.append(np.array(obs, copy=True))
+        dominant.append(int(dominant_units(log_w, idx)[0]))
+        probs = logp[0].exp().numpy().astype(np.float64)
+        action = int(probs.argmax()) if greedy else int(rng.choice(len(probs), p=probs / probs.sum()))
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            episode += 1
+            obs, _ = env.reset(seed=EVAL_SEED // 2 + seed * 10_000 + episode)
+    return np.stack(states), np.asarray(dominant, np.int64)

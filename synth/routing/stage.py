@@ -25,12 +25,15 @@ import torch
 from synth.artifacts import load_state_dict, save_json, save_state_dict
 from synth.distill.loading import load_student, save_student
 from synth.distill.nets import PolicyNet, RouterNet
+from synth.errors import StageError
 from synth.finetune.trainer import GraphPPO
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
-from synth.routing.config import RouteConfig, RouteEvaluateConfig
-from synth.routing.core import switch_penalties, usage_penalty
-from synth.routing.rollout import RoutedPolicy, counter_for, episode_metrics, load_routed, make_route_env, run_episodes
+from synth.routing.config import RouteConfig, RouteDistillConfig, RouteEvaluateConfig
+from synth.routing.core import fit_router, switch_penalties, usage_penalty
+from synth.routing.rollout import (
+    RoutedPolicy, counter_for, episode_metrics, load_routed, make_route_env, mixture_states, run_episodes,
+)
 
 DEFAULT_K = 6
 
@@ -38,6 +41,10 @@ DEFAULT_K = 6
 def _pool(ctx: StageContext, cfg: RouteConfig) -> tuple[RouterNet, list[PolicyNet], dict]:
     """A fresh router over the pool's units (a distilled graph's specialists) or over K fresh units."""
     torch.manual_seed(cfg.seed)
+    if "start" in ctx.inputs:  # a whole hard graph to go on from (e.g. a soft MoE distilled by route_distill)
+        router, units, meta = load_student(ctx.inputs["start"])
+        return router, units, {**meta, "method": cfg.method, "horizon": cfg.horizon, "top_k": None,
+                               "start": ctx.inputs["start"].stage}
     if "pool" in ctx.inputs:
         _, units, meta = load_student(ctx.inputs["pool"])
         env_id, t_max, arch = meta["env_id"], meta["t_max"], meta["architecture"]
@@ -79,11 +86,17 @@ def apply_switch_penalty(calls: list, last: dict[int, int], cost: float) -> None
         call.reward -= float(p)
 
 
-@stage("route", config=RouteConfig, inputs=("pool?",), version="1", headline="train_success_last",
+@stage("route", config=RouteConfig, inputs=("pool?", "start?"), version="1", headline="train_success_last",
        resumable=True)
 def route(ctx: StageContext) -> dict:
-    """Train a router over K units: hard routing (policy graph), soft MoE or soft top-k."""
+    """Train a router over K units: hard routing (policy graph), soft MoE or soft top-k.
+
+    Inputs (optional): ``pool``, a distilled graph whose specialists are the units (fresh router);
+    ``start``, a graph whose router and units both carry on (e.g. the output of ``route_distill``).
+    """
     cfg: RouteConfig = ctx.config
+    if "start" in ctx.inputs and cfg.method != "hard":
+        raise StageError(f"{ctx.node}: a `start` input is a hard graph to fine-tune; set method: hard")
     torch.set_num_threads(cfg.torch_threads)
     router, units, meta = _pool(ctx, cfg)
     policy = RoutedPolicy(router, units, cfg.method, cfg.horizon, meta["top_k"], meta)
@@ -204,6 +217,7 @@ def route_evaluate(ctx: StageContext) -> dict:
     metrics = episode_metrics(policy, eps)
     train = ctx.inputs["policy"].metrics
     metrics.update(env_id=policy.meta["env_id"], mode=cfg.mode, pool=policy.meta.get("pool", False),
+                   distilled_from=policy.meta.get("distilled_from"),
                    trained_steps=train.get("steps"), usage_coef=train.get("usage_coef"),
                    switch_penalty=train.get("switch_penalty"), eval_steps_per_s=metrics["steps"] / max(wall, 1e-9),
                    train_expert_fp_per_step=train.get("expert_fp_per_step"),
@@ -216,6 +230,29 @@ def route_evaluate(ctx: StageContext) -> dict:
         pd.DataFrame({"duration": values, "calls": counts}).to_csv(ctx.out / "call_durations.csv", index=False)
         save_json(ctx.out / "traces.json", eps.traces)
     return metrics
+
+
+@stage("route_distill", config=RouteDistillConfig, inputs=("soft",), version="1", headline="imitation_accuracy")
+def route_distill(ctx: StageContext) -> dict:
+    """Distil a soft MoE into a hard router: a fresh router imitates the mixture's dominant unit on its states."""
+    cfg: RouteDistillConfig = ctx.config
+    torch.set_num_threads(1)
+    soft = load_routed(ctx.inputs["soft"])
+    if soft.method == "hard":
+        raise StageError(f"{ctx.node}: input `soft` is a hard-routing run; route_distill needs a soft or topk one")
+    meta = soft.meta
+    env = make_route_env(meta["env_id"], meta["t_max"])
+    states, dominant = mixture_states(soft, env, cfg.imitation_steps, cfg.seed, cfg.mode == "greedy")
+    env.close()
+    torch.manual_seed(cfg.seed)
+    router = RouterNet(meta["architecture"], tuple(meta["obs_shape"]), len(soft.units))
+    accuracy = fit_router(router, torch.as_tensor(states), torch.as_tensor(dominant), cfg.epochs, cfg.batch_size,
+                          cfg.learning_rate, cfg.seed)
+    out_meta = {**meta, "method": "hard", "horizon": cfg.horizon, "top_k": None, "distilled_from": soft.method}
+    save_student(ctx.out, router, soft.units, out_meta)
+    shares = np.bincount(dominant, minlength=len(soft.units)) / len(dominant)
+    return {"imitation_accuracy": accuracy, "states": len(states), "k": len(soft.units), "horizon": cfg.horizon,
+            "env_id": meta["env_id"], "source_method": soft.method, "dominant_usage": shares.tolist()}
 
 
 @summary("route")
@@ -268,7 +305,9 @@ def _setting(m: dict) -> str:
     bits += [f"k={m['top_k']}"] if m["method"] == "topk" else []
     if m["method"] == "hard":
         bits += [f"λ_ac={m.get('usage_coef')}"] + ([f"switch {m['switch_penalty']}"] if m.get("switch_penalty") else [])
-    return ", ".join(bits) + (", distilled pool" if m.get("pool") else "")
+    extra = (", distilled pool" if m.get("pool") else "") + (", router distilled from soft MoE" if m.get("distilled_from")
+                                                           else "")
+    return ", ".join(bits) + extra
 
 
 @report_section("route_evaluate")
@@ -302,8 +341,34 @@ def report_routing(runs: dict[str, Run], pipe, dest) -> list[str]:
     md += ["", f"{episodes} evaluation episodes per seed, {mode} actions. Paper (Table 5.9), expert / router / total "
            f"FP per step: soft MoE {PAPER['fp']['soft']}, top-2 {PAPER['fp']['topk']}, hard {PAPER['fp']['hard']}. "
            f"Paper (Table 5.10): {PAPER['behaviour']}. Paper (Table 5.8): {PAPER['relative']}.", ""]
-    md += _notes(rows) + _relative(rows) + _curves(runs, dest)
+    md += _notes(rows) + _relative(rows) + _soft_to_hard(rows) + _curves(runs, dest)
     return md
+
+
+def _soft_to_hard(rows: dict[str, list[Run]]) -> list[str]:
+    """How much of the soft MoE's return a router distilled from it keeps, at hard routing's compute."""
+    soft = {}
+    for runs in rows.values():
+        m = runs[0].metrics
+        if m["method"] == "soft" and m["k"] == DEFAULT_K and not m.get("pool"):
+            soft.setdefault(m["env_id"], []).extend(r.metrics for r in runs)
+    out = []
+    for row, runs in sorted(rows.items()):
+        m = runs[0].metrics
+        if not m.get("distilled_from") or m["env_id"] not in soft:
+            continue
+        ref = soft[m["env_id"]]
+        kept = np.mean([r.metrics["return_mean"] for r in runs]) / max(np.mean([x["return_mean"] for x in ref]), 1e-9)
+        out.append(f"| {row} | {m['env_id']} | {m.get('trained_steps') or 0} | {_ms([r.metrics['return_mean'] for r in runs], 3)} "
+                   f"| {_ms([x['return_mean'] for x in ref], 3)} | {100 * kept:.1f}% | "
+                   f"{_ms([r.metrics['total_fp_per_step'] for r in runs])} vs {_ms([x['total_fp_per_step'] for x in ref])} |")
+    if not out:
+        return []
+    return ["### Soft MoE distilled into a hard router (the chapter's stated next step)", "",
+            "A fresh router imitates the soft MoE's dominant unit on the MoE's own states (`route_distill`), over the "
+            "MoE's units at H=10; then optionally fine-tuned with commitment (`route` with a `start` input).", "",
+            "| row | env | hard fine-tune steps | return | soft MoE return | kept | total FP/step (hard vs soft) |",
+            "|---|---|---|---|---|---|---|", *out, ""]
 
 
 def _notes(rows: dict[str, list[Run]]) -> list[str]:
@@ -340,7 +405,8 @@ def _relative(rows: dict[str, list[Run]]) -> list[str]:
     by_env: dict[str, dict[str, list[float]]] = {}
     for runs in rows.values():
         m = runs[0].metrics
-        default = m["k"] == DEFAULT_K and m["horizon"] == 10 and not m.get("switch_penalty") and not m.get("pool")
+        default = (m["k"] == DEFAULT_K and m["horizon"] == 10 and not m.get("switch_penalty") and not m.get("pool")
+                   and not m.get("distilled_from"))
         if m["method"] == "hard" and m.get("usage_coef") != 5.0:
             default = False
         if default:

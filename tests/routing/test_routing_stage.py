@@ -158,3 +158,21 @@ def test_route_on_vizdoom_with_the_chapters_cnn(tmp_path):
     m = runs["eval_t"].metrics
     assert m["expert_fp_per_step"] == 2.0 and m["router_fp_per_step"] == 1.0
     assert m["length_mean"] > 0 and load_json(runs["route_t"].file("student.json"))["obs_shape"] == [4, 84, 84]
+
+
+@pytest.mark.slow
+def test_soft_moe_distilled_into_a_hard_router_and_fine_tuned(routed):
+    pipe, runs = routed
+    extra = ("\n  distilled: {stage: route_distill, inputs: {soft: route_soft}, imitation_steps: 600, epochs: 5}\n"
+             f"  tuned: {{stage: route, method: hard, env_id: {ENV}, inputs: {{start: distilled}}, total_timesteps: 512, "
+             "n_envs: 2, n_steps: 64, batch_size: 64, eval_episodes: 0}\n")
+    path = pipe.path.parent / "soft2hard.yaml"
+    path.write_text(PIPELINE.format(nodes=_nodes(6144)) + extra)
+    more = run_pipeline(load_pipeline(str(path), root=str(pipe.store.root)), quiet=True)
+    assert more["route_soft"].key == runs["route_soft"].key  # the soft MoE is reused, not retrained
+    m = more["distilled"].metrics
+    assert m["states"] == 600 and m["imitation_accuracy"] >= 0.9  # an untrained router picks the dominant unit ~1/6
+    meta = load_json(more["distilled"].file("student.json"))
+    assert meta["method"] == "hard" and meta["distilled_from"] == "soft"
+    tuned = more["tuned"].metrics
+    assert tuned["expert_fp_per_step"] == 1.0 and tuned["params"] == runs["route_soft"].metrics["params"]
