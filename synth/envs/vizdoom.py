@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import tempfile
 from typing import Any
 
 import gymnasium as gym
@@ -121,6 +122,8 @@ class VizdoomEnv(gym.Env):
         self.scenario, self.frame_skip, self.reward_scale, self.render_mode = scenario, frame_skip, reward_scale, render_mode
         game = vzd.DoomGame()
         game.load_config(os.path.join(vzd.scenarios_path, f"{scenario}.cfg"))
+        # the engine writes its own settings file; keep it out of the working directory
+        game.set_doom_config_path(os.path.join(tempfile.gettempdir(), "synth_vizdoom.ini"))
         game.set_window_visible(False)
         game.set_sound_enabled(False)
         game.set_screen_format(vzd.ScreenFormat.GRAY8)
