@@ -79,6 +79,7 @@ class Episodes:
     acting: list[list[int]] = field(default_factory=list)
     durations: list[int] = field(default_factory=list)
     forced_pct: float = 0.0
+    finished_calls: int = 0
     weights: list[np.ndarray] = field(default_factory=list)
     forwards: dict[str, int] = field(default_factory=dict)
     traces: list[list[dict]] = field(default_factory=list)
@@ -101,6 +102,7 @@ def run_hard_episodes(policy: RoutedPolicy, env, episodes: int, seed: int, greed
             if i < 10:
                 out.traces.append([r.to_dict() for r in ep.trace])
     out.durations = call_durations(records).tolist()
+    out.finished_calls = sum(r.caller is not None and r.ended in ("returned", "forced", "depth_limit") for r in records)
     out.forced_pct = forced_return_pct(records)
     out.forwards = dict(fc.rows)
     return out
@@ -167,7 +169,9 @@ def episode_metrics(policy: RoutedPolicy, eps: Episodes) -> dict:
         "switch_rate": switch_rate(eps.acting),
         "call_duration_mean": float(durations.mean()) if durations.size else None,
         "call_duration_std": float(durations.std()) if durations.size else None,
-        "forced_return_pct": eps.forced_pct if policy.method == "hard" else None,
+        # a share of finished calls: none finish where every call ends with its episode
+        "forced_return_pct": eps.forced_pct if policy.method == "hard" and eps.finished_calls else None,
+        "finished_calls": eps.finished_calls,
         "expert_fp_per_step": fp.get("expert", 0.0), "router_fp_per_step": fp.get("router", 0.0),
         "total_fp_per_step": fp.get("expert", 0.0) + fp.get("router", 0.0),
         "params": policy.params,

@@ -203,7 +203,7 @@ def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
     plt.close(fig)
 
 
-@stage("route_evaluate", config=RouteEvaluateConfig, inputs=("policy",), version="1", headline="success_pct")
+@stage("route_evaluate", config=RouteEvaluateConfig, inputs=("policy",), version="2", headline="success_pct")
 def route_evaluate(ctx: StageContext) -> dict:
     """Run a routed policy for N episodes: return, success, counted forward passes, routing behaviour."""
     cfg: RouteEvaluateConfig = ctx.config
@@ -297,14 +297,15 @@ def _ms(values, digits: int = 2) -> str:
     values = [v for v in values if v is not None]
     if not values:
         return "—"
-    return f"{values[0]:.{digits}f}" if len(values) == 1 else f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
+    values = [v + 0.0 for v in values]  # no "-0.00"
+    return f"{values[0]:.{digits}f}" if len(values) == 1 else f"{np.mean(values) + 0.0:.{digits}f} ± {np.std(values):.{digits}f}"
 
 
 def _setting(m: dict) -> str:
     bits = [f"K={m['k']}"] + ([f"H={m['horizon']}"] if m["method"] == "hard" else [])
     bits += [f"k={m['top_k']}"] if m["method"] == "topk" else []
-    if m["method"] == "hard":
-        bits += [f"λ_ac={m.get('usage_coef')}"] + ([f"switch {m['switch_penalty']}"] if m.get("switch_penalty") else [])
+    if m["method"] == "hard" and m.get("usage_coef") is not None:
+        bits += [f"λ_ac={m['usage_coef']}"] + ([f"switch {m['switch_penalty']}"] if m.get("switch_penalty") else [])
     extra = (", distilled pool" if m.get("pool") else "") + (", router distilled from soft MoE" if m.get("distilled_from")
                                                            else "")
     return ", ".join(bits) + extra
@@ -341,7 +342,33 @@ def report_routing(runs: dict[str, Run], pipe, dest) -> list[str]:
     md += ["", f"{episodes} evaluation episodes per seed, {mode} actions. Paper (Table 5.9), expert / router / total "
            f"FP per step: soft MoE {PAPER['fp']['soft']}, top-2 {PAPER['fp']['topk']}, hard {PAPER['fp']['hard']}. "
            f"Paper (Table 5.10): {PAPER['behaviour']}. Paper (Table 5.8): {PAPER['relative']}.", ""]
-    md += _notes(rows) + _relative(rows) + _soft_to_hard(rows) + _curves(runs, dest)
+    md += _notes(rows) + _relative(rows) + _ablations(rows) + _soft_to_hard(rows) + _curves(runs, dest)
+    return md
+
+
+def _ablations(rows: dict[str, list[Run]]) -> list[str]:
+    """Table 5.11's layout: hard-routing rows of one env that differ from the default in H, K, λ_ac or switching."""
+    hard = {row: runs for row, runs in rows.items() if runs[0].metrics["method"] == "hard"
+            and not runs[0].metrics.get("distilled_from") and not runs[0].metrics.get("pool")}
+    envs = {}
+    for row, runs in hard.items():
+        envs.setdefault(runs[0].metrics["env_id"], []).append(row)
+    md = []
+    for env, names in sorted(envs.items()):
+        if len(names) < 2:
+            continue
+        md += [f"### Ablations on {env} (Table 5.11 layout, hard routing)", "",
+               "| row | setting | mean return | std over seeds | success (%) | usage entropy | switch rate | seeds |",
+               "|---|---|---|---|---|---|---|---|"]
+        for row in sorted(names, key=lambda r: (hard[r][0].metrics["k"], hard[r][0].metrics["horizon"], r)):
+            ms = [r.metrics for r in hard[row]]
+            std = f"{np.std([x['return_mean'] for x in ms]):.3f}" if len(ms) > 1 else "—"
+            md.append(f"| {row} | {_setting(ms[0])} | {np.mean([x['return_mean'] for x in ms]):.3f} | {std} | "
+                      f"{_ms([x['success_pct'] for x in ms], 1)} | {_ms([x['usage_entropy'] for x in ms])} | "
+                      f"{_ms([x['switch_rate'] for x in ms], 3)} | {len(ms)} |")
+        md += ["", "Paper (Table 5.11, ViZDoom, return / std / usage entropy): H=5 65.3 / 14.8 / 1.02, H=10 68.1 / 9.3 / "
+               "0.94, H=20 63.7 / 8.1 / 0.89; K=3 74.2 / 8.9 / 0.61, K=6 79.4 / 7.1 / 0.89, K=9 76.8 / 9.4 / 1.15; "
+               "λ_ac=0: usage entropy 0.34 ± 0.21 and 23% lower performance.", ""]
     return md
 
 
