@@ -330,7 +330,7 @@ def report_routing(runs: dict[str, Run], pipe, dest) -> list[str]:
         m = ms[0]
         train_fp = f" [{_ms([x.get('train_expert_fp_per_step') for x in ms])}]"
         train_rfp = f" [{_ms([x.get('train_router_fp_per_step') for x in ms], 3)}]"
-        md.append(f"| {row} | {m['env_id']} | {METHODS[m['method']]} | {_setting(m)} | {m.get('trained_steps')} | "
+        md.append(f"| {row} | {m['env_id']} | {METHODS[m['method']]} | {_setting(m)} | {m.get('trained_steps') or 0} | "
                   f"{_ms([x['success_pct'] for x in ms], 1)} | {_ms([x['return_mean'] for x in ms], 3)} | "
                   f"{_ms([x['expert_fp_per_step'] for x in ms])}{train_fp} | "
                   f"{_ms([x['router_fp_per_step'] for x in ms], 3)}{train_rfp} | "
