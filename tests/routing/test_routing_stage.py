@@ -176,3 +176,25 @@ def test_soft_moe_distilled_into_a_hard_router_and_fine_tuned(routed):
     assert meta["method"] == "hard" and meta["distilled_from"] == "soft"
     tuned = more["tuned"].metrics
     assert tuned["expert_fp_per_step"] == 1.0 and tuned["params"] == runs["route_soft"].metrics["params"]
+
+
+@pytest.mark.slow
+def test_route_resumes_from_its_checkpoint(tmp_path, caplog):
+    import logging
+
+    import pandas as pd
+
+    from synth.pipeline.registry import StageContext, get_stage
+
+    def run(total):
+        cfg = RouteConfig(method="hard", env_id=ENV, total_timesteps=total, n_envs=2, n_steps=64, batch_size=64,
+                          checkpoint_every=1, eval_episodes=0, seed=4)
+        return get_stage("route").fn(StageContext(config=cfg, inputs={}, out=tmp_path, node="r", key="k"))
+
+    first = run(256)  # 2 updates, a checkpoint after each
+    with caplog.at_level(logging.INFO, logger="synth"):
+        second = run(512)  # the same work folder: goes on from update 2
+    assert "resumed at update 2" in caplog.text
+    assert (first["updates"], second["updates"], second["steps"]) == (2, 4, 512)
+    assert list(pd.read_csv(tmp_path / "curve.csv")["update"]) == [1, 2, 3, 4]
+    assert second["expert_fp_per_step"] == 1.0  # counters carried over the resume
