@@ -288,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="no progress bars or info logs")
     flags.add_argument("--verbose", "-v", action="store_true", default=argparse.SUPPRESS,
                        help="debug logs and tracebacks")
-    parser = _Parser(prog="synth", description="Policy graphs: synthesis of specialist units from a teacher.",
+    parser = _Parser(prog="synth", description="Policy graphs: synthesis from a teacher, and hard routing over a specialist pool.",
                                      parents=[flags])
     from synth import __version__
 
