@@ -15,8 +15,10 @@ Which modules count:
   wrap a stage but do not decide what it writes: a fix to the scheduler must not re-key,
   and so rerun, every run ever made; a change to the store's format is the store's own
   business), ``synth.report`` and each room's ``report`` module (they read runs, they do
-  not make them), ``synth.errors`` (message texts) and ``synth/__init__.py`` (the version
-  string, which every manifest records anyway);
+  not make them), ``synth.errors`` (message texts), ``synth/__init__.py`` (the version
+  string, which every manifest records anyway) and ``synth/envs/__init__.py`` (it registers
+  every env's ids with Gymnasium; an env's behaviour lives in its own module, which a stage
+  reaches directly, so adding FilesEnv or ViZDoom ids does not re-key every MiniGrid run);
 - imports under ``if TYPE_CHECKING:`` do not run, so they do not count; neither do a stage
   module's ``@report_section`` and ``@summary`` functions (they read finished runs).
 
@@ -44,8 +46,10 @@ def excluded(module: str) -> bool:
 
     >>> excluded("synth.pipeline.runner"), excluded("synth.finetune.report"), excluded("synth.finetune.core")
     (True, True, False)
+    >>> excluded("synth.envs"), excluded("synth.envs.minigrid")
+    (True, False)
     """
-    if module == "synth" or module.endswith(".report") or ".report." in module:
+    if module in ("synth", "synth.envs") or module.endswith(".report") or ".report." in module:
         return True
     return any(module == p or module.startswith(p + ".") for p in EXCLUDED)
 
