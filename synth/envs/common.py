@@ -39,7 +39,24 @@ SPECIAL_KEYS: tuple[str, ...] = (
     "ArrowDown",
     "ArrowLeft",
     "ArrowRight",
+    "Delete",
+    "F2",
+    "Home",
+    "End",
 )
+
+#: Modifiers of a key chord entry (``ctrl+c``, ``alt+Up``, ``ctrl+shift+n``): pressed as a key.
+CHORD_MODIFIERS: tuple[str, ...] = ("ctrl", "alt", "shift")
+
+
+def is_chord(entry: str) -> bool:
+    """Whether a vocabulary entry is a key chord (modifiers joined to a key by ``+``).
+
+    >>> is_chord("ctrl+c"), is_chord("ctrl+shift+n"), is_chord("c++"), is_chord("a+b")
+    (True, True, False, False)
+    """
+    parts = entry.split("+")
+    return len(parts) > 1 and parts[-1] != "" and all(p in CHORD_MODIFIERS for p in parts[:-1])
 
 #: The eight nudge directions, clockwise from north, as (dx, dy) unit steps (y grows down).
 NUDGES: tuple[tuple[str, int, int], ...] = (
@@ -243,7 +260,8 @@ class Op:
 def key_op(entry: str) -> Op:
     """The :class:`Op` for one key-vocabulary entry.
 
-    Special key names (:data:`SPECIAL_KEYS`) are pressed as keys; anything else (a single
+    Special key names (:data:`SPECIAL_KEYS`) and chords (:func:`is_chord`) are pressed as
+    keys; anything else (a single
     character or a multi-character task token) is typed as text.
 
     Raises:
@@ -251,7 +269,7 @@ def key_op(entry: str) -> Op:
     """
     if not isinstance(entry, str) or not entry:
         raise ValueError(f"key vocabulary entries must be non-empty strings, got {entry!r}.")
-    if entry in SPECIAL_KEYS:
+    if entry in SPECIAL_KEYS or is_chord(entry):
         return Op("key", text=" " if entry == "Space" else entry)
     return Op("type", text=entry)
 

@@ -1,0 +1,326 @@
+"""The file manager of one FilesEnv instance: pcmanfm in a bubblewrap jail, and its a11y reader.
+
+Per instance, inside the instance folder ``synth-filesenv-XXXX/``:
+
+* ``home/``: the sandbox, mounted as ``/home/user`` (``HOME``) inside the jail. The generated
+  tree, the file manager's settings (``.config``), its trash (``.local/share/Trash``) and every
+  ``XDG_*`` folder are in it.
+* ``run/``: ``XDG_RUNTIME_DIR``: the private session bus and the accessibility bus sockets.
+
+Three process groups, each killed as a whole:
+
+* the *session*: ``dbus-daemon`` and ``at-spi-bus-launcher`` in a bubblewrap PID namespace
+  (killing its ``bwrap`` kills everything in it);
+* the *file manager*: ``pcmanfm`` in a bubblewrap jail with no network, its own PID
+  namespace, a read-only ``/usr`` and ``/etc``, an empty ``/tmp`` holding only this instance's
+  X socket and runtime folder, and the sandbox as the only writable, visible user folder.
+  Nothing else of the host (other instances' sandboxes, ``/root``, ``/work``) exists in it, so
+  no path typed, no symlink followed and no drag can reach a file outside the sandbox;
+* the *reader*: :mod:`._a11y` under Debian's Python, answering "what does the window show".
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import select
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from . import _a11y
+from .xserver import check_programs
+
+log = logging.getLogger(__name__)
+
+#: Where the sandbox appears inside the jail (the same in every instance, so frames agree).
+JAIL_HOME = "/home/user"
+SYSTEM_PYTHON = "/usr/bin/python3"
+AT_SPI_LAUNCHER = "/usr/libexec/at-spi-bus-launcher"
+
+PCMANFM_CONF = """[config]
+bm_open_method=0
+[volume]
+mount_on_startup=0
+mount_removable=0
+autorun=0
+[ui]
+always_show_tabs=0
+max_tab_chars=32
+win_width={w}
+win_height={h}
+maximized=1
+splitter_pos=150
+side_pane_mode=hidden
+view_mode=list
+show_hidden=0
+sort=name;ascending;
+show_statusbar=0
+pathbar_mode_buttons=1
+"""
+
+LIBFM_CONF = """[config]
+single_click=0
+use_trash=1
+confirm_del=0
+confirm_trash=0
+show_internal_volumes=0
+si_unit=0
+big_icon_size=48
+small_icon_size=24
+thumbnail_local=0
+show_thumbnail=0
+drop_default_action=move
+quick_exec=0
+defer_content_test=1
+[places]
+places_home=1
+places_desktop=0
+places_root=0
+places_computer=0
+places_trash=0
+places_applications=0
+places_network=0
+places_unmounted=0
+"""
+
+GTK_SETTINGS = """[Settings]
+gtk-cursor-blink=false
+gtk-enable-animations=false
+gtk-font-name=DejaVu Sans 11
+gtk-recent-files-enabled=false
+"""
+
+
+class FileManagerError(RuntimeError):
+    """The file manager did not come up, or died again right after a restart."""
+
+
+def write_settings(home: Path, screen: tuple[int, int]) -> None:
+    """Write pcmanfm's, libfm's and GTK's settings into the sandbox (hidden folders)."""
+    w, h = screen
+    files = {
+        ".config/pcmanfm/default/pcmanfm.conf": PCMANFM_CONF.format(w=w, h=h),
+        ".config/libfm/libfm.conf": LIBFM_CONF,
+        ".config/gtk-3.0/settings.ini": GTK_SETTINGS,
+    }
+    for rel, text in files.items():
+        p = home / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+    for rel in (".local/share/Trash", ".cache"):
+        (home / rel).mkdir(parents=True, exist_ok=True)
+
+
+def sandbox_env(folder: str, display: str) -> dict[str, str]:
+    """The environment every process of the instance runs with (nothing inherited but PATH)."""
+    run = os.path.join(folder, "run")
+    return {
+        "PATH": "/usr/bin:/bin",
+        "LANG": "C.UTF-8",
+        "DISPLAY": display,
+        "HOME": JAIL_HOME,
+        "USER": "user",
+        "XDG_RUNTIME_DIR": run,
+        "XDG_CONFIG_HOME": f"{JAIL_HOME}/.config",
+        "XDG_DATA_HOME": f"{JAIL_HOME}/.local/share",
+        "XDG_CACHE_HOME": f"{JAIL_HOME}/.cache",
+        "XDG_STATE_HOME": f"{JAIL_HOME}/.local/state",
+        "XDG_CONFIG_DIRS": "/etc/xdg",
+        "XDG_DATA_DIRS": "/usr/share",
+        "DBUS_SESSION_BUS_ADDRESS": f"unix:path={run}/bus",
+        "GNOME_ACCESSIBILITY": "1",
+        "GTK_MODULES": "gail:atk-bridge",
+        "NO_AT_BRIDGE": "0",
+        "GIO_USE_VFS": "local",
+        "GVFS_DISABLE_FUSE": "1",
+        "GDK_BACKEND": "x11",
+    }
+
+
+def _jail_args(folder: str, x_socket: str) -> list[str]:
+    run = os.path.join(folder, "run")
+    return [
+        "bwrap", "--die-with-parent", "--new-session", "--unshare-pid", "--unshare-net",
+        "--unshare-ipc", "--unshare-uts", "--hostname", "files",
+        "--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc",
+        "--symlink", "usr/bin", "/bin", "--symlink", "usr/lib", "/lib",
+        "--symlink", "usr/lib64", "/lib64", "--symlink", "usr/sbin", "/sbin",
+        "--ro-bind-try", "/var/lib/dbus", "/var/lib/dbus",
+        "--ro-bind-try", "/var/cache/fontconfig", "/var/cache/fontconfig",
+        "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp",
+        "--ro-bind", x_socket, x_socket,
+        "--bind", run, run,
+        "--bind", os.path.join(folder, "home"), JAIL_HOME,
+        "--chdir", JAIL_HOME,
+        # The jail's own root (where /home is) read-only too: nothing but the sandbox,
+        # the runtime folder and the jail's empty /tmp can be written.
+        "--remount-ro", "/",
+    ]
+
+
+class FileManager:
+    """pcmanfm, its private session bus and its accessibility reader, for one instance.
+
+    Args:
+        folder: The instance folder (holds ``home/`` and ``run/``).
+        display: The X display name (``":3"``).
+        x_socket: The display's socket path, bound into the jail.
+        launch_timeout_s: Longest wait for the window to appear in the accessibility tree.
+        query_timeout_s: A reader answer slower than this counts as a hung file manager.
+    """
+
+    def __init__(self, folder: str, display: str, x_socket: str,
+                 launch_timeout_s: float = 20.0, query_timeout_s: float = 3.0):
+        check_programs()
+        self.folder = folder
+        self.env = sandbox_env(folder, display)
+        self.x_socket = x_socket
+        self.launch_timeout_s = launch_timeout_s
+        self.query_timeout_s = query_timeout_s
+        run = Path(folder) / "run"
+        run.mkdir(mode=0o700, exist_ok=True)
+        self.session: subprocess.Popen | None = None
+        self.proc: subprocess.Popen | None = None
+        self.reader: subprocess.Popen | None = None
+        self.launches = 0
+
+    # ------------------------------------------------------------------ processes
+
+    def _start_session(self) -> None:
+        run = os.path.join(self.folder, "run")
+        script = (f"dbus-daemon --session --address=unix:path={run}/bus --nofork --nopidfile & "
+                  f"while [ ! -S {run}/bus ]; do sleep 0.01; done; "
+                  f"exec {AT_SPI_LAUNCHER} --launch-immediately")
+        self.session = subprocess.Popen(
+            ["bwrap", "--bind", "/", "/", "--dev-bind", "/dev", "/dev", "--proc", "/proc",
+             "--die-with-parent", "--unshare-pid", "--chdir", run, "--", "sh", "-c", script],
+            env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL, start_new_session=True,
+        )
+
+    def launch(self, start: str) -> None:
+        """Start pcmanfm on ``start`` (a path inside the jail) and wait for its window."""
+        if self.session is None or self.session.poll() is not None:
+            self._start_session()
+        self.kill_manager()
+        # A fresh reader: the old one's AT-SPI cache still holds the dead window.
+        self._kill(self.reader)
+        self._restart_reader()
+        self.proc = subprocess.Popen(
+            _jail_args(self.folder, self.x_socket) + ["--", "pcmanfm", start],
+            env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL, start_new_session=True,
+        )
+        self.launches += 1
+        deadline = time.monotonic() + self.launch_timeout_s
+        last = None
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise FileManagerError(f"pcmanfm exited at start (status {self.proc.returncode})")
+            last = self.view(timeout_s=self.query_timeout_s)
+            if last.get("ok") and last.get("folder") == start:
+                return
+            time.sleep(0.03)
+        raise FileManagerError(
+            f"pcmanfm did not show {start} within {self.launch_timeout_s} s (last: {last})"
+        )
+
+    def view(self, timeout_s: float | None = None) -> dict:
+        """What the window shows (see :mod:`._a11y`); ``{"ok": False, ...}`` on failure."""
+        r = self.reader
+        if r is None or r.poll() is not None:
+            return {"ok": False, "error": "accessibility reader not running"}
+        try:
+            r.stdin.write('{"cmd": "view"}\n')
+            r.stdin.flush()
+        except OSError as exc:
+            return {"ok": False, "error": f"reader: {exc}"}
+        ready, _, _ = select.select([r.stdout], [], [], timeout_s or self.query_timeout_s)
+        if not ready:
+            # The reader is stuck on a call into a hung file manager: replace it.
+            self._kill(self.reader)
+            self.reader = None
+            self._restart_reader()
+            return {"ok": False, "error": "timeout", "timeout": True}
+        line = r.stdout.readline()
+        return json.loads(line) if line else {"ok": False, "error": "reader exited"}
+
+    def _restart_reader(self) -> None:
+        self.reader = subprocess.Popen(
+            [SYSTEM_PYTHON, "-S", _a11y.__file__, self.folder],
+            env={**self.env, "PYTHONPATH": "/usr/lib/python3/dist-packages"},
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            start_new_session=True, text=True, bufsize=1,
+        )
+
+    def alive(self) -> bool:
+        """Whether pcmanfm's jail is running and pcmanfm in it is neither dead nor stopped."""
+        if self.proc is None or self.proc.poll() is not None:
+            return False
+        pid = self.manager_pid()
+        if pid is None:
+            return False
+        try:
+            state = Path(f"/proc/{pid}/stat").read_bytes().rsplit(b")", 1)[-1].split()[0]
+        except OSError:
+            return False
+        return state not in (b"Z", b"T", b"t", b"X")
+
+    def manager_pid(self) -> int | None:
+        """Host PID of the pcmanfm process inside the jail (for fault injection), or None."""
+        if self.proc is None:
+            return None
+        todo, seen = [self.proc.pid], set()
+        while todo:
+            pid = todo.pop()
+            seen.add(pid)
+            try:
+                comm = Path(f"/proc/{pid}/comm").read_text().strip()
+                kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+            except OSError:
+                continue
+            if comm == "pcmanfm":
+                return pid
+            todo.extend(int(k) for k in kids if int(k) not in seen)
+        return None
+
+    @staticmethod
+    def _kill(proc: subprocess.Popen | None) -> None:
+        if proc is None:
+            return
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, 9)
+            except (ProcessLookupError, PermissionError):
+                proc.kill()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            log.warning("FilesEnv: process %s did not exit after SIGKILL", proc.pid)
+
+    def kill_manager(self) -> None:
+        """SIGKILL pcmanfm's jail (everything in its PID namespace dies with it)."""
+        self._kill(self.proc)
+        self.proc = None
+
+    def close(self) -> None:
+        """Kill the file manager, the reader and the session; wait for all of them."""
+        self.kill_manager()
+        if self.reader is not None and self.reader.stdin:
+            try:
+                self.reader.stdin.close()
+            except OSError:
+                pass
+        self._kill(self.reader)
+        self._kill(self.session)
+        self.reader = self.session = None
+
+
+def watchdog_command(folder: str) -> list[str]:
+    """The watchdog (shared with BrowserEnv) that cleans the instance up if its owner dies."""
+    from synth.envs.browser import _watchdog
+
+    return [sys.executable, "-S", _watchdog.__file__, folder]
