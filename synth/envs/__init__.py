@@ -1,4 +1,4 @@
-"""Interface environments (BrowserEnv; FilesEnv later), registered with Gymnasium on import.
+"""Interface environments (BrowserEnv, FilesEnv), registered with Gymnasium on import.
 
 >>> import gymnasium as gym, synth.envs
 >>> "BrowserEnv-Form-L0-v0" in gym.registry
@@ -40,6 +40,31 @@ BROWSER_VARIANTS: dict[str, dict] = {
 }
 
 
+_FILES = "synth.envs.files.env:FilesEnv"
+
+#: FilesEnv task names and their levels, as they appear in the registered ids.
+FILES_LEVELS: dict[str, int] = {
+    "Open": 4, "Select": 4, "Copy": 3, "Move": 3, "Rename": 3, "Delete": 3, "Mkdir": 2, "Find": 2,
+}
+
+#: Registered FilesEnv ids and the kwargs each fixes (any can be overridden in ``make``).
+FILES_VARIANTS: dict[str, dict] = {
+    "FilesEnv-v0": {"task": "open", "level": 1},
+    "FilesEnv-Zoomed-v0": {"task": "open", "level": 1, "observation_mode": "zoomed"},
+    "FilesEnv-Both-v0": {"task": "open", "level": 1, "observation_mode": "both"},
+    "FilesEnv-Absolute-v0": {"task": "open", "level": 1, "action_mode": "absolute"},
+    **{
+        f"FilesEnv-{task}-L{level}-v0": {
+            "task": task.lower(),
+            "level": level,
+            "observation_mode": "zoomed",
+        }
+        for task, n in FILES_LEVELS.items()
+        for level in range(n)
+    },
+}
+
+
 def register_envs() -> list[str]:
     """Register every environment variant with Gymnasium (idempotent).
 
@@ -52,7 +77,10 @@ def register_envs() -> list[str]:
         # Episode length is the env's own (``max_steps``): it reports ``truncated`` itself, so
         # no TimeLimit wrapper is stacked on top.
         gym.register(id=env_id, entry_point=_BROWSER, kwargs=dict(kwargs), nondeterministic=True)
-    return list(BROWSER_VARIANTS)
+    for env_id, kwargs in FILES_VARIANTS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=_FILES, kwargs=dict(kwargs), nondeterministic=True)
+    return list(BROWSER_VARIANTS) + list(FILES_VARIANTS)
 
 
 register_envs()

@@ -84,14 +84,16 @@ class Reader:
 
     def _items(self):
         t = self.table.queryTable()
-        selected = set(t.getSelectedRows())
+        sel_state = self.pyatspi.STATE_SELECTED
         items = []
         for r in range(t.nRows):
             cell = t.getAccessibleAt(r, 0)
             name_cell = cell.getChildAtIndex(1) if cell.childCount > 1 else cell
             e = cell.queryComponent().getExtents(0)
+            # The cell's own state, not Table.getSelectedRows: the latter keeps the old
+            # rows' selection for a moment after the view switches folders.
             items.append({"name": name_cell.name, "rect": [e.x, e.y, e.width, e.height],
-                          "selected": r in selected})
+                          "selected": bool(name_cell.getState().contains(sel_state))})
         return items
 
     def _windows(self):

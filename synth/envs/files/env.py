@@ -19,7 +19,7 @@ from PIL import Image
 from ..common import ActionCodec, Op, draw_cursor, foveate, observation_space
 from . import sandbox
 from .config import FilesEnvConfig
-from .manager import JAIL_HOME, FileManager, FileManagerError, watchdog_command, write_settings
+from .manager import DOUBLE_CLICK_MS, JAIL_HOME, FileManager, FileManagerError, watchdog_command, write_settings
 from .tasks import FILE_KEYS, Goal, Item, Outcome, Transition, View, make_task
 from .xserver import Xvfb, check_programs
 
@@ -147,6 +147,7 @@ class FilesEnv(gym.Env):
         self._frame: np.ndarray | None = None
         self._cursor = (cfg.screen[0] // 2, cfg.screen[1] // 2)
         self._held = False
+        self._last_press = ((-100, -100), 0.0)
         self._clicked = ""
         self._steps = 0
         self._restarts = 0
@@ -224,8 +225,24 @@ class FilesEnv(gym.Env):
         if wins:
             self._x.xlib.focus(wins[-1][0])
 
+    def _space_presses(self, pos: tuple[int, int]) -> None:
+        """Wait out the double-click time before a press away from the last one.
+
+        GTK pairs two presses within its double-click time even rows apart, and the folder
+        view then opens the *first* row (a file clicked three steps earlier). A hand cannot
+        click two rows 30 ms apart, so the env does not either; presses on the same spot
+        (a double click) are not delayed.
+        """
+        (lx, ly), t = self._last_press
+        gap = time.monotonic() - t
+        if max(abs(pos[0] - lx), abs(pos[1] - ly)) > 5 and gap < DOUBLE_CLICK_MS / 1e3 + 0.02:
+            time.sleep(DOUBLE_CLICK_MS / 1e3 + 0.02 - gap)
+        self._last_press = (pos, time.monotonic())
+
     def _apply(self, op: Op, pos: tuple[int, int]) -> None:
         x = self._x.xlib
+        if op.kind == "click" or (op.kind == "press" and not self._held):
+            self._space_presses(pos)
         if pos != self._cursor or op.kind == "move":
             x.move(*pos)
             self._cursor = pos

@@ -9,8 +9,8 @@ Per instance, inside the instance folder ``synth-filesenv-XXXX/``:
 
 Three process groups, each killed as a whole:
 
-* the *session*: ``dbus-daemon`` and ``at-spi-bus-launcher`` in a bubblewrap PID namespace
-  (killing its ``bwrap`` kills everything in it);
+* the *session*: ``dbus-daemon`` (and the ``at-spi-bus-launcher`` it activates) in a
+  bubblewrap PID namespace (killing its ``bwrap`` kills everything in it);
 * the *file manager*: ``pcmanfm`` in a bubblewrap jail with no network, its own PID
   namespace, a read-only ``/usr`` and ``/etc``, an empty ``/tmp`` holding only this instance's
   X socket and runtime folder, and the sandbox as the only writable, visible user folder.
@@ -91,7 +91,13 @@ gtk-cursor-blink=false
 gtk-enable-animations=false
 gtk-font-name=DejaVu Sans 11
 gtk-recent-files-enabled=false
+gtk-double-click-time={double_click_ms}
+gtk-double-click-distance=5
 """
+
+#: GTK's double-click time in the jail. FilesEnv keeps presses at different places at least
+#: this far apart (see ``FilesEnv._apply``).
+DOUBLE_CLICK_MS = 250
 
 
 class FileManagerError(RuntimeError):
@@ -104,7 +110,7 @@ def write_settings(home: Path, screen: tuple[int, int]) -> None:
     files = {
         ".config/pcmanfm/default/pcmanfm.conf": PCMANFM_CONF.format(w=w, h=h),
         ".config/libfm/libfm.conf": LIBFM_CONF,
-        ".config/gtk-3.0/settings.ini": GTK_SETTINGS,
+        ".config/gtk-3.0/settings.ini": GTK_SETTINGS.format(double_click_ms=DOUBLE_CLICK_MS),
     }
     for rel, text in files.items():
         p = home / rel
@@ -191,15 +197,21 @@ class FileManager:
 
     def _start_session(self) -> None:
         run = os.path.join(self.folder, "run")
-        script = (f"dbus-daemon --session --address=unix:path={run}/bus --nofork --nopidfile & "
-                  f"while [ ! -S {run}/bus ]; do sleep 0.01; done; "
-                  f"exec {AT_SPI_LAUNCHER} --launch-immediately")
+        # The accessibility bus launcher is D-Bus activated on first use (starting it by hand
+        # races the activation), inside the session's PID namespace with the daemon.
+        script = f"exec dbus-daemon --session --address=unix:path={run}/bus --nofork --nopidfile"
         self.session = subprocess.Popen(
             ["bwrap", "--bind", "/", "/", "--dev-bind", "/dev", "/dev", "--proc", "/proc",
              "--die-with-parent", "--unshare-pid", "--chdir", run, "--", "sh", "-c", script],
             env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL, start_new_session=True,
+            stderr=open(os.path.join(run, "session.log"), "ab", buffering=0),
+            start_new_session=True,
         )
+        deadline = time.monotonic() + self.launch_timeout_s
+        while not os.path.exists(os.path.join(run, "bus")):
+            if self.session.poll() is not None or time.monotonic() > deadline:
+                raise FileManagerError("the instance's D-Bus session did not start")
+            time.sleep(0.005)
 
     def launch(self, start: str) -> None:
         """Start pcmanfm on ``start`` (a path inside the jail) and wait for its window."""
@@ -207,7 +219,6 @@ class FileManager:
             self._start_session()
         self.kill_manager()
         # A fresh reader: the old one's AT-SPI cache still holds the dead window.
-        self._kill(self.reader)
         self._restart_reader()
         self.proc = subprocess.Popen(
             _jail_args(self.folder, self.x_socket) + ["--", "pcmanfm", start],
@@ -224,15 +235,22 @@ class FileManager:
             if last.get("ok") and last.get("folder") == start:
                 return
             time.sleep(0.03)
+        try:
+            tail = Path(self.folder, "run", "a11y.log").read_text()[-600:]
+        except OSError:
+            tail = ""
         raise FileManagerError(
-            f"pcmanfm did not show {start} within {self.launch_timeout_s} s (last: {last})"
+            f"pcmanfm did not show {start} within {self.launch_timeout_s} s (last: {last}; "
+            f"reader log: {tail!r}; session alive: {self.session.poll() is None})"
         )
 
     def view(self, timeout_s: float | None = None) -> dict:
         """What the window shows (see :mod:`._a11y`); ``{"ok": False, ...}`` on failure."""
         r = self.reader
         if r is None or r.poll() is not None:
-            return {"ok": False, "error": "accessibility reader not running"}
+            # The reader exits if the bus went away under it; a new one reconnects.
+            self._restart_reader()
+            return {"ok": False, "error": "accessibility reader restarted"}
         try:
             r.stdin.write('{"cmd": "view"}\n')
             r.stdin.flush()
@@ -241,20 +259,20 @@ class FileManager:
         ready, _, _ = select.select([r.stdout], [], [], timeout_s or self.query_timeout_s)
         if not ready:
             # The reader is stuck on a call into a hung file manager: replace it.
-            self._kill(self.reader)
-            self.reader = None
             self._restart_reader()
             return {"ok": False, "error": "timeout", "timeout": True}
         line = r.stdout.readline()
         return json.loads(line) if line else {"ok": False, "error": "reader exited"}
 
     def _restart_reader(self) -> None:
-        self.reader = subprocess.Popen(
-            [SYSTEM_PYTHON, "-S", _a11y.__file__, self.folder],
-            env={**self.env, "PYTHONPATH": "/usr/lib/python3/dist-packages"},
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            start_new_session=True, text=True, bufsize=1,
-        )
+        self._kill(self.reader)
+        with open(os.path.join(self.folder, "run", "a11y.log"), "a") as log_file:
+            self.reader = subprocess.Popen(
+                [SYSTEM_PYTHON, "-S", _a11y.__file__, self.folder],
+                env={**self.env, "PYTHONPATH": "/usr/lib/python3/dist-packages"},
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log_file,
+                start_new_session=True, text=True, bufsize=1,
+            )
 
     def alive(self) -> bool:
         """Whether pcmanfm's jail is running and pcmanfm in it is neither dead nor stopped."""
