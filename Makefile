@@ -8,12 +8,12 @@ BIN := $(VENV)/bin
 $(BIN)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -c constraints.txt -e ".[browser,dev]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[browser,files,dev]"
 	touch $@
 
 setup: $(BIN)/.installed  ## Python venv with synth and its pinned dependencies
 
-system:  ## Debian packages for the real-component tests (Chromium, Xvfb)
+system:  ## Debian packages for the real-component tests (Chromium, Xvfb, pcmanfm)
 	bash scripts/install-system.sh
 
 quick: setup  ## the main job: the whole synthesis chain at small budgets, ending in reports/quick/REPORT.md

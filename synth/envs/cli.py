@@ -1,8 +1,9 @@
-"""``synth env browser``: run a few BrowserEnv episodes and record what the agent saw.
+"""``synth env browser`` / ``synth env files``: run a few episodes and record what the agent saw.
 
 The CLI owner wires :func:`add_env_parser` into ``synth``'s sub-commands; it also runs alone:
 
     python -m synth.envs.cli browser --episodes 1 --record out/ --task form --policy scripted
+    python -m synth.envs.cli files --episodes 1 --record out/ --task copy --level 1
 
 ``--record DIR`` writes, per episode, ``DIR/episode_000/frame_0000.png`` ... (the full
 viewport with the cursor drawn, and the observation the policy got, side by side when it is
@@ -45,8 +46,45 @@ def add_env_parser(subparsers) -> argparse.ArgumentParser:
     b.add_argument("--max-steps", type=int, default=None)
     b.add_argument("--start-url", default=None, help="a local HTML file or folder to start on")
     b.add_argument("--record", type=Path, default=None, help="folder for frames and steps")
+    _add_files_parser(kinds)
     env.set_defaults(func=run_env_command)
     return env
+
+
+def _add_files_parser(kinds) -> None:
+    """``synth env files``: FilesEnv on a real pcmanfm (same flags as ``browser``)."""
+    f = kinds.add_parser("files", help="FilesEnv on a real file manager (pcmanfm on Xvfb)")
+    f.add_argument("--task", default="open",
+                   help="open | select | copy | move | rename | delete | mkdir | find")
+    f.add_argument("--level", type=int, default=0, help="difficulty level (0 = easiest)")
+    f.add_argument("--policy", default="scripted", help="random | scripted")
+    f.add_argument("--episodes", type=int, default=1)
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--observation-mode", default="zoomed", help="full | zoomed | both")
+    f.add_argument("--action-mode", default="relative", help="relative | absolute")
+    f.add_argument("--max-steps", type=int, default=None)
+    f.add_argument("--record", type=Path, default=None, help="folder for frames and steps")
+
+
+def run_files_command(args: argparse.Namespace) -> int:
+    """``synth env files``: run FilesEnv episodes; returns the exit status (2 for a user error)."""
+    from synth.errors import SynthError
+
+    from .files import FilesEnv
+    from .files.agents import RandomAgent, ScriptedAgent
+
+    msg = _check("policy", args.policy, ("random", "scripted"))
+    if msg:
+        print(f"synth env files: {msg}", file=sys.stderr)
+        return 2
+    try:
+        env = FilesEnv(task=args.task, level=args.level, observation_mode=args.observation_mode,
+                       action_mode=args.action_mode, max_steps=args.max_steps)
+    except SynthError as exc:
+        print(f"synth env files: {exc}", file=sys.stderr)
+        return 2
+    agent = RandomAgent(env, seed=args.seed) if args.policy == "random" else ScriptedAgent(env)
+    return _run_and_record(env, agent, args)
 
 
 def _check(kind: str, value: str, choices: tuple[str, ...]) -> str | None:
@@ -59,8 +97,10 @@ def _check(kind: str, value: str, choices: tuple[str, ...]) -> str | None:
 
 def run_env_command(args: argparse.Namespace) -> int:
     """Run the episodes of ``args``; returns the exit status (2 for a user error)."""
+    if args.env_kind == "files":
+        return run_files_command(args)
     from .browser import BrowserEnv, ChromiumMissingError
-    from .browser.agents import RandomAgent, ScriptedAgent, run_episode
+    from .browser.agents import RandomAgent, ScriptedAgent
     from .browser.tasks import TASKS
 
     for kind, value, choices in (
@@ -83,9 +123,16 @@ def run_env_command(args: argparse.Namespace) -> int:
     except (ValueError, ChromiumMissingError) as exc:
         print(f"synth env browser: {exc}", file=sys.stderr)
         return 2
+    agent = RandomAgent(env, seed=args.seed) if args.policy == "random" else ScriptedAgent(env)
+    return _run_and_record(env, agent, args)
+
+
+def _run_and_record(env, agent, args: argparse.Namespace) -> int:
+    """Run ``args.episodes`` episodes of ``agent``, recording them under ``args.record``."""
+    from .browser.agents import run_episode
+
     results = []
     try:
-        agent = RandomAgent(env, seed=args.seed) if args.policy == "random" else ScriptedAgent(env)
         for ep in range(args.episodes):
             recorder = _Recorder(args.record / f"episode_{ep:03d}") if args.record else None
             res = run_episode(env, agent, seed=args.seed + ep,
@@ -144,7 +191,8 @@ class _Recorder:
                 act = names[int(action)]
             else:
                 act = [int(v) for v in np.asarray(action)[:2]] + [names[int(np.asarray(action)[2])]]
-            row = {"t": self.t, "action": act, "reward": float(reward), "url": info["url"],
+            where = info["url"] if "url" in info else info.get("path", "")
+            row = {"t": self.t, "action": act, "reward": float(reward), "url": where,
                    "is_success": bool(info["is_success"]), "cursor": list(info["cursor"]),
                    "warning": info["warning"]}
             self.steps.write(json.dumps(row) + "\n")

@@ -106,8 +106,13 @@ class ScriptedAgent:
                 yield self._key("alt+Up")
 
     def _dialog(self, text: str | None):
-        """Type into the dialog that just opened (if it did) and confirm it."""
-        if not self.env.view.dialog:
+        """Type into the dialog that is opening and confirm it."""
+        for _ in range(8):
+            if self.env.view.dialog:
+                break
+            # A dialog can take a few frames to map: wait with a no-op (release, not held).
+            yield self._op("release")
+        else:
             return
         if text:
             yield self._op(f"type:{text}")
