@@ -19,7 +19,15 @@ from PIL import Image
 from ..common import ActionCodec, Op, draw_cursor, foveate, observation_space
 from . import sandbox
 from .config import FilesEnvConfig
-from .manager import DOUBLE_CLICK_MS, JAIL_HOME, FileManager, FileManagerError, watchdog_command, write_settings
+from .manager import (
+    DOUBLE_CLICK_MS,
+    JAIL_HOME,
+    FileManager,
+    FileManagerError,
+    instance_root,
+    watchdog_command,
+    write_settings,
+)
 from .tasks import FILE_KEYS, Goal, Item, Outcome, Transition, View, make_task
 from .xserver import Xvfb, check_programs
 
@@ -164,7 +172,7 @@ class FilesEnv(gym.Env):
 
     def _start(self) -> None:
         cfg = self.config
-        self.instance_dir = folder = tempfile.mkdtemp(prefix="synth-filesenv-")
+        self.instance_dir = folder = tempfile.mkdtemp(prefix="synth-filesenv-", dir=instance_root())
         self._watchdog = subprocess.Popen(
             watchdog_command(folder), stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL, start_new_session=True, close_fds=True)

@@ -200,13 +200,14 @@ class FileManager:
         # The accessibility bus launcher is D-Bus activated on first use (starting it by hand
         # races the activation), inside the session's PID namespace with the daemon.
         script = f"exec dbus-daemon --session --address=unix:path={run}/bus --nofork --nopidfile"
+        log_file = open(os.path.join(run, "session.log"), "ab", buffering=0)
         self.session = subprocess.Popen(
             ["bwrap", "--bind", "/", "/", "--dev-bind", "/dev", "/dev", "--proc", "/proc",
              "--die-with-parent", "--unshare-pid", "--chdir", run, "--", "sh", "-c", script],
             env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            stderr=open(os.path.join(run, "session.log"), "ab", buffering=0),
-            start_new_session=True,
+            stderr=log_file, start_new_session=True,
         )
+        log_file.close()  # the daemon holds its own descriptor
         deadline = time.monotonic() + self.launch_timeout_s
         while not os.path.exists(os.path.join(run, "bus")):
             if self.session.poll() is not None or time.monotonic() > deadline:
@@ -218,7 +219,12 @@ class FileManager:
         if self.session is None or self.session.poll() is not None:
             self._start_session()
         self.kill_manager()
-        # A fresh reader: the old one's AT-SPI cache still holds the dead window.
+        # The dead pcmanfm's single-instance socket: a new pcmanfm that finds it would try
+        # to hand its folder over instead of opening a window.
+        for stale in Path(self.folder, "run").glob("pcmanfm-socket*"):
+            stale.unlink(missing_ok=True)
+        # A fresh reader: the old one's AT-SPI cache still holds the dead window (and
+        # telling it to forget measured slower than starting a new one).
         self._restart_reader()
         self.proc = subprocess.Popen(
             _jail_args(self.folder, self.x_socket) + ["--", "pcmanfm", start],
@@ -234,7 +240,7 @@ class FileManager:
             last = self.view(timeout_s=self.query_timeout_s)
             if last.get("ok") and last.get("folder") == start:
                 return
-            time.sleep(0.03)
+            time.sleep(0.01)
         try:
             tail = Path(self.folder, "run", "a11y.log").read_text()[-600:]
         except OSError:
@@ -318,23 +324,53 @@ class FileManager:
             proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
             log.warning("FilesEnv: process %s did not exit after SIGKILL", proc.pid)
+        for pipe in (proc.stdin, proc.stdout):
+            if pipe is not None:
+                try:
+                    pipe.close()
+                except OSError:
+                    pass
 
     def kill_manager(self) -> None:
-        """SIGKILL pcmanfm's jail (everything in its PID namespace dies with it)."""
+        """SIGKILL pcmanfm's jail (everything in its PID namespace dies with it).
+
+        Returns only once pcmanfm itself is gone: a new pcmanfm started while the old one
+        still holds its single-instance socket (in the runtime folder) would hand its folder
+        to the old one and exit.
+        """
+        pid = self.manager_pid()
         self._kill(self.proc)
         self.proc = None
+        if pid is not None:
+            try:
+                os.kill(pid, 9)
+            except ProcessLookupError:
+                pass
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline and _running(pid):
+                time.sleep(0.005)
 
     def close(self) -> None:
         """Kill the file manager, the reader and the session; wait for all of them."""
         self.kill_manager()
-        if self.reader is not None and self.reader.stdin:
-            try:
-                self.reader.stdin.close()
-            except OSError:
-                pass
         self._kill(self.reader)
         self._kill(self.session)
         self.reader = self.session = None
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_bytes().rsplit(b")", 1)[-1].split()[0]
+    except OSError:
+        return False
+    return state not in (b"Z", b"X")
+
+
+def instance_root() -> str | None:
+    """Where instance folders go: ``/dev/shm`` when usable (a tmpfs: regenerating a sandbox
+    tree there is several times faster than on an overlay file system), else the temp dir."""
+    shm = "/dev/shm"
+    return shm if os.path.isdir(shm) and os.access(shm, os.W_OK | os.X_OK) else None
 
 
 def watchdog_command(folder: str) -> list[str]:
