@@ -55,7 +55,8 @@ def _point(env, name):
 
 def _alive(pid: int) -> bool:
     try:
-        state = open(f"/proc/{pid}/stat", "rb").read().rsplit(b")", 1)[-1].split()[0]
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            state = fh.read().rsplit(b")", 1)[-1].split()[0]
     except OSError:
         return False
     return state != b"Z"

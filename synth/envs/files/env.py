@@ -369,6 +369,10 @@ class FilesEnv(gym.Env):
             old_view = view
         self._apply(op, pos)
         t1 = time.perf_counter()
+        # A round trip through pcmanfm's main loop (the accessibility reader's query) before
+        # watching the screen: the input has been handled by then, so a screen that is still
+        # means the step's effect is drawn, not that the app has not looked at it yet.
+        self._fm.view()
         self._settle()
         t2 = time.perf_counter()
         view = self._read() if self._fm.alive() else View()

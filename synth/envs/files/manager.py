@@ -191,6 +191,7 @@ class FileManager:
         self.session: subprocess.Popen | None = None
         self.proc: subprocess.Popen | None = None
         self.reader: subprocess.Popen | None = None
+        self._spare: subprocess.Popen | None = None
         self.launches = 0
 
     # ------------------------------------------------------------------ processes
@@ -270,15 +271,22 @@ class FileManager:
         line = r.stdout.readline()
         return json.loads(line) if line else {"ok": False, "error": "reader exited"}
 
-    def _restart_reader(self) -> None:
-        self._kill(self.reader)
+    def _spawn_reader(self) -> subprocess.Popen:
         with open(os.path.join(self.folder, "run", "a11y.log"), "a") as log_file:
-            self.reader = subprocess.Popen(
+            return subprocess.Popen(
                 [SYSTEM_PYTHON, "-S", _a11y.__file__, self.folder],
                 env={**self.env, "PYTHONPATH": "/usr/lib/python3/dist-packages"},
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log_file,
                 start_new_session=True, text=True, bufsize=1,
             )
+
+    def _restart_reader(self) -> None:
+        """Replace the reader by the spare one (started, its imports done, during the last
+        episode), and start the next spare."""
+        self._kill(self.reader)
+        spare, self._spare = self._spare, None
+        self.reader = spare if spare is not None and spare.poll() is None else self._spawn_reader()
+        self._spare = self._spawn_reader()
 
     def alive(self) -> bool:
         """Whether pcmanfm's jail is running and pcmanfm in it is neither dead nor stopped."""
@@ -354,8 +362,9 @@ class FileManager:
         """Kill the file manager, the reader and the session; wait for all of them."""
         self.kill_manager()
         self._kill(self.reader)
+        self._kill(self._spare)
         self._kill(self.session)
-        self.reader = self.session = None
+        self.reader = self._spare = self.session = None
 
 
 def _running(pid: int) -> bool:
