@@ -30,7 +30,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import synth.envs  # noqa: F401
+import synth.envs  # noqa: F401  (registers the ids)
 from synth.envs import FILES_LEVELS
 
 OUT = Path("reports/files")
@@ -85,7 +85,7 @@ def bench_single(steps: int) -> dict:
     finally:
         env.close()
     return {"bench": "single", "instances": 1, "steps": steps, "seconds": dt,
-            "steps_per_s": steps / dt, **_split(infos)}
+            "steps_per_s": steps / dt, "restarts": int(infos[-1]["restarts"]), **_split(infos)}
 
 
 def bench_vector(n: int, steps: int) -> dict:
@@ -98,15 +98,16 @@ def bench_vector(n: int, steps: int) -> dict:
         venv.reset(seed=list(range(n)))
         t = time.perf_counter()
         for _ in range(steps):
-            venv.step(rng.integers(venv.single_action_space.n, size=n))
+            *_, infos = venv.step(rng.integers(venv.single_action_space.n, size=n))
         dt = time.perf_counter() - t
     finally:
         venv.close()
     return {"bench": "vector", "instances": n, "steps": steps * n, "seconds": dt,
-            "steps_per_s": steps * n / dt}
+            "steps_per_s": steps * n / dt, "restarts": int(np.sum(infos["restarts"]))}
 
 
 def cmd_speed(args) -> None:
+    load = os.getloadavg()[0]
     rows = [bench_single(args.steps)]
     r = rows[0]
     print(f"1 instance, random actions: {r['steps_per_s']:.1f} steps/s (action {r['action']:.1f} "
@@ -115,9 +116,11 @@ def cmd_speed(args) -> None:
     for n in (1, 4):
         r = bench_vector(n, args.steps // n)
         rows.append(r)
-        print(f"{n} instance(s) AsyncVectorEnv: {r['steps_per_s']:.1f} steps/s in all", flush=True)
+        print(f"{n} instance(s) AsyncVectorEnv: {r['steps_per_s']:.1f} steps/s in all "
+              f"({r['restarts']} file manager restarts)", flush=True)
     _write(args.out / "speed.csv", rows)
-    provenance(args.out, "speed")
+    provenance(args.out, "speed", {"load_average_1min_at_start": load,
+                                   "load_average_1min_at_end": os.getloadavg()[0]})
 
 
 def cmd_agents(args) -> None:
@@ -141,7 +144,8 @@ def cmd_agents(args) -> None:
             finally:
                 env.close()
     _write(args.out / "agents.csv", rows)
-    provenance(args.out, "agents", {"episodes_per_cell": args.episodes})
+    provenance(args.out, "agents", {"episodes_per_cell": args.episodes,
+                                    "load_average_1min_at_end": os.getloadavg()[0]})
 
 
 def cmd_ppo(args) -> None:
@@ -207,7 +211,7 @@ def cmd_ppo(args) -> None:
         "ppo_mean_length_last_50": float(np.mean([int(r["length"]) for r in last])),
     }
     (args.out / "ppo_summary.json").write_text(json.dumps(summary, indent=2))
-    provenance(args.out, "ppo")
+    provenance(args.out, "ppo", {"load_average_1min_at_end": os.getloadavg()[0]})
     print(json.dumps(summary, indent=2), flush=True)
 
 

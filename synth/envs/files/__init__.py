@@ -3,11 +3,11 @@
 See :class:`~synth.envs.files.env.FilesEnv` and ``docs/FILESENV.md``.
 """
 
-from .config import FilesEnvConfig
-from .env import FilesEnv
-from .manager import FileManagerError
-from .tasks import FILE_KEYS, TASKS, Transition, View, make_task
-from .xserver import SystemPackageMissingError
+from synth.envs.files.config import FilesEnvConfig
+from synth.envs.files.env import FilesEnv
+from synth.envs.files.manager import FileManagerError
+from synth.envs.files.tasks import FILE_KEYS, TASKS, Transition, View, make_task
+from synth.envs.files.xserver import SystemPackageMissingError
 
 __all__ = [
     "FILE_KEYS",

@@ -15,7 +15,7 @@ import numpy as np
 
 from synth.envs.browser.agents import RandomAgent, run_episode
 
-from .env import FilesEnv
+from synth.envs.files.env import FilesEnv
 
 __all__ = ["RandomAgent", "ScriptedAgent", "run_episode"]
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any, Literal
 
+from synth.envs.common import ACTION_MODES, OBSERVATION_MODES
+from synth.envs.files.tasks import TASKS, RewardHook
 from synth.errors import ConfigError, did_you_mean
-
-from ..common import ACTION_MODES, OBSERVATION_MODES
-from .tasks import TASKS, RewardHook
 
 
 def _choice(kind: str, value: Any, choices) -> None:

@@ -16,10 +16,10 @@ import gymnasium as gym
 import numpy as np
 from PIL import Image
 
-from ..common import ActionCodec, Op, draw_cursor, foveate, observation_space
-from . import sandbox
-from .config import FilesEnvConfig
-from .manager import (
+from synth.envs.common import ActionCodec, Op, draw_cursor, foveate, observation_space
+from synth.envs.files import sandbox
+from synth.envs.files.config import FilesEnvConfig
+from synth.envs.files.manager import (
     DOUBLE_CLICK_MS,
     JAIL_HOME,
     FileManager,
@@ -28,8 +28,8 @@ from .manager import (
     watchdog_command,
     write_settings,
 )
-from .tasks import FILE_KEYS, Goal, Item, Outcome, Transition, View, make_task
-from .xserver import Xvfb, check_programs
+from synth.envs.files.tasks import FILE_KEYS, Goal, Item, Outcome, Transition, View, make_task
+from synth.envs.files.xserver import Xvfb, check_programs
 
 log = logging.getLogger(__name__)
 

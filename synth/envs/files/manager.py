@@ -30,8 +30,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import _a11y
-from .xserver import check_programs
+from synth.envs.files import _a11y
+from synth.envs.files.xserver import check_programs
 
 log = logging.getLogger(__name__)
 

@@ -22,14 +22,13 @@ through the tree).
 from __future__ import annotations
 
 import posixpath
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
 
 import numpy as np
 
+from synth.envs.files.sandbox import Entry, Tree
 from synth.errors import ConfigError
-
-from .sandbox import Entry, Tree
 
 #: Names a goal can ask for (rename targets, new folders); typed as whole tokens.
 NAME_TOKENS: tuple[str, ...] = ("final", "inbox")
