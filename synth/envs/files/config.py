@@ -53,7 +53,7 @@ class FilesEnvConfig:
     """A step ends once the screen has not changed for this long..."""
     settle_max_ms: float = 400.0
     """...or after this long, whichever comes first."""
-    step_timeout_s: float = 3.0
+    step_timeout_s: float = 5.0
     """The file manager answering slower than this counts as hung: it is restarted."""
     launch_timeout_s: float = 20.0
     """Longest wait for the X server and the file manager to start."""
