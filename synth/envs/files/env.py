@@ -378,7 +378,7 @@ class FilesEnv(gym.Env):
         view = self._read() if self._fm.alive() else View()
         if not view.ok:
             why = "pcmanfm died" if not self._fm.alive() else "pcmanfm stopped answering"
-            view = self._restart(why)
+            view = self._restart(f"{why} (after {op.name}, dialog {old_view.dialog!r})")
         t3 = time.perf_counter()
         tree = sandbox.snapshot(self.home)
         clicked_now = op.kind in ("click", "press")
