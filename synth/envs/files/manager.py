@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 from synth.envs.files import _a11y
-from synth.envs.files.xserver import check_programs
+from synth.envs.files.xserver import SystemPackageMissingError, check_programs
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +102,30 @@ DOUBLE_CLICK_MS = 250
 
 class FileManagerError(RuntimeError):
     """The file manager did not come up, or died again right after a restart."""
+
+
+_JAIL_OK: bool | None = None
+
+
+def check_jail() -> None:
+    """Raise :class:`SystemPackageMissingError` if bubblewrap cannot build a jail here.
+
+    Checked once per process (a few milliseconds): a container started without namespace
+    support fails here with one clear line instead of at the first reset.
+    """
+    global _JAIL_OK
+    if _JAIL_OK:
+        return
+    out = subprocess.run(["bwrap", "--ro-bind", "/", "/", "--unshare-pid", "--unshare-net",
+                          "--", "true"], capture_output=True, text=True, timeout=30)
+    _JAIL_OK = out.returncode == 0
+    if not _JAIL_OK:
+        raise SystemPackageMissingError(
+            "FilesEnv runs the file manager in a bubblewrap jail, and `bwrap` cannot create "
+            f"namespaces on this machine ({out.stderr.strip() or out.returncode}). Run as root "
+            "or allow unprivileged user namespaces (sysctl kernel.unprivileged_userns_clone=1); "
+            "in Docker, the container needs the default seccomp profile relaxed for unshare."
+        )
 
 
 def write_settings(home: Path, screen: tuple[int, int]) -> None:
@@ -181,6 +205,7 @@ class FileManager:
     def __init__(self, folder: str, display: str, x_socket: str,
                  launch_timeout_s: float = 20.0, query_timeout_s: float = 3.0):
         check_programs()
+        check_jail()
         self.folder = folder
         self.env = sandbox_env(folder, display)
         self.x_socket = x_socket
