@@ -231,12 +231,14 @@ class XInput:
             self._tap(code, shift)
 
     def windows(self) -> list[tuple[int, str, tuple[int, int, int, int]]]:
-        """Mapped top-level windows, bottom to top: ``(id, title, (x, y, w, h))``."""
+        """Mapped managed top-level windows, bottom to top: ``(id, title, (x, y, w, h))``."""
         out = []
         for w in self.root.query_tree().children:
             try:
                 attrs = w.get_attributes()
-                if attrs.map_state != self._X.IsViewable:
+                # Tooltips, menus and drag icons (override-redirect) are not windows to type
+                # into: focusing a row's tooltip would swallow the next key.
+                if attrs.map_state != self._X.IsViewable or attrs.override_redirect:
                     continue
                 g = w.get_geometry()
                 prop = w.get_full_property(self._net_wm_name, self._utf8)
