@@ -155,7 +155,7 @@ class FilesEnv(gym.Env):
         self._frame: np.ndarray | None = None
         self._cursor = (cfg.screen[0] // 2, cfg.screen[1] // 2)
         self._held = False
-        self._last_press = ((-100, -100), 0.0)
+        self._last_press = ((-100, -100), 0.0, -10)
         self._clicked = ""
         self._steps = 0
         self._restarts = 0
@@ -234,18 +234,20 @@ class FilesEnv(gym.Env):
             self._x.xlib.focus(wins[-1][0])
 
     def _space_presses(self, pos: tuple[int, int]) -> None:
-        """Wait out the double-click time before a press away from the last one.
+        """Wait out the double-click time before a press that is not a double click's second.
 
-        GTK pairs two presses within its double-click time even rows apart, and the folder
-        view then opens the *first* row (a file clicked three steps earlier). A hand cannot
-        click two rows 30 ms apart, so the env does not either; presses on the same spot
-        (a double click) are not delayed.
+        GTK pairs any two presses within its double-click time, even rows apart or across a
+        folder change, and the folder view then opens (or acts on) the *first* row: a file
+        clicked three steps earlier, the folder just left. A hand cannot click two rows 30 ms
+        apart, so the env does not either: only a press on the same spot in the very next
+        step (a double click) follows without the wait.
         """
-        (lx, ly), t = self._last_press
+        (lx, ly), t, step = self._last_press
         gap = time.monotonic() - t
-        if max(abs(pos[0] - lx), abs(pos[1] - ly)) > 5 and gap < DOUBLE_CLICK_MS / 1e3 + 0.02:
+        double = max(abs(pos[0] - lx), abs(pos[1] - ly)) <= 5 and step == self._steps - 1
+        if not double and gap < DOUBLE_CLICK_MS / 1e3 + 0.02:
             time.sleep(DOUBLE_CLICK_MS / 1e3 + 0.02 - gap)
-        self._last_press = (pos, time.monotonic())
+        self._last_press = (pos, time.monotonic(), self._steps)
 
     def _apply(self, op: Op, pos: tuple[int, int]) -> None:
         x = self._x.xlib
