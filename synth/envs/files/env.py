@@ -272,6 +272,11 @@ class FilesEnv(gym.Env):
             for _ in range(self.config.scroll_step):
                 x.click(4 if op.dy < 0 else 5)
         elif kind in ("key", "type"):
+            # A key right after a click is dropped by pcmanfm (F2 within ~250 ms of selecting a
+            # row opens no rename dialog; measured); keys wait out the double-click time too.
+            gap = time.monotonic() - self._last_press[1]
+            if gap < DOUBLE_CLICK_MS / 1e3 + 0.02:
+                time.sleep(DOUBLE_CLICK_MS / 1e3 + 0.02 - gap)
             self._focus_top()
             x.key(op.text) if kind == "key" else x.type(op.text)
 

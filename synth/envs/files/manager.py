@@ -89,7 +89,6 @@ places_unmounted=0
 GTK_SETTINGS = """[Settings]
 gtk-cursor-blink=false
 gtk-enable-animations=false
-gtk-enable-tooltips=false
 gtk-font-name=DejaVu Sans 11
 gtk-recent-files-enabled=false
 gtk-double-click-time={double_click_ms}
