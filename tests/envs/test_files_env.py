@@ -161,6 +161,23 @@ def test_open_a_folder_and_go_back_up(make_env):
     assert info["folder"] == ""
 
 
+def test_click_then_key_and_double_click_reach_pcmanfm(make_env):
+    env = make_env("FilesEnv-Rename-L0-v0")
+    _, info = env.reset(seed=10000)
+    _act(env, "click")
+    info = _act(env, "key:F2")  # sent at once, pcmanfm would drop it: the env spaces it
+    for _ in range(5):
+        if info["dialog"]:
+            break
+        info = _act(env, "release")
+    assert info["dialog"] == "Rename File"
+    env2 = make_env("FilesEnv-Open-L0-v0")
+    _, info = env2.reset(seed=2)
+    _act(env2, "click")
+    info = _act(env2, "click")  # same spot, very next step: a double click opens the folder
+    assert info["folder"] == info["goal"]["source"] and info["is_success"]
+
+
 @pytest.mark.parametrize("env_id", ["FilesEnv-Open-L3-v0", "FilesEnv-Select-L3-v0",
                                     "FilesEnv-Copy-L2-v0", "FilesEnv-Move-L1-v0",
                                     "FilesEnv-Rename-L2-v0", "FilesEnv-Delete-L2-v0",
