@@ -383,7 +383,9 @@ class FilesEnv(gym.Env):
         self._settle()
         t2 = time.perf_counter()
         view = self._read() if self._fm.alive() else View()
-        if not view.ok:
+        # Checked again after the read: a pcmanfm killed just before the step can still look
+        # alive at its start, and the reader can answer from its cache of the dead window.
+        if not view.ok or not self._fm.alive():
             why = "pcmanfm died" if not self._fm.alive() else "pcmanfm stopped answering"
             view = self._restart(f"{why} (after {op.name}, dialog {old_view.dialog!r})")
         t3 = time.perf_counter()
