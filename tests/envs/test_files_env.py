@@ -288,13 +288,16 @@ def test_instances_side_by_side_see_only_their_own_sandbox(make_env):
     tree_b = snapshot(ub.home)
     # A types B's sandbox path (on the host) into its location bar: it does not exist in A.
     a2 = make_env("FilesEnv-Delete-L0-v0", keys=("Enter", "Escape", "ctrl+l", str(ub.home)))
-    a2.reset(seed=0)
+    a2.reset(seed=1)  # another tree than B's, so a listing of B's names would be B's
+    own = {p for p in snapshot(a2.unwrapped.home) if "/" not in p}
+    b_top = {p for p in tree_b if "/" not in p}
+    assert b_top - own
     _act(a2, "key:ctrl+l")
     _act(a2, f"type:{ub.home}")
     info = _act(a2, "key:Enter")
     # pcmanfm may show the typed path in its path bar, but the folder is not there: nothing
-    # of B's is listed.
-    assert not set(info["items"]) & {p for p in tree_b if "/" not in p}
+    # of B's is listed (A2 may still list its own home).
+    assert not (set(info["items"]) & b_top) - own
     # A deletes its goal file; B's identical file stays.
     _act(a, "click")
     info = _act(a, "key:Delete")
