@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 $(BIN)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -c constraints.txt -e ".[browser,dev,vizdoom]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[browser,files,dev,vizdoom]"
 	$(MAKE) procgen
 	touch $@
 
@@ -25,7 +25,7 @@ PROCGEN := procgen2 gym3 gym cffi pycparser imageio
 procgen:  ## Procgen heist/coinrun: procgen2 and gym3 installed without their stale pins
 	$(BIN)/pip install -q --no-deps -c constraints.txt $(PROCGEN)
 
-system:  ## Debian packages for the real-component tests (Chromium, Xvfb)
+system:  ## Debian packages for the real-component tests (Chromium, Xvfb, pcmanfm)
 	bash scripts/install-system.sh
 
 quick: setup  ## the main job: the whole synthesis chain at small budgets, ending in reports/quick/REPORT.md

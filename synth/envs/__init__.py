@@ -5,6 +5,7 @@
 * :mod:`synth.envs.vizdoom`: ViZDoom scenarios as Section 5.7 sees them (``synth/Vizdoom*-v0``);
 * :mod:`synth.envs.procgen`: Procgen heist and coinrun over gym3 (``synth/Procgen*-v0``);
 * :mod:`synth.envs.browser`: BrowserEnv, a real Chromium (``BrowserEnv-*``);
+* :mod:`synth.envs.files`: FilesEnv, a real pcmanfm on its own Xvfb display (``FilesEnv-*``);
 * :mod:`synth.envs.common`: pointer, fovea and action code shared by the interface envs.
 
 >>> import gymnasium as gym, synth.envs
@@ -51,6 +52,31 @@ BROWSER_VARIANTS: dict[str, dict] = {
 }
 
 
+_FILES = "synth.envs.files.env:FilesEnv"
+
+#: FilesEnv task names and their levels, as they appear in the registered ids.
+FILES_LEVELS: dict[str, int] = {
+    "Open": 4, "Select": 4, "Copy": 3, "Move": 3, "Rename": 3, "Delete": 3, "Mkdir": 2, "Find": 2,
+}
+
+#: Registered FilesEnv ids and the kwargs each fixes (any can be overridden in ``make``).
+FILES_VARIANTS: dict[str, dict] = {
+    "FilesEnv-v0": {"task": "open", "level": 1},
+    "FilesEnv-Zoomed-v0": {"task": "open", "level": 1, "observation_mode": "zoomed"},
+    "FilesEnv-Both-v0": {"task": "open", "level": 1, "observation_mode": "both"},
+    "FilesEnv-Absolute-v0": {"task": "open", "level": 1, "action_mode": "absolute"},
+    **{
+        f"FilesEnv-{task}-L{level}-v0": {
+            "task": task.lower(),
+            "level": level,
+            "observation_mode": "zoomed",
+        }
+        for task, n in FILES_LEVELS.items()
+        for level in range(n)
+    },
+}
+
+
 def register_envs() -> list[str]:
     """Register every environment variant with Gymnasium (idempotent).
 
@@ -63,7 +89,11 @@ def register_envs() -> list[str]:
         # Episode length is the env's own (``max_steps``): it reports ``truncated`` itself, so
         # no TimeLimit wrapper is stacked on top.
         gym.register(id=env_id, entry_point=_BROWSER, kwargs=dict(kwargs), nondeterministic=True)
-    return [*register_teacher_envs(), *register_vizdoom_envs(), *register_procgen_envs(), *BROWSER_VARIANTS]
+    for env_id, kwargs in FILES_VARIANTS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=_FILES, kwargs=dict(kwargs), nondeterministic=True)
+    return [*register_teacher_envs(), *register_vizdoom_envs(), *register_procgen_envs(), *BROWSER_VARIANTS,
+            *FILES_VARIANTS]
 
 
 register_envs()
