@@ -78,12 +78,15 @@ def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 def save_state_dict(path: str | os.PathLike, state: dict) -> Path:
-    """Save a torch state dict (tensors only)."""
+    """Save a torch state dict (tensors only), atomically: written beside and renamed into place,
+    so a process killed mid-write leaves the previous file (a checkpoint stays loadable)."""
     import torch
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(state, path)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
     return path
 
 

@@ -284,7 +284,7 @@ METHODS = {"soft": "Soft MoE", "topk": "Soft top-k", "hard": "Hard routing"}
 
 
 def _rows(runs: dict[str, Run]) -> dict[str, list[Run]]:
-    from synth.report.core import SEED_SUFFIX
+    from synth.finetune.report import SEED_SUFFIX
 
     rows: dict[str, list[Run]] = {}
     for name, run in runs.items():
