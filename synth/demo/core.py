@@ -12,7 +12,7 @@ import numpy as np
 
 from synth.graph import RETURN, PolicyGraph, Return, RouterUnit, Unit
 
-LEFT, RIGHT, FORWARD, PICKUP, TOGGLE = 0, 1, 2, 3, 5
+LEFT, RIGHT, FORWARD, PICKUP, TOGGLE, DONE = 0, 1, 2, 3, 5, 6  # DONE: MiniGrid's no-op
 DIRS = [(1, 0), (0, 1), (-1, 0), (0, -1)]  # MiniGrid agent_dir 0..3: right, down, left, up
 
 
@@ -68,13 +68,31 @@ def step_towards(env, target: tuple[int, int], adjacent: bool) -> int | None:
     return RIGHT if (want - facing) % 4 == 1 else LEFT
 
 
-class FetchKey(Unit):
-    """Walk to the key and pick it up; returns with effect_achieved once carrying it."""
+class _Scripted(Unit):
+    """A scripted unit: :meth:`_plan` says what to do; a Return refused by k_min waits.
+
+    When the executor refuses an early Return (the invocation has run fewer than k_min
+    steps), the unit is asked once more with ``ctx.return_refused``: it then spends the step
+    on MiniGrid's no-op and returns again on a later step, once k_min allows it.
+    """
 
     def __init__(self, env):
         self.env = env
 
     def _decide(self, obs, ctx):
+        decision = self._plan()
+        if isinstance(decision, Return) and ctx.return_refused:
+            return DONE
+        return decision
+
+    def _plan(self):
+        raise NotImplementedError
+
+
+class FetchKey(_Scripted):
+    """Walk to the key and pick it up; returns with effect_achieved once carrying it."""
+
+    def _plan(self):
         env = self.env.unwrapped
         if env.carrying is not None and env.carrying.type == "key":
             return Return(effect_achieved=True)
@@ -85,13 +103,10 @@ class FetchKey(Unit):
         return PICKUP if action is None else action
 
 
-class OpenDoor(Unit):
+class OpenDoor(_Scripted):
     """Walk to the locked door and toggle it open with the key."""
 
-    def __init__(self, env):
-        self.env = env
-
-    def _decide(self, obs, ctx):
+    def _plan(self):
         env = self.env.unwrapped
         pos, door = _find(env.grid, "door")
         if door is None or door.is_open:
@@ -100,13 +115,10 @@ class OpenDoor(Unit):
         return TOGGLE if action is None else action
 
 
-class ReachGoal(Unit):
+class ReachGoal(_Scripted):
     """Walk onto the goal square."""
 
-    def __init__(self, env):
-        self.env = env
-
-    def _decide(self, obs, ctx):
+    def _plan(self):
         env = self.env.unwrapped
         pos, _ = _find(env.grid, "goal")
         action = step_towards(env, pos, adjacent=False)
