@@ -341,13 +341,24 @@ class BrowserEnv(gym.Env):
 
     # ------------------------------------------------------------------ the step's exchange
 
+    #: Click in one driver call (``mouse.click``: move, down, up) instead of a move, a down
+    #: and an up, each a round trip (``bench/bench_browser.py ab`` measures both paths).
+    merged_click: bool = True
+
     def _apply(self, op: Op, pos: tuple[int, int]) -> None:
         page = self._chromium.page
         mouse = page.mouse
-        if pos != self._cursor or op.kind == "move":
+        kind = op.kind
+        if kind == "click" and self.merged_click:
+            if self._held:
+                mouse.up()
+                self._held = False
+            mouse.click(pos[0], pos[1])
+            self._cursor = pos
+            return
+        if pos != self._cursor or kind == "move":
             mouse.move(pos[0], pos[1])
             self._cursor = pos
-        kind = op.kind
         if kind == "click":
             if self._held:
                 mouse.up()
