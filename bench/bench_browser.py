@@ -4,13 +4,15 @@
     python bench/bench_browser.py agents [--episodes 50] [--levels 0 1 2 3 4]
     python bench/bench_browser.py ppo    [--timesteps 30000] [--n-envs 4]
     python bench/bench_browser.py replot [--level 0]   # curve vs agents.csv's random agent
+    python bench/bench_browser.py miniwob [--episodes 50] [--tasks click-test ...]
 
 ``speed`` prints steps/s for one instance in each observation mode (cursor nudges, the
 commonest action, and a random action mix) with the per-step split (action, events,
 screenshot, observe), then the total steps/s of 1, 2 and 4 instances side by side in an
 ``AsyncVectorEnv``. ``agents`` measures the random and scripted agents' success on the form
 task. ``ppo`` trains SB3 PPO (CnnPolicy, zoomed 96x96) on the easiest form level and plots
-its success against the random agent's. Every command writes CSV (and PNG) under ``--out``,
+its success against the random agent's. ``miniwob`` runs ``check_env`` on every
+``BrowserEnv-MiniWoB-*`` id and measures the random and scripted agents on each. Every command writes CSV (and PNG) under ``--out``,
 each file with ``<file>.provenance.json`` beside it (command, commit, packages, machine, date).
 """
 
@@ -118,6 +120,53 @@ def cmd_agents(args) -> None:
         finally:
             env.close()
     _write(args.out / "agents.csv", rows)
+
+
+def cmd_miniwob(args) -> None:
+    """check_env on every MiniWoB++ id, then random- and scripted-agent success on each."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    from synth.envs import MINIWOB_NAMES
+    from synth.envs.browser.agents import RandomAgent, run_episode
+    from synth.envs.browser.miniwob import MINIWOB_TASKS, MiniWoBScriptedAgent
+
+    rows = []
+    names = args.tasks or list(MINIWOB_NAMES)
+    for name in names:
+        env_id = f"BrowserEnv-MiniWoB-{name}-v0"
+        env = gym.make(env_id)
+        t = time.perf_counter()
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                check_env(env.unwrapped)
+            check = "pass" if not caught else "warnings: " + "; ".join(str(w.message) for w in caught)
+            agent = RandomAgent(env, seed=0)  # one agent: its action stream runs across episodes
+            rnd = [run_episode(env, agent, seed=20_000 + s) for s in range(args.episodes)]
+            scripted = [run_episode(env, MiniWoBScriptedAgent(env), seed=30_000 + s)
+                        for s in range(args.scripted_episodes)]
+        finally:
+            env.close()
+        row = {
+            "env_id": env_id, "family": MINIWOB_TASKS[name].family, "check_env": check,
+            "max_steps": MINIWOB_TASKS[name].max_steps, "episodes": args.episodes,
+            "random_success": float(np.mean([r["success"] for r in rnd])),
+            "random_return": float(np.mean([r["return"] for r in rnd])),
+            "random_steps": float(np.mean([r["steps"] for r in rnd])),
+            "scripted_episodes": args.scripted_episodes,
+            "scripted_success": float(np.mean([r["success"] for r in scripted])) if scripted else float("nan"),
+            "scripted_return": float(np.mean([r["return"] for r in scripted])) if scripted else float("nan"),
+            "restarts": int(sum(len(r["warnings"]) for r in rnd + scripted)),
+            "wall_s": time.perf_counter() - t,
+        }
+        rows.append(row)
+        print(f"{env_id:40s} check_env {check:4s}  random success {row['random_success']:.2f} "
+              f"(return {row['random_return']:+.2f}, {row['random_steps']:.1f} steps)  scripted "
+              f"{row['scripted_success']:.2f} (return {row['scripted_return']:+.2f})  {row['wall_s']:.0f} s",
+              flush=True)
+        _write(args.out / "miniwob.csv", rows)  # after every task: a partial run keeps its rows
 
 
 def cmd_ppo(args) -> None:
@@ -266,6 +315,10 @@ def main(argv=None) -> int:
     a = sub.add_parser("agents")
     a.add_argument("--episodes", type=int, default=50)
     a.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    m = sub.add_parser("miniwob")
+    m.add_argument("--episodes", type=int, default=50)
+    m.add_argument("--scripted-episodes", type=int, default=10)
+    m.add_argument("--tasks", nargs="*", default=None, help="MiniWoB++ page names (default: all)")
     o = sub.add_parser("ppo")
     o.add_argument("--timesteps", type=int, default=30_000)
     o.add_argument("--n-envs", type=int, default=4)
@@ -279,7 +332,8 @@ def main(argv=None) -> int:
     r.add_argument("--random-source", default="given on the command line")
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo, "replot": cmd_replot}[args.cmd](args)
+    {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo, "replot": cmd_replot,
+     "miniwob": cmd_miniwob}[args.cmd](args)
     return 0
 
 

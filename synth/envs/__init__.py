@@ -51,6 +51,22 @@ BROWSER_VARIANTS: dict[str, dict] = {
     },
 }
 
+#: MiniWoB++ pages of the ``miniwob`` package (``synth.envs.browser.miniwob.MINIWOB_TASKS``):
+#: the 160 x 210 task area as the full frame, 8 px nudges.
+MINIWOB_NAMES: tuple[str, ...] = (
+    "click-test", "click-test-2", "click-button", "click-link", "click-button-sequence",
+    "click-dialog", "click-dialog-2", "click-tab", "click-collapsible", "click-checkboxes",
+    "click-option", "click-widget", "focus-text", "focus-text-2", "enter-text", "enter-password",
+    "login-user",
+)
+BROWSER_VARIANTS.update({
+    f"BrowserEnv-MiniWoB-{name}-v0": {
+        "task": "miniwob", "miniwob_task": name, "viewport": (160, 210), "full_size": (160, 210),
+        "observation_mode": "full", "cursor_step": 8,
+    }
+    for name in MINIWOB_NAMES
+})
+
 
 _FILES = "synth.envs.files.env:FilesEnv"
 

@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 from synth.envs.browser.chromium import DEFAULT_EXECUTABLE
 from synth.envs.browser.sites import DOMAIN_NAMES
-from synth.envs.browser.tasks import TASKS
+from synth.envs.browser.tasks import TASK_NAMES
 from synth.envs.common import ACTION_MODES, OBSERVATION_MODES, check_choice
 from synth.errors import ConfigError, did_you_mean
 
@@ -34,7 +34,18 @@ class BrowserEnvConfig:
     """Everything a BrowserEnv instance is built from (the kwargs of ``gymnasium.make``)."""
 
     task: str = "explore"
-    """``explore``, ``form``, ``navigate`` or ``select`` (see :mod:`synth.envs.browser.tasks`)."""
+    """``explore``, ``form``, ``navigate``, ``select`` (see :mod:`synth.envs.browser.tasks`) or
+    ``miniwob`` (:mod:`synth.envs.browser.miniwob`)."""
+    miniwob_task: str = "click-test"
+    """The MiniWoB++ page when ``task="miniwob"`` (a key of ``MINIWOB_TASKS``)."""
+    miniwob_clock: Literal["steps", "wall"] = "steps"
+    """MiniWoB++ episode clock: ``steps`` (``max_steps`` is the time limit) or the page's ``wall``
+    clock (10 s)."""
+    miniwob_reward: Literal["page", "raw", "binary"] = "page"
+    """MiniWoB++ reward: the ``page``'s (time-scaled), its ``raw`` reward, or ``binary`` (+1/-1)."""
+    utterance_in_obs: bool = False
+    """Add the page's instruction to the observation (a ``Dict`` with a ``Text`` ``utterance``);
+    MiniWoB++ tasks only."""
     level: int = 0
     """Difficulty level of the task (0 is the easiest)."""
     observation_mode: Literal["full", "zoomed", "both"] = "full"
@@ -93,12 +104,20 @@ class BrowserEnvConfig:
     """``rgb_array`` or None."""
 
     def __post_init__(self):
-        check_choice("task", self.task, tuple(TASKS))
+        check_choice("task", self.task, TASK_NAMES)
         check_choice("observation_mode", self.observation_mode, OBSERVATION_MODES)
         check_choice("action_mode", self.action_mode, ACTION_MODES)
         if self.render_mode is not None:
             check_choice("render_mode", self.render_mode, ("rgb_array",))
         check_choice("screenshot_format", self.screenshot_format, ("jpeg", "png"))
+        if self.task == "miniwob":
+            from synth.envs.browser.miniwob import MINIWOB_CLOCKS, MINIWOB_REWARDS, MINIWOB_TASKS
+
+            check_choice("miniwob_task", self.miniwob_task, tuple(MINIWOB_TASKS))
+            check_choice("miniwob_clock", self.miniwob_clock, MINIWOB_CLOCKS)
+            check_choice("miniwob_reward", self.miniwob_reward, MINIWOB_REWARDS)
+        elif self.utterance_in_obs:
+            raise ConfigError("utterance_in_obs needs task='miniwob' (only MiniWoB++ pages have an utterance).")
         for name in ("viewport", "full_size", "fovea_size"):
             v = getattr(self, name)
             if len(v) != 2 or any(int(x) < 8 for x in v):

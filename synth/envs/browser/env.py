@@ -67,6 +67,10 @@ class _Deadline:
 _NO_CLICK = {"text": "", "tag": "", "rect": [0, 0, 0, 0], "href": ""}
 _NO_FOCUS = {"tag": "", "name": ""}
 
+#: The ``utterance`` of ``utterance_in_obs``: printable ASCII, at most this many characters.
+UTTERANCE_MAX = 256
+UTTERANCE_CHARSET = "".join(chr(c) for c in range(32, 127))
+
 
 class BrowserEnv(gym.Env):
     """A real Chromium, its own multi-site local web, and tasks on it.
@@ -167,8 +171,12 @@ class BrowserEnv(gym.Env):
     def __init__(self, **kwargs: Any):
         self.config = cfg = BrowserEnvConfig.from_kwargs(**kwargs)
         self.render_mode = cfg.render_mode
+        extra = {}
+        if cfg.task == "miniwob":
+            extra = {"miniwob_task": cfg.miniwob_task, "clock": cfg.miniwob_clock,
+                     "reward": cfg.miniwob_reward}
         self.task = make_task(cfg.task, cfg.level, min_scroll_px=cfg.min_scroll_px,
-                              min_selection_chars=cfg.min_selection_chars)
+                              min_selection_chars=cfg.min_selection_chars, **extra)
         keys = cfg.keys if cfg.keys is not None else self.task.keys
         self.codec = ActionCodec.build(
             cfg.action_mode, cfg.viewport, cfg.cursor_step, cfg.scroll_step, keys, cfg.absolute_grid
@@ -177,9 +185,19 @@ class BrowserEnv(gym.Env):
         self.observation_space = observation_space(
             cfg.observation_mode, cfg.full_size, cfg.fovea_size
         )
+        if cfg.utterance_in_obs:
+            images = self.observation_space
+            if not isinstance(images, gym.spaces.Dict):
+                images = gym.spaces.Dict({cfg.observation_mode: images})
+            self.observation_space = gym.spaces.Dict(
+                {**images.spaces, "utterance": gym.spaces.Text(UTTERANCE_MAX, charset=UTTERANCE_CHARSET)}
+            )
         self.max_steps = cfg.max_steps or self.task.max_steps
+        self.task.horizon = self.max_steps
         self.weights = cfg.weights()
         self._start_folder, self._start_path = self._local_start(cfg.start_url)
+        if self._start_folder is None and self.task.static_folder is not None:
+            self._start_folder = Path(self.task.static_folder)
 
         self._web = generate_web(0, cfg.n_domains, cfg.pages_per_domain)
         self.server = LocalWebServer(self._web, folder=self._start_folder)
@@ -337,6 +355,7 @@ class BrowserEnv(gym.Env):
         self._focus: dict | None = None
         self._scroll = (0, 0)
         self._url = "about:blank"
+        self._page_state: dict | None = None
         self._blocked_episode_start = len(self._blocked)
 
     # ------------------------------------------------------------------ the step's exchange
@@ -378,7 +397,7 @@ class BrowserEnv(gym.Env):
         elif kind == "key":
             page.keyboard.press(op.text)
         elif kind == "type":
-            page.keyboard.insert_text(op.text)
+            page.keyboard.insert_text(self.task.resolve_text(op.text))
 
     def _drain(self, after_frames: bool = False) -> dict | None:
         """Pull the page's accumulated state; ``{"navigating": True}`` if a navigation won."""
@@ -465,6 +484,10 @@ class BrowserEnv(gym.Env):
             zoomed = foveate(frame, x, y, zw, zh)
             draw_cursor(zoomed, zw // 2, zh // 2, self._held)
             obs["zoomed"] = zoomed
+        if cfg.utterance_in_obs:
+            text = (self._page_state or {}).get("utterance", "")
+            obs["utterance"] = "".join(c for c in text if c in UTTERANCE_CHARSET)[:UTTERANCE_MAX]
+            return obs
         if cfg.observation_mode == "both":
             return obs
         return obs[cfg.observation_mode]
@@ -512,13 +535,20 @@ class BrowserEnv(gym.Env):
         self._steps = 0
         self._events.clear()
         cursor_rng = rng.integers(0, 2**31, size=2)
+        episode = self._episode
+        # The task's start script belongs to its own page, not to a page reset(start=...) opens.
+        page_start = not seen and not (isinstance(start, str) and start != "seen")
 
         def go():
             page = self._chromium.page
             if self._held:
                 page.mouse.up()
                 self._held = False
-            page.goto(start_url, wait_until="domcontentloaded")
+            page.goto(start_url, wait_until=episode.wait_until)
+            if episode.start_script and page_start:
+                started = page.evaluate(episode.start_script, episode.start_arg)
+                if isinstance(started, dict) and started.get("error"):
+                    raise ConfigError(f"{start_url}: {started['error']}")
             drains = [self._drain()]
             self._cursor = self._cursor_start(self._episode.cursor, cursor_rng)
             page.mouse.move(*self._cursor)
@@ -570,8 +600,10 @@ class BrowserEnv(gym.Env):
             loads, url = self._loads, page.url
             t0 = time.perf_counter()
             self._apply(op, pos)
+            if self._steps >= self.max_steps and self.task.timeout_script:
+                page.evaluate(self.task.timeout_script)
             t1 = time.perf_counter()
-            quiet = op.kind == "move" and not self._held
+            quiet = op.kind == "move" and not self._held and self.task.quiet_moves
             drains, navigated = self._sync_events(loads, url, op.kind == "scroll", quiet)
             t2 = time.perf_counter()
             frame = self._capture()
@@ -584,8 +616,12 @@ class BrowserEnv(gym.Env):
         if self._restarts != restarts:
             # The browser was replaced: put it back on the page the episode was on.
             def recover():
-                self._chromium.page.goto(self._url if self._url.startswith("http") else self._episode.start_url,
-                                         wait_until="domcontentloaded")
+                ep = self._episode
+                url = self._url if self._url.startswith("http") else ep.start_url
+                self._chromium.page.goto(url, wait_until=ep.wait_until)
+                if ep.start_script and page_key(url) == page_key(ep.start_url):
+                    # The page's own episode state died with it: start the same instance again.
+                    self._chromium.page.evaluate(ep.start_script, ep.start_arg)
                 self._chromium.page.mouse.move(*self._cursor)
                 return [self._drain()], True, self._capture()
 
@@ -638,6 +674,8 @@ class BrowserEnv(gym.Env):
             self._hover = (d.get("hover") or {}).get("href")
             self._focus = d.get("focus")
             self._scroll = tuple(int(v) for v in d.get("scroll", (0, 0)))
+            if d.get("page") is not None:
+                self._page_state = d["page"]
         if drains:
             self._url = drains[-1]["url"]
         for e in self._events:
@@ -689,6 +727,7 @@ class BrowserEnv(gym.Env):
             "blocked_urls": blocked[-10:],
             "warning": warning or "",
             "restarts": self._restarts,
+            **self.task.page_info(self._page_state),
         }
         return info
 

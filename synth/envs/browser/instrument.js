@@ -162,6 +162,8 @@
         selection: null,
         links: null,
         focus: null,
+        // A page that keeps its own state (a MiniWoB++ task's reward) exposes it here.
+        page: typeof window.__synthPageState === "function" ? window.__synthPageState() : null,
       };
       state.lastX = x;
       state.lastY = y;

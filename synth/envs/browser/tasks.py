@@ -82,6 +82,11 @@ class Episode:
     start_url: str
     cursor: CursorStart = field(default_factory=CursorStart)
     goal: dict[str, Any] = field(default_factory=dict)
+    wait_until: str = "domcontentloaded"
+    """Playwright load state the reset waits for (``load`` for a page that starts on onload)."""
+    start_script: str | None = None
+    """JavaScript function the env evaluates (with ``start_arg``) once the page has loaded."""
+    start_arg: Any = None
 
 
 @dataclass(frozen=True)
@@ -123,6 +128,13 @@ class Task:
 
     name: ClassVar[str] = "task"
     LEVELS: ClassVar[tuple[dict[str, Any], ...]] = ({},)
+    #: Whether a cursor nudge with no button held may skip the step's drain (nothing it could
+    #: change is read from the page but the hovered link, which the page pushes).
+    quiet_moves: ClassVar[bool] = True
+    #: JavaScript the env evaluates on the episode's last step, before the drain (or None).
+    timeout_script: str | None = None
+    #: A folder the env's local web serves under ``local.synth.test`` (or None).
+    static_folder = None
 
     def __init__(self, level: int = 0, *, min_scroll_px: int = 100, min_selection_chars: int = 20):
         if not isinstance(level, (int, np.integer)) or not 0 <= level < len(self.LEVELS):
@@ -153,6 +165,14 @@ class Task:
     def evaluate(self, info: dict[str, Any], submissions: list[Submission]) -> Outcome:
         """Judge the step from its info dict and the server's submissions."""
         raise NotImplementedError
+
+    def resolve_text(self, text: str) -> str:
+        """The string a ``type`` action types for a vocabulary entry (the entry itself)."""
+        return text
+
+    def page_info(self, state: dict | None) -> dict[str, Any]:
+        """Task-specific info keys from the page's state (``window.__synthPageState()``)."""
+        return {}
 
     def begin(self, info: dict[str, Any]) -> None:
         """Start an episode's reward bookkeeping on its first page, which earns nothing.
@@ -381,20 +401,29 @@ class SelectTask(Task):
 TASKS: dict[str, type[Task]] = {
     t.name: t for t in (ExploreTask, FormTask, NavigateTask, SelectTask)
 }
+#: Every task name: :data:`TASKS` and ``miniwob`` (:mod:`synth.envs.browser.miniwob`, which
+#: builds on this module).
+TASK_NAMES: tuple[str, ...] = (*TASKS, "miniwob")
 
 
 def make_task(name: str, level: int = 0, **options: Any) -> Task:
     """Instantiate a task by name.
 
     Args:
-        name: A key of :data:`TASKS`.
+        name: One of :data:`TASK_NAMES`.
         level: Difficulty level.
-        **options: Reward thresholds (``min_scroll_px``, ``min_selection_chars``).
+        **options: Reward thresholds (``min_scroll_px``, ``min_selection_chars``); for
+            ``miniwob`` also ``miniwob_task``, ``clock`` and ``reward``.
 
     Raises:
         ConfigError: unknown name (with the closest valid one) or level.
     """
-    check_choice("task", name, tuple(TASKS))
+    check_choice("task", name, TASK_NAMES)
+    if name == "miniwob":
+        from synth.envs.browser.miniwob import MiniWoBTask
+
+        return MiniWoBTask(level, **options)
+    options = {k: v for k, v in options.items() if not k.startswith("miniwob_") and k not in ("clock", "reward")}
     return TASKS[name](level, **options)
 
 
@@ -407,6 +436,7 @@ __all__ = [
     "Outcome",
     "SelectTask",
     "TASKS",
+    "TASK_NAMES",
     "Task",
     "make_task",
     "page_html",
