@@ -13,7 +13,9 @@ process). It reports:
 * ``hangs``: vector steps that took longer than ``step_timeout_s`` (the step deadline), and
   the longest step;
 * ``leaked_processes``: processes started by this soak still alive after ``close()`` (found
-  by an environment variable every child inherits), and profile folders left behind;
+  by an environment variable every child inherits, and for Chromium's helpers, which
+  overwrite theirs, by the soak's label in their profile folder's name), and profile folders
+  left behind;
 * ``escaped``: sockets of the instances' Chromium processes connected to anything but
   loopback (sampled every few seconds from ``/proc``), next to ``blocked_requests``, the
   requests the env refused (they never left the machine);
@@ -60,8 +62,13 @@ phone home</button>
 </body></html>"""
 
 
-def _tagged_pids(tag_value: str) -> list[int]:
-    """Live processes (not this one) whose environment carries this soak's tag."""
+def _tagged_pids(tag_value: str, profile_prefix: str) -> list[int]:
+    """Live processes (not this one) this soak started.
+
+    Its Python workers, Playwright drivers and watchdogs carry the soak's tag in their
+    environment; Chromium's helpers overwrite theirs with their command line, which names
+    the instance's profile folder, whose name carries the soak's label.
+    """
     needle = f"{TAG}={tag_value}".encode()
     out = []
     for entry in os.listdir("/proc"):
@@ -70,11 +77,13 @@ def _tagged_pids(tag_value: str) -> list[int]:
         try:
             with open(f"/proc/{entry}/environ", "rb") as fh:
                 env = fh.read()
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                cmd = fh.read()
             with open(f"/proc/{entry}/stat", "rb") as fh:
                 state = fh.read().rsplit(b")", 1)[-1].split()[0]
         except (OSError, IndexError):
             continue
-        if needle in env.split(b"\0") and state != b"Z":
+        if state != b"Z" and (needle in env.split(b"\0") or profile_prefix.encode() in cmd):
             out.append(int(entry))
     return out
 
@@ -189,8 +198,12 @@ def main(argv=None) -> int:
     from synth.pipeline.store import provenance
 
     record = provenance()
+    from synth.envs.browser.chromium import LABEL_VARIABLE, profile_prefix
+
     tag_value = uuid.uuid4().hex
     os.environ[TAG] = tag_value  # every process started from here on inherits it
+    os.environ[LABEL_VARIABLE] = "soak" + tag_value[:10]  # in every profile folder's name
+    prefix = profile_prefix()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     site = Path(tempfile.mkdtemp(prefix="synth-soak-site-"))
     (site / "index.html").write_text(LEAKY_PAGE)
@@ -302,9 +315,9 @@ def main(argv=None) -> int:
                 stats["fatal_errors"].append(f"close: {type(exc).__name__}: {exc}")
     # After close: nothing started by the soak may be left.
     end = time.monotonic() + 15
-    while _tagged_pids(tag_value) and time.monotonic() < end:
+    while _tagged_pids(tag_value, prefix) and time.monotonic() < end:
         time.sleep(0.2)
-    leaked = _tagged_pids(tag_value)
+    leaked = _tagged_pids(tag_value, prefix)
     stats["leaked_processes"] = len(leaked)
     stats["leaked_kinds"] = sorted({_kind(q) for q in leaked})
     stats["profiles_left"] = sum(os.path.exists(p) for p in profiles_all)

@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import os
+import uuid
+
 import gymnasium as gym
 import pytest
 
 import synth.envs  # noqa: F401  (registers the ids)
+
+#: Set before any browser starts: every BrowserEnv this test session makes (in this process,
+#: a vector env's workers, a subprocess) names its profile folder with it, and every process
+#: of its Chromium carries that folder on its command line; so the leak checks
+#: (``test_browser_env.chromium_pids``) count this session's processes only, not another
+#: job's Chromium beside it.
+os.environ.setdefault("SYNTH_BROWSERENV_LABEL", "t" + uuid.uuid4().hex[:12])
 
 
 @pytest.fixture

@@ -23,6 +23,7 @@ from synth.envs.browser.agents import RandomAgent, ScriptedAgent, run_episode
 
 from synth.envs.browser._watchdog import instance_pids as profile_pids
 from synth.envs.browser.chromium import chromium_pids as _all_chromium_pids
+from synth.envs.browser.chromium import profile_prefix
 
 pytestmark = [pytest.mark.browser, pytest.mark.usefixtures("warm_driver")]
 
@@ -49,11 +50,13 @@ def local_site(tmp_path):
 
 
 def chromium_pids() -> set[int]:
-    """Chromium processes that no *other* live BrowserEnv instance owns.
+    """Chromium processes this test session started that no *other* live instance owns.
 
-    Other instances (a vector env in another test, a training run beside the suite) carry
-    their own profile folder on their command lines; anything else that appears and stays
-    would be a leak of the instance under test.
+    Only processes whose command line names a profile folder of this session count (its
+    label, ``conftest.py``): a Chromium of another job on the machine is none of ours, leaked
+    or not. Other instances of this session (a vector env in another test) carry their own
+    profile folder on their command lines; anything else that appears and stays would be a
+    leak of the instance under test.
     """
     out = set()
     for pid in _all_chromium_pids():
@@ -61,6 +64,8 @@ def chromium_pids() -> set[int]:
             with open(f"/proc/{pid}/cmdline", "rb") as fh:
                 cmd = fh.read()
         except OSError:
+            continue
+        if not started_by_this_session(cmd):
             continue
         for arg in cmd.split(b"\0"):
             if b"synth-browserenv-" in arg:
@@ -70,6 +75,11 @@ def chromium_pids() -> set[int]:
         else:
             out.add(pid)
     return out
+
+
+def started_by_this_session(cmd: bytes) -> bool:
+    """Whether a command line names a profile folder of this test session (``conftest.py``)."""
+    return profile_prefix().encode() in cmd
 
 
 _OURS: set[bytes] = set()
@@ -360,7 +370,8 @@ def test_close_leaves_no_process():
     env.reset(seed=0)
     profile = _track(env.unwrapped.profile_dir)
     assert len(profile_pids(profile)) >= 3  # browser, helpers, watchdog
-    assert chromium_pids() - before
+    # The leak check sees the instance's helpers too (their command lines name the profile).
+    assert len(chromium_pids() - before) == len(profile_pids(profile)) - 1  # not the watchdog
     env.close()
     env.close()  # twice is fine
     assert profile_pids(profile) == []

@@ -29,6 +29,23 @@ log = logging.getLogger(__name__)
 
 DEFAULT_EXECUTABLE = "/usr/bin/chromium"
 
+#: Environment variable whose value (letters and digits) goes into every profile folder's
+#: name, and so onto the command line of every Chromium process of the instance: a test
+#: session or a soak counts its own processes by it, not another job's Chromium beside it.
+LABEL_VARIABLE = "SYNTH_BROWSERENV_LABEL"
+
+
+def profile_prefix() -> str:
+    """``synth-browserenv-`` followed by ``$SYNTH_BROWSERENV_LABEL-`` when that is set.
+
+    >>> import os; os.environ[LABEL_VARIABLE] = "t0"; profile_prefix()
+    'synth-browserenv-t0-'
+    >>> del os.environ[LABEL_VARIABLE]; profile_prefix()
+    'synth-browserenv-'
+    """
+    label = "".join(c for c in os.environ.get(LABEL_VARIABLE, "") if c.isascii() and c.isalnum())
+    return f"synth-browserenv-{label}-" if label else "synth-browserenv-"
+
 #: Flags for a quiet, isolated, fast headless Chromium. ``--disable-gpu-vsync`` and
 #: ``--disable-frame-rate-limit`` let a screenshot follow an input event without waiting for
 #: the next 60 Hz frame (13 ms instead of 28 ms a capture, measured here).
@@ -148,7 +165,7 @@ class Chromium:
         self.proxy_port = proxy_port
         self.launch_timeout_s = launch_timeout_s
         self.extra_args = tuple(extra_args)
-        self.profile = tempfile.mkdtemp(prefix="synth-browserenv-")
+        self.profile = tempfile.mkdtemp(prefix=profile_prefix())
         self.context = None
         self.page = None
         self.cdp = None
