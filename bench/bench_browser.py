@@ -5,6 +5,7 @@
     python bench/bench_browser.py ppo    [--timesteps 30000] [--n-envs 4]
     python bench/bench_browser.py replot [--level 0]   # curve vs agents.csv's random agent
     python bench/bench_browser.py miniwob [--episodes 50] [--tasks click-test ...]
+    python bench/bench_browser.py ab     [--rounds 7]   # each change vs the old path, one run
 
 ``speed`` prints steps/s for one instance in each observation mode (cursor nudges, the
 commonest action, and a random action mix) with the per-step split (action, events,
@@ -12,7 +13,10 @@ screenshot, observe), then the total steps/s of 1, 2 and 4 instances side by sid
 ``AsyncVectorEnv``. ``agents`` measures the random and scripted agents' success on the form
 task. ``ppo`` trains SB3 PPO (CnnPolicy, zoomed 96x96) on the easiest form level and plots
 its success against the random agent's. ``miniwob`` runs ``check_env`` on every
-``BrowserEnv-MiniWoB-*`` id and measures the random and scripted agents on each. Every command writes CSV (and PNG) under ``--out``,
+``BrowserEnv-MiniWoB-*`` id and measures the random and scripted agents on each. ``ab``
+measures each speed change against the old path in one run (interleaved rounds, medians):
+the zoomed frame from a screenshot clip vs cropped from the full shot, a click in one driver
+call vs three; then 4 instances side by side. Every command writes CSV (and PNG) under ``--out``,
 each file with ``<file>.provenance.json`` beside it (command, commit, packages, machine, date).
 """
 
@@ -65,24 +69,29 @@ def bench_single(mode: str, steps: int, policy: str) -> dict:
             "steps": steps, "seconds": dt, "steps_per_s": steps / dt, **_split(infos)}
 
 
-def bench_vector(n: int, steps: int, mode: str = "zoomed") -> dict:
+def bench_vector(n: int, steps: int, mode: str = "zoomed", policy: str = "nudge") -> dict:
     from gymnasium.vector import AsyncVectorEnv
 
     venv = AsyncVectorEnv(
         [lambda: gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9) for _ in range(n)]
     )
     rng = np.random.default_rng(0)
+    venv.action_space.seed(0)
+
+    def act():
+        return rng.integers(8, size=n) if policy == "nudge" else venv.action_space.sample()
+
     try:
         venv.reset(seed=list(range(n)))
         for _ in range(5):
-            venv.step(rng.integers(8, size=n))
+            venv.step(act())
         t = time.perf_counter()
         for _ in range(steps):
-            venv.step(rng.integers(8, size=n))
+            venv.step(act())
         dt = time.perf_counter() - t
     finally:
         venv.close()
-    return {"bench": "vector", "mode": mode, "policy": "nudge", "instances": n,
+    return {"bench": "vector", "mode": mode, "policy": policy, "instances": n,
             "steps": steps * n, "seconds": dt, "steps_per_s": steps * n / dt}
 
 
@@ -120,6 +129,102 @@ def cmd_agents(args) -> None:
         finally:
             env.close()
     _write(args.out / "agents.csv", rows)
+
+
+def _capture_variants(u) -> dict:
+    """Ways to get the zoomed frame: the full shot cropped (the env's path) or a clip."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    from synth.envs.common import foveate
+
+    def grab(params):
+        data = u._chromium.cdp.send("Page.captureScreenshot", params)["data"]
+        img = Image.open(io.BytesIO(base64.b64decode(data)))
+        return np.asarray(img.convert("RGB"))
+
+    def full(fmt):
+        def f(x, y):
+            p = {"format": fmt, "optimizeForSpeed": True, **({"quality": 90} if fmt == "jpeg" else {})}
+            return foveate(grab(p), x, y, 96, 96)
+        return f
+
+    def clip(fmt):
+        def f(x, y):
+            w, h = u.config.viewport
+            left, top = x - 48, y - 48
+            x0, y0, x1, y1 = max(left, 0), max(top, 0), min(left + 96, w), min(top + 96, h)
+            sx, sy = u._scroll
+            p = {"format": fmt, "optimizeForSpeed": True, **({"quality": 90} if fmt == "jpeg" else {}),
+                 "clip": {"x": x0 + sx, "y": y0 + sy, "width": x1 - x0, "height": y1 - y0, "scale": 1}}
+            out = np.zeros((96, 96, 3), np.uint8)
+            out[y0 - top:y1 - top, x0 - left:x1 - left] = grab(p)
+            return out
+        return f
+
+    return {"full_jpeg_crop": full("jpeg"), "clip_jpeg": clip("jpeg"),
+            "full_png_crop": full("png"), "clip_png": clip("png")}
+
+
+def cmd_ab(args) -> None:
+    """Each change against the old path, in one run, interleaved rounds, medians."""
+    rows = []
+    print(f"load before: {open('/proc/loadavg').read().strip()}", flush=True)
+    # 1. Captures: the zoomed frame from a clip vs from the full shot (same page, same env).
+    env = gym.make("BrowserEnv-v0", observation_mode="zoomed", max_steps=10**9)
+    env.reset(seed=0)
+    u = env.unwrapped
+    variants = _capture_variants(u)
+    points = [(320, 240), (10, 5), (630, 470), (200, 100)]
+    same = {name: all(np.array_equal(variants["full_png_crop"](x, y), variants[name](x, y))
+                      for x, y in points) for name in variants}
+    times = {k: [] for k in variants}
+    for _ in range(args.rounds):
+        for name, fn in variants.items():
+            t = time.perf_counter()
+            for i in range(args.captures):
+                x, y = points[i % len(points)]
+                u._chromium.page.mouse.move(x, y)
+                fn(x, y)
+            times[name].append((time.perf_counter() - t) / args.captures * 1e3)
+    base = float(np.median(times["full_jpeg_crop"]))
+    for name, ts in times.items():
+        med = float(np.median(ts))
+        rows.append({"bench": "capture", "variant": name, "ms_per_frame": med,
+                     "ratio_vs_full_jpeg_crop": base / med, "identical_to_full_png_crop": same[name],
+                     "rounds": args.rounds, "n": args.captures})
+        print(f"capture {name:15s}: {med:6.1f} ms (move + capture + decode + crop), speed ratio vs "
+              f"full_jpeg_crop {base / med:.2f}, identical to the PNG crop: {same[name]}", flush=True)
+    # 2. Clicks: one driver call vs move/down/up (the same env, random actions, alternating).
+    rng = np.random.default_rng(0)
+    rates = {False: [], True: []}
+    for _ in range(args.rounds):
+        for merged in (False, True):
+            u.merged_click = merged
+            t = time.perf_counter()
+            for _ in range(args.steps):
+                _, _, term, trunc, _ = env.step(env.action_space.sample())
+                if term or trunc:
+                    env.reset()
+            rates[merged].append(args.steps / (time.perf_counter() - t))
+    env.close()
+    ratio = float(np.median(np.array(rates[True]) / np.array(rates[False])))
+    for merged in (False, True):
+        rows.append({"bench": "single_zoomed_random", "variant": "merged_click" if merged else "three_calls",
+                     "steps_per_s": float(np.median(rates[merged])), "ratio_new_over_old": ratio,
+                     "rounds": args.rounds, "n": args.steps})
+    print(f"1 zoomed instance, random actions: old click {np.median(rates[False]):.1f} steps/s, "
+          f"merged click {np.median(rates[True]):.1f} steps/s, ratio (median of rounds) {ratio:.3f}",
+          flush=True)
+    # 3. Four instances side by side (the env as it is now), nudges and random actions.
+    for policy in ("nudge", "random"):
+        r = bench_vector(4, args.steps, policy=policy)
+        rows.append(r)
+        print(f"4 instances AsyncVectorEnv zoomed {policy}: {r['steps_per_s']:.1f} steps/s in all", flush=True)
+    print(f"load after: {open('/proc/loadavg').read().strip()}", flush=True)
+    _write(args.out / "speed_ab.csv", rows)
 
 
 def cmd_miniwob(args) -> None:
@@ -315,6 +420,10 @@ def main(argv=None) -> int:
     a = sub.add_parser("agents")
     a.add_argument("--episodes", type=int, default=50)
     a.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    b = sub.add_parser("ab")
+    b.add_argument("--rounds", type=int, default=7)
+    b.add_argument("--steps", type=int, default=60)
+    b.add_argument("--captures", type=int, default=20)
     m = sub.add_parser("miniwob")
     m.add_argument("--episodes", type=int, default=50)
     m.add_argument("--scripted-episodes", type=int, default=10)
@@ -333,7 +442,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo, "replot": cmd_replot,
-     "miniwob": cmd_miniwob}[args.cmd](args)
+     "miniwob": cmd_miniwob, "ab": cmd_ab}[args.cmd](args)
     return 0
 
 

@@ -145,7 +145,9 @@ def test_miniwob_pages_stay_on_the_local_web(envs):
     env = envs("click-test")
     _, info = env.reset(seed=0)
     assert info["url"] == "http://local.synth.test/miniwob/click-test.html"
-    assert info["blocked_requests"] == 0 and env.unwrapped.server.blocked == []
+    # The page asked for nothing outside the local web. (The proxy does refuse Chromium's own
+    # background requests, e.g. a clock check on clients2.google.com: env.server.blocked.)
+    assert info["blocked_requests"] == 0
     page = env.unwrapped._chromium.page
     out = page.evaluate(
         "async () => { try { await fetch('http://example.com/', {mode: 'no-cors'}); return 'reached'; }"

@@ -271,7 +271,7 @@ class MiniWoBTask(Task):
     def page_info(self, state: dict | None) -> dict[str, Any]:
         """The info keys of a MiniWoB page: ``utterance``, ``fields`` and ``miniwob``."""
         st = {**_EMPTY_STATE, **(state or {})}
-        return {"utterance": st["utterance"], "fields": dict(self.fields),
+        return {"utterance": st["utterance"], "fields": parse_fields(self.spec.name, st["utterance"]),
                 "miniwob": {k: st[k] for k in _EMPTY_STATE if k != "utterance"}}
 
     def evaluate(self, info: dict[str, Any], submissions: list[Submission]) -> Outcome:
