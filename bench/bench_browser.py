@@ -69,11 +69,13 @@ def bench_single(mode: str, steps: int, policy: str) -> dict:
             "steps": steps, "seconds": dt, "steps_per_s": steps / dt, **_split(infos)}
 
 
-def bench_vector(n: int, steps: int, mode: str = "zoomed", policy: str = "nudge") -> dict:
+def bench_vector(n: int, steps: int, mode: str = "zoomed", policy: str = "nudge",
+                 zoomed_clip: bool = False) -> dict:
     from gymnasium.vector import AsyncVectorEnv
 
     venv = AsyncVectorEnv(
-        [lambda: gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9) for _ in range(n)]
+        [lambda: gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9,
+                          zoomed_clip=zoomed_clip) for _ in range(n)]
     )
     rng = np.random.default_rng(0)
     venv.action_space.seed(0)
@@ -91,7 +93,7 @@ def bench_vector(n: int, steps: int, mode: str = "zoomed", policy: str = "nudge"
         dt = time.perf_counter() - t
     finally:
         venv.close()
-    return {"bench": "vector", "mode": mode, "policy": policy, "instances": n,
+    return {"bench": "vector", "mode": mode, "policy": policy, "instances": n, "zoomed_clip": zoomed_clip,
             "steps": steps * n, "seconds": dt, "steps_per_s": steps * n / dt}
 
 
@@ -197,32 +199,43 @@ def cmd_ab(args) -> None:
                      "rounds": args.rounds, "n": args.captures})
         print(f"capture {name:15s}: {med:6.1f} ms (move + capture + decode + crop), speed ratio vs "
               f"full_jpeg_crop {base / med:.2f}, identical to the PNG crop: {same[name]}", flush=True)
-    # 2. Clicks: one driver call vs move/down/up (the same env, random actions, alternating).
-    rng = np.random.default_rng(0)
-    rates = {False: [], True: []}
+    env.close()
+    # 2. Whole steps, one zoomed instance, random actions, the same env switching paths between
+    # rounds: a click in one driver call vs move/down/up; zoomed_clip vs the cropped full shot.
+    env = gym.make("BrowserEnv-v0", observation_mode="zoomed", max_steps=10**9, zoomed_clip=True)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    u = env.unwrapped
+    for _ in range(10):  # warm up
+        env.step(env.action_space.sample())
+    paths = {"old (3-call click, full shot)": (False, False), "merged click": (True, False),
+             "merged click + zoomed_clip": (True, True)}
+    rates = {k: [] for k in paths}
     for _ in range(args.rounds):
-        for merged in (False, True):
-            u.merged_click = merged
+        for name, (merged, clip) in paths.items():
+            u.merged_click, u._clip = merged, clip
             t = time.perf_counter()
             for _ in range(args.steps):
                 _, _, term, trunc, _ = env.step(env.action_space.sample())
                 if term or trunc:
                     env.reset()
-            rates[merged].append(args.steps / (time.perf_counter() - t))
+            rates[name].append(args.steps / (time.perf_counter() - t))
     env.close()
-    ratio = float(np.median(np.array(rates[True]) / np.array(rates[False])))
-    for merged in (False, True):
-        rows.append({"bench": "single_zoomed_random", "variant": "merged_click" if merged else "three_calls",
-                     "steps_per_s": float(np.median(rates[merged])), "ratio_new_over_old": ratio,
+    old = np.array(rates["old (3-call click, full shot)"])
+    for name in paths:
+        ratio = float(np.median(np.array(rates[name]) / old))
+        rows.append({"bench": "single_zoomed_random", "variant": name,
+                     "steps_per_s": float(np.median(rates[name])), "ratio_vs_old": ratio,
                      "rounds": args.rounds, "n": args.steps})
-    print(f"1 zoomed instance, random actions: old click {np.median(rates[False]):.1f} steps/s, "
-          f"merged click {np.median(rates[True]):.1f} steps/s, ratio (median of rounds) {ratio:.3f}",
-          flush=True)
-    # 3. Four instances side by side (the env as it is now), nudges and random actions.
-    for policy in ("nudge", "random"):
-        r = bench_vector(4, args.steps, policy=policy)
-        rows.append(r)
-        print(f"4 instances AsyncVectorEnv zoomed {policy}: {r['steps_per_s']:.1f} steps/s in all", flush=True)
+        print(f"1 zoomed instance, random actions, {name:30s}: {np.median(rates[name]):5.1f} steps/s, "
+              f"ratio vs old (median of rounds) {ratio:.3f}", flush=True)
+    # 3. Four instances side by side (the defaults; and with zoomed_clip), nudges and random actions.
+    for clip in (False, True):
+        for policy in ("nudge", "random"):
+            r = bench_vector(4, args.steps, policy=policy, zoomed_clip=clip)
+            rows.append(r)
+            print(f"4 instances AsyncVectorEnv zoomed {policy}{' zoomed_clip' if clip else ''}: "
+                  f"{r['steps_per_s']:.1f} steps/s in all", flush=True)
     print(f"load after: {open('/proc/loadavg').read().strip()}", flush=True)
     _write(args.out / "speed_ab.csv", rows)
 

@@ -217,6 +217,29 @@ def test_each_action_does_what_it_says(make_env, local_site):
     assert reward == pytest.approx(0.2)  # a new page, default exploration weight
 
 
+def test_zoomed_clip_gives_the_crop_of_the_full_shot(make_env, local_site):
+    from synth.envs.common import draw_cursor, foveate
+
+    env = make_env("BrowserEnv-Zoomed-v0", start_url=str(local_site), screenshot_format="png",
+                   zoomed_clip=True, cursor_step=40)
+    u = env.unwrapped
+    obs, _ = env.reset(seed=0)
+    names = ["move_up_left"] * 8 + ["scroll_down", "move_down_right"] * 3 + ["move_right"] * 12 + \
+        ["move_down"] * 10 + ["scroll_down", "move_left", "press", "move_left", "release"]
+    seen = set()
+    for i, name in enumerate(names):
+        if i:
+            obs = env.step(_action(env, name))[0]
+        full = u._capture(full=True)
+        assert not u._frame_is_fovea and full.shape == (480, 640, 3)
+        want = foveate(full, *u.cursor, 96, 96)
+        draw_cursor(want, 48, 48, u._held)
+        assert np.array_equal(obs, want), (i, name, u.cursor, u._scroll)
+        seen.add((u.cursor[0] in (0, 639) or u.cursor[1] in (0, 479), u._scroll[1] > 0))
+    assert (True, False) in seen and (True, True) in seen and (False, True) in seen  # edges, scrolled
+    assert env.render().shape == (480, 640, 3)
+
+
 def test_keys_type_into_the_focused_field(make_env):
     env = make_env("BrowserEnv-Form-L0-v0")
     obs, info = env.reset(seed=0)

@@ -90,6 +90,9 @@ class BrowserEnvConfig:
     """Capture format (JPEG decodes faster; PNG is lossless)."""
     jpeg_quality: int = 90
     """JPEG quality, 1..100."""
+    zoomed_clip: bool = False
+    """In ``zoomed`` mode, capture only the fovea's clip instead of the whole viewport (the
+    same pixels in PNG; ``bench/bench_browser.py ab`` measures both)."""
     step_timeout_s: float = 10.0
     """A step (or reset) that takes longer kills and restarts the browser."""
     stale_after_s: float = 60.0

@@ -218,6 +218,8 @@ class BrowserEnv(gym.Env):
         self._pending_warning: str | None = None
         self._last_contact = time.monotonic()
         self._frame: np.ndarray | None = None
+        self._frame_is_fovea = False
+        self._clip = cfg.zoomed_clip and cfg.observation_mode == "zoomed"
         self._episode: Episode | None = None
         self._cursor = (cfg.viewport[0] // 2, cfg.viewport[1] // 2)
         self._held = False
@@ -455,13 +457,39 @@ class BrowserEnv(gym.Env):
                 drains.append(d)
         return drains, navigated
 
-    def _capture(self) -> np.ndarray:
+    def _capture(self, drains: list | None = None, full: bool = False) -> np.ndarray:
+        """The viewport, or with ``zoomed_clip`` only the fovea (zero-padded as ``foveate``).
+
+        Args:
+            drains: The step's drains, the latest of which says how far the page is scrolled
+                (a clip is in document coordinates).
+            full: The whole viewport even with ``zoomed_clip`` (``render``).
+        """
         cfg = self.config
         params: dict[str, Any] = {"format": cfg.screenshot_format, "optimizeForSpeed": True}
         if cfg.screenshot_format == "jpeg":
             params["quality"] = cfg.jpeg_quality
+        clip = self._clip and not full
+        if clip:
+            w, h = cfg.viewport
+            zw, zh = cfg.fovea_size
+            x, y = self._cursor
+            left, top = x - zw // 2, y - zh // 2
+            x0, y0, x1, y1 = max(left, 0), max(top, 0), min(left + zw, w), min(top + zh, h)
+            sx, sy = self._scroll
+            for d in drains or ():
+                if d and d.get("scroll") is not None:
+                    sx, sy = d["scroll"]
+            params["clip"] = {"x": x0 + sx, "y": y0 + sy, "width": x1 - x0, "height": y1 - y0, "scale": 1}
         data = self._chromium.cdp.send("Page.captureScreenshot", params)["data"]
         img = Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB")
+        if clip:
+            out = np.zeros((zh, zw, 3), np.uint8)
+            part = np.asarray(img)[: y1 - y0, : x1 - x0]
+            out[y0 - top : y0 - top + part.shape[0], x0 - left : x0 - left + part.shape[1]] = part
+            self._frame_is_fovea = True
+            return out
+        self._frame_is_fovea = False
         if img.size != tuple(cfg.viewport):
             img = img.resize(tuple(cfg.viewport), Image.BILINEAR)
         return np.asarray(img)
@@ -481,7 +509,7 @@ class BrowserEnv(gym.Env):
             obs["full"] = full
         if cfg.observation_mode in ("zoomed", "both"):
             zw, zh = cfg.fovea_size
-            zoomed = foveate(frame, x, y, zw, zh)
+            zoomed = frame.copy() if self._frame_is_fovea else foveate(frame, x, y, zw, zh)
             draw_cursor(zoomed, zw // 2, zh // 2, self._held)
             obs["zoomed"] = zoomed
         if cfg.utterance_in_obs:
@@ -553,7 +581,7 @@ class BrowserEnv(gym.Env):
             self._cursor = self._cursor_start(self._episode.cursor, cursor_rng)
             page.mouse.move(*self._cursor)
             drains.append(self._drain())
-            return drains, self._capture()
+            return drains, self._capture(drains)
 
         t0 = time.perf_counter()
         drains, frame = self._guarded(go, "reset")
@@ -603,10 +631,11 @@ class BrowserEnv(gym.Env):
             if self._steps >= self.max_steps and self.task.timeout_script:
                 page.evaluate(self.task.timeout_script)
             t1 = time.perf_counter()
-            quiet = op.kind == "move" and not self._held and self.task.quiet_moves
+            # A clip needs the page's scroll of this step: no skipped drain with zoomed_clip.
+            quiet = op.kind == "move" and not self._held and self.task.quiet_moves and not self._clip
             drains, navigated = self._sync_events(loads, url, op.kind == "scroll", quiet)
             t2 = time.perf_counter()
-            frame = self._capture()
+            frame = self._capture(drains)
             t3 = time.perf_counter()
             timing.update(action=(t1 - t0) * 1e3, events=(t2 - t1) * 1e3, screenshot=(t3 - t2) * 1e3)
             return drains, navigated, frame
@@ -623,7 +652,8 @@ class BrowserEnv(gym.Env):
                     # The page's own episode state died with it: start the same instance again.
                     self._chromium.page.evaluate(ep.start_script, ep.start_arg)
                 self._chromium.page.mouse.move(*self._cursor)
-                return [self._drain()], True, self._capture()
+                drains = [self._drain()]
+                return drains, True, self._capture(drains)
 
             drains, navigated, frame = self._guarded(recover, "recovery")
         reward, outcome, info = self._judge(drains, navigated)
@@ -735,6 +765,9 @@ class BrowserEnv(gym.Env):
         """The last frame at viewport resolution with the cursor drawn (``rgb_array``)."""
         if self._frame is None:
             return None
+        w, h = self.config.viewport
+        if self._frame.shape[:2] != (h, w):  # zoomed_clip: the last capture was the fovea only
+            self._frame = self._guarded(lambda: self._capture(full=True), "render")
         frame = self._frame.copy()
         draw_cursor(frame, *self._cursor, held=self._held)
         return frame
