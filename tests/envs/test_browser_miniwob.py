@@ -98,7 +98,7 @@ def test_check_env_and_a_solved_episode_per_family(envs, name):
 
 
 def test_wrong_answer_ends_the_episode_with_the_pages_penalty(envs):
-    env = envs("click-test-2")
+    env = envs("click-test-2", utterance_in_obs=True)
     _, info = env.reset(seed=3)
     wrong = "#subbtn2" if info["fields"]["target"] == "ONE" else "#subbtn"
     x, y, w, h = env.unwrapped.element_rect(wrong)
@@ -111,7 +111,7 @@ def test_wrong_answer_ends_the_episode_with_the_pages_penalty(envs):
 
 
 def test_timeout_is_the_pages_and_truncates(envs):
-    env = envs("click-test-2")
+    env = envs("click-test-2", utterance_in_obs=True)
     env.reset(seed=4)
     horizon = env.unwrapped.max_steps
     for _ in range(horizon - 1):
@@ -123,13 +123,17 @@ def test_timeout_is_the_pages_and_truncates(envs):
 
 
 def test_same_seed_same_instance_and_the_utterance_in_the_observation(envs):
-    env = envs("click-button", utterance_in_obs=True)
+    env = envs("click-test-2", utterance_in_obs=True)
+    # The page places its two buttons at random: the seed fixes where.
     a, ia = env.reset(seed=11)
+    rects = [env.unwrapped.element_rect("#subbtn2")]
     b, ib = env.reset(seed=11)
+    rects.append(env.unwrapped.element_rect("#subbtn2"))
     c, ic = env.reset(seed=12)
+    rects.append(env.unwrapped.element_rect("#subbtn2"))
+    assert rects[0] == rects[1] != rects[2]
     assert set(a) == {"full", "utterance"} and env.observation_space.contains(a)
-    assert a["utterance"] == ia["utterance"] == ib["utterance"] != ic["utterance"]
-    assert ia["utterance"].startswith("Click on the")
+    assert a["utterance"] == ia["utterance"] == "Click button ONE." and ia["fields"] == {"target": "ONE"}
     assert np.array_equal(a["full"], b["full"]) and not np.array_equal(a["full"], c["full"])
     assert a["full"].shape == (210, 160, 3)
 
@@ -142,7 +146,7 @@ def test_wall_clock_reward_is_the_pages_own(envs):
 
 
 def test_miniwob_pages_stay_on_the_local_web(envs):
-    env = envs("click-test")
+    env = envs("click-test", miniwob_clock="wall")
     _, info = env.reset(seed=0)
     assert info["url"] == "http://local.synth.test/miniwob/click-test.html"
     # The page asked for nothing outside the local web. (The proxy does refuse Chromium's own
