@@ -153,6 +153,9 @@ class BrowserEnv(gym.Env):
     * ``BrowserEnv-Zoomed-v0``, ``BrowserEnv-Both-v0``, ``BrowserEnv-Absolute-v0``.
     * ``BrowserEnv-Form-L{0..4}-v0``: the form task (zoomed 96 x 96), levels 0 to 4.
     * ``BrowserEnv-Navigate-L{0..2}-v0``, ``BrowserEnv-Select-L{0..2}-v0`` (zoomed).
+    * ``BrowserEnv-MiniWoB-<task>-v0``: a MiniWoB++ page of the ``miniwob`` package, its own
+      reward and instruction (``info["utterance"]``, ``info["miniwob"]``); see
+      :mod:`synth.envs.browser.miniwob`.
 
     Any field of :class:`~synth.envs.browser.config.BrowserEnvConfig` can be passed to
     ``gymnasium.make``.
