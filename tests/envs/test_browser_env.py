@@ -110,7 +110,9 @@ def _move_to(env, x, y):
 # --------------------------------------------------------------------------- API conformance
 
 
-@pytest.mark.parametrize("env_id", sorted(BROWSER_VARIANTS))
+# The MiniWoB++ ids: one per family in test_browser_miniwob.py (on the browser that family's
+# tests share), all of them in `bench/bench_browser.py miniwob` (a Chromium launch each).
+@pytest.mark.parametrize("env_id", sorted(i for i in BROWSER_VARIANTS if "-MiniWoB-" not in i))
 def test_check_env_passes_without_warnings(env_id):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 

@@ -78,10 +78,13 @@ SOLVED = {
 
 @pytest.mark.parametrize("name", sorted(SOLVED))
 def test_check_env_and_a_solved_episode_per_family(envs, name):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
     env = envs(name)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped, warn=True)
     assert [str(w.message) for w in caught] == []
     rewards = []
     result = run_episode(env, MiniWoBScriptedAgent(env), seed=0,
