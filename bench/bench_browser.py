@@ -4,13 +4,19 @@
     python bench/bench_browser.py agents [--episodes 50] [--levels 0 1 2 3 4]
     python bench/bench_browser.py ppo    [--timesteps 30000] [--n-envs 4]
     python bench/bench_browser.py replot [--level 0]   # curve vs agents.csv's random agent
+    python bench/bench_browser.py miniwob [--episodes 50] [--tasks click-test ...]
+    python bench/bench_browser.py ab     [--rounds 7]   # each change vs the old path, one run
 
 ``speed`` prints steps/s for one instance in each observation mode (cursor nudges, the
 commonest action, and a random action mix) with the per-step split (action, events,
 screenshot, observe), then the total steps/s of 1, 2 and 4 instances side by side in an
 ``AsyncVectorEnv``. ``agents`` measures the random and scripted agents' success on the form
 task. ``ppo`` trains SB3 PPO (CnnPolicy, zoomed 96x96) on the easiest form level and plots
-its success against the random agent's. Every command writes CSV (and PNG) under ``--out``,
+its success against the random agent's. ``miniwob`` runs ``check_env`` on every
+``BrowserEnv-MiniWoB-*`` id and measures the random and scripted agents on each. ``ab``
+measures each speed change against the old path in one run (interleaved rounds, medians):
+the zoomed frame from a screenshot clip vs cropped from the full shot, a click in one driver
+call vs three; then 4 instances side by side. Every command writes CSV (and PNG) under ``--out``,
 each file with ``<file>.provenance.json`` beside it (command, commit, packages, machine, date).
 """
 
@@ -63,24 +69,31 @@ def bench_single(mode: str, steps: int, policy: str) -> dict:
             "steps": steps, "seconds": dt, "steps_per_s": steps / dt, **_split(infos)}
 
 
-def bench_vector(n: int, steps: int, mode: str = "zoomed") -> dict:
+def bench_vector(n: int, steps: int, mode: str = "zoomed", policy: str = "nudge",
+                 zoomed_clip: bool = False) -> dict:
     from gymnasium.vector import AsyncVectorEnv
 
     venv = AsyncVectorEnv(
-        [lambda: gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9) for _ in range(n)]
+        [lambda: gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9,
+                          zoomed_clip=zoomed_clip) for _ in range(n)]
     )
     rng = np.random.default_rng(0)
+    venv.action_space.seed(0)
+
+    def act():
+        return rng.integers(8, size=n) if policy == "nudge" else venv.action_space.sample()
+
     try:
         venv.reset(seed=list(range(n)))
         for _ in range(5):
-            venv.step(rng.integers(8, size=n))
+            venv.step(act())
         t = time.perf_counter()
         for _ in range(steps):
-            venv.step(rng.integers(8, size=n))
+            venv.step(act())
         dt = time.perf_counter() - t
     finally:
         venv.close()
-    return {"bench": "vector", "mode": mode, "policy": "nudge", "instances": n,
+    return {"bench": "vector", "mode": mode, "policy": policy, "instances": n, "zoomed_clip": zoomed_clip,
             "steps": steps * n, "seconds": dt, "steps_per_s": steps * n / dt}
 
 
@@ -118,6 +131,160 @@ def cmd_agents(args) -> None:
         finally:
             env.close()
     _write(args.out / "agents.csv", rows)
+
+
+def _capture_variants(u) -> dict:
+    """Ways to get the zoomed frame: the full shot cropped (the env's path) or a clip."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    from synth.envs.common import foveate
+
+    def grab(params):
+        data = u._chromium.cdp.send("Page.captureScreenshot", params)["data"]
+        img = Image.open(io.BytesIO(base64.b64decode(data)))
+        return np.asarray(img.convert("RGB"))
+
+    def full(fmt):
+        def f(x, y):
+            p = {"format": fmt, "optimizeForSpeed": True, **({"quality": 90} if fmt == "jpeg" else {})}
+            return foveate(grab(p), x, y, 96, 96)
+        return f
+
+    def clip(fmt):
+        def f(x, y):
+            w, h = u.config.viewport
+            left, top = x - 48, y - 48
+            x0, y0, x1, y1 = max(left, 0), max(top, 0), min(left + 96, w), min(top + 96, h)
+            sx, sy = u._scroll
+            p = {"format": fmt, "optimizeForSpeed": True, **({"quality": 90} if fmt == "jpeg" else {}),
+                 "clip": {"x": x0 + sx, "y": y0 + sy, "width": x1 - x0, "height": y1 - y0, "scale": 1}}
+            out = np.zeros((96, 96, 3), np.uint8)
+            out[y0 - top:y1 - top, x0 - left:x1 - left] = grab(p)
+            return out
+        return f
+
+    return {"full_jpeg_crop": full("jpeg"), "clip_jpeg": clip("jpeg"),
+            "full_png_crop": full("png"), "clip_png": clip("png")}
+
+
+def cmd_ab(args) -> None:
+    """Each change against the old path, in one run, interleaved rounds, medians."""
+    rows = []
+    print(f"load before: {open('/proc/loadavg').read().strip()}", flush=True)
+    # 1. Captures: the zoomed frame from a clip vs from the full shot (same page, same env).
+    env = gym.make("BrowserEnv-v0", observation_mode="zoomed", max_steps=10**9)
+    env.reset(seed=0)
+    u = env.unwrapped
+    variants = _capture_variants(u)
+    points = [(320, 240), (10, 5), (630, 470), (200, 100)]
+    same = {name: all(np.array_equal(variants["full_png_crop"](x, y), variants[name](x, y))
+                      for x, y in points) for name in variants}
+    times = {k: [] for k in variants}
+    for _ in range(args.rounds):
+        for name, fn in variants.items():
+            t = time.perf_counter()
+            for i in range(args.captures):
+                x, y = points[i % len(points)]
+                u._chromium.page.mouse.move(x, y)
+                fn(x, y)
+            times[name].append((time.perf_counter() - t) / args.captures * 1e3)
+    base = float(np.median(times["full_jpeg_crop"]))
+    for name, ts in times.items():
+        med = float(np.median(ts))
+        rows.append({"bench": "capture", "variant": name, "ms_per_frame": med,
+                     "ratio_vs_full_jpeg_crop": base / med, "identical_to_full_png_crop": same[name],
+                     "rounds": args.rounds, "n": args.captures})
+        print(f"capture {name:15s}: {med:6.1f} ms (move + capture + decode + crop), speed ratio vs "
+              f"full_jpeg_crop {base / med:.2f}, identical to the PNG crop: {same[name]}", flush=True)
+    env.close()
+    # 2. Whole steps, one zoomed instance, random actions, the same env switching paths between
+    # rounds: a click in one driver call vs move/down/up; zoomed_clip vs the cropped full shot.
+    env = gym.make("BrowserEnv-v0", observation_mode="zoomed", max_steps=10**9, zoomed_clip=True)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    u = env.unwrapped
+    for _ in range(10):  # warm up
+        env.step(env.action_space.sample())
+    paths = {"old (3-call click, full shot)": (False, False), "merged click": (True, False),
+             "merged click + zoomed_clip": (True, True)}
+    rates = {k: [] for k in paths}
+    for _ in range(args.rounds):
+        for name, (merged, clip) in paths.items():
+            u.merged_click, u._clip = merged, clip
+            t = time.perf_counter()
+            for _ in range(args.steps):
+                _, _, term, trunc, _ = env.step(env.action_space.sample())
+                if term or trunc:
+                    env.reset()
+            rates[name].append(args.steps / (time.perf_counter() - t))
+    env.close()
+    old = np.array(rates["old (3-call click, full shot)"])
+    for name in paths:
+        ratio = float(np.median(np.array(rates[name]) / old))
+        rows.append({"bench": "single_zoomed_random", "variant": name,
+                     "steps_per_s": float(np.median(rates[name])), "ratio_vs_old": ratio,
+                     "rounds": args.rounds, "n": args.steps})
+        print(f"1 zoomed instance, random actions, {name:30s}: {np.median(rates[name]):5.1f} steps/s, "
+              f"ratio vs old (median of rounds) {ratio:.3f}", flush=True)
+    # 3. Four instances side by side (the defaults; and with zoomed_clip), nudges and random actions.
+    for clip in (False, True):
+        for policy in ("nudge", "random"):
+            r = bench_vector(4, args.steps, policy=policy, zoomed_clip=clip)
+            rows.append(r)
+            print(f"4 instances AsyncVectorEnv zoomed {policy}{' zoomed_clip' if clip else ''}: "
+                  f"{r['steps_per_s']:.1f} steps/s in all", flush=True)
+    print(f"load after: {open('/proc/loadavg').read().strip()}", flush=True)
+    _write(args.out / "speed_ab.csv", rows)
+
+
+def cmd_miniwob(args) -> None:
+    """check_env on every MiniWoB++ id, then random- and scripted-agent success on each."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    from synth.envs import MINIWOB_NAMES
+    from synth.envs.browser.agents import RandomAgent, run_episode
+    from synth.envs.browser.miniwob import MINIWOB_TASKS, MiniWoBScriptedAgent
+
+    rows = []
+    names = args.tasks or list(MINIWOB_NAMES)
+    for name in names:
+        env_id = f"BrowserEnv-MiniWoB-{name}-v0"
+        env = gym.make(env_id)
+        t = time.perf_counter()
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                check_env(env.unwrapped)
+            check = "pass" if not caught else "warnings: " + "; ".join(str(w.message) for w in caught)
+            agent = RandomAgent(env, seed=0)  # one agent: its action stream runs across episodes
+            rnd = [run_episode(env, agent, seed=20_000 + s) for s in range(args.episodes)]
+            scripted = [run_episode(env, MiniWoBScriptedAgent(env), seed=30_000 + s)
+                        for s in range(args.scripted_episodes)]
+        finally:
+            env.close()
+        row = {
+            "env_id": env_id, "family": MINIWOB_TASKS[name].family, "check_env": check,
+            "max_steps": MINIWOB_TASKS[name].max_steps, "episodes": args.episodes,
+            "random_success": float(np.mean([r["success"] for r in rnd])),
+            "random_return": float(np.mean([r["return"] for r in rnd])),
+            "random_steps": float(np.mean([r["steps"] for r in rnd])),
+            "scripted_episodes": args.scripted_episodes,
+            "scripted_success": float(np.mean([r["success"] for r in scripted])) if scripted else float("nan"),
+            "scripted_return": float(np.mean([r["return"] for r in scripted])) if scripted else float("nan"),
+            "restarts": int(sum(len(r["warnings"]) for r in rnd + scripted)),
+            "wall_s": time.perf_counter() - t,
+        }
+        rows.append(row)
+        print(f"{env_id:40s} check_env {check:4s}  random success {row['random_success']:.2f} "
+              f"(return {row['random_return']:+.2f}, {row['random_steps']:.1f} steps)  scripted "
+              f"{row['scripted_success']:.2f} (return {row['scripted_return']:+.2f})  {row['wall_s']:.0f} s",
+              flush=True)
+        _write(args.out / "miniwob.csv", rows)  # after every task: a partial run keeps its rows
 
 
 def cmd_ppo(args) -> None:
@@ -266,6 +433,14 @@ def main(argv=None) -> int:
     a = sub.add_parser("agents")
     a.add_argument("--episodes", type=int, default=50)
     a.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    b = sub.add_parser("ab")
+    b.add_argument("--rounds", type=int, default=7)
+    b.add_argument("--steps", type=int, default=60)
+    b.add_argument("--captures", type=int, default=20)
+    m = sub.add_parser("miniwob")
+    m.add_argument("--episodes", type=int, default=50)
+    m.add_argument("--scripted-episodes", type=int, default=10)
+    m.add_argument("--tasks", nargs="*", default=None, help="MiniWoB++ page names (default: all)")
     o = sub.add_parser("ppo")
     o.add_argument("--timesteps", type=int, default=30_000)
     o.add_argument("--n-envs", type=int, default=4)
@@ -279,7 +454,8 @@ def main(argv=None) -> int:
     r.add_argument("--random-source", default="given on the command line")
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo, "replot": cmd_replot}[args.cmd](args)
+    {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo, "replot": cmd_replot,
+     "miniwob": cmd_miniwob, "ab": cmd_ab}[args.cmd](args)
     return 0
 
 

@@ -23,6 +23,7 @@ from synth.envs.browser.agents import RandomAgent, ScriptedAgent, run_episode
 
 from synth.envs.browser._watchdog import instance_pids as profile_pids
 from synth.envs.browser.chromium import chromium_pids as _all_chromium_pids
+from synth.envs.browser.chromium import profile_prefix
 
 pytestmark = [pytest.mark.browser, pytest.mark.usefixtures("warm_driver")]
 
@@ -49,11 +50,13 @@ def local_site(tmp_path):
 
 
 def chromium_pids() -> set[int]:
-    """Chromium processes that no *other* live BrowserEnv instance owns.
+    """Chromium processes this test session started that no *other* live instance owns.
 
-    Other instances (a vector env in another test, a training run beside the suite) carry
-    their own profile folder on their command lines; anything else that appears and stays
-    would be a leak of the instance under test.
+    Only processes whose command line names a profile folder of this session count (its
+    label, ``conftest.py``): a Chromium of another job on the machine is none of ours, leaked
+    or not. Other instances of this session (a vector env in another test) carry their own
+    profile folder on their command lines; anything else that appears and stays would be a
+    leak of the instance under test.
     """
     out = set()
     for pid in _all_chromium_pids():
@@ -61,6 +64,8 @@ def chromium_pids() -> set[int]:
             with open(f"/proc/{pid}/cmdline", "rb") as fh:
                 cmd = fh.read()
         except OSError:
+            continue
+        if not started_by_this_session(cmd):
             continue
         for arg in cmd.split(b"\0"):
             if b"synth-browserenv-" in arg:
@@ -70,6 +75,11 @@ def chromium_pids() -> set[int]:
         else:
             out.add(pid)
     return out
+
+
+def started_by_this_session(cmd: bytes) -> bool:
+    """Whether a command line names a profile folder of this test session (``conftest.py``)."""
+    return profile_prefix().encode() in cmd
 
 
 _OURS: set[bytes] = set()
@@ -100,7 +110,9 @@ def _move_to(env, x, y):
 # --------------------------------------------------------------------------- API conformance
 
 
-@pytest.mark.parametrize("env_id", sorted(BROWSER_VARIANTS))
+# The MiniWoB++ ids: one per family in test_browser_miniwob.py (on the browser that family's
+# tests share), all of them in `bench/bench_browser.py miniwob` (a Chromium launch each).
+@pytest.mark.parametrize("env_id", sorted(i for i in BROWSER_VARIANTS if "-MiniWoB-" not in i))
 def test_check_env_passes_without_warnings(env_id):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -205,6 +217,29 @@ def test_each_action_does_what_it_says(make_env, local_site):
     assert info["clicked"]["text"] == "Second page" and info["clicked"]["tag"] == "a"
     assert info["clicked"]["rect"] == [round(v) for v in rect]
     assert reward == pytest.approx(0.2)  # a new page, default exploration weight
+
+
+def test_zoomed_clip_gives_the_crop_of_the_full_shot(make_env, local_site):
+    from synth.envs.common import draw_cursor, foveate
+
+    env = make_env("BrowserEnv-Zoomed-v0", start_url=str(local_site), screenshot_format="png",
+                   zoomed_clip=True, cursor_step=40)
+    u = env.unwrapped
+    obs, _ = env.reset(seed=0)
+    names = ["move_up_left"] * 8 + ["scroll_down", "move_down_right"] * 3 + ["move_right"] * 12 + \
+        ["move_down"] * 10 + ["scroll_down", "move_left", "press", "move_left", "release"]
+    seen = set()
+    for i, name in enumerate(names):
+        if i:
+            obs = env.step(_action(env, name))[0]
+        full = u._capture(full=True)
+        assert not u._frame_is_fovea and full.shape == (480, 640, 3)
+        want = foveate(full, *u.cursor, 96, 96)
+        draw_cursor(want, 48, 48, u._held)
+        assert np.array_equal(obs, want), (i, name, u.cursor, u._scroll)
+        seen.add((u.cursor[0] in (0, 639) or u.cursor[1] in (0, 479), u._scroll[1] > 0))
+    assert (True, False) in seen and (True, True) in seen and (False, True) in seen  # edges, scrolled
+    assert env.render().shape == (480, 640, 3)
 
 
 def test_keys_type_into_the_focused_field(make_env):
@@ -360,7 +395,8 @@ def test_close_leaves_no_process():
     env.reset(seed=0)
     profile = _track(env.unwrapped.profile_dir)
     assert len(profile_pids(profile)) >= 3  # browser, helpers, watchdog
-    assert chromium_pids() - before
+    # The leak check sees the instance's helpers too (their command lines name the profile).
+    assert len(chromium_pids() - before) == len(profile_pids(profile)) - 1  # not the watchdog
     env.close()
     env.close()  # twice is fine
     assert profile_pids(profile) == []

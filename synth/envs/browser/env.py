@@ -67,6 +67,10 @@ class _Deadline:
 _NO_CLICK = {"text": "", "tag": "", "rect": [0, 0, 0, 0], "href": ""}
 _NO_FOCUS = {"tag": "", "name": ""}
 
+#: The ``utterance`` of ``utterance_in_obs``: printable ASCII, at most this many characters.
+UTTERANCE_MAX = 256
+UTTERANCE_CHARSET = "".join(chr(c) for c in range(32, 127))
+
 
 class BrowserEnv(gym.Env):
     """A real Chromium, its own multi-site local web, and tasks on it.
@@ -149,6 +153,9 @@ class BrowserEnv(gym.Env):
     * ``BrowserEnv-Zoomed-v0``, ``BrowserEnv-Both-v0``, ``BrowserEnv-Absolute-v0``.
     * ``BrowserEnv-Form-L{0..4}-v0``: the form task (zoomed 96 x 96), levels 0 to 4.
     * ``BrowserEnv-Navigate-L{0..2}-v0``, ``BrowserEnv-Select-L{0..2}-v0`` (zoomed).
+    * ``BrowserEnv-MiniWoB-<task>-v0``: a MiniWoB++ page of the ``miniwob`` package, its own
+      reward and instruction (``info["utterance"]``, ``info["miniwob"]``); see
+      :mod:`synth.envs.browser.miniwob`.
 
     Any field of :class:`~synth.envs.browser.config.BrowserEnvConfig` can be passed to
     ``gymnasium.make``.
@@ -167,8 +174,12 @@ class BrowserEnv(gym.Env):
     def __init__(self, **kwargs: Any):
         self.config = cfg = BrowserEnvConfig.from_kwargs(**kwargs)
         self.render_mode = cfg.render_mode
+        extra = {}
+        if cfg.task == "miniwob":
+            extra = {"miniwob_task": cfg.miniwob_task, "clock": cfg.miniwob_clock,
+                     "reward": cfg.miniwob_reward}
         self.task = make_task(cfg.task, cfg.level, min_scroll_px=cfg.min_scroll_px,
-                              min_selection_chars=cfg.min_selection_chars)
+                              min_selection_chars=cfg.min_selection_chars, **extra)
         keys = cfg.keys if cfg.keys is not None else self.task.keys
         self.codec = ActionCodec.build(
             cfg.action_mode, cfg.viewport, cfg.cursor_step, cfg.scroll_step, keys, cfg.absolute_grid
@@ -177,9 +188,19 @@ class BrowserEnv(gym.Env):
         self.observation_space = observation_space(
             cfg.observation_mode, cfg.full_size, cfg.fovea_size
         )
+        if cfg.utterance_in_obs:
+            images = self.observation_space
+            if not isinstance(images, gym.spaces.Dict):
+                images = gym.spaces.Dict({cfg.observation_mode: images})
+            self.observation_space = gym.spaces.Dict(
+                {**images.spaces, "utterance": gym.spaces.Text(UTTERANCE_MAX, charset=UTTERANCE_CHARSET)}
+            )
         self.max_steps = cfg.max_steps or self.task.max_steps
+        self.task.horizon = self.max_steps
         self.weights = cfg.weights()
         self._start_folder, self._start_path = self._local_start(cfg.start_url)
+        if self._start_folder is None and self.task.static_folder is not None:
+            self._start_folder = Path(self.task.static_folder)
 
         self._web = generate_web(0, cfg.n_domains, cfg.pages_per_domain)
         self.server = LocalWebServer(self._web, folder=self._start_folder)
@@ -200,6 +221,8 @@ class BrowserEnv(gym.Env):
         self._pending_warning: str | None = None
         self._last_contact = time.monotonic()
         self._frame: np.ndarray | None = None
+        self._frame_is_fovea = False
+        self._clip = cfg.zoomed_clip and cfg.observation_mode == "zoomed"
         self._episode: Episode | None = None
         self._cursor = (cfg.viewport[0] // 2, cfg.viewport[1] // 2)
         self._held = False
@@ -337,17 +360,29 @@ class BrowserEnv(gym.Env):
         self._focus: dict | None = None
         self._scroll = (0, 0)
         self._url = "about:blank"
+        self._page_state: dict | None = None
         self._blocked_episode_start = len(self._blocked)
 
     # ------------------------------------------------------------------ the step's exchange
 
+    #: Click in one driver call (``mouse.click``: move, down, up) instead of a move, a down
+    #: and an up, each a round trip (``bench/bench_browser.py ab`` measures both paths).
+    merged_click: bool = True
+
     def _apply(self, op: Op, pos: tuple[int, int]) -> None:
         page = self._chromium.page
         mouse = page.mouse
-        if pos != self._cursor or op.kind == "move":
+        kind = op.kind
+        if kind == "click" and self.merged_click:
+            if self._held:
+                mouse.up()
+                self._held = False
+            mouse.click(pos[0], pos[1])
+            self._cursor = pos
+            return
+        if pos != self._cursor or kind == "move":
             mouse.move(pos[0], pos[1])
             self._cursor = pos
-        kind = op.kind
         if kind == "click":
             if self._held:
                 mouse.up()
@@ -367,7 +402,7 @@ class BrowserEnv(gym.Env):
         elif kind == "key":
             page.keyboard.press(op.text)
         elif kind == "type":
-            page.keyboard.insert_text(op.text)
+            page.keyboard.insert_text(self.task.resolve_text(op.text))
 
     def _drain(self, after_frames: bool = False) -> dict | None:
         """Pull the page's accumulated state; ``{"navigating": True}`` if a navigation won."""
@@ -425,13 +460,39 @@ class BrowserEnv(gym.Env):
                 drains.append(d)
         return drains, navigated
 
-    def _capture(self) -> np.ndarray:
+    def _capture(self, drains: list | None = None, full: bool = False) -> np.ndarray:
+        """The viewport, or with ``zoomed_clip`` only the fovea (zero-padded as ``foveate``).
+
+        Args:
+            drains: The step's drains, the latest of which says how far the page is scrolled
+                (a clip is in document coordinates).
+            full: The whole viewport even with ``zoomed_clip`` (``render``).
+        """
         cfg = self.config
         params: dict[str, Any] = {"format": cfg.screenshot_format, "optimizeForSpeed": True}
         if cfg.screenshot_format == "jpeg":
             params["quality"] = cfg.jpeg_quality
+        clip = self._clip and not full
+        if clip:
+            w, h = cfg.viewport
+            zw, zh = cfg.fovea_size
+            x, y = self._cursor
+            left, top = x - zw // 2, y - zh // 2
+            x0, y0, x1, y1 = max(left, 0), max(top, 0), min(left + zw, w), min(top + zh, h)
+            sx, sy = self._scroll
+            for d in drains or ():
+                if d and d.get("scroll") is not None:
+                    sx, sy = d["scroll"]
+            params["clip"] = {"x": x0 + sx, "y": y0 + sy, "width": x1 - x0, "height": y1 - y0, "scale": 1}
         data = self._chromium.cdp.send("Page.captureScreenshot", params)["data"]
         img = Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB")
+        if clip:
+            out = np.zeros((zh, zw, 3), np.uint8)
+            part = np.asarray(img)[: y1 - y0, : x1 - x0]
+            out[y0 - top : y0 - top + part.shape[0], x0 - left : x0 - left + part.shape[1]] = part
+            self._frame_is_fovea = True
+            return out
+        self._frame_is_fovea = False
         if img.size != tuple(cfg.viewport):
             img = img.resize(tuple(cfg.viewport), Image.BILINEAR)
         return np.asarray(img)
@@ -451,9 +512,13 @@ class BrowserEnv(gym.Env):
             obs["full"] = full
         if cfg.observation_mode in ("zoomed", "both"):
             zw, zh = cfg.fovea_size
-            zoomed = foveate(frame, x, y, zw, zh)
+            zoomed = frame.copy() if self._frame_is_fovea else foveate(frame, x, y, zw, zh)
             draw_cursor(zoomed, zw // 2, zh // 2, self._held)
             obs["zoomed"] = zoomed
+        if cfg.utterance_in_obs:
+            text = (self._page_state or {}).get("utterance", "")
+            obs["utterance"] = "".join(c for c in text if c in UTTERANCE_CHARSET)[:UTTERANCE_MAX]
+            return obs
         if cfg.observation_mode == "both":
             return obs
         return obs[cfg.observation_mode]
@@ -501,18 +566,25 @@ class BrowserEnv(gym.Env):
         self._steps = 0
         self._events.clear()
         cursor_rng = rng.integers(0, 2**31, size=2)
+        episode = self._episode
+        # The task's start script belongs to its own page, not to a page reset(start=...) opens.
+        page_start = not seen and not (isinstance(start, str) and start != "seen")
 
         def go():
             page = self._chromium.page
             if self._held:
                 page.mouse.up()
                 self._held = False
-            page.goto(start_url, wait_until="domcontentloaded")
+            page.goto(start_url, wait_until=episode.wait_until)
+            if episode.start_script and page_start:
+                started = page.evaluate(episode.start_script, episode.start_arg)
+                if isinstance(started, dict) and started.get("error"):
+                    raise ConfigError(f"{start_url}: {started['error']}")
             drains = [self._drain()]
             self._cursor = self._cursor_start(self._episode.cursor, cursor_rng)
             page.mouse.move(*self._cursor)
             drains.append(self._drain())
-            return drains, self._capture()
+            return drains, self._capture(drains)
 
         t0 = time.perf_counter()
         drains, frame = self._guarded(go, "reset")
@@ -559,11 +631,14 @@ class BrowserEnv(gym.Env):
             loads, url = self._loads, page.url
             t0 = time.perf_counter()
             self._apply(op, pos)
+            if self._steps >= self.max_steps and self.task.timeout_script:
+                page.evaluate(self.task.timeout_script)
             t1 = time.perf_counter()
-            quiet = op.kind == "move" and not self._held
+            # A clip needs the page's scroll of this step: no skipped drain with zoomed_clip.
+            quiet = op.kind == "move" and not self._held and self.task.quiet_moves and not self._clip
             drains, navigated = self._sync_events(loads, url, op.kind == "scroll", quiet)
             t2 = time.perf_counter()
-            frame = self._capture()
+            frame = self._capture(drains)
             t3 = time.perf_counter()
             timing.update(action=(t1 - t0) * 1e3, events=(t2 - t1) * 1e3, screenshot=(t3 - t2) * 1e3)
             return drains, navigated, frame
@@ -573,10 +648,15 @@ class BrowserEnv(gym.Env):
         if self._restarts != restarts:
             # The browser was replaced: put it back on the page the episode was on.
             def recover():
-                self._chromium.page.goto(self._url if self._url.startswith("http") else self._episode.start_url,
-                                         wait_until="domcontentloaded")
+                ep = self._episode
+                url = self._url if self._url.startswith("http") else ep.start_url
+                self._chromium.page.goto(url, wait_until=ep.wait_until)
+                if ep.start_script and page_key(url) == page_key(ep.start_url):
+                    # The page's own episode state died with it: start the same instance again.
+                    self._chromium.page.evaluate(ep.start_script, ep.start_arg)
                 self._chromium.page.mouse.move(*self._cursor)
-                return [self._drain()], True, self._capture()
+                drains = [self._drain()]
+                return drains, True, self._capture(drains)
 
             drains, navigated, frame = self._guarded(recover, "recovery")
         reward, outcome, info = self._judge(drains, navigated)
@@ -627,6 +707,8 @@ class BrowserEnv(gym.Env):
             self._hover = (d.get("hover") or {}).get("href")
             self._focus = d.get("focus")
             self._scroll = tuple(int(v) for v in d.get("scroll", (0, 0)))
+            if d.get("page") is not None:
+                self._page_state = d["page"]
         if drains:
             self._url = drains[-1]["url"]
         for e in self._events:
@@ -678,6 +760,7 @@ class BrowserEnv(gym.Env):
             "blocked_urls": blocked[-10:],
             "warning": warning or "",
             "restarts": self._restarts,
+            **self.task.page_info(self._page_state),
         }
         return info
 
@@ -685,6 +768,9 @@ class BrowserEnv(gym.Env):
         """The last frame at viewport resolution with the cursor drawn (``rgb_array``)."""
         if self._frame is None:
             return None
+        w, h = self.config.viewport
+        if self._frame.shape[:2] != (h, w):  # zoomed_clip: the last capture was the fovea only
+            self._frame = self._guarded(lambda: self._capture(full=True), "render")
         frame = self._frame.copy()
         draw_cursor(frame, *self._cursor, held=self._held)
         return frame
