@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from synth.errors import ConfigError
 from synth.pipeline.config import check_positive as _positive
@@ -24,6 +25,10 @@ class DistillConfig:
     """Commitment horizon H of the assembled graph (k_min = k_max = H)."""
     router_hidden: int = 64
     """Width of the router's 2-layer MLP head."""
+    router_encoder: Literal["own", "shared"] = "own"
+    """``own``: the router trains a conv encoder of its own (outside the pool's parameter count);
+    ``shared``: its MLP reads a frozen copy of the teacher's encoder (the chapter's "two-layer MLP
+    operating on a shared convolutional encoder"), so it trains the MLP and value head only."""
     validation_share: float = 0.1
     """Share of episodes held out to measure KL and router accuracy."""
     seed: int = 0
@@ -47,6 +52,14 @@ class MonolithicConfig:
     """Adam learning rate."""
     k: int | None = None
     """Pool size whose parameters are matched; None takes K from the `regimes` input."""
+    match: Literal["pool", "pool_router"] = "pool"
+    """What the student's parameter count matches: the specialist pool alone (K specialists), or the
+    pool plus a router built as ``router_encoder`` / ``router_hidden`` say (all its parameters, a
+    frozen shared encoder's included)."""
+    router_encoder: Literal["own", "shared"] = "own"
+    """The router whose parameters ``match: pool_router`` adds (as the `distill` field)."""
+    router_hidden: int = 64
+    """Width of that router's MLP head (as the `distill` field)."""
     validation_share: float = 0.1
     """Share of episodes held out to measure KL."""
     seed: int = 0

@@ -41,7 +41,8 @@ def load_student(run: Run) -> tuple[RouterNet | None, list[PolicyNet], dict]:
             specialists.append(net)
         router = None
         if meta["kind"] == "graph":
-            router = RouterNet(arch, obs_shape, meta["k"], meta.get("router_hidden", 64))
+            router = RouterNet(arch, obs_shape, meta["k"], meta.get("router_hidden", 64),
+                               shared_encoder=meta.get("router_encoder", "own") == "shared")
             router.load_state_dict(state["router"])
     except (KeyError, RuntimeError) as exc:
         raise ArtifactError(f"cannot rebuild the student of {run.path}: {exc}") from exc

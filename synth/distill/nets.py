@@ -97,13 +97,32 @@ class PolicyNet(nn.Module):
 
 
 class RouterNet(nn.Module):
-    """The router: a conv encoder and a 2-layer MLP head over K specialists, plus a value head."""
+    """The router: a 2-layer MLP head over K specialists and a value head, on a conv encoder.
 
-    def __init__(self, architecture: str, obs_shape: tuple[int, ...], k: int, hidden: int = 64):
+    ``shared_encoder=False``: the router trains an encoder of its own (the teacher's architecture).
+    ``shared_encoder=True``: the chapter's "lightweight two-layer MLP operating on a shared
+    convolutional encoder": the encoder is a frozen copy of the teacher's (:meth:`share_encoder`
+    loads it), so the router's trainable parameters are its MLP and value head only; the frozen
+    encoder's are counted by :func:`frozen_count` and stated beside every parameter match.
+    """
+
+    def __init__(self, architecture: str, obs_shape: tuple[int, ...], k: int, hidden: int = 64,
+                 shared_encoder: bool = False):
         super().__init__()
         self.encoder = make_encoder(architecture, obs_shape)
         self.head = nn.Sequential(nn.Linear(self.encoder.out_dim, hidden), nn.ReLU(), nn.Linear(hidden, k))
         self.v = nn.Linear(self.encoder.out_dim, 1)
+        self.shared_encoder = shared_encoder
+        if shared_encoder:
+            self.encoder.requires_grad_(False)
+
+    def share_encoder(self, features_extractor: nn.Module) -> None:
+        """Load the teacher's features extractor (SB3 ``PaperCNN`` / ``MemorylessMLP``: the same
+        layer layout as :class:`ConvEncoder` / :class:`MLPEncoder`) into the frozen encoder."""
+        if not self.shared_encoder:
+            raise ValueError("share_encoder: this router was built with shared_encoder=False")
+        self.encoder.load_state_dict(features_extractor.state_dict())
+        self.encoder.requires_grad_(False)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.head(self.encoder(obs))
@@ -116,6 +135,17 @@ class RouterNet(nn.Module):
 def param_count(module: nn.Module) -> int:
     """Number of trainable parameters."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def frozen_count(module: nn.Module) -> int:
+    """Number of frozen parameters (a shared encoder's)."""
+    return sum(p.numel() for p in module.parameters() if not p.requires_grad)
+
+
+def router_size(architecture: str, obs_shape: tuple[int, ...], k: int, hidden: int, encoder: str) -> int:
+    """Every parameter of a router (trainable and frozen): what ``match: pool_router`` adds to the pool."""
+    net = RouterNet(architecture, obs_shape, k, hidden, shared_encoder=encoder == "shared")
+    return param_count(net) + frozen_count(net)
 
 
 def matched_width(architecture: str, obs_shape: tuple[int, ...], n_actions: int, target: int) -> float:

@@ -89,6 +89,12 @@ class EvaluateConfig:
     """Evaluation episodes (the paper: 200 per seed)."""
     mode: Literal["reference", "greedy", "sampled"] = "reference"
     """Action mode; ``reference`` uses the teacher's reference mode, so every row of a table matches."""
+    both_modes: bool = True
+    """Also run the same episode seeds in the other action mode (greedy beside sampled); its numbers
+    are ``success_pct_greedy`` / ``success_pct_sampled`` (and ``return_*``) beside the main ones."""
+    split: Literal["test", "validation"] = "test"
+    """``test``: the episodes tables report; ``validation``: a disjoint set of seeds for choosing a
+    setting (e.g. the load-balancing coefficient) that no table reports."""
     strip_frames: int = 12
     """Frames in the call-trace strip figure (Fig. 5.12 analogue) of the first successful episode."""
     seed: int = 0

@@ -17,8 +17,13 @@ from synth.finetune.config import EvaluateConfig, FinetuneConfig
 from synth.finetune.report import evaluation_section
 from synth.finetune.trainer import GraphPPO
 from synth.report.context import ReportContext
+from synth.report.replication import replication_section
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
+VALIDATION_EVAL_SEED = 6_000_000  # episodes for choosing settings, disjoint from the reported ones
+#: Parameter counts a student artifact states; every evaluation copies them into its metrics.
+PARAM_FIELDS = ("student_params", "pool_params", "router_params", "router_frozen_params", "match",
+                "matched_params", "router_encoder")
 
 
 
@@ -136,17 +141,20 @@ def evaluate(ctx: StageContext) -> dict:
     torch.set_num_threads(1)
     router, specialists, meta = load_student(ctx.inputs["student"])
     mode = meta["reference_mode"] if cfg.mode == "reference" else cfg.mode
+    base = (VALIDATION_EVAL_SEED if cfg.split == "validation" else EVAL_SEED) + cfg.seed * 10_000
     graph = build_graph(router, specialists, meta["horizon"], greedy=mode == "greedy", seed=cfg.seed)
-    env = make_teacher_env(meta["env_id"], meta["t_max"])
-    executor = Executor(graph, record_buffers=False)
-    episodes = []
-    for i in ctx.progress(range(cfg.episodes), desc="evaluate", unit="ep"):
-        episodes.append(executor.run_episode(env, seed=EVAL_SEED + cfg.seed * 10_000 + i))
-    env.close()
+    episodes = _episodes(ctx, graph, meta, base, cfg.episodes, "evaluate")
     units = [f"s{i}" for i in range(len(specialists))]
     metrics = trace_metrics(episodes, units)
-    metrics.update(mode=mode, kind=meta["kind"], k=meta["k"], horizon=meta["horizon"],
-                   success_pct=100 * metrics["success_rate"])
+    metrics.update(mode=mode, kind=meta["kind"], k=meta["k"], horizon=meta["horizon"], split=cfg.split,
+                   success_pct=100 * metrics["success_rate"],
+                   **{f: meta[f] for f in PARAM_FIELDS if f in meta})
+    metrics[f"success_pct_{mode}"], metrics[f"return_{mode}"] = metrics["success_pct"], metrics["return_mean"]
+    if cfg.both_modes:
+        other = "sampled" if mode == "greedy" else "greedy"
+        graph_other = build_graph(router, specialists, meta["horizon"], greedy=other == "greedy", seed=cfg.seed)
+        m_other = trace_metrics(_episodes(ctx, graph_other, meta, base, cfg.episodes, f"evaluate ({other})"), units)
+        metrics[f"success_pct_{other}"], metrics[f"return_{other}"] = 100 * m_other["success_rate"], m_other["return_mean"]
     save_json(ctx.out / "metrics.json", metrics)
     pd.DataFrame({"episode": range(len(episodes)), "return": [e.total_return for e in episodes],
                   "length": [e.length for e in episodes], "success": [e.success for e in episodes]}
@@ -154,11 +162,22 @@ def evaluate(ctx: StageContext) -> dict:
     save_json(ctx.out / "traces.json", [{"episode": i, "calls": [r.to_dict() for r in e.trace], "acting": e.acting}
                                         for i, e in enumerate(episodes[:20])])
     if cfg.strip_frames and router is not None:
-        _call_trace_strip(ctx, graph, meta, cfg, episodes)
+        _call_trace_strip(ctx, graph, meta, base, cfg, episodes)
     return metrics
 
 
-def _call_trace_strip(ctx, graph, meta, cfg, episodes) -> None:
+def _episodes(ctx: StageContext, graph: PolicyGraph, meta: dict, base: int, n: int, desc: str) -> list:
+    """``n`` episodes of ``graph`` on the student's env, episode i seeded ``base + i``."""
+    from synth.envs.minigrid import make_teacher_env
+
+    env = make_teacher_env(meta["env_id"], meta["t_max"])
+    executor = Executor(graph, record_buffers=False)
+    episodes = [executor.run_episode(env, seed=base + i) for i in ctx.progress(range(n), desc=desc, unit="ep")]
+    env.close()
+    return episodes
+
+
+def _call_trace_strip(ctx, graph, meta, base, cfg, episodes) -> None:
     """Fig. 5.12 analogue: frames of one episode with the active specialist over time."""
     import matplotlib
 
@@ -170,7 +189,7 @@ def _call_trace_strip(ctx, graph, meta, cfg, episodes) -> None:
     pick = next((i for i, e in enumerate(episodes) if e.success), 0)
     env = make_teacher_env(meta["env_id"], meta["t_max"])
     env.unwrapped.render_mode = "rgb_array"
-    ep = Executor(graph, record_buffers=False).run_episode(env, seed=EVAL_SEED + cfg.seed * 10_000 + pick,
+    ep = Executor(graph, record_buffers=False).run_episode(env, seed=base + pick,
                                                            keep_frames=True)
     env.close()
     k = meta["k"]
@@ -218,6 +237,12 @@ def describe_evaluate(run: Run) -> str:
 def report_evaluate(ctx: ReportContext) -> list[str]:
     """Table 5.4 / 5.5 analogues (``report.tables`` of the pipeline) and the call traces."""
     return evaluation_section(ctx)
+
+
+@report_section("evaluate")
+def report_replication(ctx: ReportContext) -> list[str]:
+    """The verdict on each claim of Section 5.6 (pipelines with ``report.replication``)."""
+    return replication_section(ctx)
 
 
 __all__ = ["finetune", "evaluate", "build_graph"]

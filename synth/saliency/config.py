@@ -34,8 +34,10 @@ class MaskingConfig:
 
     fraction: float = 0.2
     """Fraction of each frame's components masked (top-salient, or random with the same count)."""
-    mask_value: int = 0
-    """Value written into masked components, the same for both strategies (0 is MiniGrid's "unseen")."""
+    mask_value: int | Literal["unseen"] = "unseen"
+    """What masked components receive, the same for both strategies: ``unseen`` writes per channel a
+    code meaning "nothing seen" (object 0 = MiniGrid's unseen; colour 6 and state 3, one past their
+    vocabularies, since 0 there is red / an open door); an integer writes that code into every channel."""
     episodes: int = 200
     """Held-out episodes per condition (unmasked, top-masked, random-masked), same seeds for all three."""
     mode: ActionMode | None = None

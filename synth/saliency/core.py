@@ -115,8 +115,40 @@ def random_fraction_mask(shape: tuple[int, ...], fraction: float, rng: np.random
     return mask.reshape(shape)
 
 
-def apply_mask(obs: np.ndarray, mask: np.ndarray, value: float) -> np.ndarray:
-    """``obs`` with the masked components replaced by ``value`` (a copy, same dtype)."""
+def unseen_codes(channels: int = 3) -> np.ndarray:
+    """Per-channel codes that mean "nothing seen here" in MiniGrid's ``(object, colour, state)`` encoding.
+
+    Object: ``OBJECT_TO_IDX["unseen"]`` (0, MiniGrid's own code for a cell outside the view).
+    Colour and state have no "unseen" code, and 0 is a real one in both (red; an open door), so
+    they get the first out-of-vocabulary code: ``len(COLOR_TO_IDX)`` (6) and ``len(STATE_TO_IDX)`` (3).
+
+    >>> unseen_codes().tolist()
+    [0, 6, 3]
+    """
+    from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
+
+    if channels != 3:
+        raise ValueError(f"unseen codes: expected MiniGrid's 3 channels (object, colour, state), got {channels}")
+    return np.array([OBJECT_TO_IDX["unseen"], len(COLOR_TO_IDX), len(STATE_TO_IDX)], dtype=np.int64)
+
+
+def mask_fill(value: int | str, frame_shape: tuple[int, ...]) -> np.ndarray | int:
+    """What masked components receive: a constant, or ``"unseen"``'s per-channel codes (last axis)."""
+    if value == "unseen":
+        return unseen_codes(frame_shape[-1])
+    if isinstance(value, str):
+        raise ValueError(f"mask_value: expected an integer or 'unseen', got {value!r}")
+    return value
+
+
+def apply_mask(obs: np.ndarray, mask: np.ndarray, value) -> np.ndarray:
+    """``obs`` with the masked components replaced by ``value`` (a copy, same dtype).
+
+    ``value`` is a number, or an array broadcast against ``obs`` (per-channel codes on the last axis).
+
+    >>> apply_mask(np.zeros((1, 2, 3), int), np.array([[[1, 1, 1], [0, 0, 0]]], bool), np.array([0, 6, 3])).tolist()
+    [[[0, 6, 3], [0, 0, 0]]]
+    """
     out = obs.copy()
-    out[mask] = value
+    out[mask] = np.broadcast_to(np.asarray(value, dtype=obs.dtype), obs.shape)[mask]
     return out

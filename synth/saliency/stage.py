@@ -21,7 +21,7 @@ from synth.report.context import ReportContext, short_key
 from synth.report.paper import paper_entry
 from synth.saliency.config import MaskingConfig, SaliencyConfig
 from synth.saliency.core import (
-    apply_mask, masked_count, random_fraction_mask, saliency_maps, top_fraction_mask,
+    apply_mask, mask_fill, masked_count, random_fraction_mask, saliency_maps, top_fraction_mask,
 )
 from synth.teacher.core import (
     HELD_OUT_SEED, action_probs, choose_actions, probs_and_hidden, run_episodes, torch_threads,
@@ -155,12 +155,13 @@ def masking_actor(policy, condition: str, cfg: MaskingConfig, norm: str, mode: s
     forward = _forward(policy)
 
     def act(obs: np.ndarray):
+        fill = mask_fill(cfg.mask_value, obs.shape[1:])
         if condition == "top":
             probs, _ = probs_and_hidden(policy, obs)
             sal = saliency_maps(forward, obs, probs.argmax(axis=1), norm=norm)
-            obs = apply_mask(obs, top_fraction_mask(sal, cfg.fraction), cfg.mask_value)
+            obs = apply_mask(obs, top_fraction_mask(sal, cfg.fraction), fill)
         elif condition == "random":
-            obs = apply_mask(obs, random_fraction_mask(obs.shape, cfg.fraction, rng), cfg.mask_value)
+            obs = apply_mask(obs, random_fraction_mask(obs.shape, cfg.fraction, rng), fill)
         probs, _ = probs_and_hidden(policy, obs)
         return choose_actions(probs, mode, rng), {}
 

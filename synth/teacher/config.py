@@ -88,6 +88,10 @@ class TeacherConfig:
     """Episodes per short validation, in ``reference_mode``."""
     eval_episodes: int = 200
     """Episodes of the final re-evaluation of the frozen best checkpoint, greedy and sampled."""
+    stop_at_success: float | None = None
+    """Stopping rule of a teacher of a given strength: stop at the first validation on ``env_id``
+    (``validate_episodes`` episodes in ``reference_mode``, every ``validate_every`` steps) whose success
+    reaches this value, and freeze that checkpoint (not the best one). None trains the whole budget."""
     reference_mode: ActionMode = "sampled"
     """Action mode later stages roll the teacher out in (MiniGrid policies often loop when greedy)."""
     torch_threads: int = 1
@@ -107,6 +111,8 @@ class TeacherConfig:
         for name in ("gamma", "gae_lambda"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name}: expected a value in (0, 1], got {getattr(self, name)}")
+        if self.stop_at_success is not None and not 0.0 < self.stop_at_success <= 1.0:
+            raise ConfigError(f"stop_at_success: expected a success rate in (0, 1] or null, got {self.stop_at_success}")
         if self.learning_rate <= 0:
             raise ConfigError(f"learning_rate: expected a positive value, got {self.learning_rate}")
 

@@ -79,6 +79,7 @@ def _teacher(ctx: StageContext, cfg: TeacherConfig) -> dict:
         _plot_curve(curve, ctx.out / "learning_curve.png", cfg)
         metrics.update(total_timesteps=int(final.num_timesteps), best_timesteps=state["best"]["timesteps"],
                        best_val_success=state["best"]["score"][0], resumes=state["resumes"],
+                       stopped_at=(state.get("stopped") or {}).get("timesteps"),
                        train_seconds=round(state["train_seconds"], 1),
                        fps=round(final.num_timesteps / max(state["train_seconds"], 1e-9), 1),
                        this_session_seconds=round(time.time() - t0, 1))

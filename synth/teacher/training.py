@@ -68,6 +68,8 @@ class ValidationCallback(BaseCallback):
             self.trainer.validate_and_checkpoint(self.model, self.phase)
 
     def _on_step(self) -> bool:
+        if self.trainer.stopped:
+            return False
         for info in self.locals.get("infos", ()):
             if "episode" in info:
                 self.trainer.recent_returns.append(float(info["episode"]["r"]))
@@ -101,6 +103,11 @@ class TeacherTrainer:
         self._t0 = time.time()
 
     @property
+    def stopped(self) -> bool:
+        """The stopping rule (``stop_at_success``) has fired: training ends at this checkpoint."""
+        return self.state.get("stopped") is not None
+
+    @property
     def resuming(self) -> bool:
         return (self.ckpt / "last.zip").is_file()
 
@@ -122,7 +129,12 @@ class TeacherTrainer:
             logger.record("validation/success", row["val_success"])
             logger.record("validation/return", row["val_return"])
         score = [val.success_rate, row["val_return"]]
-        if self.state["best"] is None or score > self.state["best"]["score"]:
+        if (cfg.stop_at_success is not None and phase == resolve_env_id(cfg.env_id)
+                and val.success_rate >= cfg.stop_at_success):
+            self.state["stopped"] = {"timesteps": t, "val_success": val.success_rate}
+            self.state["best"] = {"score": score, "timesteps": t}  # the stopping rule freezes this checkpoint
+            save_atomic(model, self.ckpt / "best.zip")
+        elif self.state["best"] is None or score > self.state["best"]["score"]:
             self.state["best"] = {"score": score, "timesteps": t}
             save_atomic(model, self.ckpt / "best.zip")
         save_atomic(model, self.ckpt / "last.zip")
@@ -159,6 +171,8 @@ class TeacherTrainer:
         if self.progress is not None:
             self.bar = self.progress(total=cfg.total_timesteps, desc="teacher", unit="step")
         for index, (phase, end) in enumerate(zip(cfg.curriculum, cfg.phase_ends)):
+            if self.stopped:
+                break
             if model is not None and model.num_timesteps >= end:
                 continue
             # A resumed run reseeds its envs (the episodes in flight at the kill are lost).
@@ -168,7 +182,7 @@ class TeacherTrainer:
                 model.learn(end - model.num_timesteps, callback=ValidationCallback(self, resolve_env_id(phase.env_id)),
                             reset_num_timesteps=False, tb_log_name="teacher")
             env.close()
-        if not self.state["curve"] or self.state["curve"][-1]["timesteps"] < model.num_timesteps:
+        if not self.stopped and (not self.state["curve"] or self.state["curve"][-1]["timesteps"] < model.num_timesteps):
             self.validate_and_checkpoint(model, resolve_env_id(cfg.curriculum[-1].env_id))
         if self.bar is not None:
             self.bar.close()

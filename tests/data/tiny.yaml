@@ -31,3 +31,6 @@ stages:
     stage: evaluate
     inputs: {student: monolithic}
     episodes: 4
+  distill_shared: {stage: distill, specialist_steps: 30, router_steps: 30, batch_size: 64, horizon: 5, router_encoder: shared}
+  monolithic_pr: {stage: monolithic, steps: 30, batch_size: 64, match: pool_router, router_encoder: shared}
+  validate_shared: {stage: evaluate, inputs: {student: distill_shared}, episodes: 4, split: validation, strip_frames: 0}

@@ -93,3 +93,22 @@ def test_random_masks_are_seeded_and_differ_between_frames():
     a = random_fraction_mask((4, 7, 7, 3), 0.2, np.random.default_rng(3))
     b = random_fraction_mask((4, 7, 7, 3), 0.2, np.random.default_rng(3))
     assert np.array_equal(a, b) and not np.array_equal(a[0], a[1])
+
+
+def test_unseen_mask_never_turns_a_locked_door_into_an_open_red_one():
+    from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
+
+    from synth.saliency.core import mask_fill
+
+    door = [OBJECT_TO_IDX["door"], COLOR_TO_IDX["yellow"], STATE_TO_IDX["locked"]]
+    obs = np.tile(np.array(door, dtype=np.uint8), (1, 7, 7, 1))
+    mask = np.zeros(obs.shape, bool)
+    mask[0, 3, 3, 1:] = True  # the colour and state of one door cell
+    zero = apply_mask(obs, mask, mask_fill(0, obs.shape[1:]))[0, 3, 3]
+    assert zero.tolist() == [OBJECT_TO_IDX["door"], COLOR_TO_IDX["red"], STATE_TO_IDX["open"]]  # the bug
+    unseen = apply_mask(obs, mask, mask_fill("unseen", obs.shape[1:]))[0, 3, 3]
+    assert unseen[1] not in COLOR_TO_IDX.values() and unseen[2] not in STATE_TO_IDX.values()
+    whole = apply_mask(obs, np.ones(obs.shape, bool), mask_fill("unseen", obs.shape[1:]))
+    assert (whole[..., 0] == OBJECT_TO_IDX["unseen"]).all()
+    with pytest.raises(ValueError, match="integer or 'unseen'"):
+        mask_fill("hidden", obs.shape[1:])
