@@ -173,3 +173,89 @@ stages:
   evaluate_up: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_up, teacher: teacher_up}}
   evaluate_up_hmm: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_up_hmm, teacher: teacher_up}}
   evaluate_mem: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_mem, teacher: teacher_mem}}
+report:
+  replication:
+    # a setting chosen on validation episodes (split: validation) that no table reports
+    selections:
+      graph_p: {setting: balance_coef, values: ["0p0", "0p01", "0p1"], validate: "validate_p_bal{v}", report: "evaluate_p_bal{v}"}
+    claims:
+      - {claim: "Teacher reference, paper strength (KeyCorridorS3R3, 200 episodes)", kind: level, paper: 21.5, paper_text: "21.5%",
+         rows: ["teacher:teacher_p"], evidence: ["stopping rule: first S3R3 validation >= 21.5% freezes the checkpoint (teacher_p)"]}
+      - {claim: "Teacher as worded (3M on S3R3, no curriculum, SB3 defaults) reaches the reference", kind: level, paper: 21.5,
+         paper_text: "21.5%", rows: ["teacher:teacher_w_defaults"],
+         evidence: ["committed: reports/teacher at 1a2a3aa, keycorridor.teacher_sb3_defaults 0.0% greedy and sampled after 3M (seed 0)"]}
+      - {claim: "Teacher as worded + ent 0.01 (one setting changed)", kind: level, paper: 21.5, paper_text: "21.5%", rows: ["teacher:teacher_w_ent"]}
+      - {claim: "Teacher as worded + 4 epochs (one setting changed)", kind: level, paper: 21.5, paper_text: "21.5%", rows: ["teacher:teacher_w_epochs"]}
+      - {claim: "Teacher as worded + batch 256 (one setting changed)", kind: level, paper: 21.5, paper_text: "21.5%", rows: ["teacher:teacher_w_batch"]}
+      - {claim: "Teacher as worded + the S3R1 -> S3R2 -> S3R3 curriculum (one setting changed)", kind: level, paper: 21.5, paper_text: "21.5%",
+         rows: ["teacher:teacher_w_curriculum"]}
+      - {claim: "Saliency graph (silhouette K, shared-encoder router) level", kind: level, paper: 28.5, paper_text: "28.5 ± 7.4%", rows: ["select:graph_p"]}
+      - {claim: "Graph vs teacher: the graph modestly above the teacher", kind: compare, paper: 7.0, paper_text: "28.5 vs 21.5 (+7.0)",
+         rows: ["select:graph_p", "teacher:teacher_p"]}
+      - {claim: "Graph vs random decomposition", kind: compare, paper: 10.0, paper_text: "28.5 vs 18.5 (+10.0)", rows: ["select:graph_p", "evaluate_p_random"]}
+      - {claim: "Graph vs raw-observation clustering", kind: compare, paper: 11.5, paper_text: "28.5 vs 17.0 (+11.5)", rows: ["select:graph_p", "evaluate_p_raw"]}
+      - {claim: "Graph vs hidden-state clustering", kind: compare, paper: 11.7, paper_text: "28.5 vs 16.8 (+11.7)", rows: ["select:graph_p", "evaluate_p_hidden"]}
+      - {claim: "No temporal smoothing is particularly harmful", kind: compare, paper: 21.5, paper_text: "28.5 vs 7.0 (+21.5)",
+         rows: ["select:graph_p", "evaluate_p_nosmooth"]}
+      - {claim: "Monolithic (std HP, matched to pool + router) fails completely", kind: level, paper: 0.0, paper_text: "0.0%", rows: ["evaluate_p_mono_pr"],
+         evidence: ["committed: reports/keycorridor-trainer2 at de3023a, monolithic std-HP 94.5 ± 1.1% (1M, 3 seeds, pool-matched, own-encoder router era)"]}
+      - {claim: "Monolithic (std HP, matched to the pool only) fails completely", kind: level, paper: 0.0, paper_text: "0.0%", rows: ["evaluate_p_mono"]}
+      - {claim: "Monolithic (teacher HP) fails completely", kind: level, paper: 0.0, paper_text: "0.0%", rows: ["evaluate_p_mono_teacher"]}
+      - {claim: "Graph vs parameter-matched monolithic (pool + router)", kind: compare, paper: 28.5, paper_text: "28.5 vs 0.0 (+28.5)",
+         rows: ["select:graph_p", "evaluate_p_mono_pr"]}
+      - {claim: "Strong teacher: graph vs monolithic (pool + router)", kind: compare, paper: 28.5, paper_text: "28.5 vs 0.0 (+28.5), paper-strength teacher",
+         rows: ["evaluate_x", "evaluate_x_mono_pr"]}
+      - {claim: "Distilled only: saliency graph", kind: measure, paper_text: "— (not reported)", rows: ["evaluate_p_graph_distilled"]}
+      - {claim: "Distilled only: random decomposition", kind: measure, paper_text: "—", rows: ["evaluate_p_random_distilled"]}
+      - {claim: "Distilled only: raw-observation clustering", kind: measure, paper_text: "—", rows: ["evaluate_p_raw_distilled"]}
+      - {claim: "Distilled only: hidden-state clustering", kind: measure, paper_text: "—", rows: ["evaluate_p_hidden_distilled"]}
+      - {claim: "Distilled only: no temporal smoothing", kind: measure, paper_text: "—", rows: ["evaluate_p_nosmooth_distilled"]}
+      - {claim: "Distilled only: monolithic (pool)", kind: measure, paper_text: "—", rows: ["evaluate_p_mono_distilled"]}
+      - {claim: "Distilled only: monolithic (pool + router)", kind: measure, paper_text: "—", rows: ["evaluate_p_mono_pr_distilled"]}
+      - {claim: "Distilled only: graph vs monolithic (pool + router)", kind: direction, paper: 1, paper_text: "— (the chapter's claim is after fine-tuning)",
+         rows: ["evaluate_p_graph_distilled", "evaluate_p_mono_pr_distilled"]}
+      - {claim: "Load balancing 0 (test episodes)", kind: measure, paper_text: "— (\"a small penalty\")", rows: ["evaluate_p_bal0p0"]}
+      - {claim: "Load balancing 0.01 (test episodes)", kind: measure, paper_text: "—", rows: ["evaluate_p_bal0p01"]}
+      - {claim: "Load balancing 0.1 (test episodes)", kind: measure, paper_text: "—", rows: ["evaluate_p_bal0p1"]}
+      - {claim: "Router with its own conv encoder (the earlier students)", kind: measure, paper_text: "— (the chapter: shared encoder)", rows: ["evaluate_p_own"]}
+      - {claim: "Silhouette selects K=5", kind: select, paper: 5, paper_text: "K=5", rows: ["regimes:regimes_p"]}
+      - {claim: "K sweep: control peaks at K=2, above the silhouette's K=5", kind: compare, paper: 25.7, paper_text: "54.2 vs 28.5 (+25.7)",
+         rows: ["evaluate_p_k2", "evaluate_p_k5"]}
+      - {claim: "H sweep (forced K=5): H=10 above no commitment H=1", kind: compare, paper: 7.0, paper_text: "31.0 vs 24.0 (+7.0)",
+         rows: ["evaluate_p_k5_h10", "evaluate_p_k5_h1"]}
+      - {claim: "H sweep (silhouette K): H=10 above H=1", kind: compare, paper: 7.0, paper_text: "31.0 vs 24.0 (+7.0), on K=5",
+         rows: ["evaluate_p_h10", "evaluate_p_h1"]}
+      - {claim: "H sweep: H=5 to H=50 alike", kind: compare, paper: 0.0, paper_text: "31.5 vs 31.5 (H=5 vs H=50)", rows: ["evaluate_p_k5_h5", "evaluate_p_k5_h50"]}
+      - {claim: "HMM segmentation (K=2) level", kind: level, paper: 45.7, paper_text: "45.7 ± 4.3%", rows: ["evaluate_p_hmm_k2"]}
+      - {claim: "HMM (K=2) below the saliency graph at K=2", kind: compare, paper: 8.5, paper_text: "54.2 vs 45.7 (+8.5)", rows: ["evaluate_p_k2", "evaluate_p_hmm_k2"]}
+      - {claim: "HMM at K=5 vs the saliency graph at K=5", kind: direction, paper: 1, paper_text: "— (not reported; the chapter's HMM is K=2)",
+         rows: ["evaluate_p_k5", "evaluate_p_hmm_k5"]}
+      - {claim: "Masking FourRooms ('unseen' codes): top collapses, random does not", kind: compare, paper: -35.0, paper_text: "top 4 vs random ~39 (-35)",
+         rows: ["masking:masking_fr_munseen:top", "masking:masking_fr_munseen:random"]}
+      - {claim: "Masking FourRooms (0 written, as before)", kind: compare, paper: -35.0, paper_text: "top 4 vs random ~39 (-35)",
+         rows: ["masking:masking_fr_m0:top", "masking:masking_fr_m0:random"]}
+      - {claim: "Masking MemoryS13 ('unseen'): top 0%, random ~53%", kind: compare, paper: -53.0, paper_text: "top 0 vs random ~53 (-53)",
+         rows: ["masking:masking_mem_munseen:top", "masking:masking_mem_munseen:random"]}
+      - {claim: "Masking MemoryS13 (0 written)", kind: compare, paper: -53.0, paper_text: "top 0 vs random ~53 (-53)",
+         rows: ["masking:masking_mem_m0:top", "masking:masking_mem_m0:random"]}
+      - {claim: "Masking KeyCorridorS3R3, paper-strength teacher ('unseen'): both highly destructive", kind: destructive, paper_text: "both highly destructive",
+         rows: ["masking:masking_p_munseen:unmasked", "masking:masking_p_munseen:top", "masking:masking_p_munseen:random"]}
+      - {claim: "Masking KeyCorridorS3R3, paper-strength teacher (0 written)", kind: destructive, paper_text: "both highly destructive",
+         rows: ["masking:masking_p_m0:unmasked", "masking:masking_p_m0:top", "masking:masking_p_m0:random"]}
+      - {claim: "Masking KeyCorridorS3R3, strong teacher ('unseen')", kind: destructive, paper_text: "both highly destructive",
+         rows: ["masking:masking_x_munseen:unmasked", "masking:masking_x_munseen:top", "masking:masking_x_munseen:random"]}
+      - {claim: "Masking KeyCorridorS3R3, strong teacher (0 written)", kind: destructive, paper_text: "both highly destructive",
+         rows: ["masking:masking_x_m0:unmasked", "masking:masking_x_m0:top", "masking:masking_x_m0:random"]}
+      - {claim: "Masking UnlockPickup ('unseen')", kind: destructive, paper_text: "both highly destructive",
+         rows: ["masking:masking_up_munseen:unmasked", "masking:masking_up_munseen:top", "masking:masking_up_munseen:random"]}
+      - {claim: "Masking UnlockPickup (0 written)", kind: destructive, paper_text: "both highly destructive",
+         rows: ["masking:masking_up_m0:unmasked", "masking:masking_up_m0:top", "masking:masking_up_m0:random"]}
+      - {claim: "FourRooms: the saliency graph slightly exceeds the teacher", kind: direction, paper: 1, paper_text: "slightly above the teacher",
+         rows: ["evaluate_fr", "teacher:teacher_fr"]}
+      - {claim: "FourRooms: raw-observation clustering already close to the graph", kind: compare, paper: 0.0, paper_text: "close",
+         rows: ["evaluate_fr", "evaluate_fr_raw"]}
+      - {claim: "FourRooms: hidden-state clustering already close to the graph", kind: compare, paper: 0.0, paper_text: "close",
+         rows: ["evaluate_fr", "evaluate_fr_hidden"]}
+      - {claim: "UnlockPickup: the saliency graph (K=2, 1M)", kind: level, paper: 94.7, paper_text: "94.7 ± 1.0%", rows: ["evaluate_up"]}
+      - {claim: "UnlockPickup: the HMM baseline almost identical", kind: compare, paper: 0.0, paper_text: "almost identical", rows: ["evaluate_up", "evaluate_up_hmm"]}
+      - {claim: "MemoryS13: the graph (K=2, 1M) of a teacher near chance", kind: measure, paper_text: "— (saliency diagnostic only)", rows: ["evaluate_mem"]}

@@ -14,7 +14,7 @@ SETS=(
   --set teacher_x_s0.load=zoo/keycorridor-s3r3-seed0/teacher.zip
   --set 'teacher*.eval_episodes=100'
   --set 'rollouts_*.frames=20000'
-  --set 'masking_*.episodes=50'
+  --set 'masking_p_*.episodes=50' --set 'masking_x_*.episodes=50'
   --set 'distill_*.specialist_steps=1000' --set 'distill_*.router_steps=1000'
   --set 'monolithic_*.steps=2000'
   --set 'finetune_*.total_timesteps=50000'

@@ -24,8 +24,9 @@ SEED_SUFFIX = re.compile(r"^(?P<row>.+)_s(?P<seed>\d+)$")
 #: How the paper column names the fields of ``paper.yaml`` rows.
 PAPER_TITLES = {"return": "return", "sr_pct": "SR (%)", "entropy": "entropy", "collapse": "collapse"}
 
-HEADER = ("| condition | return ↑ | SR (%) ↑ | decision entropy | collapse ↓ | switch rate | K | H "
-          "| fine-tune steps | seeds | keys |")
+HEADER = ("| condition | return ↑ | SR (%) ↑ | SR greedy / sampled (%) | decision entropy | collapse ↓ | switch rate | K | H "
+          "| params: student / pool / router | fine-tune steps | seeds | keys |")
+COLUMNS = 13
 
 
 @dataclass(frozen=True)
@@ -79,24 +80,32 @@ def _row_numbers(ctx: ReportContext, nodes: list[str]) -> dict:
     return {"return": [x["return_mean"] for x in ms], "success_pct": [x["success_pct"] for x in ms],
             "decision_entropy": [x["decision_entropy"] for x in ms], "collapse": [x["collapse"] for x in ms],
             "switch_rate": [x["switch_rate"] for x in ms], "keys": [ctx.runs[n].key[:12] for n in nodes],
+            "greedy": [x["success_pct_greedy"] for x in ms if "success_pct_greedy" in x],
+            "sampled": [x["success_pct_sampled"] for x in ms if "success_pct_sampled" in x],
             "finetune_steps": sorted({_finetune_steps(ctx, n) for n in nodes})}
 
 
 def _row_line(label: str, r: dict, first: dict, seeds: int) -> str:
     graph = first.get("kind") == "graph"
     dash = "—"
-    return (f"| {label} | {fmt_mean_std(r['return'])} | {fmt_mean_std(r['success_pct'], 1)} | "
+    modes = (f"{fmt_mean_std(r['greedy'], 1)} / {fmt_mean_std(r['sampled'], 1)}"
+             if r.get("greedy") and r.get("sampled") else dash)
+    router = (f"{first.get('router_params', '?')}+{first.get('router_frozen_params', 0)} frozen" if graph
+              else f"matched to {first.get('match', 'pool')}")
+    params = (f"{first['student_params']} / {first.get('pool_params', '?')} / {router}" if "student_params" in first else dash)
+    return (f"| {label} | {fmt_mean_std(r['return'])} | {fmt_mean_std(r['success_pct'], 1)} | {modes} | "
             f"{fmt_mean_std(r['decision_entropy']) if graph else dash} | {fmt_mean_std(r['collapse'], 2) if graph else dash} | "
             f"{fmt_mean_std(r['switch_rate']) if graph else dash} | {first['k'] if graph else dash} | "
-            f"{first['horizon'] if graph else dash} | {', '.join(map(str, r['finetune_steps']))} | {seeds} | "
+            f"{first['horizon'] if graph else dash} | {params} | {', '.join(map(str, r['finetune_steps']))} | {seeds} | "
             f"{', '.join(f'`{k}`' for k in r['keys'])} |")
 
 
 def _teacher_line(run: Run) -> str:
     m = run.metrics
     ref = m.get("reference_mode", "sampled")
-    return (f"| Teacher (reference) | {m.get(f'return_{ref}'):.3f} | {100 * m.get(f'success_{ref}', 0.0):.1f} | — | — | — "
-            f"| — | — | — | 1 | `{short_key(run)}` |")
+    return (f"| Teacher (reference) | {m.get(f'return_{ref}'):.3f} | {100 * m.get(f'success_{ref}', 0.0):.1f} | "
+            f"{100 * m.get('success_greedy', 0.0):.1f} / {100 * m.get('success_sampled', 0.0):.1f} | — | — | — "
+            f"| — | — | — | — | 1 | `{short_key(run)}` |")
 
 
 def _table_env(ctx: ReportContext, teacher: Run | None, present: list[str], groups: dict[str, list[str]]) -> str | None:
@@ -113,7 +122,7 @@ def render_table(ctx: ReportContext, spec: TableSpec, groups: dict[str, list[str
     if not present and teacher is None:
         return []
     cite: PaperEntry | None = paper_entry(spec.paper, _table_env(ctx, teacher, present, groups)) if spec.paper else None
-    header, rule = HEADER, "|---" * 11 + "|"
+    header, rule = HEADER, "|---" * COLUMNS + "|"
     if cite:
         header += f" paper: {' / '.join(PAPER_TITLES.get(c, c) for c in cite.columns)} |"
         rule += "---|"

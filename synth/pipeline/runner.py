@@ -197,11 +197,12 @@ def _read_pipeline_file(path: Path) -> dict:
 
 def _check_report(path: Path, report: Any) -> dict:
     """The ``report`` block: row labels, tables of rows, and notes (paragraphs printed under the header)."""
-    if (not isinstance(report, dict) or set(report) - {"labels", "tables", "notes"}
+    if (not isinstance(report, dict) or set(report) - {"labels", "tables", "notes", "replication"}
             or not isinstance(report.get("labels", {}), dict) or not isinstance(report.get("tables", {}), dict)
             or not isinstance(report.get("notes", []), list)):
         raise ConfigError(f"{path}: `report` expects `labels: {{row: label}}`, `tables: {{title: [row, ...]}}` "
-                          "(rows are evaluate stages, without a _s<seed> suffix) and `notes: [paragraph, ...]`")
+                          "(rows are evaluate stages, without a _s<seed> suffix), `notes: [paragraph, ...]` and `replication: "
+                          "{claims: [...], selections: {...}}` (synth/report/replication.py)")
     for title, spec in (report.get("tables") or {}).items():
         as_dict = isinstance(spec, dict) and set(spec) <= {"rows", "teacher", "paper"} and isinstance(spec.get("rows"), list)
         if not (as_dict or isinstance(spec, list)):

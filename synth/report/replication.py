@@ -1,8 +1,416 @@
-"""The verdict table of the replication study (issue 16): filled in below."""
+"""The verdict table of the replication study (issue 16): one row per claim of Section 5.6.
+
+A pipeline opts in with ``report.replication`` (``pipelines/replication.yaml``): its ``claims``
+(what the chapter says, its number, the rows of ours that test it) and ``selections`` (a setting
+chosen on validation episodes). Every number of ours is read from the runs ``synth report`` found
+(``ctx.runs``); a claim whose rows have no run says "not run" and what it costs at the
+pipeline's own budgets, from the step rates of the runs that exist.
+
+Row references in a claim:
+
+* ``NAME``: an evaluate row (the nodes ``NAME``, ``NAME_s0``, ``NAME_s1``, ... are its seeds), its
+  success in the reference mode (``mode: greedy|sampled`` picks another);
+* ``teacher:NODE``: teacher nodes (``NODE``, ``NODE_s<seed>``), the 200-episode reference success;
+* ``masking:NODE:CONDITION``: masking nodes, success ``unmasked`` / ``top`` / ``random``;
+* ``regimes:NODE``: regimes nodes, the K they selected (for ``kind: select``);
+* ``select:NAME``: the row a ``selections`` entry chose on validation episodes.
+
+Intervals: over seeds (n >= 2) the 95% t-interval of the mean (differences: Welch); with one seed
+the 95% Wilson interval of the success over its episodes (differences: the normal interval of
+two proportions). The verdict rules are :data:`RULES`, printed above the table.
+"""
 
 from __future__ import annotations
 
+import math
+import re
+import statistics
+from dataclasses import dataclass, field
+from pathlib import Path
 
-def replication_section(ctx) -> list[str]:
+from synth.artifacts import load_json
+from synth.report.context import ReportContext, seed_stats
+
+SEEDED = re.compile(r"^(?P<row>.+?)(_s(?P<seed>\d+))?$")
+
+RULES = [
+    "**level** (the chapter gives a number c): *holds* if c lies in our 95% interval, else *not reproduced* "
+    "(ours above or below).",
+    "**compare** (the chapter gives a - b = d): our difference D with its 95% interval; *holds* if the interval "
+    "excludes 0 on d's side and contains d; *direction only* if it excludes 0 on d's side but not contain d; "
+    "*not reproduced* if it contains 0; *reversed* if it excludes 0 on the other side. Where the chapter says "
+    "the two are the same (d = 0): *holds* if the interval contains 0, else *not reproduced*.",
+    "**destructive** (both masks are highly destructive): *holds* if top and random masking each lose at least "
+    "half of the unmasked success and each loss's interval excludes 0; *direction only* if the losses are "
+    "significant but one is under half; else *not reproduced*.",
+    "**select** (the chapter's silhouette selects K = c): *holds* if every seed selects c, else *not reproduced*.",
+    "**direction** (the chapter states a sign only, e.g. \"slightly exceeds\"): *holds* if the interval of the "
+    "difference excludes 0 on that side, *reversed* if on the other, else *not reproduced*.",
+    "**measure** (the chapter gives no number): ours only, no verdict.",
+]
+
+
+@dataclass
+class Row:
+    """Per-seed success (percent) of one row, with the episodes behind each value and evidence."""
+
+    ref: str
+    values: list[float] = field(default_factory=list)
+    episodes: list[int] = field(default_factory=list)
+    nodes: list[str] = field(default_factory=list)
+    evidence: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return len(self.values)
+
+    def interval(self) -> tuple[float, float, float]:
+        """Mean and 95% interval: t over seeds, or Wilson over one seed's episodes."""
+        if self.n >= 2:
+            s = seed_stats(self.values)
+            return s["mean"], s["ci95_low"], s["ci95_high"]
+        p, n = self.values[0] / 100, max(self.episodes[0], 1)
+        z = 1.959964
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+        return 100 * p, 100 * (centre - half), 100 * (centre + half)
+
+    def text(self) -> str:
+        mean, lo, hi = self.interval()
+        how = "seeds" if self.n >= 2 else f"seed, {self.episodes[0]} episodes"
+        return f"{mean:.1f}% [{lo:.1f}, {hi:.1f}] (n={self.n} {how})"
+
+
+def difference(a: Row, b: Row) -> tuple[float, float, float]:
+    """a - b with its 95% interval (Welch over seeds when both have two or more, else two proportions)."""
+    d = statistics.fmean(a.values) - statistics.fmean(b.values)
+    if a.n >= 2 and b.n >= 2:
+        from scipy import stats
+
+        va, vb = statistics.variance(a.values) / a.n, statistics.variance(b.values) / b.n
+        se = math.sqrt(va + vb)
+        if se == 0:
+            return d, d, d
+        dof = (va + vb) ** 2 / ((va ** 2 / (a.n - 1) if va else 0) + (vb ** 2 / (b.n - 1) if vb else 0) or 1e-12)
+        half = float(stats.t.ppf(0.975, dof)) * se
+        return d, d - half, d + half
+    pa, pb = statistics.fmean(a.values) / 100, statistics.fmean(b.values) / 100
+    na, nb = sum(a.episodes), sum(b.episodes)
+    half = 100 * 1.959964 * math.sqrt(pa * (1 - pa) / max(na, 1) + pb * (1 - pb) / max(nb, 1))
+    return d, d - half, d + half
+
+
+def verdict_compare(paper_d: float, d: float, lo: float, hi: float) -> str:
+    """The compare rule of :data:`RULES`.
+
+    >>> verdict_compare(7.0, 6.0, 2.0, 10.0), verdict_compare(7.0, 20.0, 15.0, 25.0)
+    ('holds', 'direction only')
+    >>> verdict_compare(7.0, 1.0, -3.0, 5.0), verdict_compare(28.5, -5.0, -9.0, -1.0), verdict_compare(0.0, 1.0, -2.0, 4.0)
+    ('not reproduced', 'reversed', 'holds')
+    """
+    if paper_d == 0:
+        return "holds" if lo <= 0 <= hi else "not reproduced"
+    if lo <= 0 <= hi:
+        return "not reproduced"
+    if (d > 0) != (paper_d > 0):
+        return "reversed"
+    return "holds" if lo <= paper_d <= hi else "direction only"
+
+
+def verdict_level(paper: float, lo: float, hi: float, mean: float) -> str:
+    """The level rule of :data:`RULES`.
+
+    >>> verdict_level(21.5, 18.0, 30.0, 24.0), verdict_level(0.0, 90.0, 97.0, 94.0)
+    ('holds', 'not reproduced (ours higher)')
+    """
+    if lo <= paper <= hi:
+        return "holds"
+    return f"not reproduced (ours {'higher' if mean > paper else 'lower'})"
+
+
+class Reader:
+    """Builds :class:`Row` objects from the report's runs."""
+
+    def __init__(self, ctx: ReportContext, spec: dict):
+        self.ctx, self.spec = ctx, spec
+        self.chosen: dict[str, str] = {}
+        self.selection_notes: list[str] = []
+        for name, sel in (spec.get("selections") or {}).items():
+            self._select(name, sel)
+
+    def _seeds(self, base: str, stage: str | None = None) -> list[str]:
+        out = []
+        for node, run in self.ctx.runs.items():
+            m = SEEDED.match(node)
+            if m and m["row"] == base and (stage is None or run.stage == stage):
+                out.append(node)
+        return sorted(out)
+
+    def _select(self, name: str, sel: dict) -> None:
+        """Choose ``setting`` by mean validation success; the test row of the choice is ``select:name``."""
+        scores = {}
+        for value in sel["values"]:
+            row = self.evaluate(sel["validate"].format(v=value))
+            if row.n:
+                scores[value] = (statistics.fmean(row.values), row.n)
+        if not scores:
+            self.selection_notes.append(f"`{name}`: no validation run of {sel['setting']} yet")
+            return
+        best = max(scores, key=lambda v: scores[v][0])  # ties keep the first value listed
+        self.chosen[name] = sel["report"].format(v=best)
+        listed = ", ".join(f"{sel['setting']}={v}: {s:.1f}% (n={n})" for v, (s, n) in scores.items())
+        self.selection_notes.append(f"`{name}`: validation success (episodes disjoint from every table's) {listed} "
+                                    f"-> {sel['setting']}={best}; its test row `{self.chosen[name]}` is reported")
+
+    def row(self, ref: str, mode: str | None = None) -> Row:
+        kind, _, rest = ref.partition(":")
+        if not rest:
+            return self.evaluate(ref, mode)
+        if kind == "select":
+            return self.evaluate(self.chosen[rest], mode) if rest in self.chosen else Row(ref)
+        if kind == "teacher":
+            return self.teacher(rest)
+        if kind == "masking":
+            node, _, cond = rest.partition(":")
+            return self.masking(node, cond)
+        if kind == "regimes":
+            return self.regimes(rest)
+        raise ValueError(f"replication: unknown row reference {ref!r}")
+
+    def evaluate(self, base: str, mode: str | None = None) -> Row:
+        row = Row(base)
+        for node in self._seeds(base, "evaluate"):
+            m = self.ctx.runs[node].metrics
+            key = f"success_pct_{mode}" if mode else "success_pct"
+            if key not in m:
+                continue
+            row.values.append(float(m[key]))
+            row.episodes.append(int(m["episodes"]))
+            row.nodes.append(node)
+        if row.n:
+            m = self.ctx.runs[row.nodes[0]].metrics
+            modes = [f"{md} {statistics.fmean(self.ctx.runs[n].metrics[f'success_pct_{md}'] for n in row.nodes):.1f}%"
+                     for md in ("greedy", "sampled") if f"success_pct_{md}" in m]
+            params = (f"{m.get('student_params', '?')} params (pool {m.get('pool_params', '?')}"
+                      + (f", router {m.get('router_params')} trainable + {m.get('router_frozen_params', 0)} frozen"
+                         if m.get("kind") == "graph" else f", matched to {m.get('match', 'pool')}") + ")")
+            collapse = (f"collapse {statistics.fmean(self.ctx.runs[n].metrics['collapse'] for n in row.nodes):.2f}, "
+                        f"decision entropy {statistics.fmean(self.ctx.runs[n].metrics['decision_entropy'] for n in row.nodes):.2f}, "
+                        if m.get("kind") == "graph" else "")
+            steps = sorted({self._finetune_steps(n) for n in row.nodes})
+            row.evidence = [f"{'/'.join(modes)} (greedy/sampled)", params,
+                            f"{collapse}K={m.get('k')}, H={m.get('horizon')}, fine-tuned {'/'.join(map(str, steps))} steps"]
+        return row
+
+    def _finetune_steps(self, node: str) -> int:
+        ref = self.ctx.runs[node].manifest.get("inputs", {}).get("student", {})
+        student = self.ctx.runs.get(ref.get("node", ""))
+        return int(student.metrics.get("steps", 0)) if student is not None and student.stage == "finetune" else 0
+
+    def teacher(self, base: str) -> Row:
+        row = Row(f"teacher:{base}")
+        for node in self._seeds(base, "teacher"):
+            m = self.ctx.runs[node].metrics
+            ref = m.get("reference_mode", "sampled")
+            row.values.append(100 * float(m[f"success_{ref}"]))
+            row.episodes.append(int(m.get("eval_episodes") or self.ctx.runs[node].manifest["config"]["eval_episodes"]))
+            row.nodes.append(node)
+            cfg = self.ctx.runs[node].manifest["config"]
+            origin = f"loaded {cfg['load']}" if cfg.get("load") else f"trained {m.get('total_timesteps')} steps"
+            row.evidence.append(f"{node}: greedy {100 * m.get('success_greedy', 0):.1f}% / sampled "
+                                f"{100 * m.get('success_sampled', 0):.1f}% ({origin})")
+        return row
+
+    def masking(self, base: str, cond: str) -> Row:
+        row = Row(f"masking:{base}:{cond}")
+        for node in self._seeds(base, "masking"):
+            m = self.ctx.runs[node].metrics
+            row.values.append(100 * float(m[f"success_{cond}"]))
+            row.episodes.append(int(m[f"episodes_{cond}"]))
+            row.nodes.append(node)
+        return row
+
+    def regimes(self, base: str) -> Row:
+        row = Row(f"regimes:{base}")
+        for node in self._seeds(base, "regimes"):
+            m = self.ctx.runs[node].metrics
+            row.values.append(float(m["k"]))
+            row.episodes.append(0)
+            row.nodes.append(node)
+            sil = m.get("silhouette_by_k") or m.get("silhouettes")
+            row.evidence.append(f"{node}: K={m['k']}" + (f", silhouette {sil}" if sil else ""))
+        return row
+
+
+# ---------------------------------------------------------------- cost of rows not run
+
+def _budget(node, pipe) -> float:
+    """A node's work in its stage's unit (steps, frames, episodes), read from its config."""
+    c = node.config_dict
+    stage = node.spec.name
+    if stage == "teacher":
+        return float(c["eval_episodes"] * 2) if c.get("load") else float(sum(p["steps"] for p in c["curriculum"]))
+    if stage == "rollouts":
+        return float(c["frames"])
+    if stage in ("saliency", "regimes"):
+        src = pipe.nodes[node.inputs["rollouts"]]
+        return float(src.config_dict["frames"])
+    if stage == "masking":
+        return float(c["episodes"] * 3)
+    if stage == "distill":
+        return float(5 * c["specialist_steps"] + c["router_steps"])
+    if stage == "monolithic":
+        return float(c["steps"])
+    if stage == "finetune":
+        return float(c["total_timesteps"])
+    if stage == "evaluate":
+        return float(c["episodes"] * (2 if c.get("both_modes", True) else 1))
+    return 1.0
+
+
+def _unit(node) -> str:
+    c = node.config_dict
+    return {"teacher": "episodes" if c.get("load") else "steps", "rollouts": "frames", "saliency": "frames",
+            "regimes": "frames", "masking": "episodes", "distill": "steps", "monolithic": "steps",
+            "finetune": "steps", "evaluate": "episodes"}.get(node.spec.name, "runs")
+
+
+class Costs:
+    """Seconds per unit of each stage kind, measured from the runs the report read (and the zoo's teachers)."""
+
+    def __init__(self, ctx: ReportContext, full):
+        self.ctx, self.full = ctx, full
+        rates: dict[tuple[str, str], list[float]] = {}
+        for name, run in ctx.runs.items():
+            node = ctx.pipe.nodes[name]
+            dur = float(run.manifest.get("duration_s") or 0)
+            if dur > 0:
+                rates.setdefault((node.spec.name, _unit(node)), []).append(dur / max(_budget(node, ctx.pipe), 1.0))
+        for manifest in sorted(Path(__file__).resolve().parents[2].glob("zoo/*/manifest.json")):
+            m = load_json(manifest).get("metrics", {})
+            if m.get("train_seconds") and m.get("total_timesteps"):
+                rates.setdefault(("teacher", "steps"), []).append(m["train_seconds"] / m["total_timesteps"])
+        self.rate = {k: statistics.median(v) for k, v in rates.items()}
+        self.samples = {k: len(v) for k, v in rates.items()}
+
+    def seconds(self, name: str) -> float | None:
+        node = self.full.nodes[name]
+        rate = self.rate.get((node.spec.name, _unit(node)))
+        return None if rate is None else rate * _budget(node, self.full)
+
+    def missing(self, rows: list[str]) -> list[str]:
+        """Nodes behind ``rows`` (evaluate/teacher/masking/regimes bases) without a run, at full budgets."""
+        targets = [n for n in self.full.nodes if SEEDED.match(n)["row"] in rows]
+        return [n for n in self.full.upstream(targets) if n not in self.ctx.runs] if targets else []
+
+    def text(self, nodes: list[str]) -> str:
+        secs = [self.seconds(n) for n in nodes]
+        known = sum(s for s in secs if s is not None)
+        unknown = sum(1 for s in secs if s is None)
+        return f"{known / 3600:.1f} CPU h ({len(nodes)} stage runs" + (f", {unknown} with no measured rate" if unknown else "") + ")"
+
+
+def _bases(refs: list[str], selections: dict) -> list[str]:
+    """The node bases (without seed suffix) a claim's rows read; a selection reads all its candidates."""
+    out = []
+    for ref in refs:
+        kind, _, rest = ref.partition(":")
+        if kind == "select" and rest in selections:
+            sel = selections[rest]
+            out += [t.format(v=v) for v in sel["values"] for t in (sel["validate"], sel["report"])]
+        else:
+            out.append(rest.split(":")[0] if rest else kind)
+    return out
+
+
+def replication_section(ctx: ReportContext) -> list[str]:
     """The verdict table of a pipeline with ``report.replication`` (none otherwise)."""
-    return []
+    spec = ctx.pipe.report.get("replication")
+    if not spec:
+        return []
+    from synth.pipeline.runner import load_pipeline
+
+    full = load_pipeline(str(ctx.pipe.path), root=str(ctx.pipe.store.root))
+    reader, costs = Reader(ctx, spec), Costs(ctx, full)
+    md = ["## Replication verdicts (Section 5.6)", "",
+          "One row per claim of Section 5.6: the chapter's number, ours with its 95% interval and n, the verdict "
+          "by the rules below, and the evidence. Rows not run give what they cost at this pipeline's own budgets "
+          "(the chapter's), from the measured rates below; `synth run ... -p replication --executor ray --address "
+          "ADDRESS` runs them on a cluster.", "", "Verdict rules:", ""]
+    md += [f"- {r}" for r in RULES] + [""]
+    if ctx.pipe.overrides:
+        md += ["Budgets of the runs read here are reduced by the overrides in the header; each row states its "
+               "fine-tuning steps and episodes. A verdict at a reduced budget is a verdict on that budget.", ""]
+    md += ["| claim | chapter | ours | verdict | evidence |", "|---|---|---|---|---|"]
+    data = []
+    for claim in spec.get("claims", []):
+        line, record = _claim(claim, reader, costs)
+        md.append(line)
+        data.append(record)
+    md.append("")
+    if reader.selection_notes:
+        md += ["Settings chosen on validation episodes:", ""] + [f"- {n}" for n in reader.selection_notes] + [""]
+    every = [n for n in full.nodes if n not in ctx.runs]
+    md += [f"Everything not run, at the pipeline's budgets: {costs.text(every)}.", "",
+           "Measured rates (median seconds per unit over the runs read here; teacher training also over the zoo "
+           "teachers' manifests): " + "; ".join(f"{s} {u}: {r * (1000 if u in ('steps', 'frames') else 1):.3g} s per "
+                                                f"{'1000 ' if u in ('steps', 'frames') else ''}{u[:-1]} (n={costs.samples[(s, u)]})"
+                                                for (s, u), r in sorted(costs.rate.items())) + ".", ""]
+    ctx.data["replication"] = data
+    text = "\n".join(["# Replication of Section 5.6", "", f"Generated by `synth report -p {ctx.pipe.name}` "
+                      f"{ctx.data.get('generated', '')}; overrides: "
+                      f"`{' '.join('--set ' + o for o in ctx.pipe.overrides) or 'none'}`.", "", *md[2:]])
+    ctx.save_figure("REPLICATION.md", lambda path: path.write_text(text + "\n"))
+    return md
+
+
+def _claim(claim: dict, reader: Reader, costs: Costs) -> tuple[str, dict]:
+    kind, refs = claim["kind"], list(claim["rows"])
+    rows = [reader.row(r, claim.get("mode")) for r in refs]
+    paper = claim.get("paper_text", "")
+    record = {"claim": claim["claim"], "kind": kind, "rows": refs, "verdict": None}
+    notes = list(claim.get("evidence", []))
+    if any(r.n == 0 for r in rows):
+        missing = costs.missing(_bases(refs, reader.spec.get("selections") or {}))
+        ours = f"not run: {costs.text(missing)}" if missing else "not run"
+        return f"| {claim['claim']} | {paper} | {ours} | — | {'; '.join(notes)} |", {**record, "not_run": missing}
+    if kind == "level":
+        mean, lo, hi = rows[0].interval()
+        verdict = verdict_level(float(claim["paper"]), lo, hi, mean)
+        ours = rows[0].text()
+    elif kind == "compare":
+        a, b = rows
+        d, lo, hi = difference(a, b)
+        verdict = verdict_compare(float(claim["paper"]), d, lo, hi)
+        ours = f"{a.text()} vs {b.text()}: {d:+.1f} [{lo:+.1f}, {hi:+.1f}]"
+    elif kind == "destructive":
+        unmasked, top, rand = rows
+        losses = [difference(unmasked, r) for r in (top, rand)]
+        base = statistics.fmean(unmasked.values)
+        significant = all(lo > 0 for _, lo, _ in losses)
+        half = all(statistics.fmean(r.values) <= base / 2 for r in (top, rand))
+        verdict = "holds" if significant and half else "direction only" if significant else "not reproduced"
+        ours = f"unmasked {unmasked.text()}, top {top.text()}, random {rand.text()}"
+    elif kind == "direction":
+        a, b = rows
+        d, lo, hi = difference(a, b)
+        sign = float(claim["paper"])
+        verdict = ("not reproduced" if lo <= 0 <= hi else "holds" if (d > 0) == (sign > 0) else "reversed")
+        ours = f"{a.text()} vs {b.text()}: {d:+.1f} [{lo:+.1f}, {hi:+.1f}]"
+    elif kind == "measure":
+        verdict = "—"
+        ours = rows[0].text()
+    elif kind == "select":
+        ks = [int(v) for v in rows[0].values]
+        verdict = "holds" if all(k == int(claim["paper"]) for k in ks) else "not reproduced"
+        ours = f"K = {', '.join(map(str, ks))} (n={len(ks)})"
+    else:
+        raise ValueError(f"replication: unknown claim kind {kind!r}")
+    for r in rows:
+        if r.evidence:
+            notes.append(f"`{r.ref}`: " + ", ".join(r.evidence))
+    keys = sorted({reader.ctx.runs[n].key[:12] for r in rows for n in r.nodes})
+    notes.append("keys " + " ".join(f"`{k}`" for k in keys))
+    record.update(verdict=verdict, ours=ours)
+    shown = f"**{verdict}**" if verdict != "—" else verdict
+    return f"| {claim['claim']} | {paper} | {ours} | {shown} | {'; '.join(notes)} |", record

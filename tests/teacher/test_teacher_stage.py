@@ -138,12 +138,12 @@ def test_teacher_resumes_from_its_last_checkpoint_after_sigkill(tmp_path):
 
 
 def test_stopping_rule_freezes_the_first_checkpoint_reaching_the_strength(tmp_path):
-    budget = ["teacher.env_id=MiniGrid-Empty-5x5-v0", "teacher.curriculum=[{env_id: MiniGrid-Empty-5x5-v0, steps: 16384}]",
+    budget = ["teacher.env_id=MiniGrid-Empty-5x5-v0", "teacher.curriculum=[{env_id: MiniGrid-Empty-5x5-v0, steps: 4096}]",
               "teacher.t_max=60", "teacher.validate_every=1024", "teacher.validate_episodes=8"]
     stopped = run_quick(tmp_path / "a", ["teacher"], [*budget, "teacher.stop_at_success=0.25"])["teacher"].metrics
     full = run_quick(tmp_path / "b", ["teacher"], budget)["teacher"].metrics
     assert stopped["stopped_at"] is not None and stopped["best_timesteps"] == stopped["stopped_at"]
-    assert stopped["total_timesteps"] < 16384 <= full["total_timesteps"] and full["stopped_at"] is None
+    assert stopped["total_timesteps"] < 4096 <= full["total_timesteps"] and full["stopped_at"] is None
     curve = pd.read_csv(tmp_path / "a" / "teacher" / stopped_key(tmp_path / "a") / "curve.csv")
     assert curve["val_success"].iloc[-1] >= 0.25 and (curve["val_success"].iloc[:-1] < 0.25).all()
 

@@ -1,0 +1,63 @@
+"""The replication verdict table (issue 16): its rules by hand, then on the tiny pipeline's real runs."""
+
+import math
+
+import pytest
+
+from synth.report.replication import Row, difference, verdict_compare, verdict_level
+
+
+def test_one_seed_interval_is_wilsons_over_its_episodes():
+    mean, lo, hi = Row("r", [20.0], [100]).interval()
+    # Wilson, p = 0.2, n = 100: centre (0.2 + 1.92/100) / 1.0384, half 1.96 sqrt(0.0016 + 0.96/10^4) / 1.0384
+    z = 1.959964
+    centre = (0.2 + z * z / 200) / (1 + z * z / 100)
+    half = z * math.sqrt(0.2 * 0.8 / 100 + z * z / 40000) / (1 + z * z / 100)
+    assert mean == 20.0 and lo == pytest.approx(100 * (centre - half)) and hi == pytest.approx(100 * (centre + half))
+    assert lo == pytest.approx(13.3, abs=0.1) and hi == pytest.approx(28.9, abs=0.1)
+
+
+def test_seed_interval_is_the_t_interval_and_difference_welch():
+    mean, lo, hi = Row("r", [1.0, 2.0, 3.0], [10] * 3).interval()
+    assert (mean, round(lo, 3), round(hi, 3)) == (2.0, -0.484, 4.484)
+    d, lo, hi = difference(Row("a", [10.0, 12.0], [1, 1]), Row("b", [0.0, 0.0], [1, 1]))
+    # se = sqrt(2/2 + 0) = 1, dof = 1, t(0.975, 1) = 12.706
+    assert d == 11.0 and lo == pytest.approx(11 - 12.706, abs=1e-3) and hi == pytest.approx(11 + 12.706, abs=1e-3)
+    d, lo, hi = difference(Row("a", [50.0], [100]), Row("b", [50.0], [100]))
+    assert d == 0 and hi == pytest.approx(100 * 1.959964 * math.sqrt(0.005), abs=1e-9) == -lo
+
+
+def test_verdict_rules():
+    assert verdict_compare(7.0, 6.0, 2.0, 10.0) == "holds"
+    assert verdict_compare(7.0, 20.0, 15.0, 25.0) == "direction only"
+    assert verdict_compare(7.0, 1.0, -3.0, 5.0) == "not reproduced"
+    assert verdict_compare(28.5, -5.0, -9.0, -1.0) == "reversed"
+    assert verdict_compare(0.0, 1.0, -2.0, 4.0) == "holds" and verdict_compare(0.0, 5.0, 1.0, 9.0) == "not reproduced"
+    assert verdict_level(21.5, 18.0, 30.0, 24.0) == "holds"
+    assert verdict_level(0.0, 90.0, 97.0, 94.0) == "not reproduced (ours higher)"
+
+
+@pytest.mark.slow
+def test_replication_section_reads_the_runs_and_writes_replication_md(tiny_runs, tmp_path):
+    from synth.report.core import build_report
+
+    pipe, runs = tiny_runs
+    pipe.report = {**pipe.report, "replication": {"claims": [
+        {"claim": "graph level", "kind": "level", "paper": 28.5, "paper_text": "28.5%", "rows": ["evaluate"]},
+        {"claim": "graph vs mono", "kind": "compare", "paper": 28.5, "paper_text": "+28.5", "rows": ["evaluate", "evaluate_mono"]},
+        {"claim": "teacher", "kind": "level", "paper": 21.5, "rows": ["teacher:teacher"]},
+        {"claim": "silhouette", "kind": "select", "paper": 5, "rows": ["regimes:regimes"]},
+        {"claim": "nothing", "kind": "level", "paper": 1.0, "rows": ["evaluate_never"]},
+    ]}}
+    try:
+        md = build_report(pipe, tmp_path).read_text()
+    finally:
+        pipe.report = {k: v for k, v in pipe.report.items() if k != "replication"}
+    verdicts = (tmp_path / "tiny" / "REPLICATION.md").read_text()
+    assert "## Replication verdicts" in md and "| graph level | 28.5% |" in verdicts
+    graph, mono = runs["evaluate"].metrics, runs["evaluate_mono"].metrics
+    assert f"{graph['success_pct']:.1f}% [" in verdicts and f"{mono['success_pct']:.1f}% [" in verdicts
+    assert f"K = {runs['regimes'].metrics['k']} (n=1)" in verdicts
+    assert f"{graph['pool_params']}" in verdicts  # the parameter counts are the row's evidence
+    assert "| nothing |" in verdicts and "not run" in verdicts.split("| nothing |")[1].split("\n")[0]
+    assert runs["evaluate"].key[:12] in verdicts
