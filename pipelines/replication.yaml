@@ -174,6 +174,25 @@ stages:
   evaluate_up_hmm: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_up_hmm, teacher: teacher_up}}
   evaluate_mem: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_mem, teacher: teacher_mem}}
 report:
+  notes:
+    - >-
+      Shared-encoder router: the chapter's "lightweight two-layer MLP operating on a shared convolutional
+      encoder" is read as the router's MLP (and value head) on a frozen copy of the teacher's conv encoder, the
+      one encoder every part of the pipeline has in common (specialists "reuse the same backbone but are
+      independently parameterised"). Its trainable parameters are the MLP's; the frozen encoder's are stated
+      beside them on every row. Monolithic students are matched to the pool (K specialists) or to the pool plus
+      every parameter of that router (`match: pool_router`); both counts are on every row.
+    - >-
+      Masking writes "unseen" codes by default (object 0, MiniGrid's unseen; colour 6 and state 3, one past
+      their vocabularies), not 0, which is a real colour (red) and a real door state (open); each env runs both.
+    - >-
+      Stopping rule of the paper-strength teacher: the recipe's curriculum, validated every 16,384 steps (one
+      PPO update of 8 x 2048) on S3R3 with 40 sampled episodes; the first validation at or above 21.5% freezes
+      that checkpoint, which is then re-evaluated over 200 episodes. A 40-episode validation is noisy,
+      so the frozen teacher's 200-episode success scatters around the threshold.
+    - >-
+      Load balancing: the graph's coefficient is chosen among 0, 0.01 and 0.1 by mean success on validation
+      episodes (seeds 6,000,000 + i, disjoint from the 5,000,000 + i test episodes); the baselines keep 0.1.
   replication:
     # a setting chosen on validation episodes (split: validation) that no table reports
     selections:

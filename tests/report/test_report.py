@@ -188,7 +188,7 @@ def test_cli_end_to_end_teacher_to_report(tmp_path):
     assert "Table 5.4 analogue" in text and "Table 5.3 analogue" in text and "Provenance" in text
     status = subprocess.run([sys.executable, "-m", "synth.cli", "status", "-p", str(TINY)],
                             env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path).stdout
-    assert status.count("cached") == 9 and "missing" not in status and "stale" not in status
+    assert status.count("cached") == 12 and "missing" not in status and "stale" not in status
     (tmp_path / "other.yaml").write_text(TINY.read_text())  # a pipeline with no runs of its own
     across = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY), "-p", str(TINY),
                              "-p", "other.yaml", "--name", "twice"], env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
