@@ -193,6 +193,12 @@ report:
     - >-
       Load balancing: the graph's coefficient is chosen among 0, 0.01 and 0.1 by mean success on validation
       episodes (seeds 6,000,000 + i, disjoint from the 5,000,000 + i test episodes); the baselines keep 0.1.
+    - >-
+      Costs of rows not run are the measured seconds per unit (step, frame, episode) of this root's runs times
+      each missing stage run's budget at this file's settings (the chapter's), summed over the stage runs a row
+      still needs; every stage runs on one core (torch threads 1, one env process), so seconds are CPU seconds.
+      The rates were measured on the shared 2-core machine while other jobs ran, so an idle core is faster.
+      Teacher training's rate comes from the zoo teachers' manifests (trained at Table 5.2's budgets here).
   replication:
     # a setting chosen on validation episodes (split: validation) that no table reports
     selections:

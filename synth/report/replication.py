@@ -228,6 +228,10 @@ class Reader:
             row.values.append(100 * float(m[f"success_{cond}"]))
             row.episodes.append(int(m[f"episodes_{cond}"]))
             row.nodes.append(node)
+            if cond == "top":  # stated once per claim, on its top-masking row
+                row.evidence.append(f"{node}: unmasked {100 * m['success_unmasked']:.1f}% over {m['episodes_unmasked']} "
+                                    f"episodes, {m['masked_components']} of {m['components']} components set to "
+                                    f"{m['mask_value']}, {m['mode']} actions")
         return row
 
     def regimes(self, base: str) -> Row:
@@ -238,7 +242,8 @@ class Reader:
             row.episodes.append(0)
             row.nodes.append(node)
             sil = m.get("silhouette_by_k") or m.get("silhouettes")
-            row.evidence.append(f"{node}: K={m['k']}" + (f", silhouette {sil}" if sil else ""))
+            sil = ", ".join(f"K={k}: {v:.3f}" for k, v in sil.items()) if isinstance(sil, dict) else sil
+            row.evidence.append(f"{node}: K={m['k']} of {m.get('frames')} frames" + (f" (silhouette {sil})" if sil else ""))
         return row
 
 
@@ -291,6 +296,7 @@ class Costs:
             if m.get("train_seconds") and m.get("total_timesteps"):
                 rates.setdefault(("teacher", "steps"), []).append(m["train_seconds"] / m["total_timesteps"])
         self.rate = {k: statistics.median(v) for k, v in rates.items()}
+        self._done: dict[str, bool] = {}
         self.samples = {k: len(v) for k, v in rates.items()}
 
     def seconds(self, name: str) -> float | None:
@@ -298,10 +304,18 @@ class Costs:
         rate = self.rate.get((node.spec.name, _unit(node)))
         return None if rate is None else rate * _budget(node, self.full)
 
+    def done(self, name: str) -> bool:
+        """A run of the node at the pipeline's own budgets (not the overridden ones) exists."""
+        if name not in self._done:
+            from synth.pipeline.runner import cached_run
+
+            self._done[name] = cached_run(self.full, name, verify=False) is not None
+        return self._done[name]
+
     def missing(self, rows: list[str]) -> list[str]:
-        """Nodes behind ``rows`` (evaluate/teacher/masking/regimes bases) without a run, at full budgets."""
+        """Nodes behind ``rows`` (evaluate/teacher/masking/regimes bases) with no run at the pipeline's budgets."""
         targets = [n for n in self.full.nodes if SEEDED.match(n)["row"] in rows]
-        return [n for n in self.full.upstream(targets) if n not in self.ctx.runs] if targets else []
+        return [n for n in self.full.upstream(targets) if not self.done(n)] if targets else []
 
     def text(self, nodes: list[str]) -> str:
         secs = [self.seconds(n) for n in nodes]
@@ -350,8 +364,8 @@ def replication_section(ctx: ReportContext) -> list[str]:
     md.append("")
     if reader.selection_notes:
         md += ["Settings chosen on validation episodes:", ""] + [f"- {n}" for n in reader.selection_notes] + [""]
-    every = [n for n in full.nodes if n not in ctx.runs]
-    md += [f"Everything not run, at the pipeline's budgets: {costs.text(every)}.", "",
+    every = [n for n in full.nodes if not costs.done(n)]
+    md += [f"Everything not run at the pipeline's budgets (runs at reduced budgets do not count): {costs.text(every)}.", "",
            "Measured rates (median seconds per unit over the runs read here; teacher training also over the zoo "
            "teachers' manifests): " + "; ".join(f"{s} {u}: {r * (1000 if u in ('steps', 'frames') else 1):.3g} s per "
                                                 f"{'1000 ' if u in ('steps', 'frames') else ''}{u[:-1]} (n={costs.samples[(s, u)]})"
@@ -411,6 +425,10 @@ def _claim(claim: dict, reader: Reader, costs: Costs) -> tuple[str, dict]:
             notes.append(f"`{r.ref}`: " + ", ".join(r.evidence))
     keys = sorted({reader.ctx.runs[n].key[:12] for r in rows for n in r.nodes})
     notes.append("keys " + " ".join(f"`{k}`" for k in keys))
+    missing = costs.missing(_bases(refs, reader.spec.get("selections") or {}))
+    if missing:
+        ours += f"; at the chapter's budgets and seeds: not run, {costs.text(missing)}"
+        record["not_run_full"] = missing
     record.update(verdict=verdict, ours=ours)
     shown = f"**{verdict}**" if verdict != "—" else verdict
     return f"| {claim['claim']} | {paper} | {ours} | {shown} | {'; '.join(notes)} |", record
