@@ -200,7 +200,37 @@ class Reader:
             steps = sorted({self._finetune_steps(n) for n in row.nodes})
             row.evidence = [f"{'/'.join(modes)} (greedy/sampled)", params,
                             f"{collapse}K={m.get('k')}, H={m.get('horizon')}, fine-tuned {'/'.join(map(str, steps))} steps"]
+            row.evidence += self._diagnostics(row.nodes[0], m.get("kind") == "graph")
         return row
+
+    def _diagnostics(self, node: str, graph: bool) -> list[str]:
+        """The fine-tuning run's last checkpoint row (curve.csv): train success, critics' explained variance,
+        the router's approx KL and entropy (the diagnostics of issue 8)."""
+        import csv
+
+        ref = self.ctx.runs[node].manifest.get("inputs", {}).get("student", {})
+        student = self.ctx.runs.get(ref.get("node", ""))
+        if student is None or student.stage != "finetune" or not (student.path / "curve.csv").is_file():
+            return []
+        with open(student.path / "curve.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            return []
+        last = rows[-1]
+
+        def num(key: str) -> str:
+            try:
+                return f"{float(last[key]):.3f}"
+            except (KeyError, TypeError, ValueError):
+                return "?"
+
+        text = f"at the last checkpoint ({last.get('steps')} steps): train success {num('train_success')}"
+        if graph:
+            text += (f", router explained variance {num('router/explained_variance')}, approx KL "
+                     f"{num('router/approx_kl')}, entropy {num('router/entropy')}")
+        else:
+            text += f", critic explained variance {num('unit0/explained_variance')}"
+        return [text]
 
     def _finetune_steps(self, node: str) -> int:
         ref = self.ctx.runs[node].manifest.get("inputs", {}).get("student", {})
