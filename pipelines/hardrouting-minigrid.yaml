@@ -1,298 +1,70 @@
 description: >-
-  Section 5.7 on MiniGrid (Tables 5.8-5.11 analogues): hard routing over K=6 fresh units (H=10, usage-threshold
-  penalty) vs soft MoE vs soft top-2, trained end to end with PPO at the chapter's hyperparameters (Adam 3e-4,
-  2048 steps per update, minibatch 32, 4 epochs), 2 seeds. REDUCED BUDGET for 2 shared CPU cores: 20,480 env
-  steps per run on MiniGrid-Empty-5x5 (a small env where something learns within it) and 10,240 with one seed on
-  KeyCorridorS3R3 and UnlockPickup (far too few to learn them; there only compute and routing behaviour are
-  meaningful), ablations (H 5/20, lambda_ac 0, K 3/9, switching penalty 0.05) on Empty-5x5 with one seed. The
-  chapter's budget is one --set away, --set 'route_*.total_timesteps=1000000'. Evaluation: 50 episodes per
-  run, sampled actions and routing decisions (greedy MiniGrid policies loop at these budgets; the learning
-  curves carry the chapter's 3 greedy episodes every eval_every steps). Soft-to-hard: the seed-1 soft MoE on Empty-5x5
-  distilled into a hard router (imitating its dominant unit on 4,096 of its states), then 6,144 steps of hard
-  fine-tuning with commitment.
+  Section 5.7 on MiniGrid KeyCorridorS3R1 (Tables 5.8-5.11 analogues): hard routing (H=10, usage-threshold
+  penalty) vs soft MoE vs soft top-2 over two pools, trained end to end with PPO at the chapter's
+  hyperparameters (Adam 3e-4, 2048 steps per update, minibatch 32, 4 epochs), 3 seeds: (a) K=6 fresh units and
+  (b) the synthesis route's pool, the K specialists of the quick chain's distilled graph (pipelines/quick.yaml,
+  the same nodes and configs here, so the same keys), each under a fresh router. KeyCorridorS3R1 because, on 2
+  shared cores, it is the MiniGrid task the quick chain synthesises a pool for and where learners are neither at
+  0 nor at ceiling within the budget (KeyCorridorS3R3 / UnlockPickup were 0-2% for every method at 10k steps;
+  Empty-5x5 is 100% for every method at 20k). REDUCED BUDGET: 20,480 env steps per run (10 updates; the
+  chapter's 1M is one --set away, --set 'route_*.total_timesteps=1000000'), greedy curve evaluations every
+  10,240 steps (3 episodes), final evaluation 50 episodes per seed with sampled actions and routing decisions
+  (the teacher's reference mode; greedy MiniGrid policies loop at these budgets). Ablations (Table 5.11 layout)
+  on the fresh pool, hard routing, 3 seeds: H 5/20, lambda_ac 0, K 3/9, switching penalty 0.05; top-k vs full is
+  the soft rows. Soft-to-hard: each seed's fresh soft MoE distilled into a hard router (imitating its dominant
+  unit on 4,096 of its states), then 6,144 steps of hard fine-tuning with commitment.
 seed: 0
 stages:
-  route_empty_hard_s1:
+  # ---- the synthesis route (pipelines/quick.yaml's nodes, unchanged): teacher -> ... -> distilled graph ----
+  teacher:
+    env_id: MiniGrid-KeyCorridorS3R1-v0
+    t_max: 200
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 40000}
+    n_steps: 512
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+    validate_every: 10000
+    validate_episodes: 20
+    eval_episodes: 50
+  rollouts: {frames: 5000}
+  saliency: {norm: max}
+  regimes: {ks: [2, 3, 4], silhouette_sample: 3000}
+  distill: {specialist_steps: 800, router_steps: 800}
+  # ---- Tables 5.8-5.10: three methods x two pools x 3 seeds ----
+  route_fresh: &route
     stage: route
-    method: hard
-    env_id: Empty-5x5
+    name: "route_fresh_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
+    env_id: MiniGrid-KeyCorridorS3R1-v0
+    t_max: 200
     total_timesteps: 20480
     eval_every: 10240
     checkpoint_every: 1
-    seed: 1
-  eval_empty_hard_s1:
+  eval_fresh: &eval
     stage: route_evaluate
-    inputs: {policy: route_empty_hard_s1}
+    name: "eval_fresh_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
+    inputs: {policy: route_fresh}
     episodes: 50
     mode: sampled
-    seed: 1
-  route_empty_hard_s2:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 2
-  eval_empty_hard_s2:
-    stage: route_evaluate
-    inputs: {policy: route_empty_hard_s2}
-    episodes: 50
-    mode: sampled
-    seed: 2
-  route_empty_soft_s1:
-    stage: route
-    method: soft
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_empty_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_soft_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_soft_s2:
-    stage: route
-    method: soft
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 2
-  eval_empty_soft_s2:
-    stage: route_evaluate
-    inputs: {policy: route_empty_soft_s2}
-    episodes: 50
-    mode: sampled
-    seed: 2
-  route_empty_topk_s1:
-    stage: route
-    method: topk
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_empty_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_topk_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_topk_s2:
-    stage: route
-    method: topk
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 2
-  eval_empty_topk_s2:
-    stage: route_evaluate
-    inputs: {policy: route_empty_topk_s2}
-    episodes: 50
-    mode: sampled
-    seed: 2
-  route_keycorridor_hard_s1:
-    stage: route
-    method: hard
-    env_id: KeyCorridorS3R3
-    total_timesteps: 10240
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_keycorridor_hard_s1:
-    stage: route_evaluate
-    inputs: {policy: route_keycorridor_hard_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_keycorridor_soft_s1:
-    stage: route
-    method: soft
-    env_id: KeyCorridorS3R3
-    total_timesteps: 10240
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_keycorridor_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_keycorridor_soft_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_keycorridor_topk_s1:
-    stage: route
-    method: topk
-    env_id: KeyCorridorS3R3
-    total_timesteps: 10240
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_keycorridor_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_keycorridor_topk_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_unlockpickup_hard_s1:
-    stage: route
-    method: hard
-    env_id: UnlockPickup
-    total_timesteps: 10240
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_unlockpickup_hard_s1:
-    stage: route_evaluate
-    inputs: {policy: route_unlockpickup_hard_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_unlockpickup_soft_s1:
-    stage: route
-    method: soft
-    env_id: UnlockPickup
-    total_timesteps: 10240
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_unlockpickup_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_unlockpickup_soft_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_unlockpickup_topk_s1:
-    stage: route
-    method: topk
-    env_id: UnlockPickup
-    total_timesteps: 10240
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-  eval_unlockpickup_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_unlockpickup_topk_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_hard_h5_s1:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-    horizon: 5
-  eval_empty_hard_h5_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_hard_h5_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_hard_h20_s1:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-    horizon: 20
-  eval_empty_hard_h20_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_hard_h20_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_hard_ac0_s1:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-    usage_coef: 0.0
-  eval_empty_hard_ac0_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_hard_ac0_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_hard_k3_s1:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-    k: 3
-  eval_empty_hard_k3_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_hard_k3_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_hard_k9_s1:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-    k: 9
-  eval_empty_hard_k9_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_hard_k9_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_hard_switch_s1:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    total_timesteps: 20480
-    eval_every: 10240
-    checkpoint_every: 1
-    seed: 1
-    switch_penalty: 0.05
-  eval_empty_hard_switch_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_hard_switch_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_distill_empty_s1:
-    stage: route_distill
-    inputs: {soft: route_empty_soft_s1}
-    imitation_steps: 4096
-    seed: 1
-  eval_empty_soft2hard_distilled_s1:
-    stage: route_evaluate
-    inputs: {policy: route_distill_empty_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
-  route_empty_soft2hard_s1:
-    stage: route
-    method: hard
-    env_id: Empty-5x5
-    inputs: {start: route_distill_empty_s1}
-    total_timesteps: 6144
-    eval_every: 6144
-    checkpoint_every: 1
-    seed: 1
-  eval_empty_soft2hard_s1:
-    stage: route_evaluate
-    inputs: {policy: route_empty_soft2hard_s1}
-    episodes: 50
-    mode: sampled
-    seed: 1
+  route_pool: {<<: *route, name: "route_pool_{method}", inputs: {pool: distill}}
+  eval_pool: {<<: *eval, name: "eval_pool_{method}", inputs: {policy: route_pool}}
+  # ---- Table 5.11 layout: hard-routing ablations on the fresh pool, 3 seeds ----
+  route_abl_h: {<<: *route, name: "route_fresh_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, method: hard}
+  eval_abl_h: {<<: *eval, name: "eval_fresh_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, inputs: {policy: route_abl_h}}
+  route_abl_k: {<<: *route, name: "route_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, method: hard}
+  eval_abl_k: {<<: *eval, name: "eval_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, inputs: {policy: route_abl_k}}
+  route_abl_ac: {<<: *route, name: "route_fresh_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, method: hard}
+  eval_abl_ac: {<<: *eval, name: "eval_fresh_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, inputs: {policy: route_abl_ac}}
+  route_abl_switch: {<<: *route, name: "route_fresh_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, method: hard}
+  eval_abl_switch: {<<: *eval, name: "eval_fresh_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, inputs: {policy: route_abl_switch}}
+  # ---- soft MoE distilled into a hard router, then fine-tuned with commitment ----
+  route_soft_for_distill: {<<: *route, name: "route_fresh_soft_src", matrix: {seed: [1, 2, 3]}, method: soft}
+  distill_soft: {stage: route_distill, name: "distill_fresh_soft", matrix: {seed: [1, 2, 3]}, inputs: {soft: route_soft_for_distill}, imitation_steps: 4096}
+  eval_soft2hard_distilled: {<<: *eval, name: "eval_fresh_soft2hard_distilled", matrix: {seed: [1, 2, 3]}, inputs: {policy: distill_soft}}
+  route_soft2hard: {<<: *route, name: "route_fresh_soft2hard", matrix: {seed: [1, 2, 3]}, method: hard, inputs: {start: distill_soft},
+                    total_timesteps: 6144, eval_every: 6144}
+  eval_soft2hard: {<<: *eval, name: "eval_fresh_soft2hard", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_soft2hard}}

@@ -60,6 +60,9 @@ class RouteConfig:
     """Value-loss coefficient."""
     max_grad_norm: float = 0.5
     """Gradient clipping."""
+    reward_scale: float = 1.0
+    """Factor on every training reward (the PPO value targets); evaluations report unscaled returns. ViZDoom's
+    rewards reach +-100s per step (basic: +101 per kill, -5 per miss), so its value loss swamps the rest at 1.0."""
     usage_coef: float = 5.0
     """Anti-collapse coefficient lambda_ac of the usage-threshold penalty on the hard router (0 turns it off)."""
     min_usage: float = 0.10
@@ -100,6 +103,8 @@ class RouteConfig:
                      "eval_episodes"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: expected a value >= 0, got {getattr(self, name)}")
+        if self.reward_scale <= 0:
+            raise ConfigError(f"reward_scale: expected a positive value, got {self.reward_scale}")
         if self.t_max is not None and self.t_max < 1:
             raise ConfigError(f"t_max: expected a positive integer or null, got {self.t_max}")
 

@@ -25,17 +25,22 @@ from synth.routing.core import ForwardCounter, MixturePolicy, encoders, param_co
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training seeds
 
 
-def make_route_env(env_id: str, t_max: int | None) -> gym.Env:
+def make_route_env(env_id: str, t_max: int | None, reward_scale: float = 1.0) -> gym.Env:
     """MiniGrid ids as the teacher sees them (egocentric codes, ``t_max`` or the chapter's limit);
-    any other registered id (``synth/vizdoom-basic-v0``) through ``gym.make``."""
+    any other registered id (``synth/VizdoomBasic-v0``) through ``gym.make``. ``reward_scale`` multiplies
+    every reward (training envs only: evaluations report returns in the env's own units)."""
     from synth.envs.minigrid import TEACHER_ENVS, EgocentricImage, make_env, make_teacher_env, resolve_env_id
 
     full = resolve_env_id(env_id)
     if not full.startswith("MiniGrid-"):
-        return gym.make(full)
-    short = full.removeprefix("MiniGrid-").removesuffix("-v0")
-    limit = t_max or TEACHER_ENVS.get(short)
-    return make_teacher_env(full, limit) if limit else EgocentricImage(make_env(full))
+        env = gym.make(full)
+    else:
+        short = full.removeprefix("MiniGrid-").removesuffix("-v0")
+        limit = t_max or TEACHER_ENVS.get(short)
+        env = make_teacher_env(full, limit) if limit else EgocentricImage(make_env(full))
+    if reward_scale != 1.0:
+        env = gym.wrappers.TransformReward(env, lambda r: r * reward_scale)
+    return env
 
 
 @dataclass

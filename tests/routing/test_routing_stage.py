@@ -11,7 +11,8 @@ from synth.pipeline.config import build_config
 from synth.pipeline.runner import load_pipeline, run_pipeline
 from synth.routing.config import RouteConfig
 from synth.routing.rollout import EVAL_SEED, make_route_env
-from synth.routing.stage import _band_entropy_floor, apply_switch_penalty
+from synth.routing.report import _band_entropy_floor
+from synth.routing.stage import apply_switch_penalty
 
 ENV, EPISODES = "Empty-5x5", 30
 
