@@ -1,92 +1,31 @@
 description: >-
   Section 5.7 on Procgen heist and coinrun (Table 5.7: 64x64 RGB x 4 frames in [0,1], Procgen's default
   distribution, its 15 actions; the chapter's CNN): hard routing (K=6, H=10, usage-threshold penalty) vs soft MoE
-  vs soft top-2. Procgen comes from procgen2 installed without its stale pins (make procgen). TINY BUDGET for 2
-  shared CPU cores: 2,048 env steps per run, one seed (compute and routing columns only); the chapter's 1M steps
-  are --set 'route_*.total_timesteps=1000000'. Evaluation: 5 greedy episodes per run, max length 2000.
+  vs soft top-2, 3 seeds. Procgen comes from procgen2 installed without its stale pins (make procgen). TINY
+  BUDGET for 2 shared CPU cores: one PPO update of 512 env steps per run (8 envs x 64 steps, not the chapter's
+  2048), so no method learns: only the compute and routing columns carry information. Training rewards scaled
+  by 0.1 (reward_scale; evaluation returns in the game's units, 10 per level solved). The chapter's budget is
+  --set 'route_*.total_timesteps=1000000' --set 'route_*.n_steps=256'. Evaluation: 3 greedy episodes per run,
+  max length 2000.
 seed: 0
 stages:
-  route_heist_hard_s1:
+  route_heist: &route
     stage: route
-    method: hard
+    name: "route_heist_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
     env_id: synth/ProcgenHeist-v0
     architecture: nature
-    total_timesteps: 2048
+    total_timesteps: 512
+    n_steps: 64
+    reward_scale: 0.1
     checkpoint_every: 1
-    seed: 1
-  eval_heist_hard_s1:
+    eval_episodes: 0
+  eval_heist: &eval
     stage: route_evaluate
-    inputs: {policy: route_heist_hard_s1}
-    episodes: 5
+    name: "eval_heist_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
+    inputs: {policy: route_heist}
+    episodes: 3
     mode: greedy
-    seed: 1
-  route_heist_soft_s1:
-    stage: route
-    method: soft
-    env_id: synth/ProcgenHeist-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_heist_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_heist_soft_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_heist_topk_s1:
-    stage: route
-    method: topk
-    env_id: synth/ProcgenHeist-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_heist_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_heist_topk_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_coinrun_hard_s1:
-    stage: route
-    method: hard
-    env_id: synth/ProcgenCoinrun-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_coinrun_hard_s1:
-    stage: route_evaluate
-    inputs: {policy: route_coinrun_hard_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_coinrun_soft_s1:
-    stage: route
-    method: soft
-    env_id: synth/ProcgenCoinrun-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_coinrun_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_coinrun_soft_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_coinrun_topk_s1:
-    stage: route
-    method: topk
-    env_id: synth/ProcgenCoinrun-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_coinrun_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_coinrun_topk_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
+  route_coinrun: {<<: *route, name: "route_coinrun_{method}", env_id: synth/ProcgenCoinrun-v0}
+  eval_coinrun: {<<: *eval, name: "eval_coinrun_{method}", inputs: {policy: route_coinrun}}

@@ -1,177 +1,41 @@
 description: >-
-  Section 5.7 on ViZDoom (Table 5.7 preprocessing: 84x84 greyscale in [0,1], 4 stacked frames, 8 button
-  combinations; the chapter's CNN for the router and every unit): hard routing (K=6, H=10, usage-threshold
-  penalty) vs soft MoE vs soft top-2, PPO at the chapter's hyperparameters. TINY BUDGET for 2 shared CPU cores:
-  2,048 env steps (one PPO update) per run, one seed, so only the compute and routing columns mean anything; the
-  chapter's 1M steps and 3 seeds are --set 'route_*.total_timesteps=1000000' plus _s2/_s3 nodes (or a matrix
-  once #12 lands). Evaluation: 5 greedy episodes per run (the chapter's protocol, max length 2000).
+  Section 5.7 on ViZDoom, all four scenarios (Table 5.7 preprocessing: 84x84 greyscale in [0,1], 4 stacked
+  frames, 8 button combinations; the chapter's CNN for the router and every unit): hard routing (K=6, H=10,
+  usage-threshold penalty) vs soft MoE vs soft top-2, PPO at the chapter's hyperparameters except the rollout,
+  3 seeds. TINY BUDGET for 2 shared CPU cores: one PPO update of 512 env steps per run (8 envs x 64 steps, not
+  the chapter's 2048; the train steps/s column gives what the chapter's 1M steps would cost here), so no method learns and the return and success columns are those of barely
+  trained policies: only the compute and routing columns carry information. Training rewards scaled by 0.01
+  (reward_scale; evaluation returns are in the scenario's own units): at 1.0 the value loss of the soft MoE
+  (V = sum_i w_i V_i) drives its router to one-hot weights within that one update (the row
+  eval_basic_soft_rs1 keeps the unscaled setting to show it). The chapter's budget is --set
+  'route_*.total_timesteps=1000000' --set 'route_*.n_steps=256'. Evaluation: 3 greedy episodes per run (the
+  chapter's protocol, max length 2000).
 seed: 0
 stages:
-  route_basic_hard_s1:
+  route_basic: &route
     stage: route
-    method: hard
+    name: "route_basic_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
     env_id: synth/VizdoomBasic-v0
     architecture: nature
-    total_timesteps: 2048
+    total_timesteps: 512
+    n_steps: 64
+    reward_scale: 0.01
     checkpoint_every: 1
-    seed: 1
-  eval_basic_hard_s1:
+    eval_episodes: 0
+  eval_basic: &eval
     stage: route_evaluate
-    inputs: {policy: route_basic_hard_s1}
-    episodes: 5
+    name: "eval_basic_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
+    inputs: {policy: route_basic}
+    episodes: 3
     mode: greedy
-    seed: 1
-  route_basic_soft_s1:
-    stage: route
-    method: soft
-    env_id: synth/VizdoomBasic-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_basic_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_basic_soft_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_basic_topk_s1:
-    stage: route
-    method: topk
-    env_id: synth/VizdoomBasic-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_basic_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_basic_topk_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_deadlycorridor_hard_s1:
-    stage: route
-    method: hard
-    env_id: synth/VizdoomDeadlyCorridor-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_deadlycorridor_hard_s1:
-    stage: route_evaluate
-    inputs: {policy: route_deadlycorridor_hard_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_deadlycorridor_soft_s1:
-    stage: route
-    method: soft
-    env_id: synth/VizdoomDeadlyCorridor-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_deadlycorridor_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_deadlycorridor_soft_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_deadlycorridor_topk_s1:
-    stage: route
-    method: topk
-    env_id: synth/VizdoomDeadlyCorridor-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_deadlycorridor_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_deadlycorridor_topk_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_healthgathering_hard_s1:
-    stage: route
-    method: hard
-    env_id: synth/VizdoomHealthGathering-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_healthgathering_hard_s1:
-    stage: route_evaluate
-    inputs: {policy: route_healthgathering_hard_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_healthgathering_soft_s1:
-    stage: route
-    method: soft
-    env_id: synth/VizdoomHealthGathering-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_healthgathering_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_healthgathering_soft_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_healthgathering_topk_s1:
-    stage: route
-    method: topk
-    env_id: synth/VizdoomHealthGathering-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_healthgathering_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_healthgathering_topk_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_defendthecenter_hard_s1:
-    stage: route
-    method: hard
-    env_id: synth/VizdoomDefendTheCenter-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_defendthecenter_hard_s1:
-    stage: route_evaluate
-    inputs: {policy: route_defendthecenter_hard_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_defendthecenter_soft_s1:
-    stage: route
-    method: soft
-    env_id: synth/VizdoomDefendTheCenter-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_defendthecenter_soft_s1:
-    stage: route_evaluate
-    inputs: {policy: route_defendthecenter_soft_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
-  route_defendthecenter_topk_s1:
-    stage: route
-    method: topk
-    env_id: synth/VizdoomDefendTheCenter-v0
-    architecture: nature
-    total_timesteps: 2048
-    checkpoint_every: 1
-    seed: 1
-  eval_defendthecenter_topk_s1:
-    stage: route_evaluate
-    inputs: {policy: route_defendthecenter_topk_s1}
-    episodes: 5
-    mode: greedy
-    seed: 1
+  route_deadlycorridor: {<<: *route, name: "route_deadlycorridor_{method}", env_id: synth/VizdoomDeadlyCorridor-v0}
+  eval_deadlycorridor: {<<: *eval, name: "eval_deadlycorridor_{method}", inputs: {policy: route_deadlycorridor}}
+  route_healthgathering: {<<: *route, name: "route_healthgathering_{method}", env_id: synth/VizdoomHealthGathering-v0}
+  eval_healthgathering: {<<: *eval, name: "eval_healthgathering_{method}", inputs: {policy: route_healthgathering}}
+  route_defendthecenter: {<<: *route, name: "route_defendthecenter_{method}", env_id: synth/VizdoomDefendTheCenter-v0}
+  eval_defendthecenter: {<<: *eval, name: "eval_defendthecenter_{method}", inputs: {policy: route_defendthecenter}}
+  # ---- the router saturation of unscaled rewards: soft MoE on basic at reward_scale 1.0 ----
+  route_basic_soft_rs1: {<<: *route, name: "route_basic_soft_rs1", matrix: {seed: [1]}, method: soft, reward_scale: 1.0}
+  eval_basic_soft_rs1: {<<: *eval, name: "eval_basic_soft_rs1", matrix: {seed: [1]}, inputs: {policy: route_basic_soft_rs1}}
