@@ -10,9 +10,13 @@ linear 256) on ViZDoom's 4x84x84 frames, one observation per step (acting, batch
 
 Rounds interleave the three methods (the machine is shared) and the medians are printed with
 their ratios, beside the counted forward rows per step and, optionally, a raw ViZDoom env step.
-Provenance (command, commit, packages, machine, date) goes with the numbers to ``--out``.
+``--train-steps N`` adds training throughput: env steps per second of each method's whole PPO loop
+(the shared trainer's ``collect`` + ``update`` on ``n_envs`` ViZDoom basic envs, the chapter's PPO
+numbers but ``N`` steps per rollout), as a share of raw ViZDoom stepping (one env, random actions),
+in interleaved rounds too.
+Provenance (command, commit, packages, machine, load, date) goes with the numbers to ``--out``.
 
-    python bench/bench_routing.py [--steps 200] [--rounds 7] [--k 6] [--horizon 10] [--out FILE]
+    python bench/bench_routing.py [--steps 200] [--rounds 7] [--k 6] [--horizon 10] [--train-steps 256] [--out FILE]
 """
 
 from __future__ import annotations
@@ -77,6 +81,34 @@ def env_step_time(steps: int) -> float | None:
     return dt
 
 
+def make_trainers(router, units, horizon: int, top_k: int, steps: int) -> dict:
+    """One shared trainer (GraphPPO) per method on ViZDoom basic, ``steps`` env steps per rollout (4 envs)."""
+    from synth.finetune.trainer import GraphPPO
+    from synth.routing.config import RouteConfig
+    from synth.routing.core import usage_penalty
+    from synth.routing.rollout import make_route_env
+
+    env_fn = lambda i: make_route_env("synth/VizdoomBasic-v0", None, 0.01)  # noqa: E731
+    out = {}
+    for method in ("hard", "soft", "topk"):
+        cfg = RouteConfig(method=method, env_id="synth/VizdoomBasic-v0", architecture="nature", n_envs=4,
+                          n_steps=steps // 4, horizon=horizon, top_k=top_k)
+        penalty = lambda probs, choices: usage_penalty(probs.mean(0))  # noqa: E731
+        if method == "hard":
+            out[method] = GraphPPO(router, units, env_fn, cfg.trainer_config(), horizon, router_loss=penalty)
+        else:
+            mix = MixturePolicy(router, units, top_k if method == "topk" else None)
+            out[method] = GraphPPO(None, [mix], env_fn, cfg.trainer_config(), horizon)
+    return out
+
+
+def train_step_time(trainer, steps: int) -> float:
+    """Seconds per env step of one rollout and its PPO update."""
+    t0 = time.perf_counter()
+    trainer.update(trainer.collect())
+    return (time.perf_counter() - t0) / steps
+
+
 def counted_rows(router, units, horizon: int, top_k: int, obs: np.ndarray, steps: int) -> dict[str, dict]:
     """Forward rows per step of each method, counted by module hooks over ``steps`` steps."""
     out = {}
@@ -104,6 +136,8 @@ def main() -> None:
     parser.add_argument("--k", type=int, default=6)
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--top-k", type=int, default=2)
+    parser.add_argument("--train-steps", type=int, default=0,
+                        help="env steps per training rollout for the training-throughput rounds (0: skip them)")
     parser.add_argument("--out", type=Path, default=None, help="write numbers and provenance as JSON here")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -121,6 +155,20 @@ def main() -> None:
                        "topk": mixture_step_time(topk, obs, args.steps, rng),
                        "env": env_step_time(args.steps) or float("nan")})
     med = {m: float(np.median([r[m] for r in rounds])) for m in ("hard", "soft", "topk", "env")}
+    train = None
+    if args.train_steps:
+        trainers = make_trainers(router, units, args.horizon, args.top_k, args.train_steps)
+        train_rounds = []
+        for _ in range(args.rounds):
+            train_rounds.append({m: train_step_time(t, args.train_steps) for m, t in trainers.items()}
+                                | {"env": env_step_time(args.train_steps) or float("nan")})
+        for t in trainers.values():
+            t.close()
+        tmed = {m: float(np.median([r[m] for r in train_rounds])) for m in ("hard", "soft", "topk", "env")}
+        train = {"median_s_per_step": tmed, "rounds": train_rounds,
+                 "steps_per_s": {m: 1 / v for m, v in tmed.items()},
+                 "share_of_env_rate": {m: float(np.median([r["env"] / r[m] for r in train_rounds]))
+                                       for m in ("hard", "soft", "topk")}}
     ratio = {"soft_over_hard": float(np.median([r["soft"] / r["hard"] for r in rounds])),
              "topk_over_hard": float(np.median([r["topk"] / r["hard"] for r in rounds])),
              "soft_over_topk": float(np.median([r["soft"] / r["topk"] for r in rounds]))}
@@ -135,7 +183,14 @@ def main() -> None:
     if np.isfinite(med["env"]):
         print(f"raw ViZDoom basic env step {1e3 * med['env']:.3f} ms: inference per env step hard "
               f"{med['hard'] / med['env']:.2f}x, soft {med['soft'] / med['env']:.2f}x of it")
-    result = {"median_s_per_step": med, "ratios": ratio, "rows_per_step": rows,
+    if train:
+        print(f"training ({args.train_steps} steps per rollout + PPO update, median of {args.rounds} rounds): "
+              + ", ".join(f"{m} {train['steps_per_s'][m]:.1f} steps/s ({100 * train['share_of_env_rate'][m]:.2f}% of "
+                          f"raw env stepping)" for m in ("hard", "topk", "soft"))
+              + f"; raw env {train['steps_per_s']['env']:.0f} steps/s")
+    import os
+
+    result = {"median_s_per_step": med, "training": train, "load_avg": list(os.getloadavg()), "ratios": ratio, "rows_per_step": rows,
               "params": param_count([router, *units]), "rounds": rounds, "args": vars(args) | {"out": str(args.out)},
               "command": " ".join(sys.argv), "commit": _commit(), "packages": package_versions(),
               "system": system_info(), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")}

@@ -83,3 +83,58 @@ masking:
         K=5: {return: "0.248 ± 0.062", sr_pct: "28.5 ± 7.4", collapse: "0.31"}
         K=6: {return: "0.227", sr_pct: "26.0", collapse: "0.31"}
         HMM segmentation (K=2, H=10): {return: "0.398 ± 0.038", sr_pct: "45.7 ± 4.3", collapse: "—"}
+
+# ---- Section 5.7, hard routing over specialists (ViZDoom and Procgen, K=6, H=10, 1M steps, 3 seeds) ----
+# Tables 5.9 and 5.11 are over the chapter's envs together, not per env: they sit under the pseudo-env `any`.
+"5.8":
+  source: Table 5.8, performance per env (ViZDoom score, Procgen normalised return), mean ± std over 3 seeds
+  columns: [soft, topk, hard]
+  envs:
+    synth/VizdoomBasic-v0: {rows: {performance: {soft: "98.2 ± 1.4", topk: "97.8 ± 1.1", hard: "96.5 ± 0.8"}}}
+    synth/VizdoomDeadlyCorridor-v0: {rows: {performance: {soft: "72.3 ± 18.7", topk: "71.4 ± 14.2", hard: "68.1 ± 9.3"}}}
+    synth/VizdoomHealthGathering-v0: {rows: {performance: {soft: "84.6 ± 12.3", topk: "83.1 ± 9.8", hard: "79.4 ± 7.1"}}}
+    synth/VizdoomDefendTheCenter-v0: {rows: {performance: {soft: "58.9 ± 21.4", topk: "55.2 ± 18.9", hard: "52.7 ± 11.6"}}}
+    synth/ProcgenHeist-v0: {rows: {performance: {soft: "6.8 ± 1.9", topk: "6.5 ± 1.6", hard: "6.2 ± 1.2"}}}
+    synth/ProcgenCoinrun-v0: {rows: {performance: {soft: "8.7 ± 2.1", topk: "8.5 ± 1.8", hard: "8.3 ± 1.3"}}}
+    any:
+      rows: {mean relative performance: {soft: "100.0%", topk: "96.8%", hard: "94.3%"}}
+      note: mean std over envs 13.0 (soft), 10.6 (top-2), 7.2 (hard); expert FP per step 6.0 (soft) vs 1.0 (hard)
+
+"5.9":
+  source: Table 5.9, compute per env step (K=6, H=10)
+  columns: [expert_fp, router_fp, total_fp, params_m]
+  envs:
+    any:
+      rows:
+        soft: {expert_fp: "6.00", router_fp: "1.00", total_fp: "7.00", params_m: "74.2"}
+        topk: {expert_fp: "2.00", router_fp: "1.00", total_fp: "3.00", params_m: "74.2"}
+        hard: {expert_fp: "1.00", router_fp: "0.10", total_fp: "1.10", params_m: "74.2"}
+
+"5.10":
+  source: Table 5.10, routing behaviour of hard routing (K=6, H=10)
+  columns: [usage_entropy, switch_rate, call_duration, forced_pct]
+  envs:
+    synth/VizdoomBasic-v0: {rows: {hard: {usage_entropy: "0.72 ± 0.09", switch_rate: "0.096", call_duration: "10.4 ± 1.2", forced_pct: "4.2"}}}
+    synth/VizdoomDeadlyCorridor-v0: {rows: {hard: {usage_entropy: "0.94 ± 0.18", switch_rate: "0.092", call_duration: "10.9 ± 1.8", forced_pct: "8.7"}}}
+    synth/VizdoomHealthGathering-v0: {rows: {hard: {usage_entropy: "0.89 ± 0.12", switch_rate: "0.095", call_duration: "10.5 ± 1.4", forced_pct: "5.3"}}}
+    synth/VizdoomDefendTheCenter-v0: {rows: {hard: {usage_entropy: "0.91 ± 0.21", switch_rate: "0.091", call_duration: "11.0 ± 2.1", forced_pct: "9.1"}}}
+    synth/ProcgenHeist-v0: {rows: {hard: {usage_entropy: "0.83 ± 0.15", switch_rate: "0.098", call_duration: "10.2 ± 1.3", forced_pct: "2.8"}}}
+    synth/ProcgenCoinrun-v0: {rows: {hard: {usage_entropy: "0.79 ± 0.11", switch_rate: "0.097", call_duration: "10.3 ± 1.1", forced_pct: "3.4"}}}
+    any:
+      rows: {hard (mean): {usage_entropy: "0.85", switch_rate: "0.095", call_duration: "10.6", forced_pct: "5.6"}}
+      note: soft MoE usage entropy 1.21 ± 0.09 (uniform over K=6 is log 6 = 1.79)
+
+"5.11":
+  source: Table 5.11, ablations (the chapter names no env; its H=10 row equals Deadly Corridor's hard row of Table 5.8, its K=6 row Health Gathering's)
+  columns: [return, std, usage_entropy]
+  envs:
+    any:
+      rows:
+        H=5: {return: "65.3", std: "14.8", usage_entropy: "1.02"}
+        H=10: {return: "68.1", std: "9.3", usage_entropy: "0.94"}
+        H=20: {return: "63.7", std: "8.1", usage_entropy: "0.89"}
+        K=3: {return: "74.2", std: "8.9", usage_entropy: "0.61"}
+        K=6: {return: "79.4", std: "7.1", usage_entropy: "0.89"}
+        K=9: {return: "76.8", std: "9.4", usage_entropy: "1.15"}
+        λ_ac=0: {return: "23% lower", std: "—", usage_entropy: "0.34 ± 0.21"}
+      note: the chapter gives no rows for the switching penalty or for top-k vs full beyond Table 5.8

@@ -1,7 +1,11 @@
 """The report section of the routing stages: Tables 5.8-5.11 analogues (Section 5.7).
 
 Read-only: it reads finished `route` / `route_evaluate` / `route_distill` runs (a room's ``report``
-module never enters a run's key, so the tables can change without rerunning anything).
+module never enters a run's key, so the tables can change without rerunning anything). The
+chapter's numbers come from ``synth/report/paper.yaml`` (tables ``5.8`` to ``5.11``).
+
+A row is one `route_evaluate` node without its ``_s<seed>`` suffix; its seeds are aggregated as
+mean ± sample std (n-1) and the interquartile range over seeds of the per-seed mean.
 """
 
 from __future__ import annotations
@@ -11,17 +15,9 @@ import pandas as pd
 
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext
+from synth.report.paper import paper_entry
 
 DEFAULT_K = 6
-
-
-#: The chapter's numbers the section quotes beside ours (Section 5.7, Tables 5.9 and 5.10).
-PAPER = {
-    "fp": {"soft": "6.00 / 1.00 / 7.00", "topk": "2.00 / 1.00 / 3.00", "hard": "1.00 / 0.10 / 1.10"},
-    "behaviour": "hard routing, mean over its six envs: usage entropy 0.85, switch rate 0.095, mean call 10.6 steps, "
-                 "forced returns 5.6% (2.8-9.1%); soft MoE usage entropy 1.21",
-    "relative": "hard 94.3% and top-2 96.8% of soft MoE's performance (Table 5.8 mean)",
-}
 METHODS = {"soft": "Soft MoE", "topk": "Soft top-k", "hard": "Hard routing"}
 
 
@@ -36,12 +32,31 @@ def _rows(runs: dict[str, Run]) -> dict[str, list[Run]]:
     return rows
 
 
+def _vals(values) -> list[float]:
+    return [float(v) + 0.0 for v in values if v is not None]  # + 0.0: no "-0.00"
+
+
 def _ms(values, digits: int = 2) -> str:
-    values = [v for v in values if v is not None]
+    """``mean ± sample std`` over seeds (just the value for one seed)."""
+    values = _vals(values)
     if not values:
         return "—"
-    values = [v + 0.0 for v in values]  # no "-0.00"
-    return f"{values[0]:.{digits}f}" if len(values) == 1 else f"{np.mean(values) + 0.0:.{digits}f} ± {np.std(values):.{digits}f}"
+    if len(values) == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{np.mean(values) + 0.0:.{digits}f} ± {np.std(values, ddof=1):.{digits}f}"
+
+
+def _iqr(values, digits: int = 2) -> str:
+    """Interquartile range over seeds (``q25-q75``), ``—`` below two seeds."""
+    values = _vals(values)
+    if len(values) < 2:
+        return "—"
+    q25, q75 = np.percentile(values, [25, 75])
+    return f"{q25:.{digits}f}–{q75:.{digits}f}"
+
+
+def _pool(m: dict) -> str:
+    return "synthesis" if m.get("pool") else "fresh"
 
 
 def _setting(m: dict) -> str:
@@ -49,96 +64,154 @@ def _setting(m: dict) -> str:
     bits += [f"k={m['top_k']}"] if m["method"] == "topk" else []
     if m["method"] == "hard" and m.get("usage_coef") is not None:
         bits += [f"λ_ac={m['usage_coef']}"] + ([f"switch {m['switch_penalty']}"] if m.get("switch_penalty") else [])
-    extra = (", distilled pool" if m.get("pool") else "") + (", router distilled from soft MoE" if m.get("distilled_from")
-                                                           else "")
+    if m.get("reward_scale") not in (None, 1.0):
+        bits += [f"reward ×{m['reward_scale']}"]
+    extra = (", synthesis pool" if m.get("pool") else "") + (", router distilled from soft MoE" if m.get("distilled_from")
+                                                            else "")
     return ", ".join(bits) + extra
+
+
+def _is_default(m: dict) -> bool:
+    """The chapter's primary setting of a method: H=10, λ_ac=5, no switching penalty, not distilled (K: the
+    pool's, 6 for fresh units)."""
+    if m.get("distilled_from") or m.get("switch_penalty") or m["horizon"] != 10:
+        return False
+    if not m.get("pool") and m["k"] != DEFAULT_K:
+        return False
+    return m["method"] != "hard" or m.get("usage_coef") == 5.0
+
+
+def _attach_training(runs: dict[str, Run]) -> None:
+    """Copy what an evaluation's policy run measured in training (reward scale, throughput) into its metrics
+    (in memory only, for the tables)."""
+    by_key = {run.key: run for run in runs.values()}
+    for run in runs.values():
+        if run.stage != "route_evaluate":
+            continue
+        policy = by_key.get((run.manifest.get("inputs") or {}).get("policy"))
+        if policy is not None:
+            pm = policy.metrics
+            run.metrics.setdefault("reward_scale", pm.get("reward_scale"))
+            run.metrics["train_steps_per_s"] = pm.get("train_steps_per_s")
+            run.metrics["train_wall_s"] = pm.get("train_wall_s")
 
 
 def routing_section(ctx: ReportContext) -> list[str]:
     """Tables 5.8-5.11 analogues from the pipeline's `route_evaluate` runs (seeds aggregated by ``_s<seed>``)."""
     runs, dest = ctx.runs, ctx.dest
+    _attach_training(runs)
     rows = _rows(runs)
     if not rows:
         return []
     first = lambda row: rows[row][0].metrics  # noqa: E731
     md = ["## Hard routing vs soft MoE vs soft top-k (Tables 5.8-5.10 analogues)", "",
-          "Each row: one configuration, mean ± std over its seeds (`_s<seed>` nodes). Success and return over each "
-          "run's evaluation episodes; forward passes (FP) per env step are counted module calls (rows through each "
-          "expert's and the router's encoder), in evaluation and, in brackets, in training collection.", "",
-          "| row | env | method | setting | train steps | success (%) | return | expert FP/step | router FP/step "
-          "| total FP/step | params | usage entropy | switch rate | mean call (steps) | forced returns (%) | seeds "
-          "| keys |", "|" + "---|" * 17]
-    for row in sorted(rows, key=lambda r: (first(r)["env_id"], r)):
+          "Each row: one configuration, mean ± sample std over its seeds (`_s<seed>` nodes; IQR: interquartile range "
+          "over seeds of each seed's mean return). Success and return over each run's evaluation episodes; forward "
+          "passes (FP) per env step are counted module calls (rows through each expert's and the router's encoder), "
+          "in evaluation and, in brackets, in training collection. Train steps/s: the whole training loop "
+          "(collection and PPO updates) on this machine's shared CPU, with its load at the time.", "",
+          "| row | env | method | setting | train steps | success (%) | return | return IQR | expert FP/step "
+          "| router FP/step | total FP/step | params | usage entropy | switch rate | mean call (steps) "
+          "| forced returns (%) | train steps/s | seeds | keys |", "|" + "---|" * 19]
+    for row in sorted(rows, key=lambda r: (first(r)["env_id"], _pool(first(r)), r)):
         ms = [r.metrics for r in rows[row]]
         m = ms[0]
         train_fp = f" [{_ms([x.get('train_expert_fp_per_step') for x in ms])}]"
         train_rfp = f" [{_ms([x.get('train_router_fp_per_step') for x in ms], 3)}]"
         md.append(f"| {row} | {m['env_id']} | {METHODS[m['method']]} | {_setting(m)} | {m.get('trained_steps') or 0} | "
                   f"{_ms([x['success_pct'] for x in ms], 1)} | {_ms([x['return_mean'] for x in ms], 3)} | "
+                  f"{_iqr([x['return_mean'] for x in ms], 3)} | "
                   f"{_ms([x['expert_fp_per_step'] for x in ms])}{train_fp} | "
                   f"{_ms([x['router_fp_per_step'] for x in ms], 3)}{train_rfp} | "
                   f"{_ms([x['total_fp_per_step'] for x in ms])} | {m['params']:,} | "
                   f"{_ms([x['usage_entropy'] for x in ms])} | {_ms([x['switch_rate'] for x in ms], 3)} | "
                   f"{_ms([x['call_duration_mean'] for x in ms], 1)} | {_ms([x['forced_return_pct'] for x in ms], 1)} | "
+                  f"{_ms([x.get('train_steps_per_s') for x in ms], 0)} | "
                   f"{len(ms)} | {', '.join(f'`{r.key[:12]}`' for r in rows[row])} |")
-    episodes, mode = first(next(iter(rows)))["episodes"], first(next(iter(rows)))["mode"]
-    md += ["", f"{episodes} evaluation episodes per seed, {mode} actions. Paper (Table 5.9), expert / router / total "
-           f"FP per step: soft MoE {PAPER['fp']['soft']}, top-2 {PAPER['fp']['topk']}, hard {PAPER['fp']['hard']}. "
-           f"Paper (Table 5.10): {PAPER['behaviour']}. Paper (Table 5.8): {PAPER['relative']}.", ""]
-    md += _notes(rows) + _relative(rows) + _ablations(rows) + _soft_to_hard(rows) + _curves(runs, dest, ctx.files)
+    m0 = first(next(iter(rows)))
+    md += ["", f"{m0['episodes']} evaluation episodes per seed, {m0['mode']} actions.", ""]
+    md += (_notes(rows) + _relative(rows) + _compute(rows) + _behaviour(rows, runs) + _ablations(rows)
+           + _soft_to_hard(rows) + _curves(runs, dest, ctx.files))
     return md
 
 
 def _ablations(rows: dict[str, list[Run]]) -> list[str]:
-    """Table 5.11's layout: hard-routing rows of one env that differ from the default in H, K, λ_ac or switching."""
-    hard = {row: runs for row, runs in rows.items() if runs[0].metrics["method"] == "hard"
-            and not runs[0].metrics.get("distilled_from") and not runs[0].metrics.get("pool")}
-    envs = {}
-    for row, runs in hard.items():
-        envs.setdefault(runs[0].metrics["env_id"], []).append(row)
+    """Table 5.11's layout: hard-routing rows of one env and pool that differ from the default in H, K, λ_ac or
+    switching, plus the soft rows (top-k vs full)."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for row, runs in rows.items():
+        m = runs[0].metrics
+        if not m.get("distilled_from"):
+            groups.setdefault((m["env_id"], _pool(m)), []).append(row)
     md = []
-    for env, names in sorted(envs.items()):
-        if len(names) < 2:
+    paper = paper_entry("5.11", "any")
+    for (env, pool), names in sorted(groups.items()):
+        hard = [n for n in names if rows[n][0].metrics["method"] == "hard"]
+        if len(hard) < 2:
             continue
-        md += [f"### Ablations on {env} (Table 5.11 layout, hard routing)", "",
-               "| row | setting | mean return | std over seeds | success (%) | usage entropy | switch rate | seeds |",
-               "|---|---|---|---|---|---|---|---|"]
-        for row in sorted(names, key=lambda r: (hard[r][0].metrics["k"], hard[r][0].metrics["horizon"], r)):
-            ms = [r.metrics for r in hard[row]]
-            std = f"{np.std([x['return_mean'] for x in ms]):.3f}" if len(ms) > 1 else "—"
-            md.append(f"| {row} | {_setting(ms[0])} | {np.mean([x['return_mean'] for x in ms]):.3f} | {std} | "
+        md += [f"### Ablations on {env}, {pool} pool (Table 5.11 layout)", "",
+               "| row | setting | mean return | std over seeds | return IQR | success (%) | usage entropy | switch rate "
+               "| mean call | seeds | chapter (return / std / usage entropy) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        order = sorted(names, key=lambda r: ({"hard": 0, "topk": 1, "soft": 2}[rows[r][0].metrics["method"]],
+                                             rows[r][0].metrics["k"], rows[r][0].metrics["horizon"], r))
+        for row in order:
+            ms = [r.metrics for r in rows[row]]
+            m = ms[0]
+            rets = [x["return_mean"] for x in ms]
+            std = f"{np.std(rets, ddof=1):.3f}" if len(ms) > 1 else "—"
+            md.append(f"| {row} | {METHODS[m['method']]}, {_setting(m)} | {np.mean(rets):.3f} | {std} | {_iqr(rets, 3)} | "
                       f"{_ms([x['success_pct'] for x in ms], 1)} | {_ms([x['usage_entropy'] for x in ms])} | "
-                      f"{_ms([x['switch_rate'] for x in ms], 3)} | {len(ms)} |")
-        md += ["", "Paper (Table 5.11, ViZDoom, return / std / usage entropy): H=5 65.3 / 14.8 / 1.02, H=10 68.1 / 9.3 / "
-               "0.94, H=20 63.7 / 8.1 / 0.89; K=3 74.2 / 8.9 / 0.61, K=6 79.4 / 7.1 / 0.89, K=9 76.8 / 9.4 / 1.15; "
-               "λ_ac=0: usage entropy 0.34 ± 0.21 and 23% lower performance.", ""]
+                      f"{_ms([x['switch_rate'] for x in ms], 3)} | {_ms([x['call_duration_mean'] for x in ms], 1)} | "
+                      f"{len(ms)} | {_paper_ablation(paper, m)} |")
+        md += ["", f"Chapter: {paper.source}; {paper.note}." if paper else "", ""]
     return md
+
+
+def _paper_ablation(paper, m: dict) -> str:
+    """The chapter's Table 5.11 row for a hard-routing setting that differs from the default in one knob."""
+    if paper is None or m["method"] != "hard":
+        return "—"
+    if m.get("usage_coef") == 0:
+        return paper.cell("λ_ac=0")
+    if m.get("switch_penalty"):
+        return "—"
+    if m["horizon"] != 10:
+        return paper.cell(f"H={m['horizon']}")
+    if m["k"] != DEFAULT_K:
+        return paper.cell(f"K={m['k']}")
+    return f"H=10: {paper.cell('H=10')}; K=6: {paper.cell('K=6')}"
 
 
 def _soft_to_hard(rows: dict[str, list[Run]]) -> list[str]:
     """How much of the soft MoE's return a router distilled from it keeps, at hard routing's compute."""
-    soft = {}
+    soft, hard = {}, {}
     for runs in rows.values():
         m = runs[0].metrics
-        if m["method"] == "soft" and m["k"] == DEFAULT_K and not m.get("pool"):
-            soft.setdefault(m["env_id"], []).extend(r.metrics for r in runs)
+        if _is_default(m) and not m.get("pool") and m["method"] in ("soft", "hard"):
+            (soft if m["method"] == "soft" else hard).setdefault(m["env_id"], []).extend(r.metrics for r in runs)
     out = []
     for row, runs in sorted(rows.items()):
         m = runs[0].metrics
         if not m.get("distilled_from") or m["env_id"] not in soft:
             continue
         ref = soft[m["env_id"]]
-        kept = np.mean([r.metrics["return_mean"] for r in runs]) / max(np.mean([x["return_mean"] for x in ref]), 1e-9)
-        out.append(f"| {row} | {m['env_id']} | {m.get('trained_steps') or 0} | {_ms([r.metrics['return_mean'] for r in runs], 3)} "
-                   f"| {_ms([x['return_mean'] for x in ref], 3)} | {100 * kept:.1f}% | "
-                   f"{_ms([r.metrics['total_fp_per_step'] for r in runs])} vs {_ms([x['total_fp_per_step'] for x in ref])} |")
+        ours = [r.metrics["return_mean"] for r in runs]
+        kept = np.mean(ours) / max(np.mean([x["return_mean"] for x in ref]), 1e-9)
+        href = hard.get(m["env_id"], [])
+        out.append(f"| {row} | {m['env_id']} | {m.get('trained_steps') or 0} | {_ms(ours, 3)} | "
+                   f"{_ms([x['return_mean'] for x in ref], 3)} | {_ms([x['return_mean'] for x in href], 3)} | "
+                   f"{100 * kept:.1f}% | {_ms([r.metrics['success_pct'] for r in runs], 1)} vs "
+                   f"{_ms([x['success_pct'] for x in ref], 1)} | {_ms([r.metrics['total_fp_per_step'] for r in runs])} vs "
+                   f"{_ms([x['total_fp_per_step'] for x in ref])} | {len(runs)} |")
     if not out:
         return []
     return ["### Soft MoE distilled into a hard router (the chapter's stated next step)", "",
             "A fresh router imitates the soft MoE's dominant unit on the MoE's own states (`route_distill`), over the "
-            "MoE's units at H=10; then optionally fine-tuned with commitment (`route` with a `start` input).", "",
-            "| row | env | hard fine-tune steps | return | soft MoE return | kept | total FP/step (hard vs soft) |",
-            "|---|---|---|---|---|---|---|", *out, ""]
+            "MoE's units at H=10; then fine-tuned with commitment (`route` with a `start` input; its train steps are "
+            "the fine-tuning steps, on top of the soft MoE's). Kept: its mean return over the soft MoE's (same seeds).",
+            "", "| row | env | hard fine-tune steps | return | soft MoE return | hard routing (trained alone) return "
+            "| kept of soft | success (%) vs soft | total FP/step vs soft | seeds |",
+            "|---|---|---|---|---|---|---|---|---|---|", *out, ""]
 
 
 def _notes(rows: dict[str, list[Run]]) -> list[str]:
@@ -152,12 +225,14 @@ def _notes(rows: dict[str, list[Run]]) -> list[str]:
             "2.8-9.1% cannot hold as written; they need `k_min < k_max` with a learned return decision. For the same "
             "reason a call lasts H steps except the last of each episode, so the mean call is at most H, not 10.4-11.0. "
             "Router FP per step exceeds 1/H because every episode starts with a call and its last call is cut "
-            "short (short episodes, such as a solved Empty-5x5 at ~10 steps, push it towards 1/length). Under soft "
-            "routing, usage entropy is that of the mean mixture weights and the switch rate counts changes of the "
-            "highest-weighted unit per step; soft routing has no calls. The usage band itself bounds the usage "
-            f"entropy: with every unit's usage in [0.10, 0.40] and K=6 it is at least {_band_entropy_floor():.3f} nats "
+            "short (short episodes push it towards 1/length). Under soft routing, usage entropy is that of the mean "
+            "mixture weights and the switch rate counts changes of the highest-weighted unit per step; soft routing "
+            "has no calls. The usage band itself bounds the usage entropy of a hard router's training distribution: "
+            f"with every unit's usage in [0.10, 0.40] and K=6 it is at least {_band_entropy_floor():.3f} nats "
             "(usage 0.4, 0.2 and four at 0.1), so the chapter's 0.85 ± 0.14 for hard routing is only reachable "
-            "with the penalty's band violated.", ""]
+            "with the penalty's band violated. Greedy evaluation (argmax routing) can sit below that floor: the band "
+            "constrains the router's mean probabilities, not its argmax. With K=2 or 3 (a small synthesis pool) "
+            "the band is infeasible (K × 0.40 < 1), so the penalty never vanishes.", ""]
 
 
 def _band_entropy_floor(k: int = DEFAULT_K, low: float = 0.10, high: float = 0.40) -> float:
@@ -170,62 +245,158 @@ def _band_entropy_floor(k: int = DEFAULT_K, low: float = 0.10, high: float = 0.4
     return usage_entropy([high] * n_high + [rest] + [low] * (k - n_high - 1))
 
 
-def _relative(rows: dict[str, list[Run]]) -> list[str]:
-    """Table 5.8's layout: per env, success of soft / top-k / hard at the default setting, and hard vs soft."""
-    by_env: dict[str, dict[str, list[float]]] = {}
+def _defaults(rows: dict[str, list[Run]]) -> dict[tuple[str, str], dict[str, list[dict]]]:
+    """(env, pool) -> method -> per-seed metrics of the default setting."""
+    out: dict[tuple[str, str], dict[str, list[dict]]] = {}
     for runs in rows.values():
         m = runs[0].metrics
-        default = (m["k"] == DEFAULT_K and m["horizon"] == 10 and not m.get("switch_penalty") and not m.get("pool")
-                   and not m.get("distilled_from"))
-        if m["method"] == "hard" and m.get("usage_coef") != 5.0:
-            default = False
-        if default:
-            by_env.setdefault(m["env_id"], {})[m["method"]] = [r.metrics["success_pct"] for r in runs]
-    if not by_env:
+        if _is_default(m) and m.get("reward_scale", 1.0) == _main_scale(rows, m["env_id"]):
+            out.setdefault((m["env_id"], _pool(m)), {}).setdefault(m["method"], []).extend(r.metrics for r in runs)
+    return out
+
+
+def _main_scale(rows: dict[str, list[Run]], env: str) -> float | None:
+    """The reward scale most of an env's rows use (a row at another scale is a side experiment)."""
+    scales = [r.metrics.get("reward_scale", 1.0) for runs in rows.values() for r in runs if r.metrics["env_id"] == env]
+    return max(set(scales), key=scales.count) if scales else None
+
+
+def _relative(rows: dict[str, list[Run]]) -> list[str]:
+    """Table 5.8's layout: per env and pool, success and return of soft / top-k / hard at the default setting."""
+    groups = _defaults(rows)
+    if not groups:
         return []
-    md = ["### Per environment (Table 5.8 layout, success %, K=6, H=10)", "",
-          "| env | Soft MoE | Soft top-2 | Hard routing | hard / soft |", "|---|---|---|---|---|"]
-    for env, ms in sorted(by_env.items()):
-        soft, hard = np.mean(ms.get("soft", [np.nan])), np.mean(ms.get("hard", [np.nan]))
-        ratio = f"{100 * hard / soft:.1f}%" if soft and np.isfinite(soft) and np.isfinite(hard) else "—"
-        md.append(f"| {env} | {_ms(ms.get('soft', []), 1)} | {_ms(ms.get('topk', []), 1)} | {_ms(ms.get('hard', []), 1)} "
-                  f"| {ratio} |")
+    md = ["### Per environment (Table 5.8 layout, K=6 fresh or the pool's K, H=10)", "",
+          "Success % / return, mean ± sample std over seeds; hard / soft and top-k / soft: ratios of mean returns "
+          "(of mean success on MiniGrid, where the return is a discounted success). Chapter: soft / top-2 / hard.",
+          "", "| env | pool | Soft MoE | Soft top-k | Hard routing | top-k / soft | hard / soft | chapter (Table 5.8) "
+          "| seeds |", "|---|---|---|---|---|---|---|---|---|"]
+    for (env, pool), ms in sorted(groups.items()):
+        minigrid = env.startswith("MiniGrid") or "/" not in env
+        key = "success_pct" if minigrid else "return_mean"
+
+        def cell(method):
+            xs = ms.get(method, [])
+            return f"{_ms([x['success_pct'] for x in xs], 1)} / {_ms([x['return_mean'] for x in xs], 3)}" if xs else "—"
+
+        def ratio(method):
+            a, b = ms.get(method), ms.get("soft")
+            if not a or not b:
+                return "—"
+            num, den = np.mean([x[key] for x in a]), np.mean([x[key] for x in b])
+            return f"{100 * num / den:.1f}%" if den > 0 and num >= 0 else f"— (mean {num:.3g} over {den:.3g})"
+
+        paper = paper_entry("5.8", env)
+        seeds = "/".join(str(len(ms.get(k, []))) for k in ("soft", "topk", "hard"))
+        md.append(f"| {env} | {pool} | {cell('soft')} | {cell('topk')} | {cell('hard')} | {ratio('topk')} | "
+                  f"{ratio('hard')} | {paper.cell('performance') if paper else '—'} | {seeds} |")
+    paper = paper_entry("5.8", "any")
+    md += ["", f"Chapter (Table 5.8): mean relative performance {paper.cell('mean relative performance')} "
+           f"(soft / top-2 / hard); {paper.note}.", ""]
+    return md
+
+
+def _compute(rows: dict[str, list[Run]]) -> list[str]:
+    """Table 5.9's layout: expert, router and total FP per step and parameters, per env and pool, counted."""
+    groups = _defaults(rows)
+    paper = paper_entry("5.9", "any")
+    md = ["### Compute per env step (Table 5.9 layout, counted in evaluation)", "",
+          "| env | pool | method | expert FP/step | router FP/step | total FP/step | params | chapter (expert / router "
+          "/ total / params M) |", "|---|---|---|---|---|---|---|---|"]
+    for (env, pool), ms in sorted(groups.items()):
+        for method in ("soft", "topk", "hard"):
+            xs = ms.get(method)
+            if xs:
+                md.append(f"| {env} | {pool} | {METHODS[method]} | {_ms([x['expert_fp_per_step'] for x in xs])} | "
+                          f"{_ms([x['router_fp_per_step'] for x in xs], 3)} | {_ms([x['total_fp_per_step'] for x in xs])} "
+                          f"| {xs[0]['params']:,} | {paper.cell(method) if paper else '—'} |")
     return md + [""]
 
 
+def _behaviour(rows: dict[str, list[Run]], runs: dict[str, Run]) -> list[str]:
+    """Table 5.10's layout: hard routing's usage entropy, switch rate, call durations (their distribution over
+    every seed's calls) and forced returns, per env and pool; soft MoE's usage entropy beside."""
+    groups = _defaults(rows)
+    md = ["### Routing behaviour (Table 5.10 layout, default setting)", "",
+          "Call durations pooled over the seeds' evaluation calls (`call_durations.csv`): share of calls that ran the "
+          "full H, and the 10th / 50th / 90th percentiles.", "",
+          "| env | pool | hard usage entropy | switch rate | mean call (steps) | calls at H (%) | call p10 / p50 / p90 "
+          "| forced returns (%) | soft MoE usage entropy | top-k usage entropy | chapter hard (entropy / switch / "
+          "call / forced %) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    by_key = {run.key: run for run in runs.values()}
+    any_paper = paper_entry("5.10", "any")
+    for (env, pool), ms in sorted(groups.items()):
+        xs = ms.get("hard")
+        if not xs:
+            continue
+        durations = _durations([r for row in rows.values() for r in row if r.metrics in xs], by_key)
+        if durations.size:
+            h = xs[0]["horizon"]
+            full = f"{100 * np.mean(durations == h):.1f}"
+            pct = "/".join(f"{q:g}" for q in np.percentile(durations, [10, 50, 90]))
+        else:
+            full = pct = "—"
+        paper = paper_entry("5.10", env)
+        md.append(f"| {env} | {pool} | {_ms([x['usage_entropy'] for x in xs])} | {_ms([x['switch_rate'] for x in xs], 3)} | "
+                  f"{_ms([x['call_duration_mean'] for x in xs], 1)} | {full} | {pct} | "
+                  f"{_ms([x['forced_return_pct'] for x in xs], 1)} | "
+                  f"{_ms([x['usage_entropy'] for x in ms.get('soft', [])])} | "
+                  f"{_ms([x['usage_entropy'] for x in ms.get('topk', [])])} | {paper.cell('hard') if paper else '—'} |")
+    if any_paper:
+        md += ["", f"Chapter (Table 5.10), mean over its six envs: {any_paper.cell('hard (mean)')}; "
+               f"{any_paper.note}.", ""]
+    return md
+
+
+def _durations(evals: list[Run], by_key: dict[str, Run]) -> np.ndarray:
+    out = []
+    for run in evals:
+        if any(f["path"] == "call_durations.csv" for f in run.manifest.get("files", [])):
+            table = pd.read_csv(run.file("call_durations.csv"))
+            out.append(np.repeat(table["duration"].to_numpy(), table["calls"].to_numpy()))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
 def _curves(runs: dict[str, Run], dest, written: list[str]) -> list[str]:
-    """Training success against env steps per env and method, mean over seeds (one figure per env)."""
+    """Training success and return against env steps per env, pool and method, mean ± std over seeds."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    groups: dict[str, dict[str, list[pd.DataFrame]]] = {}
+    groups: dict[tuple[str, str], dict[str, list[pd.DataFrame]]] = {}
+    scales: dict[str, list[float]] = {}
+    for run in runs.values():
+        if run.stage == "route":
+            scales.setdefault(run.metrics["env_id"], []).append(run.metrics.get("reward_scale", 1.0))
     for run in runs.values():
         m = run.metrics
-        if run.stage == "route" and m["k"] == DEFAULT_K and m["horizon"] == 10 and not m.get("switch_penalty"):
-            if m["method"] != "hard" or m.get("usage_coef") == 5.0:
-                groups.setdefault(m["env_id"], {}).setdefault(m["method"], []).append(pd.read_csv(run.file("curve.csv")))
+        if run.stage != "route" or "start" in (run.manifest.get("inputs") or {}):
+            continue
+        main = max(set(scales[m["env_id"]]), key=scales[m["env_id"]].count)
+        if _is_default({**m, "distilled_from": None}) and m.get("reward_scale", 1.0) == main:
+            groups.setdefault((m["env_id"], _pool(m)), {}).setdefault(m["method"], []).append(pd.read_csv(run.file("curve.csv")))
     md = []
-    for env, methods in sorted(groups.items()):
-        fig, ax = plt.subplots(figsize=(5, 3.2))
-        for method, curves in methods.items():
-            joined = pd.concat(curves).groupby("steps")["train_success"]
-            mean, std = joined.mean(), joined.std().fillna(0)
-            ax.plot(mean.index, mean.values, label=METHODS[method])
-            ax.fill_between(mean.index, mean - std, mean + std, alpha=0.2)
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("success (last 100 train episodes)")
-        ax.set_title(env)
-        ax.legend(fontsize=8)
+    for (env, pool), methods in sorted(groups.items()):
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+        for method, curves in sorted(methods.items()):
+            joined = pd.concat(curves).groupby("steps")
+            for ax, col in zip(axes, ("train_success", "train_return")):
+                mean, std = joined[col].mean(), joined[col].std().fillna(0)
+                ax.plot(mean.index, mean.values, marker="o", ms=3, label=f"{METHODS[method]} ({len(curves)} seeds)")
+                ax.fill_between(mean.index, mean - std, mean + std, alpha=0.2)
+        for ax, label in zip(axes, ("success (last 100 train episodes)", "return (train, scaled)")):
+            ax.set_xlabel("env steps")
+            ax.set_ylabel(label)
+        axes[0].set_title(f"{env}, {pool} pool", fontsize=9)
+        axes[0].legend(fontsize=7)
         fig.tight_layout()
-        name = f"routing_curve_{env.replace('/', '_')}.png"
+        name = f"routing_curve_{env.replace('/', '_')}_{pool}.png"
         fig.savefig(dest / name, dpi=110)
         plt.close(fig)
         written.append(name)  # the next rebuild removes it with the report's other figures
-        md += [f"![{env}: training success vs env steps, mean ± std over seeds]({name})", ""]
+        md += [f"![{env}, {pool} pool: training success and return vs env steps, mean ± std over seeds]({name})", ""]
     return md
-
 
 
 __all__ = ["routing_section"]

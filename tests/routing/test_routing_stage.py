@@ -103,6 +103,9 @@ def test_route_writes_curve_tensorboard_and_report(routed, tmp_path):
     report = build_report(pipe, tmp_path).read_text()
     assert "Tables 5.8-5.10 analogues" in report and "| eval_topk | Empty-5x5 | Soft top-k |" in report
     assert runs["eval_soft"].key[:12] in report
+    # Table 5.8-5.10 layouts with the chapter's numbers from paper.yaml (Table 5.9 is per method, any env)
+    assert "| Empty-5x5 | fresh | Hard routing | 1.00 |" in report and "1.00 / 0.10 / 1.10 / 74.2" in report
+    assert "Routing behaviour (Table 5.10 layout" in report and "calls at H (%)" in report
 
 
 @pytest.mark.slow
@@ -141,6 +144,19 @@ def test_bad_route_config_is_one_line():
         RouteConfig(min_usage=0.5, max_usage=0.4)
     with pytest.raises(ConfigError, match="top_k: expected at most k=3"):
         RouteConfig(method="topk", k=3, top_k=4)
+
+
+def test_reward_scale_scales_training_rewards_and_is_checked():
+    with pytest.raises(ConfigError, match="reward_scale: expected a positive value, got 0"):
+        RouteConfig(reward_scale=0)
+    rewards = {}
+    for scale in (1.0, 0.01):
+        env = make_route_env("synth/VizdoomBasic-v0", None, scale)
+        env.reset(seed=0)
+        rewards[scale] = [env.step(0)[1] for _ in range(3)]  # no-op: the scenario's -1 per tic
+        env.close()
+    assert rewards[1.0] == [-4.0] * 3  # frame_skip 4
+    assert rewards[0.01] == pytest.approx([-0.04] * 3)
 
 
 def test_usage_band_bounds_the_usage_entropy():
