@@ -6,12 +6,12 @@ description: >-
   the same nodes and configs here, so the same keys), each under a fresh router. KeyCorridorS3R1 because, on 2
   shared cores, it is the MiniGrid task the quick chain synthesises a pool for and where learners are neither at
   0 nor at ceiling within the budget (KeyCorridorS3R3 / UnlockPickup were 0-2% for every method at 10k steps;
-  Empty-5x5 is 100% for every method at 20k). REDUCED BUDGET: 20,480 env steps per run (10 updates; the
-  chapter's 1M is one --set away, --set 'route_*.total_timesteps=1000000'), greedy curve evaluations every
-  10,240 steps (3 episodes), final evaluation 50 episodes per seed with sampled actions and routing decisions
-  (the teacher's reference mode; greedy MiniGrid policies loop at these budgets). Ablations (Table 5.11 layout)
-  on the fresh pool, hard routing, 3 seeds: H 5/20, lambda_ac 0, K 3/9, switching penalty 0.05; top-k vs full is
-  the soft rows. Soft-to-hard: each seed's fresh soft MoE distilled into a hard router (imitating its dominant
+  Empty-5x5 is 100% for every method at 20k). REDUCED BUDGET (the machine's 2 cores ran at a load of 20-30
+  while this ran): 10,240 env steps per run (5 updates; the chapter's 1M is one --set away, --set
+  'route_*.total_timesteps=1000000'), a greedy curve evaluation at the end (3 episodes), final evaluation 50
+  episodes per seed (30 for the ablations) with sampled actions and routing decisions (the teacher's reference
+  mode; greedy MiniGrid policies loop at these budgets). Ablations (Table 5.11 layout) on the fresh pool, hard
+  routing, 3 seeds: H 5/20, lambda_ac 0, K 3/9, switching penalty 0.05; top-k vs full is the soft rows. Soft-to-hard: each seed's fresh soft MoE distilled into a hard router (imitating its dominant
   unit on 4,096 of its states), then 6,144 steps of hard fine-tuning with commitment.
 seed: 0
 stages:
@@ -40,7 +40,7 @@ stages:
     matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
     env_id: MiniGrid-KeyCorridorS3R1-v0
     t_max: 200
-    total_timesteps: 20480
+    total_timesteps: 10240
     eval_every: 10240
     checkpoint_every: 1
   eval_fresh: &eval
@@ -54,13 +54,13 @@ stages:
   eval_pool: {<<: *eval, name: "eval_pool_{method}", inputs: {policy: route_pool}}
   # ---- Table 5.11 layout: hard-routing ablations on the fresh pool, 3 seeds ----
   route_abl_h: {<<: *route, name: "route_fresh_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, method: hard}
-  eval_abl_h: {<<: *eval, name: "eval_fresh_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, inputs: {policy: route_abl_h}}
+  eval_abl_h: {<<: *eval, name: "eval_fresh_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, inputs: {policy: route_abl_h}, episodes: 30}
   route_abl_k: {<<: *route, name: "route_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, method: hard}
-  eval_abl_k: {<<: *eval, name: "eval_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, inputs: {policy: route_abl_k}}
+  eval_abl_k: {<<: *eval, name: "eval_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, inputs: {policy: route_abl_k}, episodes: 30}
   route_abl_ac: {<<: *route, name: "route_fresh_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, method: hard}
-  eval_abl_ac: {<<: *eval, name: "eval_fresh_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, inputs: {policy: route_abl_ac}}
+  eval_abl_ac: {<<: *eval, name: "eval_fresh_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, inputs: {policy: route_abl_ac}, episodes: 30}
   route_abl_switch: {<<: *route, name: "route_fresh_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, method: hard}
-  eval_abl_switch: {<<: *eval, name: "eval_fresh_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, inputs: {policy: route_abl_switch}}
+  eval_abl_switch: {<<: *eval, name: "eval_fresh_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, inputs: {policy: route_abl_switch}, episodes: 30}
   # ---- soft MoE distilled into a hard router, then fine-tuned with commitment ----
   route_soft_for_distill: {<<: *route, name: "route_fresh_soft_src", matrix: {seed: [1, 2, 3]}, method: soft}
   distill_soft: {stage: route_distill, name: "distill_fresh_soft", matrix: {seed: [1, 2, 3]}, inputs: {soft: route_soft_for_distill}, imitation_steps: 4096}
