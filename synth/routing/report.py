@@ -88,7 +88,7 @@ def _attach_training(runs: dict[str, Run]) -> None:
     for run in runs.values():
         if run.stage != "route_evaluate":
             continue
-        policy = by_key.get((run.manifest.get("inputs") or {}).get("policy"))
+        policy = by_key.get(((run.manifest.get("inputs") or {}).get("policy") or {}).get("key"))
         if policy is not None:
             pm = policy.metrics
             run.metrics.setdefault("reward_scale", pm.get("reward_scale"))
