@@ -68,3 +68,17 @@ stages:
   route_soft2hard: {<<: *route, name: "route_fresh_soft2hard", matrix: {seed: [1, 2, 3]}, method: hard, inputs: {start: distill_soft},
                     total_timesteps: 6144, eval_every: 6144}
   eval_soft2hard: {<<: *eval, name: "eval_fresh_soft2hard", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_soft2hard}}
+report:
+  notes:
+    - >-
+      These runs used the shared trainer before the trainer branch's fix of 1bc6fb6 (merged here only after
+      this report): a forced return's s_return was a view of the rolling observation array, so each forced call
+      bootstrapped the hard router's value from the env's latest state instead of the state it returned in.
+      That touches the hard-routing router's targets (every call here is forced); soft MoE and top-k have no
+      calls and are unaffected.
+    - >-
+      Rows missing from the tables below ("Not run yet" above) did not finish on 2 cores shared with four other
+      engineers' runs at a load average of 25-35 during this session; the pipeline runs them as they are.
+    - >-
+      The synthesis pool is the quick chain's distilled graph (K=4 specialists, KeyCorridorS3R1, the same key
+      as reports/quick's distill); its rows use the pool's K, so its soft MoE forwards 4 experts per step.

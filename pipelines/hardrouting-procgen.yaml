@@ -29,3 +29,12 @@ stages:
     mode: greedy
   route_coinrun: {<<: *route, name: "route_coinrun_{method}", env_id: synth/ProcgenCoinrun-v0}
   eval_coinrun: {<<: *eval, name: "eval_coinrun_{method}", inputs: {policy: route_coinrun}}
+report:
+  notes:
+    - >-
+      These runs used the shared trainer before the trainer branch's fix of 1bc6fb6: a forced return's
+      s_return was a view of the rolling observation array (each forced call bootstrapped the hard router from
+      the env's latest state); it touches hard routing's router targets only.
+    - >-
+      Rows missing below ("Not run yet" above) did not finish on 2 cores shared with four other engineers'
+      runs at a load average of 25-35; seeds 2-3 are in the pipeline, one `synth run` away.

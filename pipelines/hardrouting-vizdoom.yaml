@@ -39,3 +39,12 @@ stages:
   # ---- the router saturation of unscaled rewards: soft MoE on basic at reward_scale 1.0 ----
   route_basic_soft_rs1: {<<: *route, name: "route_basic_soft_rs1", matrix: {seed: [1]}, method: soft, reward_scale: 1.0}
   eval_basic_soft_rs1: {<<: *eval, name: "eval_basic_soft_rs1", matrix: {seed: [1]}, inputs: {policy: route_basic_soft_rs1}}
+report:
+  notes:
+    - >-
+      These runs used the shared trainer before the trainer branch's fix of 1bc6fb6: a forced return's
+      s_return was a view of the rolling observation array (each forced call bootstrapped the hard router from
+      the env's latest state); it touches hard routing's router targets only.
+    - >-
+      Rows missing below ("Not run yet" above) did not finish on 2 cores shared with four other engineers'
+      runs at a load average of 25-35; seeds 2-3 are in the pipeline, one `synth run` away.
