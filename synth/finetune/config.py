@@ -56,6 +56,9 @@ class FinetuneConfig:
     """Updates between checkpoints (a killed run resumes from the last one)."""
     eval_episodes: int = 20
     """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
+    env_workers: int = 1
+    """1: a forked process steps the envs, in two groups that alternate with the nets' forwards on the
+    other core; 0: every env stepped in this process (the same samples either way)."""
     torch_threads: int = 1
     """torch threads (tiny nets are fastest single-threaded)."""
     seed: int = 0
@@ -66,6 +69,8 @@ class FinetuneConfig:
                        "torch_threads")
         if self.target_kl is not None and self.target_kl <= 0:
             raise ConfigError(f"target_kl: expected a positive value or null, got {self.target_kl}")
+        if self.env_workers not in (0, 1):
+            raise ConfigError(f"env_workers: expected 0 or 1, got {self.env_workers}")
         if self.horizon is not None and self.horizon < 1:
             raise ConfigError(f"horizon: expected a positive integer or null, got {self.horizon}")
         for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes"):

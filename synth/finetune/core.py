@@ -179,8 +179,10 @@ def usage_shares(choices: np.ndarray, k: int) -> np.ndarray:
     return counts / counts.sum() if counts.sum() else counts
 
 
-def sample_categorical(logits: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """One sample per row of ``(N, A)`` logits by inverse CDF, and its log-probability.
+def sample_categorical(logits: np.ndarray, rng: np.random.Generator | None = None,
+                       u: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One sample per row of ``(N, A)`` logits by inverse CDF, and its log-probability; the
+    uniforms are ``u`` (one per row) if given, else drawn from ``rng``.
 
     >>> a, lp = sample_categorical(np.array([[0.0, -np.inf]]), np.random.default_rng(0))
     >>> a.tolist(), lp.tolist()
@@ -189,6 +191,6 @@ def sample_categorical(logits: np.ndarray, rng: np.random.Generator) -> tuple[np
     z = logits - logits.max(axis=1, keepdims=True)
     logp = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
     cdf = np.cumsum(np.exp(logp), axis=1)
-    u = rng.random(len(logits))[:, None] * cdf[:, -1:]
+    u = (rng.random(len(logits)) if u is None else np.asarray(u))[:, None] * cdf[:, -1:]
     choice = np.minimum((u >= cdf).sum(axis=1), logits.shape[1] - 1)
     return choice, logp[np.arange(len(logits)), choice]

@@ -42,6 +42,7 @@ from synth.finetune.core import (
     balance_loss, call_gae, explained_variance, imitation_kl, normalise, ppo_terms, sample_categorical,
     segment_ends, segment_gae, usage_shares,
 )
+from synth.finetune.stepper import make_stepper
 from synth.graph import Delegate, Executor, PolicyGraph, Unit, two_level_graph
 
 
@@ -126,27 +127,30 @@ class GraphPPO:
                            for m in self.modules]
         self.rng = np.random.default_rng(config.seed)
         torch.manual_seed(config.seed)
-        self.envs = [env_fn(i) for i in range(config.n_envs)]
+        self.stepper = make_stepper(env_fn, config.n_envs, config.seed * 1_000_003, config.env_workers)
+        self.envs = self.stepper.envs
+        # two groups of envs alternate: one is stepped (by the stepper process) while the other is
+        # forwarded; in-process too, so that the nets see the same batches and sample the same actions
+        half = config.n_envs // 2
+        self._groups = [(0, half), (half, config.n_envs)] if half else [(0, config.n_envs)]
         specs = {f"s{i}": _BatchedUnit(i) for i in range(self.k)}
         self.graph: PolicyGraph = two_level_graph(_BatchedRouter(self), specs, horizon=horizon)
         self.executor = Executor(self.graph, gamma=config.gamma, record_buffers=False)
         self.state = TrainState()
         #: Rows forwarded during collection: ``unit`` (every unit together), ``router``, ``steps``.
         self.forwards = {"unit": 0, "router": 0, "steps": 0}
-        self._episode_seed = config.seed * 1_000_003
         self._start_episodes()
+
+    @property
+    def _episode_seed(self) -> int:
+        return self.stepper.episode_seed
 
     # -- execution --------------------------------------------------------------------------
     def _start_episodes(self) -> None:
-        self._obs = np.stack([self._reset(i) for i in range(self.cfg.n_envs)])
-        self.sessions = [self.executor.start(self._obs[i]) for i in range(self.cfg.n_envs)]
+        self._obs = self.stepper.reset_all()
+        self.sessions = [self.executor.start(self._obs[i].copy()) for i in range(self.cfg.n_envs)]
         self.open_calls: list[list[Call]] = [[] for _ in range(self.cfg.n_envs)]
         self._seen_calls = [0] * self.cfg.n_envs
-
-    def _reset(self, i: int) -> np.ndarray:
-        self._episode_seed += 1
-        obs, _ = self.envs[i].reset(seed=self._episode_seed)
-        return obs
 
     def _route(self, obs: np.ndarray) -> int:
         """The router's decision for the env being stepped (its logits prepared, else forwarded alone)."""
@@ -156,8 +160,8 @@ class GraphPPO:
         logits = self._router_logits.get(i)
         if logits is None:  # a call the trainer could not foresee (a unit's own Return)
             logits = self._forward_router(obs[None])[0]
-        choice, _ = sample_categorical(logits[None], self.rng)
-        self.open_calls[i].append(Call(i, np.array(obs, copy=True), int(choice[0])))
+        choice, _ = sample_categorical(logits[None], u=self._draws[0, i:i + 1])
+        self.open_calls[i].append(Call(i, obs, int(choice[0])))  # obs: the copy _choose_units made
         return int(choice[0])
 
     @torch.no_grad()
@@ -166,9 +170,10 @@ class GraphPPO:
         return self.router(torch.as_tensor(obs)).numpy().astype(np.float64)
 
     @torch.no_grad()
-    def _act_units(self, obs: np.ndarray, units: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _act_units(self, obs: np.ndarray, units: np.ndarray,
+                   u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Actions, their log-probs and the acting unit's values: each acting unit forwarded once,
-        on its rows only; one sampling call for all rows."""
+        on its rows only; one sampling call for all rows (``u``: their uniform draws)."""
         logits, values = None, np.zeros(len(obs), np.float32)
         for k in np.unique(units):
             rows = np.flatnonzero(units == k)
@@ -177,17 +182,21 @@ class GraphPPO:
                 logits = np.zeros((len(obs), out.shape[1]), np.float64)
             logits[rows], values[rows] = out.numpy(), value.numpy()
             self.forwards["unit"] += len(rows)
-        actions, logp = sample_categorical(logits, self.rng)
+        actions, logp = sample_categorical(logits, u=u)
         return actions, logp.astype(np.float32), values
 
-    def _choose_units(self, obs: np.ndarray) -> np.ndarray:
-        """Run every session to its acting unit (routing where a call is due); the units' indices."""
-        due = [i for i, s in enumerate(self.sessions) if s.call_due] if self.router is not None else []
+    def _choose_units(self, lo: int, hi: int) -> np.ndarray:
+        """Run the sessions of envs ``lo:hi`` to their acting unit (routing where a call is due);
+        the units' indices."""
+        obs = self._obs
+        due = [i for i in range(lo, hi) if self.sessions[i].call_due] if self.router is not None else []
         self._router_logits = dict(zip(due, self._forward_router(obs[due]))) if due else {}
-        units = np.zeros(len(obs), np.int64)
-        for i, session in enumerate(self.sessions):
+        units = np.zeros(hi - lo, np.int64)
+        for i in range(lo, hi):
             self._env_i = i
-            units[i] = session.act(obs[i]).unit
+            # a copy: a call force-returned here keeps it as its s_return until the update, and
+            # ``_obs`` is overwritten by the next step (a view read as the env's last state)
+            units[i - lo] = self.sessions[i].act(obs[i].copy()).unit
         return units
 
     def _close_calls(self, i: int) -> None:
@@ -215,6 +224,8 @@ class GraphPPO:
             torch.backends.mkldnn.enabled = previous
 
     def _collect(self) -> dict:
+        """Each step draws its uniforms for every env first (row 0 the router's, row 1 the action's),
+        so the groups, and whether a process steps them, change nothing in what is sampled."""
         n, e = self.cfg.n_steps, self.cfg.n_envs
         shape = self._obs.shape[1:]
         dtype = self._obs.dtype  # uint8 codes (MiniGrid) or float frames in [0, 1] (pixel envs)
@@ -224,29 +235,45 @@ class GraphPPO:
                "terminated": np.zeros((n, e), bool), "dones": np.zeros((n, e), bool),
                "units": np.zeros((n, e), np.int64)}
         self._finished: list[Call] = []
-        episodes = []
+        episodes: list[tuple[float, bool]] = []
         for t in range(n):
-            buf["obs"][t] = self._obs
-            units = self._choose_units(self._obs)
-            actions, buf["logp"][t], buf["values"][t] = self._act_units(self._obs, units)
-            buf["units"][t], buf["actions"][t] = units, actions
-            for i in range(e):
-                session = self.sessions[i]
-                session.resolve(int(actions[i]))
-                next_obs, reward, terminated, truncated, _ = self.envs[i].step(int(actions[i]))
-                session.observe(reward, next_obs, terminated, truncated)
-                self._close_calls(i)
-                buf["next_obs"][t, i], buf["rewards"][t, i] = next_obs, reward
-                buf["terminated"][t, i], buf["dones"][t, i] = terminated, terminated or truncated
-                if terminated or truncated:
-                    episodes.append((float(session.trace[0].reward), bool(reward > 0)))
-                    next_obs = self._reset(i)
-                    self.sessions[i] = self.executor.start(next_obs)
-                    self._seen_calls[i] = 0
-                self._obs[i] = next_obs
+            self._draws = self.rng.random((2, e))
+            for lo, hi in self._groups:
+                if t > 0:
+                    self._absorb(t - 1, lo, hi, buf, episodes)
+                buf["obs"][t, lo:hi] = self._obs[lo:hi]
+                units = self._choose_units(lo, hi)
+                actions, buf["logp"][t, lo:hi], buf["values"][t, lo:hi] = self._act_units(
+                    self._obs[lo:hi], units, self._draws[1, lo:hi])
+                buf["units"][t, lo:hi], buf["actions"][t, lo:hi] = units, actions
+                for i in range(lo, hi):
+                    self.sessions[i].resolve(int(actions[i - lo]))
+                self.stepper.send(lo, hi, actions)
+        for lo, hi in self._groups:
+            self._absorb(n - 1, lo, hi, buf, episodes)
         self.forwards["steps"] += n * e
         buf["calls"], buf["episodes"] = self._finished, episodes
         return buf
+
+    def _absorb(self, t: int, lo: int, hi: int, buf: dict, episodes: list) -> None:
+        """Read step ``t`` of envs ``lo:hi`` back from the stepper into the sessions and the buffer."""
+        out = self.stepper.recv(lo, hi)
+        for i in range(lo, hi):
+            session = self.sessions[i]
+            # copies: the stepper's arrays are overwritten by the next step, and the sessions
+            # keep observations (a call's s_return) until the update
+            next_obs, reward = out.next_obs[i].copy(), float(out.rewards[i])
+            terminated, truncated = bool(out.terminated[i]), bool(out.truncated[i])
+            session.observe(reward, next_obs, terminated, truncated)
+            self._close_calls(i)
+            buf["next_obs"][t, i], buf["rewards"][t, i] = next_obs, reward
+            buf["terminated"][t, i], buf["dones"][t, i] = terminated, terminated or truncated
+            if terminated or truncated:
+                episodes.append((float(session.trace[0].reward), bool(reward > 0)))
+                next_obs = out.reset_obs[i].copy()
+                self.sessions[i] = self.executor.start(next_obs)
+                self._seen_calls[i] = 0
+            self._obs[i] = next_obs
 
     # -- learning ---------------------------------------------------------------------------
     @torch.no_grad()
@@ -399,13 +426,12 @@ class GraphPPO:
         self.state = TrainState(update=state["update"], steps=state["steps"], curve=list(state["curve"]))
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
-        self._episode_seed = state["episode_seed"]
+        self.stepper.set_episode_seed(state["episode_seed"])
         self.forwards = dict(state.get("forwards", self.forwards))
         self._start_episodes()  # episodes in flight at the kill are lost; new ones start
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        self.stepper.close()
 
 
 class _Stats:

@@ -14,6 +14,7 @@ ENV, SHAPE = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3)
 
 def trainer(k=3, horizon=4, t_max=30, n_envs=3, n_steps=20, **cfg):
     torch.manual_seed(0)
+    cfg.setdefault("env_workers", 0)
     config = FinetuneConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps,
                             imitation_coef=0.0, batch_size=32, **cfg)
     units = [PolicyNet("cnn", SHAPE, 7) for _ in range(k)]
@@ -131,3 +132,40 @@ def test_router_loss_hook_is_added_to_the_router_loss():
         shares[name] = torch.softmax(tr.router(obs), -1)[:, 0].mean().item() - before
         assert ("router_extra_loss" in stats) == (hook is not None)
     assert shares["unit0"] > 0.15 and shares["unit0"] > shares["none"] + 0.15
+
+
+def test_a_forced_return_keeps_the_state_it_returned_in():
+    # s_return of a call force-returned at k_max is the observation of the step where it ended (the
+    # collection once kept a view of its rolling observation array: every forced call of an env read
+    # as that env's last state, and the router bootstrapped from it)
+    tr = trainer(k=3, horizon=4, n_envs=3, n_steps=20, t_max=200)
+    tr.collect()
+    buf = tr.collect()
+    checked = 0
+    for env in range(tr.cfg.n_envs):  # the next call starts in the state the previous one returned in
+        calls = [c for c in buf["calls"] if c.env == env]
+        for first, second in zip(calls, calls[1:]):
+            if not first.episode_end:
+                assert np.array_equal(first.s_return, second.obs)
+                checked += 1
+    assert checked >= 6
+
+
+def test_the_stepper_process_changes_nothing_sampled():
+    runs = []
+    for workers in (0, 1):
+        tr = trainer(k=3, horizon=4, n_envs=4, n_steps=15, env_workers=workers)
+        out = []
+        for _ in range(2):
+            buf = tr.collect()
+            out.append((buf["actions"], buf["obs"], buf["rewards"], [c.s_return for c in buf["calls"]], tr.update(buf)))
+        runs.append((out, tr.state_dict()["episode_seed"]))
+        tr.close()
+    (a, seed_a), (b, seed_b) = runs
+    assert seed_a == seed_b
+    for x, y in zip(a, b):
+        for u, v in zip(x[:3], y[:3]):
+            np.testing.assert_array_equal(u, v)
+        assert all(np.array_equal(u, v) for u, v in zip(x[3], y[3]))
+        assert x[4].keys() == y[4].keys()
+        assert all(x[4][k] == y[4][k] or (np.isnan(x[4][k]) and np.isnan(y[4][k])) for k in x[4])

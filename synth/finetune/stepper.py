@@ -1,0 +1,175 @@
+"""Env stepping for the graph trainer: in-process, or in a forked worker that overlaps with inference.
+
+Both steppers own the sub-environments and the episode-seed counter (every reset takes the next
+seed, in the order the resets happen), and write into the same arrays: the trainer hands them the
+actions of a group of envs (``send``), and reads the outcome back (``recv``). :class:`Stepper` steps
+at ``send``; :class:`ForkedStepper` steps in a child process, so that while the child steps one
+group of envs the trainer forwards the nets of the other group on the second core. The child
+steps the groups in the order they were sent, so both give the same arrays, seeds and resets.
+"""
+
+from __future__ import annotations
+
+import mmap
+import multiprocessing as mp
+import traceback
+from collections.abc import Callable
+
+import numpy as np
+
+
+class _Arrays:
+    """The step arrays, over anonymous shared memory (seen by a forked child as well)."""
+
+    def __init__(self, n_envs: int, shape: tuple[int, ...], dtype):
+        specs = {"actions": ((n_envs,), np.int64), "next_obs": ((n_envs, *shape), dtype),
+                 "reset_obs": ((n_envs, *shape), dtype), "rewards": ((n_envs,), np.float64),
+                 "terminated": ((n_envs,), np.bool_), "truncated": ((n_envs,), np.bool_)}
+        sizes = {k: int(np.prod(s)) * np.dtype(d).itemsize for k, (s, d) in specs.items()}
+        self._mem = mmap.mmap(-1, max(1, sum(-(-n // 64) * 64 for n in sizes.values())))
+        offset = 0
+        for name, (s, d) in specs.items():
+            setattr(self, name, np.ndarray(s, d, buffer=self._mem, offset=offset))
+            offset += -(-sizes[name] // 64) * 64
+
+
+class Stepper:
+    """Steps the envs in this process, when the actions are sent."""
+
+    def __init__(self, env_fn: Callable[[int], object], n_envs: int, episode_seed: int):
+        self.envs = [env_fn(i) for i in range(n_envs)]
+        space = self.envs[0].observation_space
+        self.arrays = _Arrays(n_envs, space.shape, space.dtype)
+        self.episode_seed = episode_seed
+
+    def _reset(self, i: int) -> None:
+        self.episode_seed += 1
+        self.arrays.reset_obs[i] = self.envs[i].reset(seed=self.episode_seed)[0]
+
+    def _step(self, lo: int, hi: int) -> None:
+        a = self.arrays
+        for i in range(lo, hi):
+            a.next_obs[i], a.rewards[i], a.terminated[i], a.truncated[i], _ = self.envs[i].step(int(a.actions[i]))
+            if a.terminated[i] or a.truncated[i]:
+                self._reset(i)
+
+    def reset_all(self) -> np.ndarray:
+        """Reset every env (in order); their first observations."""
+        for i in range(len(self.envs)):
+            self._reset(i)
+        return self.arrays.reset_obs.copy()
+
+    def send(self, lo: int, hi: int, actions: np.ndarray) -> None:
+        """Step envs ``lo:hi`` with ``actions``; an env whose episode ends is reset at once
+        (``reset_obs``), its final observation left in ``next_obs``."""
+        self.arrays.actions[lo:hi] = actions
+        self._step(lo, hi)
+
+    def recv(self, lo: int, hi: int) -> _Arrays:
+        """Wait for the step of envs ``lo:hi`` sent last; the arrays holding its outcome."""
+        return self.arrays
+
+    def set_episode_seed(self, seed: int) -> None:
+        self.episode_seed = seed
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _child(stepper: Stepper, conn) -> None:
+    """The child's loop: the in-process :class:`Stepper`'s methods on the inherited envs."""
+    try:
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            kind, *args = msg
+            if kind == "step":
+                Stepper._step(stepper, *args)
+            elif kind == "reset":
+                Stepper.reset_all(stepper)
+            elif kind == "seed":
+                stepper.episode_seed = args[0]
+            conn.send(("ok", stepper.episode_seed))
+    except EOFError:  # the trainer is gone
+        pass
+    except BaseException as exc:  # noqa: BLE001 - reported to the trainer, which raises it
+        conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+    finally:
+        for env in stepper.envs:
+            env.close()
+
+
+class ForkedStepper(Stepper):
+    """Steps the envs in a forked child process; ``recv`` waits for it.
+
+    The envs are made here and inherited by the child (``fork``), which steps them; the trainer
+    keeps only its own copies' observation space. A failing env raises its error at ``recv``."""
+
+    def __init__(self, env_fn: Callable[[int], object], n_envs: int, episode_seed: int):
+        super().__init__(env_fn, n_envs, episode_seed)
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_child, args=(self, child), name="synth-env-stepper",
+                                 daemon=not mp.current_process().daemon)
+        self._proc.start()
+        child.close()
+        self._sent = 0
+
+    def _ask(self, *msg) -> None:
+        self._conn.send(msg)
+        self._sent += 1
+
+    def _wait(self) -> None:
+        while self._sent:
+            self._wait_one()
+
+    def reset_all(self) -> np.ndarray:
+        self._wait()
+        self._ask("reset")
+        self._wait()
+        return self.arrays.reset_obs.copy()
+
+    def send(self, lo: int, hi: int, actions: np.ndarray) -> None:
+        self.arrays.actions[lo:hi] = actions
+        self._ask("step", lo, hi)
+
+    def recv(self, lo: int, hi: int) -> _Arrays:
+        # messages are answered in order: waiting for one waits for every earlier one
+        self._wait_one()
+        return self.arrays
+
+    def _wait_one(self) -> None:
+        try:
+            status, value = self._conn.recv()
+        except EOFError:
+            raise RuntimeError("the env stepper process died (see its output above)") from None
+        self._sent -= 1
+        if status == "error":
+            raise RuntimeError(f"env stepper: {value}")
+        self.episode_seed = value
+
+    def set_episode_seed(self, seed: int) -> None:
+        self._wait()
+        self._ask("seed", seed)
+        self._wait()
+
+    def close(self) -> None:
+        if self._proc.is_alive():
+            try:
+                self._conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            self._proc.join(timeout=5)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join()
+        self._conn.close()
+        for env in self.envs:
+            env.close()
+
+
+def make_stepper(env_fn: Callable[[int], object], n_envs: int, episode_seed: int, workers: int) -> Stepper:
+    """A :class:`ForkedStepper` when ``workers`` is 1, else (0) a :class:`Stepper`."""
+    return (ForkedStepper if workers else Stepper)(env_fn, n_envs, episode_seed)
