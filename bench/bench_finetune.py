@@ -2,8 +2,9 @@
 
 Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random actions,
 (2) the same envs driven through the policy-graph executor with random units (the cost of
-call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, and the
-ratios of (2) and (3) to (1).
+call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, with the
+envs stepped in this process (``env_workers=0``) and in a forked stepper process that overlaps
+with the nets' forwards (``env_workers=1``, the default), and the ratios of (2) and (3) to (1).
 
     python bench/bench_finetune.py [--steps 4096] [--k 5] [--out FILE]
 """
@@ -61,8 +62,8 @@ def executor_rate(n_envs: int, steps: int, k: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def make_trainer(n_envs: int, k: int, steps: int) -> GraphPPO:
-    cfg = FinetuneConfig(total_timesteps=steps, n_envs=n_envs, n_steps=128, imitation_coef=0.0)
+def make_trainer(n_envs: int, k: int, steps: int, env_workers: int = 1) -> GraphPPO:
+    cfg = FinetuneConfig(total_timesteps=steps, n_envs=n_envs, n_steps=128, imitation_coef=0.0, env_workers=env_workers)
     specs = [PolicyNet("cnn", (7, 7, 3), 7) for _ in range(k)]
     return GraphPPO(RouterNet("cnn", (7, 7, 3), k), specs, lambda i: make_teacher_env(ENV, 200), cfg, horizon=10)
 
@@ -93,23 +94,28 @@ def main() -> None:
     args = parser.parse_args()
     with tee_output(args.out):
         torch.set_num_threads(1)
-        trainer = make_trainer(args.n_envs, args.k, args.steps)
+        local = make_trainer(args.n_envs, args.k, args.steps, env_workers=0)
+        trainer = make_trainer(args.n_envs, args.k, args.steps, env_workers=1)
         rows = []
         # the measurements alternate, round after round, so a change of machine load hits all of them
         for _ in range(args.rounds):
             raw = raw_rate(args.n_envs, args.steps)
             ex = executor_rate(args.n_envs, args.steps, args.k)
+            ppo0, collect0 = ppo_rate(local, args.steps)
             ppo, collect = ppo_rate(trainer, args.steps)
-            rows.append((raw, ex, collect, ppo))
-        raw, ex, collect, ppo = np.median(np.array(rows), axis=0)
-        ratios = np.median(np.array([[r[1] / r[0], r[2] / r[0], r[3] / r[0]] for r in rows]), axis=0)
+            rows.append((raw, ex, collect0, ppo0, collect, ppo))
+        med = np.median(np.array(rows), axis=0)
+        ratios = np.median(np.array([[v / r[0] for v in r[1:]] for r in rows]), axis=0)
         forwards = trainer.forwards
+        trainer.close()
+        local.close()
         print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
               f"median of {args.rounds} interleaved rounds, torch threads 1")
-        print(f"raw env, random actions          {raw:8.0f} steps/s   1.00")
-        print(f"executor, random units           {ex:8.0f} steps/s   {ratios[0]:.2f} of raw")
-        print(f"GraphPPO collection only         {collect:8.0f} steps/s   {ratios[1]:.2f} of raw")
-        print(f"GraphPPO collect + update        {ppo:8.0f} steps/s   {ratios[2]:.2f} of raw")
+        print(f"raw env, random actions                      {med[0]:8.0f} steps/s   1.00")
+        names = ["executor, random units", "GraphPPO collection only, env_workers=0", "GraphPPO collect + update, env_workers=0",
+                 "GraphPPO collection only, env_workers=1", "GraphPPO collect + update, env_workers=1"]
+        for name, rate, ratio in zip(names, med[1:], ratios):
+            print(f"{name:<44} {rate:8.0f} steps/s   {ratio:.2f} of raw")
         print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
               f"router {forwards['router'] / forwards['steps']:.3f}")
 

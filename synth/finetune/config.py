@@ -52,6 +52,10 @@ class FinetuneConfig:
     """Anneal every learning rate linearly to 0 over the updates (CleanRL's ``anneal_lr``)."""
     horizon: int | None = None
     """Commitment horizon H; None keeps the distilled graph's H."""
+    k_min: int | None = None
+    """Learned early returns: from ``k_min`` steps into a call each unit's return head (Bernoulli,
+    trained with the unit's PPO) may return; at ``k_max = horizon`` the return is forced. None:
+    ``k_min = k_max = horizon``, fixed commitment, no head."""
     checkpoint_every: int = 10
     """Updates between checkpoints (a killed run resumes from the last one)."""
     eval_episodes: int = 20
@@ -69,6 +73,8 @@ class FinetuneConfig:
                        "torch_threads")
         if self.target_kl is not None and self.target_kl <= 0:
             raise ConfigError(f"target_kl: expected a positive value or null, got {self.target_kl}")
+        if self.k_min is not None and self.k_min < 1:
+            raise ConfigError(f"k_min: expected a positive integer or null, got {self.k_min}")
         if self.env_workers not in (0, 1):
             raise ConfigError(f"env_workers: expected 0 or 1, got {self.env_workers}")
         if self.horizon is not None and self.horizon < 1:

@@ -148,6 +148,58 @@ def ppo_terms(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor,
                     clip_fraction=clipped, logp_all=logp_all)
 
 
+@dataclass
+class JointTerms(PPOTerms):
+    """:class:`PPOTerms` of a unit with a return head, and the head's mean return probability."""
+
+    return_prob: float = 0.0
+
+
+def bernoulli_logp(logit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(log sigmoid(x), log(1 - sigmoid(x)))``, stable for large ``|x|``.
+
+    >>> [round(float(v), 4) for v in bernoulli_logp(np.array([0.0]))[0]]
+    [-0.6931]
+    """
+    return -np.logaddexp(0.0, -logit), -np.logaddexp(0.0, logit)
+
+
+def joint_ppo_terms(logits: torch.Tensor, values: torch.Tensor, return_logit: torch.Tensor, actions: torch.Tensor,
+                    is_action: torch.Tensor, decided: torch.Tensor, old_logp: torch.Tensor, adv: torch.Tensor,
+                    returns: torch.Tensor, clip_range: float, vf_coef: float, ent_coef: float) -> JointTerms:
+    """PPO terms of a unit whose decision per row is (return now?, action): the log-prob of a row is
+    the return head's (``log(1 - beta)`` where the unit went on, ``log beta`` on a return row, nothing
+    where it did not decide: before k_min, or at k_max) plus the action's (acting rows only); the
+    entropy likewise; the value loss is over acting rows only.
+
+    Args:
+        is_action: Bool per row: an acting step (else a return row, which has no action).
+        decided: Bool per row: the head decided there (always on a return row).
+    """
+    logp_all = F.log_softmax(logits, dim=-1)
+    act = is_action.float()
+    dec = decided.float()
+    logp_action = logp_all.gather(1, actions[:, None]).squeeze(1)
+    logp_return = torch.where(is_action, F.logsigmoid(-return_logit), F.logsigmoid(return_logit))
+    logp = act * logp_action + dec * logp_return
+    log_ratio = logp - old_logp
+    ratio = log_ratio.exp()
+    policy = -torch.min(ratio * adv, ratio.clamp(1 - clip_range, 1 + clip_range) * adv).mean()
+    n_act = act.sum().clamp_min(1.0)
+    value = (act * (values - returns) ** 2).sum() / n_act
+    beta = torch.sigmoid(return_logit)
+    ent_action = -(logp_all.exp() * logp_all).sum(-1)
+    ent_return = -(beta * F.logsigmoid(return_logit) + (1 - beta) * F.logsigmoid(-return_logit))
+    entropy = (act * ent_action + dec * ent_return).mean()
+    with torch.no_grad():
+        approx_kl = ((ratio - 1) - log_ratio).mean().item()
+        clipped = ((ratio - 1).abs() > clip_range).float().mean().item()
+        prob = (beta * dec).sum().item() / max(dec.sum().item(), 1.0)
+    return JointTerms(loss=policy + vf_coef * value - ent_coef * entropy, policy_loss=policy.item(),
+                      value_loss=value.item(), entropy=entropy.item(), approx_kl=approx_kl,
+                      clip_fraction=clipped, logp_all=logp_all, return_prob=prob)
+
+
 def balance_loss(choices: torch.Tensor, probs: torch.Tensor, k: int) -> torch.Tensor:
     """Switch Transformer's load-balancing loss ``K * sum_i f_i P_i``.
 

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from synth.errors import ConfigError
 from synth.artifacts import load_state_dict, save_json, save_state_dict
 from synth.distill.core import student_graph
 from synth.distill.nets import PolicyNet, RouterNet
@@ -64,14 +65,19 @@ def finetune(ctx: StageContext) -> dict:
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
     _train(ctx, trainer, ckpt)
     trainer.close()
-    meta = {**meta, "horizon": horizon, "finetuned_steps": trainer.state.steps}
+    meta = {**meta, "horizon": horizon, "finetuned_steps": trainer.state.steps, "k_min": trainer.k_min}
     save_student(ctx.out, router, specialists, meta)
+    if trainer.return_heads is not None:
+        save_state_dict(ctx.out / "return_heads.pt", trainer.return_heads.state_dict())
     curve = pd.DataFrame(trainer.state.curve)
     curve.to_csv(ctx.out / "curve.csv", index=False)
     _plot_curve(curve, ctx.out / "learning_curve.png", ctx.node)
     last = trainer.state.curve[-1] if trainer.state.curve else {}
-    return {"steps": trainer.state.steps, "updates": trainer.state.update, "horizon": horizon,
-            "success_rate_last": last.get("train_success", 0.0), "return_last": last.get("train_return", 0.0)}
+    forced, chosen = trainer.state.forced_returns, trainer.state.chosen_returns
+    return {"steps": trainer.state.steps, "updates": trainer.state.update, "horizon": horizon, "k_min": trainer.k_min,
+            "success_rate_last": last.get("train_success", 0.0), "return_last": last.get("train_return", 0.0),
+            "forced_returns": forced, "chosen_returns": chosen,
+            "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
 
 
 def _train(ctx: StageContext, trainer: GraphPPO, ckpt) -> None:
@@ -135,6 +141,9 @@ def evaluate(ctx: StageContext) -> dict:
     cfg: EvaluateConfig = ctx.config
     torch.set_num_threads(1)
     router, specialists, meta = load_student(ctx.inputs["student"])
+    if meta.get("k_min", meta["horizon"]) < meta["horizon"]:
+        raise ConfigError(f"evaluate: the student was fine-tuned with learned returns (k_min={meta['k_min']} < "
+                          f"H={meta['horizon']}); evaluating its return heads is not implemented yet")
     mode = meta["reference_mode"] if cfg.mode == "reference" else cfg.mode
     graph = build_graph(router, specialists, meta["horizon"], greedy=mode == "greedy", seed=cfg.seed)
     env = make_teacher_env(meta["env_id"], meta["t_max"])
@@ -197,8 +206,12 @@ def _call_trace_strip(ctx, graph, meta, cfg, episodes) -> None:
 @summary("finetune")
 def describe_finetune(run: Run) -> str:
     m = run.metrics
+    returns = ""
+    if m.get("forced_returns_pct") is not None:  # calls completed in training, those cut by an episode's end aside
+        returns = (f"; forced returns {m['forced_returns_pct']:.1f}% of {m['forced_returns'] + m['chosen_returns']} "
+                   f"(k_min={m.get('k_min', m['horizon'])}, k_max={m['horizon']})")
     return (f"{m['steps']} steps in {m['updates']} updates (H={m['horizon']}); last 100 training episodes: "
-            f"success {m['success_rate_last']:.3f}, return {m['return_last']:.3f}")
+            f"success {m['success_rate_last']:.3f}, return {m['return_last']:.3f}{returns}")
 
 
 @report_section("finetune")

@@ -11,6 +11,7 @@ steps the groups in the order they were sent, so both give the same arrays, seed
 from __future__ import annotations
 
 import mmap
+import os
 import multiprocessing as mp
 import traceback
 from collections.abc import Callable
@@ -77,8 +78,22 @@ class Stepper:
             env.close()
 
 
+def _close_run_locks() -> None:
+    """Close the run-store lock files the fork inherited: a child holding its parent's ``flock``
+    would make a killed run look running until the child is gone."""
+    from synth.pipeline.store import LOCK_PREFIX
+
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            if os.path.basename(os.readlink(f"/proc/self/fd/{fd}")).startswith(LOCK_PREFIX):
+                os.close(int(fd))
+        except OSError:
+            pass
+
+
 def _child(stepper: Stepper, conn) -> None:
     """The child's loop: the in-process :class:`Stepper`'s methods on the inherited envs."""
+    _close_run_locks()
     try:
         while True:
             msg = conn.recv()

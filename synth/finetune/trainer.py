@@ -39,11 +39,12 @@ from torch import nn
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.finetune.config import FinetuneConfig
 from synth.finetune.core import (
-    balance_loss, call_gae, explained_variance, imitation_kl, normalise, ppo_terms, sample_categorical,
-    segment_ends, segment_gae, usage_shares,
+    balance_loss, bernoulli_logp, call_gae, explained_variance, imitation_kl, joint_ppo_terms, normalise, ppo_terms,
+    sample_categorical, segment_ends, segment_gae, usage_shares,
 )
 from synth.finetune.stepper import make_stepper
-from synth.graph import Delegate, Executor, PolicyGraph, Unit, two_level_graph
+from synth.errors import ConfigError
+from synth.graph import RETURN, Commitment, Delegate, Executor, PolicyGraph, Unit, two_level_graph
 
 
 @dataclass(frozen=True)
@@ -54,10 +55,16 @@ class _Deferred:
 
 
 class _BatchedUnit(Unit):
-    def __init__(self, k: int):
+    def __init__(self, k: int, trainer: GraphPPO):
         self.k = k
+        self.trainer = trainer
 
     def _decide(self, obs, ctx):
+        # a return the unit's head sampled before the step (learned returns), taken once
+        returning = self.trainer._returning
+        if self.trainer._env_i in returning:
+            returning.discard(self.trainer._env_i)
+            return RETURN
         return _Deferred(self.k)
 
 
@@ -83,6 +90,8 @@ class Call:
     terminated: bool = False
     episode_end: bool = False
     s_return: np.ndarray | None = None
+    ended: str = ""
+    """How the call ended: ``forced`` (k_max), ``returned`` (the unit's own return), ``episode_end``."""
 
 
 @dataclass
@@ -92,6 +101,8 @@ class TrainState:
     update: int = 0
     steps: int = 0
     curve: list[dict] = field(default_factory=list)
+    forced_returns: int = 0
+    chosen_returns: int = 0
 
 
 class GraphPPO:
@@ -102,7 +113,8 @@ class GraphPPO:
         specialists: Unit networks (``logits_and_value(obs) -> (logits, value)``).
         env_fn: ``env_fn(i) -> gym.Env`` for sub-environment ``i``.
         config: Hyperparameters.
-        horizon: Commitment horizon H (``k_min = k_max = H``).
+        horizon: Commitment horizon H: ``k_max``, and ``k_min`` too unless ``config.k_min`` is set
+            below it (learned early returns, see :meth:`_decide_returns`).
         teacher_probs: ``f(obs_batch uint8) -> (N, A) probs`` for the imitation term, or None.
         router_loss: ``f(probs, choices) -> scalar`` added to the router's loss on every minibatch
             (``probs`` the router's ``(N, K)`` distribution at the calls, ``choices`` the units
@@ -122,23 +134,48 @@ class GraphPPO:
         self.horizon = horizon
         self.teacher_probs = teacher_probs if config.imitation_coef > 0 else None
         self.router_loss = router_loss
+        self.k_min = horizon if config.k_min is None else config.k_min
+        if not 1 <= self.k_min <= horizon:
+            raise ConfigError(f"k_min: expected 1 <= k_min <= horizon={horizon}, got {self.k_min}")
+        #: Learned early returns: each unit has a Bernoulli "return now" head on its features, sampled
+        #: at every step of a call from k_min on (before k_min a return is impossible, at k_max forced).
+        self.learned_returns = self.k_min < horizon
+        if self.learned_returns and router is None:
+            raise ConfigError("k_min < horizon needs a router to return to (a graph of K >= 2 units)")
         self.modules: list[nn.Module] = self.specialists + ([router] if router is not None else [])
-        self.optimizers = [torch.optim.Adam(m.parameters(), lr=config.learning_rate, eps=1e-5, fused=True)
-                           for m in self.modules]
         self.rng = np.random.default_rng(config.seed)
         torch.manual_seed(config.seed)
+        self.return_heads: nn.ModuleList | None = None
+        params = [list(m.parameters()) for m in self.modules]
+        if self.learned_returns:
+            self.return_heads = nn.ModuleList(nn.Linear(net.encoder.out_dim, 1) for net in self.specialists)
+            p0 = 1.0 / (horizon - self.k_min + 1)  # a return about midway between the bounds at first
+            with torch.no_grad():
+                for head in self.return_heads:
+                    head.weight.mul_(0.01)
+                    head.bias.fill_(float(np.log(p0 / (1 - p0))))
+            for k, head in enumerate(self.return_heads):
+                params[k] += list(head.parameters())
+        self.optimizers = [torch.optim.Adam(ps, lr=config.learning_rate, eps=1e-5, fused=True) for ps in params]
+        self._params = params
         self.stepper = make_stepper(env_fn, config.n_envs, config.seed * 1_000_003, config.env_workers)
         self.envs = self.stepper.envs
         # two groups of envs alternate: one is stepped (by the stepper process) while the other is
         # forwarded; in-process too, so that the nets see the same batches and sample the same actions
         half = config.n_envs // 2
         self._groups = [(0, half), (half, config.n_envs)] if half else [(0, config.n_envs)]
-        specs = {f"s{i}": _BatchedUnit(i) for i in range(self.k)}
+        specs = {f"s{i}": _BatchedUnit(i, self) for i in range(self.k)}
         self.graph: PolicyGraph = two_level_graph(_BatchedRouter(self), specs, horizon=horizon)
+        if self.learned_returns:
+            self.graph = PolicyGraph(self.graph.units, [("router", name) for name in specs], root="router",
+                                     commitment={name: Commitment(self.k_min, horizon) for name in specs})
+        self._returning: set[int] = set()
+        self._env_i = -1
         self.executor = Executor(self.graph, gamma=config.gamma, record_buffers=False)
         self.state = TrainState()
         #: Rows forwarded during collection: ``unit`` (every unit together), ``router``, ``steps``.
         self.forwards = {"unit": 0, "router": 0, "steps": 0}
+        self._unit_index = {f"s{i}": i for i in range(self.k)}
         self._start_episodes()
 
     @property
@@ -170,26 +207,71 @@ class GraphPPO:
         return self.router(torch.as_tensor(obs)).numpy().astype(np.float64)
 
     @torch.no_grad()
-    def _act_units(self, obs: np.ndarray, units: np.ndarray,
-                   u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _act_units(self, obs: np.ndarray, units: np.ndarray, u: np.ndarray,
+                   known: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Actions, their log-probs and the acting unit's values: each acting unit forwarded once,
-        on its rows only; one sampling call for all rows (``u``: their uniform draws)."""
+        on its rows only; one sampling call for all rows (``u``: their uniform draws). ``known``:
+        row -> (logits, value) already forwarded by the same unit on the same state (its return head
+        decided to go on), not forwarded again."""
         logits, values = None, np.zeros(len(obs), np.float32)
+        known = known or {}
         for k in np.unique(units):
-            rows = np.flatnonzero(units == k)
+            rows = np.flatnonzero((units == k) & ~np.isin(np.arange(len(obs)), list(known)))
+            if len(rows) == 0:
+                continue
             out, value = self.specialists[k].logits_and_value(torch.as_tensor(obs[rows]))
             if logits is None:
                 logits = np.zeros((len(obs), out.shape[1]), np.float64)
             logits[rows], values[rows] = out.numpy(), value.numpy()
             self.forwards["unit"] += len(rows)
+        for row, (out, value) in known.items():
+            if logits is None:
+                logits = np.zeros((len(obs), len(out)), np.float64)
+            logits[row], values[row] = out, value
         actions, logp = sample_categorical(logits, u=u)
         return actions, logp.astype(np.float32), values
 
+    @torch.no_grad()
+    def _unit_heads(self, k: int, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Unit ``k``'s action logits, value and return logit (its return head on its features)."""
+        net = self.specialists[k]
+        h = net.encoder(obs)
+        return (nn.functional.linear(h, net.pi.weight, net.pi.bias),
+                nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1), self.return_heads[k](h).squeeze(-1))
+
+    def _decide_returns(self, lo: int, hi: int, t: int) -> dict:
+        """Learned returns: every env of ``lo:hi`` whose unit is between k_min and k_max steps into
+        its call forwards that unit (batched per unit) and samples "return now" ~ Bernoulli(sigmoid(head))
+        with its third uniform. Returning envs join ``_returning`` and their decision is kept as a
+        return row of the unit (``_return_rows``); the others keep the forward for their action
+        (returned: row -> (logits, value)), and ``log(1 - beta)`` joins the action's log-prob."""
+        known = {}
+        deciding: dict[int, list[int]] = {}
+        for i in range(lo, hi):
+            stack = self.sessions[i].stack
+            top = stack[-1]
+            if len(stack) > 1 and top.k_min <= top.steps < top.k_max:
+                deciding.setdefault(self._unit_index[top.unit], []).append(i)
+        for k, envs in deciding.items():
+            logits, values, ret = self._unit_heads(k, torch.as_tensor(self._obs[envs]))
+            self.forwards["unit"] += len(envs)
+            logp_ret, logp_stay = bernoulli_logp(ret.numpy().astype(np.float64))
+            for j, i in enumerate(envs):
+                if self._draws[2, i] < np.exp(logp_ret[j]):
+                    self._returning.add(i)
+                    self._return_rows.append({"unit": k, "obs": self._obs[i].copy(), "logp": float(logp_ret[j]),
+                                              "value": float(values[j]), "env": i, "t": t})
+                else:
+                    known[i - lo] = (logits[j].numpy().astype(np.float64), float(values[j]))
+                    self._decided[i] = float(logp_stay[j])
+        return known
+
     def _choose_units(self, lo: int, hi: int) -> np.ndarray:
-        """Run the sessions of envs ``lo:hi`` to their acting unit (routing where a call is due);
-        the units' indices."""
+        """Run the sessions of envs ``lo:hi`` to their acting unit (routing where a call is due, or
+        where a unit's return head returned); the units' indices."""
         obs = self._obs
-        due = [i for i in range(lo, hi) if self.sessions[i].call_due] if self.router is not None else []
+        due = ([i for i in range(lo, hi) if self.sessions[i].call_due or i in self._returning]
+               if self.router is not None else [])
         self._router_logits = dict(zip(due, self._forward_router(obs[due]))) if due else {}
         units = np.zeros(hi - lo, np.int64)
         for i in range(lo, hi):
@@ -210,6 +292,7 @@ class GraphPPO:
             call = self.open_calls[i].pop(0)
             call.reward, call.dt, call.s_return = float(tr.reward), int(tr.dt), tr.s_return
             call.terminated, call.episode_end = bool(tr.done), tr.ended == "episode_end"
+            call.ended = tr.ended
             self._finished.append(call)
 
     def collect(self) -> dict:
@@ -236,15 +319,28 @@ class GraphPPO:
                "units": np.zeros((n, e), np.int64)}
         self._finished: list[Call] = []
         episodes: list[tuple[float, bool]] = []
+        learned = self.learned_returns
+        if learned:
+            buf["decided"] = np.zeros((n, e), bool)
+            buf["return_rows"] = self._return_rows = []
         for t in range(n):
-            self._draws = self.rng.random((2, e))
+            # learned returns draw a third uniform per env (the return head's); fixed commitment does not
+            self._draws = self.rng.random((3 if learned else 2, e))
             for lo, hi in self._groups:
                 if t > 0:
                     self._absorb(t - 1, lo, hi, buf, episodes)
                 buf["obs"][t, lo:hi] = self._obs[lo:hi]
+                known = None
+                if learned:
+                    self._decided = {}
+                    known = self._decide_returns(lo, hi, t)
                 units = self._choose_units(lo, hi)
                 actions, buf["logp"][t, lo:hi], buf["values"][t, lo:hi] = self._act_units(
-                    self._obs[lo:hi], units, self._draws[1, lo:hi])
+                    self._obs[lo:hi], units, self._draws[1, lo:hi], known)
+                if learned:
+                    for i, logp_stay in self._decided.items():
+                        buf["logp"][t, i] += logp_stay
+                        buf["decided"][t, i] = True
                 buf["units"][t, lo:hi], buf["actions"][t, lo:hi] = units, actions
                 for i in range(lo, hi):
                     self.sessions[i].resolve(int(actions[i - lo]))
@@ -336,6 +432,13 @@ class GraphPPO:
             stats.set(f"unit{k}/explained_variance",
                       explained_variance(steps["values"][mask], steps["returns"][mask]) if mask.any() else float("nan"))
         calls = buf["calls"] if self.router is not None else []
+        self._return_stats(calls, stats)
+        self.state.forced_returns += int(stats.fixed["returns/forced"])
+        self.state.chosen_returns += int(stats.fixed["returns/chosen"])
+        if self.learned_returns:
+            steps["decided"] = flat(buf["decided"])
+            steps["return_rows"] = self._return_targets(buf["return_rows"])
+            stats.set("returns/decided_pct", 100.0 * float(steps["decided"].mean()))
         route = self._router_targets(calls) if calls else None
         if route is not None:
             stats.set("router/explained_variance", explained_variance(route["values"], route["returns"]))
@@ -353,8 +456,34 @@ class GraphPPO:
                             if epoch.mean(f"{name}/approx_kl") > self.cfg.target_kl}
         return stats.summary()
 
+    @staticmethod
+    def _return_stats(calls: list[Call], stats: _Stats) -> None:
+        """Forced vs chosen returns among the calls completed in the rollout (those the episode's end
+        cut are neither), and the calls' mean duration."""
+        forced = sum(c.ended == "forced" for c in calls)
+        chosen = sum(c.ended == "returned" for c in calls)
+        stats.set("returns/forced", float(forced))
+        stats.set("returns/chosen", float(chosen))
+        stats.set("returns/forced_pct", 100.0 * forced / (forced + chosen) if forced + chosen else float("nan"))
+        stats.set("returns/mean_call_steps", float(np.mean([c.dt for c in calls])) if calls else float("nan"))
+
+    @torch.no_grad()
+    def _return_targets(self, rows: list[dict]) -> dict[str, np.ndarray]:
+        """The return rows of the rollout: a unit's choice to return in state ``s``, with the advantage
+        ``V_router(s) - V_unit(s)`` (option-critic's termination advantage: return where the router
+        expects more from ``s`` than the unit itself), the router as it stands before the update."""
+        if not rows:
+            return {"unit": np.zeros(0, np.int64)}
+        obs = np.stack([r["obs"] for r in rows])
+        v_router = self.router.logits_and_value(torch.as_tensor(obs))[1].numpy()
+        v_unit = np.array([r["value"] for r in rows], np.float32)
+        return {"unit": np.array([r["unit"] for r in rows]), "obs": obs, "logp": np.array([r["logp"] for r in rows], np.float32),
+                "adv": (v_router - v_unit).astype(np.float32)}
+
     def _unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
         """One PPO epoch of every unit over its own buffer (the steps it acted), in minibatches."""
+        if self.learned_returns:
+            return self._unit_epoch_returns(steps, stats, stopped)
         cfg = self.cfg
         for k, net in enumerate(self.specialists):
             rows = np.flatnonzero(steps["units"] == k)
@@ -375,6 +504,51 @@ class GraphPPO:
                     stats.add("imitation_kl", kl.item())
                 self._step(loss, [net], [self.optimizers[k]])
                 stats.add_terms(f"unit{k}", t)
+                stats.add("loss_units", loss.item())
+
+    def _unit_epoch_returns(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
+        """:meth:`_unit_epoch` with learned returns: a unit's buffer is its acting steps (the action's
+        log-prob, plus ``log(1 - beta)`` where its head decided to go on) and its return rows
+        (``log beta``, no action, no value target); the entropy is the action's plus the head's
+        Bernoulli entropy where it decided."""
+        cfg = self.cfg
+        ret = steps["return_rows"]
+        for k, net in enumerate(self.specialists):
+            act_rows = np.flatnonzero(steps["units"] == k)
+            ret_rows = np.flatnonzero(ret["unit"] == k)
+            if len(act_rows) + len(ret_rows) == 0 or f"unit{k}" in stopped:
+                continue
+            n_act = len(act_rows)
+            obs = np.concatenate([steps["obs"][act_rows]] + ([ret["obs"][ret_rows]] if len(ret_rows) else []))
+            actions = np.concatenate([steps["actions"][act_rows], np.zeros(len(ret_rows), np.int64)])
+            old_logp = np.concatenate([steps["logp"][act_rows]] + ([ret["logp"][ret_rows]] if len(ret_rows) else []))
+            adv = np.concatenate([steps["adv"][act_rows]] + ([ret["adv"][ret_rows]] if len(ret_rows) else []))
+            returns = np.concatenate([steps["returns"][act_rows], np.zeros(len(ret_rows), np.float32)])
+            is_act = np.arange(len(obs)) < n_act
+            decided = np.concatenate([steps["decided"][act_rows], np.ones(len(ret_rows), bool)])
+            teacher = steps["teacher"][act_rows] if steps["teacher"] is not None else None
+            order = self.rng.permutation(len(obs))
+            for start in range(0, len(order), cfg.batch_size):
+                sel = order[start:start + cfg.batch_size]
+                h = net.encoder(torch.as_tensor(obs[sel]))
+                logits = nn.functional.linear(h, net.pi.weight, net.pi.bias)
+                values = nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1)
+                ret_logit = self.return_heads[k](h).squeeze(-1)
+                mask = torch.as_tensor(is_act[sel])
+                t = joint_ppo_terms(logits, values, ret_logit, torch.as_tensor(actions[sel]), mask,
+                                    torch.as_tensor(decided[sel]), torch.as_tensor(old_logp[sel]),
+                                    normalise(torch.as_tensor(adv[sel])), torch.as_tensor(returns[sel]),
+                                    cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+                loss = t.loss
+                if teacher is not None and mask.any():
+                    acting = sel[is_act[sel]]
+                    kl = imitation_kl(torch.as_tensor(teacher[acting], dtype=torch.float32), t.logp_all[mask])
+                    loss = loss + cfg.imitation_coef * kl
+                    stats.add(f"unit{k}/imitation_kl", kl.item())
+                    stats.add("imitation_kl", kl.item())
+                self._step(loss, [net, self.return_heads[k]], [self.optimizers[k]])
+                stats.add_terms(f"unit{k}", t)
+                stats.add(f"unit{k}/return_prob", t.return_prob)
                 stats.add("loss_units", loss.item())
 
     def _router_epoch(self, route: dict, stats: _Stats) -> None:
@@ -403,8 +577,10 @@ class GraphPPO:
         for opt in optimizers:
             opt.zero_grad(set_to_none=True)
         loss.backward()
-        for m in modules:
-            nn.utils.clip_grad_norm_(m.parameters(), self.cfg.max_grad_norm, foreach=True)
+        if len(modules) == 1:
+            nn.utils.clip_grad_norm_(modules[0].parameters(), self.cfg.max_grad_norm, foreach=True)
+        else:  # a unit and its return head: one norm over both, as one module
+            nn.utils.clip_grad_norm_([p for m in modules for p in m.parameters()], self.cfg.max_grad_norm, foreach=True)
         for opt in optimizers:
             opt.step()
 
@@ -412,8 +588,10 @@ class GraphPPO:
     def state_dict(self) -> dict:
         return {
             "modules": [m.state_dict() for m in self.modules],
+            **({"return_heads": self.return_heads.state_dict()} if self.return_heads is not None else {}),
             "optimizers": [o.state_dict() for o in self.optimizers],
             "update": self.state.update, "steps": self.state.steps, "curve": self.state.curve,
+            "returns": [self.state.forced_returns, self.state.chosen_returns],
             "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
             "episode_seed": self._episode_seed, "forwards": dict(self.forwards),
         }
@@ -421,9 +599,13 @@ class GraphPPO:
     def load_state_dict(self, state: dict) -> None:
         for m, s in zip(self.modules, state["modules"]):
             m.load_state_dict(s)
+        if self.return_heads is not None:
+            self.return_heads.load_state_dict(state["return_heads"])
         for o, s in zip(self.optimizers, state["optimizers"]):
             o.load_state_dict(s)
-        self.state = TrainState(update=state["update"], steps=state["steps"], curve=list(state["curve"]))
+        forced, chosen = state.get("returns", [0, 0])
+        self.state = TrainState(update=state["update"], steps=state["steps"], curve=list(state["curve"]),
+                                forced_returns=forced, chosen_returns=chosen)
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
         self.stepper.set_episode_seed(state["episode_seed"])

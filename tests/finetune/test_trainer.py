@@ -169,3 +169,67 @@ def test_the_stepper_process_changes_nothing_sampled():
         assert all(np.array_equal(u, v) for u, v in zip(x[3], y[3]))
         assert x[4].keys() == y[4].keys()
         assert all(x[4][k] == y[4][k] or (np.isnan(x[4][k]) and np.isnan(y[4][k])) for k in x[4])
+
+
+# -- learned early returns (k_min < k_max) ------------------------------------------------------
+
+def test_k_min_equal_to_the_horizon_is_fixed_commitment():
+    runs = []
+    for k_min in (None, 4):
+        tr = trainer(k=2, horizon=4, k_min=k_min)
+        buf = tr.collect()
+        runs.append((buf, tr.update(buf), tr.return_heads, len(tr.optimizers[0].param_groups[0]["params"])))
+    (a, sa, ha, pa), (b, sb, hb, pb) = runs
+    assert ha is None and hb is None and pa == pb and "decided" not in b
+    for name in ("obs", "actions", "logp", "values", "rewards", "units"):
+        np.testing.assert_array_equal(a[name], b[name])
+    assert [(c.env, c.choice, c.dt) for c in a["calls"]] == [(c.env, c.choice, c.dt) for c in b["calls"]]
+    assert sa.keys() == sb.keys() and all(sa[k] == sb[k] or (np.isnan(sa[k]) and np.isnan(sb[k])) for k in sa)
+    assert sa["returns/forced_pct"] == 100.0 and sa["returns/chosen"] == 0
+
+
+@pytest.mark.parametrize("bias, dt, ended", [(30.0, 2, "returned"), (-30.0, 6, "forced")])
+def test_the_head_cannot_return_before_k_min_and_must_at_k_max(bias, dt, ended):
+    tr = trainer(k=3, horizon=6, k_min=2, t_max=200, n_steps=24)
+    with torch.no_grad():
+        for head in tr.return_heads:
+            head.weight.zero_()
+            head.bias.fill_(bias)  # returns whenever it may, or never
+    buf = tr.collect()
+    done = [c for c in buf["calls"] if not c.episode_end]
+    assert len(done) >= 6 and {c.dt for c in done} == {dt} and {c.ended for c in done} == {ended}
+    stats = tr.update(buf)
+    assert stats["returns/forced_pct"] == (100.0 if ended == "forced" else 0.0)
+    assert (len(buf["return_rows"]) > 0) == (ended == "returned")
+
+
+def test_return_log_probs_join_the_action_only_between_the_bounds():
+    k_min, k_max = 2, 5
+    tr = trainer(k=3, horizon=k_max, k_min=k_min, t_max=200, n_steps=20)
+    buf = tr.collect()
+    n, e = buf["units"].shape
+    offset = np.full((n, e), -1)
+    for env in range(e):  # a fresh trainer: every env's first call starts at t = 0, calls follow each other
+        t = 0
+        for call in [c for c in buf["calls"] if c.env == env] + [None]:
+            dt = call.dt if call is not None else n - t
+            offset[t:t + dt, env] = np.arange(dt)
+            t += dt
+    assert (offset >= 0).all() and (offset < k_max).all()
+    np.testing.assert_array_equal(buf["decided"], offset >= k_min)
+    with torch.no_grad():
+        for t, env in np.ndindex(n, e):
+            k = buf["units"][t, env]
+            logits, _, ret = tr._unit_heads(k, torch.as_tensor(buf["obs"][t, env][None]))
+            expected = torch.log_softmax(logits, -1)[0, buf["actions"][t, env]].item()
+            if offset[t, env] >= k_min:
+                expected += torch.nn.functional.logsigmoid(-ret)[0].item()
+            assert buf["logp"][t, env] == pytest.approx(expected, abs=1e-5)
+        for row in buf["return_rows"]:  # a return row: log beta of the unit that returned, in that state
+            ret = tr._unit_heads(row["unit"], torch.as_tensor(row["obs"][None]))[2]
+            assert row["logp"] == pytest.approx(torch.nn.functional.logsigmoid(ret)[0].item(), abs=1e-5)
+    assert buf["return_rows"]
+    before = [h.bias.item() for h in tr.return_heads]
+    stats = tr.update(buf)
+    assert [h.bias.item() for h in tr.return_heads] != before  # the head is trained with its unit
+    assert 0 < stats["returns/forced_pct"] < 100 and np.isfinite(stats["unit0/return_prob"])
