@@ -4,7 +4,10 @@ Measures, on the same vectorised KeyCorridorS3R3 envs (T_max 200):
 
 * raw: the vector env stepped with random actions (what the env alone costs);
 * PPO variants: SB3 PPO with the paper's CNN, env steps/s over whole updates (rollout
-  collection + optimisation), for SB3's defaults and for the teacher's defaults.
+  collection + optimisation), for SB3's defaults and for the teacher's defaults;
+* ``--compare``: the teacher's own PPO (:class:`synth.teacher.training.TeacherPPO`, oneDNN off
+  while collecting) against SB3's PPO on the same settings, each pair of PPO updates
+  interleaved with its raw chunk.
 
 Ratios are PPO steps/s over raw steps/s of the same vector env kind, measured in alternating
 pairs so that both see the same machine load. Wall-clock time to reach a given validation
@@ -26,6 +29,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from synth.envs.minigrid import make_teacher_env
 from synth.teacher.core import policy_kwargs
+from synth.teacher.training import TeacherPPO
 
 from _provenance import tee_output  # bench/_provenance.py, beside this script
 
@@ -52,6 +56,29 @@ def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator) -> float:
     for _ in range(steps // n_envs):
         env.step(rng.integers(0, 7, size=n_envs))
     return (steps // n_envs) * n_envs / (time.perf_counter() - t0)
+
+
+def compare(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048,
+            **kwargs) -> tuple[list[float], list[float], list[float]]:
+    """Raw chunk, SB3 PPO update, TeacherPPO update, ``reps`` times in turn: (raws, sb3, teacher)."""
+    raw_env = vec(kind, n_envs)
+    raw_env.reset()
+    models = [cls("MlpPolicy", vec(kind, n_envs), n_steps=n_steps, policy_kwargs=policy_kwargs("cnn"), seed=0,
+                  device="cpu", verbose=0, **kwargs) for cls in (PPO, TeacherPPO)]
+    for model in models:
+        model.learn(n_steps * n_envs)  # warm-up update
+    rng = np.random.default_rng(0)
+    raws, rates = [], [[], []]
+    for _ in range(reps):
+        raws.append(raw_rate(raw_env, n_envs, raw_steps, rng))
+        for model, out in zip(models, rates):
+            t0, before = time.perf_counter(), model.num_timesteps
+            model.learn(n_steps * n_envs, reset_num_timesteps=False)
+            out.append((model.num_timesteps - before) / (time.perf_counter() - t0))
+    for model in models:
+        model.get_env().close()
+    raw_env.close()
+    return raws, rates[0], rates[1]
 
 
 def measure(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048, **kwargs) -> tuple[list[float], list[float]]:
@@ -86,6 +113,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument("--subproc", action="store_true", help="also measure SubprocVecEnv")
     parser.add_argument("--only", default="", help="run only variants whose name contains this")
+    parser.add_argument("--compare", action="store_true", help="SB3's PPO vs the teacher's TeacherPPO, "
+                        "interleaved, on the variants selected")
     parser.add_argument("--out", help="also write the output to this file, with its provenance "
                         "(command, commit, packages, machine, date) in OUT.provenance.json beside it")
     args = parser.parse_args()
@@ -99,6 +128,13 @@ def main() -> None:
                 if args.only not in name:
                     continue
                 kwargs = {"n_envs": args.n_envs, **kwargs}
+                if args.compare:
+                    raws, sb3, ours = compare(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
+                    for label, ppos in (("SB3 PPO", sb3), ("TeacherPPO", ours)):
+                        ratio = float(np.median(np.array(ppos) / np.array(raws)))
+                        print(f"[{kind}] {name:<44} {label:<10} raw {np.median(raws):7.0f} steps/s  "
+                              f"PPO {np.median(ppos):7.0f} steps/s  ratio {ratio:.2f}")
+                    continue
                 raws, ppos = measure(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
                 ratio = float(np.median(np.array(ppos) / np.array(raws)))
                 print(f"[{kind}] {name:<44} raw {np.median(raws):7.0f} steps/s  PPO {np.median(ppos):7.0f} steps/s  "

@@ -14,6 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import torch
+from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from synth.artifacts import load_json, save_json
@@ -36,11 +38,23 @@ def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
                         env_kwargs={"env_id": env_id, "t_max": cfg.t_max})
 
 
-def new_model(cfg: TeacherConfig, env, tensorboard_log: str | None = None):
-    """A fresh SB3 PPO with the config's hyperparameters."""
-    from stable_baselines3 import PPO
+class TeacherPPO(PPO):
+    """SB3's PPO with oneDNN off while it collects rollouts: those forward the policy on one row per
+    env (8 by default), where oneDNN's set-up costs more than the convolution itself (8 rows, loaded
+    2-core machine: 11.1 ms per forward with it, 5.2 ms without). The minibatch updates keep it."""
 
-    return PPO("MlpPolicy", env, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps,
+    def collect_rollouts(self, *args, **kwargs):
+        previous = torch.backends.mkldnn.enabled
+        torch.backends.mkldnn.enabled = False
+        try:
+            return super().collect_rollouts(*args, **kwargs)
+        finally:
+            torch.backends.mkldnn.enabled = previous
+
+
+def new_model(cfg: TeacherConfig, env, tensorboard_log: str | None = None):
+    """A fresh :class:`TeacherPPO` with the config's hyperparameters."""
+    return TeacherPPO("MlpPolicy", env, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps,
                batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, gamma=cfg.gamma,
                gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
                vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm,
@@ -136,14 +150,12 @@ class TeacherTrainer:
 
     def _model_for_phase(self, model, env, end: int):
         """The model to train in a phase: loaded from ``last.zip`` on resume, fresh, or reused."""
-        from stable_baselines3 import PPO
-
         if model is not None:
             model.set_env(env)
             return model
         if not self.resuming:
             return new_model(self.cfg, env, self.tensorboard_log)
-        model = PPO.load(self.ckpt / "last.zip", env=env, device="cpu",
+        model = TeacherPPO.load(self.ckpt / "last.zip", env=env, device="cpu",
                          tensorboard_log=self.tensorboard_log)
         if self.bar is not None:
             self.bar.update(int(model.num_timesteps))
