@@ -52,10 +52,17 @@ class FinetuneConfig:
     """Anneal every learning rate linearly to 0 over the updates (CleanRL's ``anneal_lr``)."""
     horizon: int | None = None
     """Commitment horizon H; None keeps the distilled graph's H."""
+    k_min: int | None = None
+    """Learned early returns: from ``k_min`` steps into a call each unit's return head (Bernoulli,
+    trained with the unit's PPO) may return; at ``k_max = horizon`` the return is forced. None:
+    ``k_min = k_max = horizon``, fixed commitment, no head."""
     checkpoint_every: int = 10
     """Updates between checkpoints (a killed run resumes from the last one)."""
     eval_episodes: int = 20
     """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
+    env_workers: int = 1
+    """1: a forked process steps the envs, in two groups that alternate with the nets' forwards on the
+    other core; 0: every env stepped in this process (the same samples either way)."""
     torch_threads: int = 1
     """torch threads (tiny nets are fastest single-threaded)."""
     seed: int = 0
@@ -66,6 +73,10 @@ class FinetuneConfig:
                        "torch_threads")
         if self.target_kl is not None and self.target_kl <= 0:
             raise ConfigError(f"target_kl: expected a positive value or null, got {self.target_kl}")
+        if self.k_min is not None and self.k_min < 1:
+            raise ConfigError(f"k_min: expected a positive integer or null, got {self.k_min}")
+        if self.env_workers not in (0, 1):
+            raise ConfigError(f"env_workers: expected 0 or 1, got {self.env_workers}")
         if self.horizon is not None and self.horizon < 1:
             raise ConfigError(f"horizon: expected a positive integer or null, got {self.horizon}")
         for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes"):
