@@ -31,6 +31,10 @@ class RouteConfig:
     """Number of units K; None: 6 fresh units, or the pool's K."""
     horizon: int = 10
     """Commitment horizon H of hard routing (``k_min = k_max = H``)."""
+    k_min: int | None = None
+    """Learned early returns under hard routing: from ``k_min`` steps into a call each unit's return head may
+    return (the shared trainer's, trained with the unit's PPO); at ``k_max = horizon`` the return is forced.
+    None: ``k_min = k_max = H``, fixed commitment (the chapter's primary setting)."""
     top_k: int = 2
     """Units mixed per step by ``method: topk``."""
     architecture: Literal["cnn", "mlp", "nature"] = "cnn"
@@ -103,6 +107,10 @@ class RouteConfig:
                      "eval_episodes"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: expected a value >= 0, got {getattr(self, name)}")
+        if self.k_min is not None and not 1 <= self.k_min <= self.horizon:
+            raise ConfigError(f"k_min: expected 1 <= k_min <= horizon={self.horizon} or null, got {self.k_min}")
+        if self.k_min is not None and self.method != "hard":
+            raise ConfigError(f"k_min: learned returns exist only under hard routing, not method {self.method}")
         if self.reward_scale <= 0:
             raise ConfigError(f"reward_scale: expected a positive value, got {self.reward_scale}")
         if self.t_max is not None and self.t_max < 1:
@@ -120,7 +128,7 @@ class RouteConfig:
             total_timesteps=self.total_timesteps, n_envs=self.n_envs, n_steps=self.n_steps, n_epochs=self.n_epochs,
             batch_size=self.batch_size, learning_rate=self.learning_rate, gamma=self.gamma,
             gae_lambda=self.gae_lambda, clip_range=self.clip_range, ent_coef=self.ent_coef, vf_coef=self.vf_coef,
-            max_grad_norm=self.max_grad_norm, imitation_coef=0.0, balance_coef=0.0, horizon=self.horizon,
+            max_grad_norm=self.max_grad_norm, imitation_coef=0.0, balance_coef=0.0, horizon=self.horizon, k_min=self.k_min,
             checkpoint_every=self.checkpoint_every, torch_threads=self.torch_threads, seed=self.seed)
 
 

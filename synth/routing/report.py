@@ -102,7 +102,7 @@ def routing_section(ctx: ReportContext) -> list[str]:
     _attach_training(runs)
     rows = _rows(runs)
     if not rows:
-        return []
+        return _learned_returns(runs)
     first = lambda row: rows[row][0].metrics  # noqa: E731
     md = ["## Hard routing vs soft MoE vs soft top-k (Tables 5.8-5.10 analogues)", "",
           "Each row: one configuration, mean ± sample std over its seeds (`_s<seed>` nodes; IQR: interquartile range "
@@ -131,7 +131,50 @@ def routing_section(ctx: ReportContext) -> list[str]:
     m0 = first(next(iter(rows)))
     md += ["", f"{m0['episodes']} evaluation episodes per seed, {m0['mode']} actions.", ""]
     md += (_notes(rows) + _relative(rows) + _compute(rows) + _behaviour(rows, runs) + _ablations(rows)
-           + _soft_to_hard(rows) + _curves(runs, dest, ctx.files))
+           + _soft_to_hard(rows) + _learned_returns(runs) + _curves(runs, dest, ctx.files))
+    return md
+
+
+def _learned_returns(runs: dict[str, Run]) -> list[str]:
+    """k_min < k_max: hard-routing `route` runs whose units' return heads may end a call between the bounds;
+    forced returns (k_max reached) as a share of the calls completed in training, beside fixed commitment."""
+    from synth.finetune.report import SEED_SUFFIX
+
+    groups: dict[str, list[Run]] = {}
+    for name, run in runs.items():
+        m = run.metrics
+        if run.stage == "route" and m.get("method") == "hard" and "forced_returns_pct" in m:
+            match = SEED_SUFFIX.match(name)
+            groups.setdefault(match["row"] if match else name, []).append(run)
+    if not any(r.metrics.get("k_min", r.metrics["horizon"]) < r.metrics["horizon"] for g in groups.values() for r in g):
+        return []
+    md = ["### Learned early returns (k_min < k_max; Table 5.10's forced returns)", "",
+          "Hard routing with each unit's return head (the shared trainer's: from k_min steps into a call a unit may "
+          "return, at k_max = H it is forced). Forced returns: calls that reached k_max, as a share of the calls "
+          "completed in training (calls cut by an episode's end aside), over the whole run; mean call: the last "
+          "update's completed calls. These runs have no `route_evaluate` row: the executor's units have no return "
+          "head yet, so a greedy or sampled evaluation would run them at fixed commitment.", "",
+          "| row | env | K | H (k_max) | k_min | train steps | forced returns (%) | chosen returns | forced returns "
+          "| mean call, last update (steps) | train success, last 100 episodes (%) | seeds | keys |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row, rs in sorted(groups.items(), key=lambda kv: (kv[1][0].metrics["horizon"],
+                                                         kv[1][0].metrics.get("k_min") or 0, kv[0])):
+        ms = [r.metrics for r in rs]
+        m = ms[0]
+        calls = []
+        for r in rs:
+            curve = pd.read_csv(r.file("curve.csv"))
+            if "returns/mean_call_steps" in curve:
+                calls.append(float(curve["returns/mean_call_steps"].iloc[-1]))
+        md.append(f"| {row} | {m['env_id']} | {m['k']} | {m['horizon']} | {m.get('k_min') or m['horizon']} | "
+                  f"{m['steps']} | {_ms([x['forced_returns_pct'] for x in ms], 1)} | "
+                  f"{_ms([x['chosen_returns'] for x in ms], 0)} | {_ms([x['forced_returns'] for x in ms], 0)} | "
+                  f"{_ms(calls, 1)} | {_ms([100 * x['train_success_last'] for x in ms], 1)} | {len(ms)} | "
+                  f"{', '.join(f'`{r.key[:12]}`' for r in rs)} |")
+    paper = paper_entry("5.10", "any")
+    if paper:
+        md += ["", f"Chapter (Table 5.10): forced returns 2.8-9.1% per env, mean {paper.rows['hard (mean)']['forced_pct']}%, "
+               f"mean call {paper.rows['hard (mean)']['call_duration']} steps at H=10.", ""]
     return md
 
 

@@ -115,7 +115,7 @@ def route(ctx: StageContext) -> dict:
     _train(ctx, trainer, policy, counter, extra, ckpt)
     trainer.close()
     counter.close()
-    save_student(ctx.out, router, units, {**meta, "trained_steps": trainer.state.steps})
+    save_student(ctx.out, router, units, {**meta, "trained_steps": trainer.state.steps, "k_min": trainer.k_min})
     curve = pd.DataFrame(trainer.state.curve)
     curve.to_csv(ctx.out / "curve.csv", index=False)
     _plot_curve(curve, ctx.out / "learning_curve.png", ctx.node)
@@ -127,7 +127,17 @@ def route(ctx: StageContext) -> dict:
             "params": policy.params, "expert_fp_per_step": counter.rows["expert"] / steps,
             "router_fp_per_step": counter.rows["router"] / steps,
             "train_success_last": last.get("train_success", 0.0), "train_return_last": last.get("train_return", 0.0),
-            "train_wall_s": extra["wall_s"], "train_steps_per_s": trainer.state.steps / max(extra["wall_s"], 1e-9)}
+            "train_wall_s": extra["wall_s"], "train_steps_per_s": trainer.state.steps / max(extra["wall_s"], 1e-9),
+            **_returns(trainer, cfg)}
+
+
+def _returns(trainer: GraphPPO, cfg: RouteConfig) -> dict:
+    """Training-time returns of hard routing: forced (k_max reached) vs chosen by a unit's return head."""
+    if cfg.method != "hard":
+        return {}
+    forced, chosen = trainer.state.forced_returns, trainer.state.chosen_returns
+    return {"k_min": trainer.k_min, "forced_returns": forced, "chosen_returns": chosen,
+            "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
 
 
 def _train(ctx: StageContext, trainer: GraphPPO, policy: RoutedPolicy, counter, extra: dict, ckpt) -> None:
@@ -210,6 +220,10 @@ def route_evaluate(ctx: StageContext) -> dict:
     cfg: RouteEvaluateConfig = ctx.config
     torch.set_num_threads(1)
     policy = load_routed(ctx.inputs["policy"])
+    if policy.meta.get("k_min", policy.horizon) < policy.horizon:
+        raise StageError(f"{ctx.node}: the policy was trained with learned returns (k_min={policy.meta['k_min']} < "
+                         f"k_max={policy.horizon}) and the executor's units have no return head yet; its forced "
+                         "returns are in the route run's metrics")
     env = make_route_env(policy.meta["env_id"], policy.meta["t_max"])
     start = time.perf_counter()
     eps = run_episodes(policy, env, cfg.episodes, cfg.seed, cfg.mode == "greedy", cfg.max_steps)
