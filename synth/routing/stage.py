@@ -287,6 +287,16 @@ def describe_route_evaluate(run: Run) -> str:
             f"{m['switch_rate']:.3f}")
 
 
+@report_section("route")
+def report_learned_returns(ctx: ReportContext) -> list[str]:
+    """The learned-returns table of a pipeline with `route` runs and no `route_evaluate` (else that section has it)."""
+    if ctx.nodes("route_evaluate"):
+        return []
+    from synth.routing.report import _learned_returns
+
+    return _learned_returns(ctx.runs)
+
+
 @report_section("route_evaluate")
 def report_routing(ctx: ReportContext) -> list[str]:
     """Tables 5.8-5.11 analogues from the pipeline's `route_evaluate` runs (:mod:`synth.routing.report`)."""
