@@ -144,6 +144,29 @@ def test_bad_route_config_is_one_line():
         RouteConfig(min_usage=0.5, max_usage=0.4)
     with pytest.raises(ConfigError, match="top_k: expected at most k=3"):
         RouteConfig(method="topk", k=3, top_k=4)
+    with pytest.raises(ConfigError, match="k_min: expected 1 <= k_min <= horizon=10 or null, got 11"):
+        RouteConfig(k_min=11)
+    with pytest.raises(ConfigError, match="learned returns exist only under hard routing"):
+        RouteConfig(method="soft", k_min=5)
+
+
+def test_learned_returns_end_calls_between_k_min_and_k_max(tmp_path):
+    from types import SimpleNamespace as NS
+
+    from synth.errors import StageError
+    from synth.pipeline.registry import StageContext, get_stage
+    from synth.routing.config import RouteEvaluateConfig
+
+    cfg = RouteConfig(method="hard", env_id=ENV, total_timesteps=256, n_envs=2, n_steps=64, batch_size=64,
+                      horizon=6, k_min=2, eval_episodes=0, seed=2)
+    m = get_stage("route").fn(StageContext(config=cfg, inputs={}, out=tmp_path, node="r", key="k"))
+    assert m["k_min"] == 2 and m["chosen_returns"] > 0  # the heads start at a return about midway between the bounds
+    assert 0 < m["forced_returns_pct"] < 100
+    run = NS(file=lambda name: tmp_path / name, metrics=m, stage="route")
+    ctx = StageContext(config=RouteEvaluateConfig(episodes=1), inputs={"policy": run}, out=tmp_path / "ev",
+                       node="ev", key="k2")
+    with pytest.raises(StageError, match=r"learned returns \(k_min=2 < k_max=6\)"):
+        get_stage("route_evaluate").fn(ctx)
 
 
 def test_reward_scale_scales_training_rewards_and_is_checked():
