@@ -11,7 +11,8 @@ from synth.pipeline.config import build_config
 from synth.pipeline.runner import load_pipeline, run_pipeline
 from synth.routing.config import RouteConfig
 from synth.routing.rollout import EVAL_SEED, make_route_env
-from synth.routing.stage import _band_entropy_floor, apply_switch_penalty
+from synth.routing.report import _band_entropy_floor
+from synth.routing.stage import apply_switch_penalty
 
 ENV, EPISODES = "Empty-5x5", 30
 
@@ -102,6 +103,9 @@ def test_route_writes_curve_tensorboard_and_report(routed, tmp_path):
     report = build_report(pipe, tmp_path).read_text()
     assert "Tables 5.8-5.10 analogues" in report and "| eval_topk | Empty-5x5 | Soft top-k |" in report
     assert runs["eval_soft"].key[:12] in report
+    # Table 5.8-5.10 layouts with the chapter's numbers from paper.yaml (Table 5.9 is per method, any env)
+    assert "| Empty-5x5 | fresh | Hard routing | 1.00 |" in report and "1.00 / 0.10 / 1.10 / 74.2" in report
+    assert "Routing behaviour (Table 5.10 layout" in report and "calls at H (%)" in report
 
 
 @pytest.mark.slow
@@ -140,6 +144,42 @@ def test_bad_route_config_is_one_line():
         RouteConfig(min_usage=0.5, max_usage=0.4)
     with pytest.raises(ConfigError, match="top_k: expected at most k=3"):
         RouteConfig(method="topk", k=3, top_k=4)
+    with pytest.raises(ConfigError, match="k_min: expected 1 <= k_min <= horizon=10 or null, got 11"):
+        RouteConfig(k_min=11)
+    with pytest.raises(ConfigError, match="learned returns exist only under hard routing"):
+        RouteConfig(method="soft", k_min=5)
+
+
+def test_learned_returns_end_calls_between_k_min_and_k_max(tmp_path):
+    from types import SimpleNamespace as NS
+
+    from synth.errors import StageError
+    from synth.pipeline.registry import StageContext, get_stage
+    from synth.routing.config import RouteEvaluateConfig
+
+    cfg = RouteConfig(method="hard", env_id=ENV, total_timesteps=256, n_envs=2, n_steps=64, batch_size=64,
+                      horizon=6, k_min=2, eval_episodes=0, seed=2)
+    m = get_stage("route").fn(StageContext(config=cfg, inputs={}, out=tmp_path, node="r", key="k"))
+    assert m["k_min"] == 2 and m["chosen_returns"] > 0  # the heads start at a return about midway between the bounds
+    assert 0 < m["forced_returns_pct"] < 100
+    run = NS(file=lambda name: tmp_path / name, metrics=m, stage="route")
+    ctx = StageContext(config=RouteEvaluateConfig(episodes=1), inputs={"policy": run}, out=tmp_path / "ev",
+                       node="ev", key="k2")
+    with pytest.raises(StageError, match=r"learned returns \(k_min=2 < k_max=6\)"):
+        get_stage("route_evaluate").fn(ctx)
+
+
+def test_reward_scale_scales_training_rewards_and_is_checked():
+    with pytest.raises(ConfigError, match="reward_scale: expected a positive value, got 0"):
+        RouteConfig(reward_scale=0)
+    rewards = {}
+    for scale in (1.0, 0.01):
+        env = make_route_env("synth/VizdoomBasic-v0", None, scale)
+        env.reset(seed=0)
+        rewards[scale] = [env.step(0)[1] for _ in range(3)]  # no-op: the scenario's -1 per tic
+        env.close()
+    assert rewards[1.0] == [-4.0] * 3  # frame_skip 4
+    assert rewards[0.01] == pytest.approx([-0.04] * 3)
 
 
 def test_usage_band_bounds_the_usage_entropy():
