@@ -4,7 +4,7 @@ Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random a
 (2) the same envs driven through the policy-graph executor with random units (the cost of
 call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, with the
 envs stepped in this process (``env_workers=0``) and in a forked stepper process that overlaps
-with the nets' forwards (``env_workers=1``, the default), and the ratios of (2) and (3) to (1).
+with the nets' forwards (``env_workers=1``; 0 is the default), and the ratios of (2) and (3) to (1).
 
     python bench/bench_finetune.py [--steps 4096] [--k 5] [--out FILE]
 """

@@ -60,9 +60,10 @@ class FinetuneConfig:
     """Updates between checkpoints (a killed run resumes from the last one)."""
     eval_episodes: int = 20
     """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
-    env_workers: int = 1
-    """1: a forked process steps the envs, in two groups that alternate with the nets' forwards on the
-    other core; 0: every env stepped in this process (the same samples either way)."""
+    env_workers: int = 0
+    """0: every env stepped in this process; 1: a forked process steps the envs, in two groups that
+    alternate with the nets' forwards on the other core (faster only where a core is free: on the
+    shared 2-core machine 0.25 vs 0.26 of raw at load 6, 0.28 vs 0.17 at load 30; bench_finetune.py)."""
     torch_threads: int = 1
     """torch threads (tiny nets are fastest single-threaded)."""
     seed: int = 0

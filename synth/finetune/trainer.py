@@ -160,10 +160,11 @@ class GraphPPO:
         self._params = params
         self.stepper = make_stepper(env_fn, config.n_envs, config.seed * 1_000_003, config.env_workers)
         self.envs = self.stepper.envs
-        # two groups of envs alternate: one is stepped (by the stepper process) while the other is
-        # forwarded; in-process too, so that the nets see the same batches and sample the same actions
+        # with a stepper process two groups of envs alternate: one is stepped while the other is
+        # forwarded (at the cost of more, smaller forwards); in-process, one group. The per-step draws
+        # make the groups change nothing sampled, up to float rounding of the smaller batches
         half = config.n_envs // 2
-        self._groups = [(0, half), (half, config.n_envs)] if half else [(0, config.n_envs)]
+        self._groups = [(0, half), (half, config.n_envs)] if half and config.env_workers else [(0, config.n_envs)]
         specs = {f"s{i}": _BatchedUnit(i, self) for i in range(self.k)}
         self.graph: PolicyGraph = two_level_graph(_BatchedRouter(self), specs, horizon=horizon)
         if self.learned_returns:

@@ -155,6 +155,7 @@ def test_the_stepper_process_changes_nothing_sampled():
     runs = []
     for workers in (0, 1):
         tr = trainer(k=3, horizon=4, n_envs=4, n_steps=15, env_workers=workers)
+        tr._groups = [(0, 2), (2, 4)]  # in-process with the stepper's groups: the same batches, so bit for bit
         out = []
         for _ in range(2):
             buf = tr.collect()
