@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from synth.envs.browser_frames import register_browser_frames_envs
 from synth.envs.minigrid import register_teacher_envs
 from synth.envs.procgen import register_procgen_envs
 from synth.envs.vizdoom import register_vizdoom_envs
@@ -93,7 +94,7 @@ def register_envs() -> list[str]:
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=_FILES, kwargs=dict(kwargs), nondeterministic=True)
     return [*register_teacher_envs(), *register_vizdoom_envs(), *register_procgen_envs(), *BROWSER_VARIANTS,
-            *FILES_VARIANTS]
+            *FILES_VARIANTS, *register_browser_frames_envs()]
 
 
 register_envs()

@@ -35,6 +35,7 @@ STAGE_MODULES = (
     "synth.distill.stage",
     "synth.finetune.stage",
     "synth.routing.stage",
+    "synth.routing.browser",
 )
 
 _REGISTRY: dict[str, StageSpec] = {}

@@ -1,0 +1,44 @@
+description: >-
+  Section 5.7's BrowserEnv transfer evaluation ("BrowserEnv Transfer Evaluation"): form filling, zoomed 96x96 RGB in
+  [0, 1], 1 frame, discrete relative primitives; hard routing (K=6 fresh units, H=10, usage-threshold penalty) vs soft
+  MoE vs soft top-2 trained end to end with PPO (Adam 3e-4, minibatch 32, 4 epochs, the chapter's CNN). The level is
+  BrowserEnv-Form-L1 (one text field, no autofocus, 2 tokens, cursor near the field, 40 steps): measured by the
+  `agents_*` nodes, random success is above 0 there and the scripted agent's is 100%, so a learner can be at neither
+  end; L0 hands the agent a focused field (random already ~17%) and at L2 random is at 0.
+  REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps ~10-20 times a second here): 2,048 env steps per run
+  (2 envs x 128 steps per update, 8 updates), 2 seeds, 15 sampled evaluation episodes; the chapter runs 200k-500k
+  steps per seed with 8 x 256 steps per update and 3 seeds, which is --set 'route_form_*.total_timesteps=200000'
+  --set 'route_form_*.n_envs=8' --set 'route_form_*.n_steps=256' away (plus a third seed in the matrix).
+  `labels_form_*`: per-specialist activation shares on labelled states (text field focused, cursor over submit,
+  page 2 of a two-page form) and the forced-return failure analysis, on the hard runs.
+seed: 0
+stages:
+  agents_l0: {stage: browser_agents, env_id: synth/BrowserEnv-Form-L0-Frames-v0, random_episodes: 15, scripted_episodes: 5}
+  agents_l1: {stage: browser_agents, env_id: synth/BrowserEnv-Form-L1-Frames-v0, random_episodes: 15, scripted_episodes: 5}
+  agents_l2: {stage: browser_agents, env_id: synth/BrowserEnv-Form-L2-Frames-v0, random_episodes: 15, scripted_episodes: 5}
+  route_form:
+    stage: route
+    name: "route_form_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2]}
+    env_id: synth/BrowserEnv-Form-L1-Frames-v0
+    architecture: nature
+    total_timesteps: 2048
+    n_envs: 2
+    n_steps: 128
+    eval_episodes: 0
+    checkpoint_every: 1
+  eval_form:
+    stage: route_evaluate
+    name: "eval_form_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2]}
+    inputs: {policy: route_form}
+    episodes: 15
+    mode: sampled
+  labels_form:
+    stage: route_labels
+    name: "labels_form_{method}"
+    matrix: {method: [hard], seed: [1, 2]}
+    inputs: {policy: route_form}
+    episodes: 15
+    mode: sampled
+    probe_episodes: 3
