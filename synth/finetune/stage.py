@@ -49,7 +49,7 @@ def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon:
        headline="success_rate_last", resumable=True)
 def finetune(ctx: StageContext) -> dict:
     """PPO on the whole graph: router on call-level transitions, specialists on unit-local steps."""
-    from synth.envs.minigrid import make_teacher_env
+    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     cfg: FinetuneConfig = ctx.config
     torch.set_num_threads(cfg.torch_threads)
@@ -130,7 +130,7 @@ def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
 @stage("evaluate", config=EvaluateConfig, inputs=("student", "teacher"), version="1", headline="success_rate")
 def evaluate(ctx: StageContext) -> dict:
     """Run the student graph for N episodes in the teacher's reference mode and measure its traces."""
-    from synth.envs.minigrid import make_teacher_env
+    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     cfg: EvaluateConfig = ctx.config
     torch.set_num_threads(1)
@@ -165,7 +165,7 @@ def _call_trace_strip(ctx, graph, meta, cfg, episodes) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from synth.envs.minigrid import make_teacher_env
+    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     pick = next((i for i, e in enumerate(episodes) if e.success), 0)
     env = make_teacher_env(meta["env_id"], meta["t_max"])

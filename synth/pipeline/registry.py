@@ -36,6 +36,9 @@ STAGE_MODULES = (
     "synth.finetune.stage",
     "synth.routing.stage",
     "synth.routing.browser",
+    "synth.teacher.browser",
+    "synth.saliency.browser",
+    "synth.regimes.browser",
 )
 
 _REGISTRY: dict[str, StageSpec] = {}

@@ -84,7 +84,8 @@ def run(ctx: StageContext) -> dict:
         arrays["embedding_2d"] = result.embedding[:, :2].astype(np.float32)
     save_npz(ctx.out / "labels.npz", **arrays)
     table = pd.DataFrame(regime_table(result.labels, k, result.silhouette_per_regime))
-    table = pd.concat([table, pd.DataFrame(descriptors(d, result.labels, k))], axis=1)
+    if d["obs"].shape[1:] == (7, 7, 3):  # MiniGrid's egocentric codes; other envs describe regimes elsewhere
+        table = pd.concat([table, pd.DataFrame(descriptors(d, result.labels, k))], axis=1)
     table["regime"] = table["regime"] + 1  # the paper numbers regimes k = 1..K
     table.to_csv(ctx.out / "regimes.csv", index=False)
     if result.sweep is not None:

@@ -1,0 +1,71 @@
+"""Configs of the BrowserEnv teacher and its rollouts (route 1 on BrowserEnv, beyond the chapter)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from synth.errors import ConfigError
+from synth.pipeline.config import check_positive
+
+
+@dataclass(frozen=True)
+class BrowserTeacherConfig:
+    """A neural teacher on a BrowserEnv task: behaviour cloning of the scripted agent, then PPO."""
+
+    env_id: str = "synth/BrowserEnv-Form-L1-Frames-v0"
+    """BrowserEnv id with channel-first [0, 1] frames (``synth/BrowserEnv-Form-L*-Frames-v0``)."""
+    architecture: Literal["nature"] = "nature"
+    """The chapter's pixel CNN (conv 32 8x8 s4, conv 64 4x4 s2, conv 64 3x3 s1, linear 256)."""
+    demo_episodes: int = 40
+    """Episodes of the scripted agent whose (frame, action) pairs are cloned."""
+    bc_epochs: int = 30
+    """Cross-entropy epochs over the demonstrations."""
+    bc_batch_size: int = 64
+    """Behaviour-cloning minibatch size."""
+    bc_learning_rate: float = 1e-3
+    """Adam learning rate of behaviour cloning."""
+    ppo_timesteps: int = 1024
+    """PPO env steps after cloning (0: the cloned policy is the teacher)."""
+    n_envs: int = 2
+    """Envs stepped side by side during PPO."""
+    n_steps: int = 128
+    """Steps per env between PPO updates."""
+    batch_size: int = 64
+    """PPO minibatch size."""
+    n_epochs: int = 4
+    """PPO epochs per update."""
+    learning_rate: float = 1e-4
+    """PPO Adam learning rate (small: PPO refines the cloned policy)."""
+    ent_coef: float = 0.01
+    """PPO entropy bonus."""
+    eval_episodes: int = 15
+    """Evaluation episodes per mode (greedy and sampled)."""
+    reference_mode: Literal["sampled", "greedy"] = "sampled"
+    """Mode later stages roll the teacher out in."""
+    seed: int = 0
+    """Seed of the demonstrations, the networks, PPO and the evaluation."""
+
+    def __post_init__(self):
+        check_positive(self, "demo_episodes", "bc_epochs", "bc_batch_size", "n_envs", "n_steps", "batch_size",
+                       "n_epochs", "eval_episodes")
+        if self.ppo_timesteps < 0:
+            raise ConfigError(f"ppo_timesteps: expected a value >= 0, got {self.ppo_timesteps}")
+        for name in ("bc_learning_rate", "learning_rate"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name}: expected a positive value, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class BrowserRolloutsConfig:
+    """Roll the frozen BrowserEnv teacher out and store D with every state's labels from ``info``."""
+
+    frames: int = 600
+    """Frames to collect (whole episodes: at least this many)."""
+    mode: Literal["sampled", "greedy"] | None = None
+    """Action selection; None takes the teacher's reference mode."""
+    seed: int = 0
+    """Seed of the episodes and the sampling."""
+
+    def __post_init__(self):
+        check_positive(self, "frames")
