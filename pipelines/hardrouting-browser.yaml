@@ -6,7 +6,8 @@ description: >-
   `agents_*` nodes, random success is above 0 there and the scripted agent's is 100%, so a learner can be at neither
   end; L0 hands the agent a focused field (random already ~17%) and at L2 random is at 0.
   REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps ~10-20 times a second here): 2,048 env steps per run
-  (2 envs x 128 steps per update, 8 updates), 2 seeds, 15 sampled evaluation episodes; the chapter runs 200k-500k
+  (2 envs x 128 steps per update, 8 updates), 2 seeds for hard routing and soft MoE and 1 for top-2, 10 sampled
+  evaluation episodes; the chapter runs 200k-500k
   steps per seed with 8 x 256 steps per update and 3 seeds, which is --set 'route_form_*.total_timesteps=200000'
   --set 'route_form_*.n_envs=8' --set 'route_form_*.n_steps=256' away (plus a third seed in the matrix).
   `labels_form_*`: per-specialist activation shares on labelled states (text field focused, cursor over submit,
@@ -19,7 +20,7 @@ stages:
   route_form:
     stage: route
     name: "route_form_{method}"
-    matrix: {method: [hard, soft, topk], seed: [1, 2]}
+    matrix: {method: [hard, soft], seed: [1, 2]}
     env_id: synth/BrowserEnv-Form-L1-Frames-v0
     architecture: nature
     total_timesteps: 2048
@@ -30,15 +31,18 @@ stages:
   eval_form:
     stage: route_evaluate
     name: "eval_form_{method}"
-    matrix: {method: [hard, soft, topk], seed: [1, 2]}
+    matrix: {method: [hard, soft], seed: [1, 2]}
     inputs: {policy: route_form}
-    episodes: 15
+    episodes: 10
     mode: sampled
   labels_form:
     stage: route_labels
     name: "labels_form_{method}"
     matrix: {method: [hard], seed: [1, 2]}
     inputs: {policy: route_form}
-    episodes: 15
+    episodes: 10
     mode: sampled
-    probe_episodes: 3
+    probe_episodes: 2
+  route_form_topk_s1: {stage: route, method: topk, seed: 1, env_id: synth/BrowserEnv-Form-L1-Frames-v0, architecture: nature,
+    total_timesteps: 2048, n_envs: 2, n_steps: 128, eval_episodes: 0, checkpoint_every: 1}
+  eval_form_topk_s1: {stage: route_evaluate, inputs: {policy: route_form_topk_s1}, episodes: 10, mode: sampled, seed: 1}
