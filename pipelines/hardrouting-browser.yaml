@@ -46,3 +46,15 @@ stages:
   route_form_topk_s1: {stage: route, method: topk, seed: 1, env_id: synth/BrowserEnv-Form-L1-Frames-v0, architecture: nature,
     total_timesteps: 2048, n_envs: 2, n_steps: 128, eval_episodes: 0, checkpoint_every: 1}
   eval_form_topk_s1: {stage: route_evaluate, inputs: {policy: route_form_topk_s1}, episodes: 10, mode: sampled, seed: 1}
+report:
+  notes:
+    - >-
+      Not in this report: the same hard-routing run with k_min < k_max (units returning early). Learned early
+      returns landed on branch `trainer` (commit d834879, "RETURN-HEAD READY") after these runs had started;
+      merging it changes the shared trainer's code, which re-keys every route run here (code-aware keys), and
+      RouteConfig does not pass k_min to the trainer yet. With k_min = k_max every call boundary inside a
+      field -> submit sequence is a forced return, which is what the failure table counts.
+    - >-
+      The probe rows ask the router of a policy trained on level 1 (one text field) about the states of the
+      scripted agent on level 4 (two pages, text, checkbox and select fields): off-policy, and on a level the
+      policy never trained on; they show which unit the router would call, not what a policy does there.
