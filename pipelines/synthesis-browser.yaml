@@ -6,9 +6,9 @@ description: >-
   saliency on the zoomed frames, regimes (saliency features, K by silhouette) with a random decomposition of the same K,
   regime descriptors and form-phase alignment from info, distillation (specialists + router, H=10) and a
   parameter-matched monolithic student, PPO fine-tuning, evaluation: a Table 5.4 analogue.
-  REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps ~10-20 times a second here): 30 scripted demonstrations,
-  1,024 PPO steps for the teacher (evaluated over 10 episodes per mode), 500 rollout frames, 1,024 fine-tuning steps per student (2 envs x 128 steps per
-  update), 15 sampled evaluation episodes, one seed. The chapter's fine-tuning budget (1M steps, Table 5.2) is
+  REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps at tens of steps a second at best, far fewer at this machine's load): 30 scripted demonstrations,
+  1,024 PPO steps for the teacher (evaluated over 10 episodes per mode), 500 rollout frames, 512 fine-tuning steps per student (2 envs x 128 steps per
+  update, 2 updates), 10 sampled evaluation episodes, one seed. The chapter's fine-tuning budget (1M steps, Table 5.2) is
   --set 'finetune*.total_timesteps=1000000' away; the teacher's --set teacher.ppo_timesteps=N.
 seed: 0
 stages:
@@ -57,7 +57,7 @@ stages:
     batch_size: 64
   finetune: &ft
     inputs: {student: distill}
-    total_timesteps: 1024
+    total_timesteps: 512
     n_envs: 2
     n_steps: 128
     batch_size: 64
@@ -68,7 +68,7 @@ stages:
   evaluate_graph: &ev
     stage: evaluate
     inputs: {student: finetune}
-    episodes: 15
+    episodes: 10
     mode: sampled
     strip_frames: 0
   evaluate_random: {<<: *ev, inputs: {student: finetune_random}}
