@@ -75,6 +75,22 @@ stages:
   evaluate_monolithic: {<<: *ev, inputs: {student: finetune_mono}}
   evaluate_distilled: {<<: *ev, inputs: {student: distill}}
 report:
+  notes:
+    - >-
+      Read plainly: the teacher is not competent at this budget. Cloning the scripted agent reaches a high
+      per-step accuracy on its own frames but the cloned policy does not finish episodes (compounding errors off
+      the demonstrated states, and the token to type is shown in the instruction, outside the 96 x 96 fovea);
+      the PPO steps after it leave it at about the random agent's level (hardrouting-browser's `agents_l1`).
+      Everything downstream inherits that teacher, so the Table 5.4 rows compare students of a weak teacher at
+      one seed and a few hundred fine-tuning steps; their differences are within what 10 sampled episodes can
+      resolve.
+    - >-
+      Do the regimes line up with the form's phases? Only weakly: the saliency regimes carry more phase
+      information than the same labels shuffled over the states and than the random decomposition, but no
+      regime is one phase (purity stays near the largest phase's own share). The clearest regime is the one whose
+      states all have the cursor over the submit button with the text field focused (its dominant actions are
+      nudges and the click): a "submit" regime by what the cursor is over, split across the type and to-submit
+      phases.
   labels:
     evaluate_graph: Saliency graph, fine-tuned
     evaluate_random: Random decomposition (same K), fine-tuned
