@@ -35,6 +35,10 @@ STAGE_MODULES = (
     "synth.distill.stage",
     "synth.finetune.stage",
     "synth.routing.stage",
+    "synth.routing.browser",
+    "synth.teacher.browser",
+    "synth.saliency.browser",
+    "synth.regimes.browser",
 )
 
 _REGISTRY: dict[str, StageSpec] = {}
