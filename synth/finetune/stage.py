@@ -177,7 +177,7 @@ def evaluate(ctx: StageContext) -> dict:
 
 def _episodes(ctx: StageContext, graph: PolicyGraph, meta: dict, base: int, n: int, desc: str) -> list:
     """``n`` episodes of ``graph`` on the student's env, episode i seeded ``base + i``."""
-    from synth.envs.minigrid import make_teacher_env
+    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     env = make_teacher_env(meta["env_id"], meta["t_max"])
     executor = Executor(graph, record_buffers=False)
