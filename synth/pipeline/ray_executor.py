@@ -20,10 +20,13 @@ the work folder, and resumes from it.
 from __future__ import annotations
 
 import importlib.util
+import logging
 import os
 from pathlib import Path
 
 from synth.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 #: Times Ray reruns a task whose worker process died (not a stage that raised).
 MAX_RETRIES = 3
@@ -112,7 +115,10 @@ class RayExecutor:
     def shutdown(self, cancel: bool) -> None:
         if cancel:
             for ref in self._pending:
-                self.ray.cancel(ref, force=True)
+                try:
+                    self.ray.cancel(ref, force=True)
+                except Exception as exc:  # a task whose owner or worker is already gone: nothing to cancel
+                    log.warning("could not cancel a Ray task (%s): %s", type(exc).__name__, exc)
         self._pending.clear()
         if self._started:
             self.ray.shutdown()
