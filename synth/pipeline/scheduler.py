@@ -48,16 +48,20 @@ def _import_stage_modules(modules: tuple[str, ...]) -> None:
 
 
 _in_stage = False
+_stopping = False
 
 
 def _worker_init(modules: tuple[str, ...]) -> None:
     """A worker unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned).
 
     Ctrl-C reaches the worker through the scheduler (which sends SIGTERM to each worker), not
-    straight from the terminal; an idle worker just exits.
+    straight from the terminal; an idle worker just exits, and a busy one exits before it would start
+    another node (the pool may already have handed it the next one).
     """
 
     def interrupt(signum, frame):
+        global _stopping
+        _stopping = True
         if _in_stage:
             raise KeyboardInterrupt
         os._exit(128 + signum)
@@ -73,6 +77,8 @@ def run_node(job: NodeJob) -> dict[str, Any]:
     from synth.pipeline.runner import load_pipeline, run_pipeline
 
     global _in_stage
+    if _stopping:  # told to stop while its last stage unwound: start nothing new
+        os._exit(128 + signal.SIGTERM)
     _import_stage_modules(job.modules)
     pipe = load_pipeline(job.pipeline, list(job.overrides), job.root)
     _in_stage = True

@@ -82,6 +82,25 @@ def test_sigterm_stops_all_workers_and_stages_resume(tmp_path, cli_env):
     assert len(resumed) == 2 and min(resumed) > 0  # each stage went on from its checkpoint
 
 
+def test_sigterm_starts_no_queued_stage(tmp_path, cli_env):
+    # -j 2 with five ready stages: the process pool has already handed a third one to a busy worker;
+    # after SIGTERM that worker must exit once its stage has unwound, not go on to the queued one
+    (tmp_path / "queue.yaml").write_text("".join(f"  c{i}: {{stage: toy_count, n: 100, sleep: 0.05, seed: {i}}}\n"
+                                                 for i in range(5)).join(["stages:\n", ""]))
+    args = [sys.executable, "-m", "synth.cli", "--quiet", "run", "-j", "2", "-p", str(tmp_path / "queue.yaml")]
+    proc = subprocess.Popen(args, env=cli_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    root = tmp_path / "runs" / "toy_count"
+    deadline = time.time() + 180
+    while len(list(root.glob(".work-*/.ckpt/state.json"))) < 2 and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err, err
+    time.sleep(1.0)  # a worker that went on would have written its checkpoint by now
+    status = json.loads(synth("status", "--json", "-p", str(tmp_path / "queue.yaml"), env=cli_env).stdout)
+    assert sorted(n["state"] for n in status["nodes"]) == ["interrupted"] * 2 + ["missing"] * 3, status
+
+
 def test_dry_run_version_and_status_json(tmp_path, cli_env):
     (tmp_path / "grid.yaml").write_text(GRID)
     dry = synth("run", "-j", "2", "--dry-run", "-p", str(tmp_path / "grid.yaml"), env=cli_env)
