@@ -6,9 +6,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from synth.errors import ConfigError
 from synth.artifacts import load_state_dict, save_json, save_state_dict
-from synth.distill.core import student_graph
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.distill.loading import load_student, save_student
 from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format_trace, trace_metrics, two_level_graph
@@ -42,10 +40,13 @@ def _teacher_probs_fn(ctx: StageContext):
 
 
 def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon: int, greedy: bool,
-                seed: int) -> PolicyGraph:
-    """The executable graph of a student: router + K specialists, or a single unit."""
+                seed: int, return_heads: list | None = None, k_min: int | None = None) -> PolicyGraph:
+    """The executable graph of a student: router + K specialists (with their return heads, bounded
+    ``(k_min, horizon)``, where it was fine-tuned with learned returns), or a single unit."""
     if router is not None:
-        return student_graph(router, specialists, horizon, greedy, seed)
+        from synth.routing.rollout import hard_graph
+
+        return hard_graph(router, specialists, horizon, greedy, seed, return_heads, k_min)
     rng = np.random.default_rng(seed)
     unit = TorchUnit(specialists[0], greedy=greedy, preprocess=lambda o: torch.as_tensor(np.asarray(o)), rng=rng)
     return two_level_graph(lambda obs, ctx: np.zeros(1), {"s0": unit}, horizon=horizon)
@@ -145,13 +146,14 @@ def evaluate(ctx: StageContext) -> dict:
 
     cfg: EvaluateConfig = ctx.config
     torch.set_num_threads(1)
+    from synth.routing.rollout import load_return_heads
+
     router, specialists, meta = load_student(ctx.inputs["student"])
-    if meta.get("k_min", meta["horizon"]) < meta["horizon"]:
-        raise ConfigError(f"evaluate: the student was fine-tuned with learned returns (k_min={meta['k_min']} < "
-                          f"H={meta['horizon']}); evaluating its return heads is not implemented yet")
+    heads = load_return_heads(ctx.inputs["student"], specialists, meta)  # None unless k_min < horizon
     mode = meta["reference_mode"] if cfg.mode == "reference" else cfg.mode
     base = (VALIDATION_EVAL_SEED if cfg.split == "validation" else EVAL_SEED) + cfg.seed * 10_000
-    graph = build_graph(router, specialists, meta["horizon"], greedy=mode == "greedy", seed=cfg.seed)
+    graph = build_graph(router, specialists, meta["horizon"], greedy=mode == "greedy", seed=cfg.seed,
+                        return_heads=heads, k_min=meta.get("k_min"))
     episodes = _episodes(ctx, graph, meta, base, cfg.episodes, "evaluate")
     units = [f"s{i}" for i in range(len(specialists))]
     metrics = trace_metrics(episodes, units)
@@ -161,7 +163,8 @@ def evaluate(ctx: StageContext) -> dict:
     metrics[f"success_pct_{mode}"], metrics[f"return_{mode}"] = metrics["success_pct"], metrics["return_mean"]
     if cfg.both_modes:
         other = "sampled" if mode == "greedy" else "greedy"
-        graph_other = build_graph(router, specialists, meta["horizon"], greedy=other == "greedy", seed=cfg.seed)
+        graph_other = build_graph(router, specialists, meta["horizon"], greedy=other == "greedy", seed=cfg.seed,
+                                  return_heads=heads, k_min=meta.get("k_min"))
         m_other = trace_metrics(_episodes(ctx, graph_other, meta, base, cfg.episodes, f"evaluate ({other})"), units)
         metrics[f"success_pct_{other}"], metrics[f"return_{other}"] = 100 * m_other["success_rate"], m_other["return_mean"]
     save_json(ctx.out / "metrics.json", metrics)

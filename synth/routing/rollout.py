@@ -16,13 +16,18 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from synth.artifacts import load_state_dict
 from synth.distill.core import student_graph
 from synth.distill.loading import load_student
 from synth.distill.nets import PolicyNet, RouterNet
-from synth.graph import Executor, call_durations, forced_return_pct, switch_rate, usage_entropy
+from synth.errors import ArtifactError
+from synth.graph import Executor, PolicyGraph, RouterUnit, call_durations, forced_return_pct, switch_rate, usage_entropy
+from synth.graph.returning import ReturnHeadUnit, returning_graph
 from synth.routing.core import ForwardCounter, MixturePolicy, encoders, param_count
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training seeds
+#: The units' "return now" heads of a run trained with learned returns (k_min < k_max), beside ``student.pt``.
+RETURN_HEADS_FILE = "return_heads.pt"
 
 
 def make_route_env(env_id: str, t_max: int | None, reward_scale: float = 1.0) -> gym.Env:
@@ -53,6 +58,13 @@ class RoutedPolicy:
     horizon: int
     top_k: int | None
     meta: dict = field(default_factory=dict)
+    #: One linear "return now" head per unit on its encoder features (learned returns), else None.
+    return_heads: list[torch.nn.Linear] | None = None
+
+    @property
+    def k_min(self) -> int:
+        """Commitment's lower bound: ``horizon`` (fixed commitment) unless trained with learned returns."""
+        return int(self.meta.get("k_min") or self.horizon)
 
     @property
     def mixture(self) -> MixturePolicy:
@@ -64,9 +76,51 @@ class RoutedPolicy:
 
 
 def load_routed(run) -> RoutedPolicy:
-    """The routed policy of a `route` run."""
+    """The routed policy of a `route` run (with its units' return heads where it learned returns)."""
     router, units, meta = load_student(run)
-    return RoutedPolicy(router, units, meta.get("method", "hard"), meta["horizon"], meta.get("top_k"), meta)
+    return RoutedPolicy(router, units, meta.get("method", "hard"), meta["horizon"], meta.get("top_k"), meta,
+                        load_return_heads(run, units, meta))
+
+
+def load_return_heads(run, units: list[PolicyNet], meta: dict) -> list[torch.nn.Linear] | None:
+    """The return heads of a student trained with ``k_min < horizon`` (``return_heads.pt``), else None."""
+    if int(meta.get("k_min") or meta["horizon"]) >= meta["horizon"]:
+        return None
+    heads = [torch.nn.Linear(net.encoder.out_dim, 1) for net in units]
+    try:
+        torch.nn.ModuleList(heads).load_state_dict(load_state_dict(run.file(RETURN_HEADS_FILE)))
+    except (ArtifactError, KeyError, RuntimeError) as exc:
+        raise ArtifactError(f"{run.path}: trained with learned returns (k_min={meta['k_min']} < "
+                            f"H={meta['horizon']}) but its return heads cannot be read: {exc}") from exc
+    return heads
+
+
+def hard_graph(router: RouterNet, units: list[PolicyNet], horizon: int, greedy: bool, seed: int,
+               return_heads: list[torch.nn.Linear] | None = None, k_min: int | None = None) -> PolicyGraph:
+    """The executable hard-routing graph: ``k_min = k_max = H`` (:func:`student_graph`), or with
+    ``return_heads`` each unit a :class:`ReturnHeadUnit` bounded ``(k_min, H)`` that acts and decides
+    its return from one forward of its encoder."""
+    if return_heads is None:
+        return student_graph(router, units, horizon, greedy, seed)
+    if len(return_heads) != len(units):
+        raise ArtifactError(f"{len(return_heads)} return heads for {len(units)} units")
+    rng = np.random.default_rng(seed)
+    names = [f"s{i}" for i in range(len(units))]
+
+    def scorer(obs, ctx):
+        with torch.no_grad():
+            return router(torch.as_tensor(np.asarray(obs))[None]).squeeze(0).numpy()
+
+    def heads_of(net: PolicyNet, head: torch.nn.Linear):
+        @torch.no_grad()
+        def heads(obs):
+            h = net.encoder(torch.as_tensor(np.asarray(obs))[None])
+            return net.pi(h)[0].numpy(), float(head(h)[0, 0])
+        return heads
+
+    units_ = {name: ReturnHeadUnit(heads_of(net, head), greedy=greedy, rng=rng)
+              for name, net, head in zip(names, units, return_heads)}
+    return returning_graph(RouterUnit(names, scorer, greedy=greedy, rng=rng), units_, k_min or horizon, horizon)
 
 
 def counter_for(router, units) -> ForwardCounter:
@@ -85,6 +139,8 @@ class Episodes:
     durations: list[int] = field(default_factory=list)
     forced_pct: float = 0.0
     finished_calls: int = 0
+    forced_calls: int = 0
+    chosen_calls: int = 0
     weights: list[np.ndarray] = field(default_factory=list)
     forwards: dict[str, int] = field(default_factory=dict)
     traces: list[list[dict]] = field(default_factory=list)
@@ -92,8 +148,9 @@ class Episodes:
 
 def run_hard_episodes(policy: RoutedPolicy, env, episodes: int, seed: int, greedy: bool,
                       max_steps: int) -> Episodes:
-    """Hard routing through the executor: one unit forwarded per step, the router once per call."""
-    graph = student_graph(policy.router, policy.units, policy.horizon, greedy, seed)
+    """Hard routing through the executor: one unit forwarded per step, the router once per call (a
+    unit whose return head returns is forwarded again by the next unit on the same state)."""
+    graph = hard_graph(policy.router, policy.units, policy.horizon, greedy, seed, policy.return_heads, policy.k_min)
     executor = Executor(graph, record_buffers=False)
     out, records = Episodes(), []
     with counter_for(policy.router, policy.units) as fc:
@@ -109,6 +166,8 @@ def run_hard_episodes(policy: RoutedPolicy, env, episodes: int, seed: int, greed
     out.durations = call_durations(records).tolist()
     out.finished_calls = sum(r.caller is not None and r.ended in ("returned", "forced", "depth_limit") for r in records)
     out.forced_pct = forced_return_pct(records)
+    out.forced_calls = sum(r.caller is not None and r.ended == "forced" for r in records)
+    out.chosen_calls = sum(r.caller is not None and r.ended == "returned" for r in records)
     out.forwards = dict(fc.rows)
     return out
 
@@ -177,6 +236,10 @@ def episode_metrics(policy: RoutedPolicy, eps: Episodes) -> dict:
         # a share of finished calls: none finish where every call ends with its episode
         "forced_return_pct": eps.forced_pct if policy.method == "hard" and eps.finished_calls else None,
         "finished_calls": eps.finished_calls,
+        # how calls ended: chosen by a unit's return head (k_min <= steps < k_max) or forced at k_max
+        "forced_calls": eps.forced_calls if policy.method == "hard" else None,
+        "chosen_calls": eps.chosen_calls if policy.method == "hard" else None,
+        "k_min": policy.k_min if policy.method == "hard" else None,
         "expert_fp_per_step": fp.get("expert", 0.0), "router_fp_per_step": fp.get("router", 0.0),
         "total_fp_per_step": fp.get("expert", 0.0) + fp.get("router", 0.0),
         "params": policy.params,

@@ -33,7 +33,8 @@ from synth.report.context import ReportContext
 from synth.routing.config import RouteConfig, RouteDistillConfig, RouteEvaluateConfig
 from synth.routing.core import fit_router, switch_penalties, usage_penalty
 from synth.routing.rollout import (
-    RoutedPolicy, counter_for, episode_metrics, load_routed, make_route_env, mixture_states, run_episodes,
+    RETURN_HEADS_FILE, RoutedPolicy, counter_for, episode_metrics, load_routed, make_route_env, mixture_states,
+    run_episodes,
 )
 
 DEFAULT_K = 6
@@ -116,6 +117,8 @@ def route(ctx: StageContext) -> dict:
     trainer.close()
     counter.close()
     save_student(ctx.out, router, units, {**meta, "trained_steps": trainer.state.steps, "k_min": trainer.k_min})
+    if trainer.return_heads is not None:  # learned returns: route_evaluate runs the heads through the executor
+        save_state_dict(ctx.out / RETURN_HEADS_FILE, trainer.return_heads.state_dict())
     curve = pd.DataFrame(trainer.state.curve)
     curve.to_csv(ctx.out / "curve.csv", index=False)
     _plot_curve(curve, ctx.out / "learning_curve.png", ctx.node)
@@ -216,14 +219,11 @@ def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
 
 @stage("route_evaluate", config=RouteEvaluateConfig, inputs=("policy",), version="2", headline="success_pct")
 def route_evaluate(ctx: StageContext) -> dict:
-    """Run a routed policy for N episodes: return, success, counted forward passes, routing behaviour."""
+    """Run a routed policy for N episodes: return, success, counted forward passes, routing behaviour (a
+    policy trained with learned returns runs its return heads: calls end chosen or forced at k_max)."""
     cfg: RouteEvaluateConfig = ctx.config
     torch.set_num_threads(1)
-    policy = load_routed(ctx.inputs["policy"])
-    if policy.meta.get("k_min", policy.horizon) < policy.horizon:
-        raise StageError(f"{ctx.node}: the policy was trained with learned returns (k_min={policy.meta['k_min']} < "
-                         f"k_max={policy.horizon}) and the executor's units have no return head yet; its forced "
-                         "returns are in the route run's metrics")
+    policy = load_routed(ctx.inputs["policy"])  # with its units' return heads where it learned returns
     env = make_route_env(policy.meta["env_id"], policy.meta["t_max"])
     start = time.perf_counter()
     eps = run_episodes(policy, env, cfg.episodes, cfg.seed, cfg.mode == "greedy", cfg.max_steps)

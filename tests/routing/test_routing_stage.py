@@ -153,7 +153,6 @@ def test_bad_route_config_is_one_line():
 def test_learned_returns_end_calls_between_k_min_and_k_max(tmp_path):
     from types import SimpleNamespace as NS
 
-    from synth.errors import StageError
     from synth.pipeline.registry import StageContext, get_stage
     from synth.routing.config import RouteEvaluateConfig
 
@@ -162,11 +161,21 @@ def test_learned_returns_end_calls_between_k_min_and_k_max(tmp_path):
     m = get_stage("route").fn(StageContext(config=cfg, inputs={}, out=tmp_path, node="r", key="k"))
     assert m["k_min"] == 2 and m["chosen_returns"] > 0  # the heads start at a return about midway between the bounds
     assert 0 < m["forced_returns_pct"] < 100
-    run = NS(file=lambda name: tmp_path / name, metrics=m, stage="route")
-    ctx = StageContext(config=RouteEvaluateConfig(episodes=1), inputs={"policy": run}, out=tmp_path / "ev",
-                       node="ev", key="k2")
-    with pytest.raises(StageError, match=r"learned returns \(k_min=2 < k_max=6\)"):
-        get_stage("route_evaluate").fn(ctx)
+    assert (tmp_path / "return_heads.pt").is_file()
+    run = NS(file=lambda name: tmp_path / name, metrics=m, stage="route", path=tmp_path)
+    # the executor runs the heads: every finished call ends chosen between the bounds or forced at k_max
+    evs = {}
+    for mode in ("sampled", "greedy"):
+        ctx = StageContext(config=RouteEvaluateConfig(episodes=3, mode=mode, max_steps=200), inputs={"policy": run},
+                           out=tmp_path / f"ev_{mode}", node="ev", key="k2")
+        ev = evs[mode] = get_stage("route_evaluate").fn(ctx)
+        assert ev["k_min"] == 2 and ev["chosen_calls"] + ev["forced_calls"] == ev["finished_calls"] > 0
+        assert ev["forced_return_pct"] == pytest.approx(100 * ev["forced_calls"] / ev["finished_calls"])
+        calls = [c for ep in load_json(tmp_path / f"ev_{mode}" / "traces.json") for c in ep if c["caller"]]
+        assert all(2 <= c["duration"] <= 6 for c in calls if c["ended"] == "returned")
+        assert all(c["duration"] == 6 for c in calls if c["ended"] == "forced")
+    assert evs["sampled"]["chosen_calls"] > 0 and evs["sampled"]["forced_calls"] > 0  # heads near p = 1/5 per step
+    assert evs["greedy"]["chosen_calls"] == 0  # greedy returns only where p > 0.5: none after 256 steps of training
 
 
 def test_reward_scale_scales_training_rewards_and_is_checked():
