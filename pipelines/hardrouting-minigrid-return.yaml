@@ -1,22 +1,52 @@
 description: >-
   Learned early returns under hard routing (k_min < k_max; Section 5.7's Table 5.10 forced returns and an
-  H / k_min ablation) on MiniGrid KeyCorridorS3R1 with K=6 fresh units, the same PPO numbers and budget as
-  hardrouting-minigrid (10,240 env steps per run, REDUCED: the 2 shared cores ran at a load of 25-35; the
-  chapter's 1M is --set 'route_*.total_timesteps=1000000'), ONE seed (time ran out for more). Each unit's return
-  head is the shared trainer's (GraphPPO, k_min): from k_min steps into a call it may return, at k_max = H the
-  return is forced. Rows: H=10 with k_min 1, 5 and 10 (10: fixed commitment, every completed call forced), H=20
-  with k_min 5. Training-time forced returns only: route_evaluate refuses these policies (the executor's units have
-  no return head yet).
+  H / k_min ablation) on MiniGrid KeyCorridorS3R1 over the synthesis route's pool (hardrouting-minigrid's: the
+  quick chain's distilled graph, same nodes, same keys), the same PPO numbers and budget as hardrouting-minigrid
+  (20,480 env steps per run, REDUCED: 2 shared cores; the chapter's 1M is --set 'route_*.total_timesteps=1000000'),
+  3 seeds. Each unit's return head is the shared trainer's (GraphPPO, k_min): from k_min steps into a call it may
+  return, at k_max = H the return is forced. Rows: H=10 with k_min 1 and 5, H=20 with k_min 5; the fixed-commitment
+  reference (k_min = k_max = 10, every completed call forced) is hardrouting-minigrid's eval_pool_hard. Evaluated
+  by route_evaluate through the executor with each unit's return head (50 sampled episodes per seed, the
+  reference mode, and 50 greedy: a return where its probability exceeds 0.5), so forced returns are counted in
+  evaluation as well as in training.
 seed: 0
 stages:
+  # ---- the synthesis route (pipelines/quick.yaml's nodes, unchanged): teacher -> ... -> distilled graph ----
+  teacher:
+    env_id: MiniGrid-KeyCorridorS3R1-v0
+    t_max: 200
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 40000}
+    n_steps: 512
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+    validate_every: 10000
+    validate_episodes: 20
+    eval_episodes: 50
+  rollouts: {frames: 5000}
+  saliency: {norm: max}
+  regimes: {ks: [2, 3, 4], silhouette_sample: 3000}
+  distill: {specialist_steps: 800, router_steps: 800}
   route_return: &route
     stage: route
     name: "route_ret_h{horizon}_kmin{k_min}"
-    matrix: {horizon: [10], k_min: [1, 5, 10], seed: [1]}
+    matrix: {horizon: [10], k_min: [1, 5], seed: [1, 2, 3]}
     method: hard
+    inputs: {pool: distill}
     env_id: MiniGrid-KeyCorridorS3R1-v0
     t_max: 200
-    total_timesteps: 10240
-    eval_every: 10240
+    total_timesteps: 20480
+    eval_every: 20480
     checkpoint_every: 1
-  route_return_h20: {<<: *route, matrix: {horizon: [20], k_min: [5], seed: [1]}}
+  eval_return: &eval
+    stage: route_evaluate
+    name: "eval_ret_h{horizon}_kmin{k_min}"
+    matrix: {horizon: [10], k_min: [1, 5], seed: [1, 2, 3]}
+    inputs: {policy: route_return}
+    episodes: 50
+    mode: sampled
+  route_return_h20: {<<: *route, matrix: {horizon: [20], k_min: [5], seed: [1, 2, 3]}}
+  eval_return_h20: {<<: *eval, matrix: {horizon: [20], k_min: [5], seed: [1, 2, 3]}, inputs: {policy: route_return_h20}}
+  eval_return_greedy: {<<: *eval, name: "eval_ret_h{horizon}_kmin{k_min}_greedy", mode: greedy}
