@@ -6,7 +6,8 @@ description: >-
   2048), so no method learns: only the compute and routing columns carry information. Training rewards scaled
   by 0.1 (reward_scale; evaluation returns in the game's units, 10 per level solved). The chapter's budget is
   --set 'route_*.total_timesteps=1000000' --set 'route_*.n_steps=256'. Evaluation: 3 greedy episodes per run,
-  max length 2000.
+  CAPPED at 500 steps each (the chapter's 2000 is --set 'eval_*.max_steps=2000'; barely trained greedy policies
+  run every episode to the cap, and uncapped evaluation cost more than the training on these cores).
 seed: 0
 stages:
   route_heist: &route
@@ -27,14 +28,11 @@ stages:
     inputs: {policy: route_heist}
     episodes: 3
     mode: greedy
+    max_steps: 500
   route_coinrun: {<<: *route, name: "route_coinrun_{method}", env_id: synth/ProcgenCoinrun-v0}
   eval_coinrun: {<<: *eval, name: "eval_coinrun_{method}", inputs: {policy: route_coinrun}}
 report:
   notes:
     - >-
-      These runs used the shared trainer before the trainer branch's fix of 1bc6fb6: a forced return's
-      s_return was a view of the rolling observation array (each forced call bootstrapped the hard router from
-      the env's latest state); it touches hard routing's router targets only.
-    - >-
-      Rows missing below ("Not run yet" above) did not finish on 2 cores shared with four other engineers'
-      runs at a load average of 25-35; seeds 2-3 are in the pipeline, one `synth run` away.
+      All rows were rerun with the current shared trainer (after the forced-return fix) and the executor's return
+      heads (synth/graph/returning.py); none of these rows learns returns (k_min = k_max = H).

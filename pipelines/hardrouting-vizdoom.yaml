@@ -42,9 +42,5 @@ stages:
 report:
   notes:
     - >-
-      These runs used the shared trainer before the trainer branch's fix of 1bc6fb6: a forced return's
-      s_return was a view of the rolling observation array (each forced call bootstrapped the hard router from
-      the env's latest state); it touches hard routing's router targets only.
-    - >-
-      Rows missing below ("Not run yet" above) did not finish on 2 cores shared with four other engineers'
-      runs at a load average of 25-35; seeds 2-3 are in the pipeline, one `synth run` away.
+      All rows were rerun with the current shared trainer (after the forced-return fix) and the executor's return
+      heads (synth/graph/returning.py); none of these rows learns returns (k_min = k_max = H).

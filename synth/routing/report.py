@@ -59,8 +59,14 @@ def _pool(m: dict) -> str:
     return "synthesis" if m.get("pool") else "fresh"
 
 
+def _learned(m: dict) -> bool:
+    """A hard-routing run or evaluation with learned returns (``k_min < k_max = H``)."""
+    return m.get("method") == "hard" and (m.get("k_min") or m["horizon"]) < m["horizon"]
+
+
 def _setting(m: dict) -> str:
     bits = [f"K={m['k']}"] + ([f"H={m['horizon']}"] if m["method"] == "hard" else [])
+    bits += [f"k_min={m['k_min']}"] if _learned(m) else []
     bits += [f"k={m['top_k']}"] if m["method"] == "topk" else []
     if m["method"] == "hard" and m.get("usage_coef") is not None:
         bits += [f"λ_ac={m['usage_coef']}"] + ([f"switch {m['switch_penalty']}"] if m.get("switch_penalty") else [])
@@ -71,14 +77,32 @@ def _setting(m: dict) -> str:
     return ", ".join(bits) + extra
 
 
-def _is_default(m: dict) -> bool:
-    """The chapter's primary setting of a method: H=10, λ_ac=5, no switching penalty, not distilled (K: the
-    pool's, 6 for fresh units)."""
-    if m.get("distilled_from") or m.get("switch_penalty") or m["horizon"] != 10:
+def _is_default(m: dict, pool_k: int | None = None) -> bool:
+    """The chapter's primary setting of a method: H=10, λ_ac=5, no switching penalty, fixed commitment, not
+    distilled (K: 6 for fresh units; over a synthesis pool ``pool_k``, the K its soft rows use, when given)."""
+    if m.get("distilled_from") or m.get("switch_penalty") or m["horizon"] != 10 or _learned(m):
         return False
-    if not m.get("pool") and m["k"] != DEFAULT_K:
+    if m.get("pool"):
+        if pool_k is not None and m["k"] != pool_k:
+            return False
+    elif m["k"] != DEFAULT_K:
         return False
     return m["method"] != "hard" or m.get("usage_coef") == 5.0
+
+
+def _pool_ks(rows: dict[str, list[Run]]) -> dict[str, int]:
+    """Env -> the K of its synthesis pool's soft / top-k rows (the silhouette's pick; a hard row over another K
+    is the K ablation's pool, the same chain at a forced K)."""
+    ks: dict[str, list[int]] = {}
+    for runs in rows.values():
+        m = runs[0].metrics
+        if m.get("pool") and m["method"] != "hard" and not m.get("distilled_from"):
+            ks.setdefault(m["env_id"], []).append(m["k"])
+    return {env: max(set(v), key=v.count) for env, v in ks.items()}
+
+
+def _default(rows: dict[str, list[Run]], m: dict) -> bool:
+    return _is_default(m, _pool_ks(rows).get(m["env_id"]))
 
 
 def _attach_training(runs: dict[str, Run]) -> None:
@@ -137,7 +161,8 @@ def routing_section(ctx: ReportContext) -> list[str]:
 
 def _learned_returns(runs: dict[str, Run]) -> list[str]:
     """k_min < k_max: hard-routing `route` runs whose units' return heads may end a call between the bounds;
-    forced returns (k_max reached) as a share of the calls completed in training, beside fixed commitment."""
+    forced returns (k_max reached) as a share of the calls completed in training, and in each `route_evaluate`
+    of the run (the executor runs the heads: sampled, and greedy where evaluated), beside fixed commitment."""
     from synth.finetune.report import SEED_SUFFIX
 
     groups: dict[str, list[Run]] = {}
@@ -146,17 +171,25 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
         if run.stage == "route" and m.get("method") == "hard" and "forced_returns_pct" in m:
             match = SEED_SUFFIX.match(name)
             groups.setdefault(match["row"] if match else name, []).append(run)
-    if not any(r.metrics.get("k_min", r.metrics["horizon"]) < r.metrics["horizon"] for g in groups.values() for r in g):
+    if not any(_learned(r.metrics) for g in groups.values() for r in g):
         return []
+    evals: dict[str, dict[str, list[dict]]] = {}  # route key -> mode -> evaluation metrics
+    for run in runs.values():
+        if run.stage == "route_evaluate":
+            key = ((run.manifest.get("inputs") or {}).get("policy") or {}).get("key")
+            evals.setdefault(key, {}).setdefault(run.metrics["mode"], []).append(run.metrics)
     md = ["### Learned early returns (k_min < k_max; Table 5.10's forced returns)", "",
           "Hard routing with each unit's return head (the shared trainer's: from k_min steps into a call a unit may "
-          "return, at k_max = H it is forced). Forced returns: calls that reached k_max, as a share of the calls "
-          "completed in training (calls cut by an episode's end aside), over the whole run; mean call: the last "
-          "update's completed calls. These runs have no `route_evaluate` row: the executor's units have no return "
-          "head yet, so a greedy or sampled evaluation would run them at fixed commitment.", "",
-          "| row | env | K | H (k_max) | k_min | train steps | forced returns (%) | chosen returns | forced returns "
-          "| mean call, last update (steps) | train success, last 100 episodes (%) | seeds | keys |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "return, at k_max = H it is forced). Training: forced returns as a share of the calls completed in "
+          "training (calls cut by an episode's end aside), over the whole run; mean call: the last update's "
+          "completed calls. Evaluation: `route_evaluate` through the executor with each unit's return head "
+          "(`synth/graph/returning.py`): sampled (a Bernoulli draw of the head per step between the bounds, the "
+          "reference mode) and greedy (a return where its probability exceeds 0.5); forced returns as a share of "
+          "the evaluation's finished calls, chosen / forced calls summed over its episodes.", "",
+          "| row | env | K | H (k_max) | k_min | train steps | train forced returns (%) | train mean call | "
+          "eval mode | eval success (%) | eval forced returns (%) | eval chosen / forced calls | eval mean call "
+          "(steps) | eval expert FP/step | seeds | keys |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row, rs in sorted(groups.items(), key=lambda kv: (kv[1][0].metrics["horizon"],
                                                          kv[1][0].metrics.get("k_min") or 0, kv[0])):
         ms = [r.metrics for r in rs]
@@ -166,15 +199,29 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
             curve = pd.read_csv(r.file("curve.csv"))
             if "returns/mean_call_steps" in curve:
                 calls.append(float(curve["returns/mean_call_steps"].iloc[-1]))
-        md.append(f"| {row} | {m['env_id']} | {m['k']} | {m['horizon']} | {m.get('k_min') or m['horizon']} | "
-                  f"{m['steps']} | {_ms([x['forced_returns_pct'] for x in ms], 1)} | "
-                  f"{_ms([x['chosen_returns'] for x in ms], 0)} | {_ms([x['forced_returns'] for x in ms], 0)} | "
-                  f"{_ms(calls, 1)} | {_ms([100 * x['train_success_last'] for x in ms], 1)} | {len(ms)} | "
-                  f"{', '.join(f'`{r.key[:12]}`' for r in rs)} |")
+        train = (f"| {row} | {m['env_id']} | {m['k']} | {m['horizon']} | {m.get('k_min') or m['horizon']} | "
+                 f"{m['steps']} | {_ms([x['forced_returns_pct'] for x in ms], 1)} | {_ms(calls, 1)} | ")
+        modes = {}
+        for r in rs:
+            for mode, xs in evals.get(r.key, {}).items():
+                modes.setdefault(mode, []).extend(xs)
+        keys = ", ".join(f"`{r.key[:12]}`" for r in rs)
+        if not modes:
+            md.append(train + f"not evaluated | — | — | — | — | — | {len(ms)} | {keys} |")
+        for mode in sorted(modes, key=lambda x: x != "sampled"):
+            xs = modes[mode]
+            chosen = sum(x.get("chosen_calls") or 0 for x in xs)
+            forced = sum(x.get("forced_calls") or 0 for x in xs)
+            md.append(train + f"{mode} | {_ms([x['success_pct'] for x in xs], 1)} | "
+                      f"{_ms([x['forced_return_pct'] for x in xs], 1)} | {chosen} / {forced} | "
+                      f"{_ms([x['call_duration_mean'] for x in xs], 1)} | {_ms([x['expert_fp_per_step'] for x in xs])} | "
+                      f"{len(xs)} | {keys} |")
     paper = paper_entry("5.10", "any")
     if paper:
         md += ["", f"Chapter (Table 5.10): forced returns 2.8-9.1% per env, mean {paper.rows['hard (mean)']['forced_pct']}%, "
                f"mean call {paper.rows['hard (mean)']['call_duration']} steps at H=10.", ""]
+    md += ["Expert FP per step above 1.0 with learned returns: a step where a unit's head returns spends that unit's "
+           "forward on the decision, and the next unit forwards the same state again.", ""]
     return md
 
 
@@ -184,7 +231,7 @@ def _ablations(rows: dict[str, list[Run]]) -> list[str]:
     groups: dict[tuple[str, str], list[str]] = {}
     for row, runs in rows.items():
         m = runs[0].metrics
-        if not m.get("distilled_from"):
+        if not m.get("distilled_from") and not _learned(m):  # learned returns: their own table
             groups.setdefault((m["env_id"], _pool(m)), []).append(row)
     md = []
     paper = paper_entry("5.11", "any")
@@ -230,18 +277,20 @@ def _soft_to_hard(rows: dict[str, list[Run]]) -> list[str]:
     soft, hard = {}, {}
     for runs in rows.values():
         m = runs[0].metrics
-        if _is_default(m) and not m.get("pool") and m["method"] in ("soft", "hard"):
-            (soft if m["method"] == "soft" else hard).setdefault(m["env_id"], []).extend(r.metrics for r in runs)
+        if _default(rows, m) and m["method"] in ("soft", "hard"):
+            (soft if m["method"] == "soft" else hard).setdefault((m["env_id"], _pool(m)), []).extend(
+                r.metrics for r in runs)
     out = []
     for row, runs in sorted(rows.items()):
         m = runs[0].metrics
-        if not m.get("distilled_from") or m["env_id"] not in soft:
+        group = (m["env_id"], _pool(m))
+        if not m.get("distilled_from") or group not in soft:
             continue
-        ref = soft[m["env_id"]]
+        ref = soft[group]
         ours = [r.metrics["return_mean"] for r in runs]
         kept = np.mean(ours) / max(np.mean([x["return_mean"] for x in ref]), 1e-9)
-        href = hard.get(m["env_id"], [])
-        out.append(f"| {row} | {m['env_id']} | {m.get('trained_steps') or 0} | {_ms(ours, 3)} | "
+        href = hard.get(group, [])
+        out.append(f"| {row} | {m['env_id']} | {_pool(m)} | {m.get('trained_steps') or 0} | {_ms(ours, 3)} | "
                    f"{_ms([x['return_mean'] for x in ref], 3)} | {_ms([x['return_mean'] for x in href], 3)} | "
                    f"{100 * kept:.1f}% | {_ms([r.metrics['success_pct'] for r in runs], 1)} vs "
                    f"{_ms([x['success_pct'] for x in ref], 1)} | {_ms([r.metrics['total_fp_per_step'] for r in runs])} vs "
@@ -252,9 +301,9 @@ def _soft_to_hard(rows: dict[str, list[Run]]) -> list[str]:
             "A fresh router imitates the soft MoE's dominant unit on the MoE's own states (`route_distill`), over the "
             "MoE's units at H=10; then fine-tuned with commitment (`route` with a `start` input; its train steps are "
             "the fine-tuning steps, on top of the soft MoE's). Kept: its mean return over the soft MoE's (same seeds).",
-            "", "| row | env | hard fine-tune steps | return | soft MoE return | hard routing (trained alone) return "
-            "| kept of soft | success (%) vs soft | total FP/step vs soft | seeds |",
-            "|---|---|---|---|---|---|---|---|---|---|", *out, ""]
+            "", "| row | env | pool | hard fine-tune steps | return | soft MoE return | hard routing (trained alone) "
+            "return | kept of soft | success (%) vs soft | total FP/step vs soft | seeds |",
+            "|---|---|---|---|---|---|---|---|---|---|---|", *out, ""]
 
 
 def _notes(rows: dict[str, list[Run]]) -> list[str]:
@@ -262,8 +311,8 @@ def _notes(rows: dict[str, list[Run]]) -> list[str]:
     hard = [r.metrics for runs in rows.values() for r in runs if r.metrics["method"] == "hard"]
     if not hard:
         return []
-    return ["**Reading the routing columns.** With `k_min = k_max = H` (the chapter's primary setting, and the only "
-            "one trained here: the shared trainer's units never return early) every call that does not end with "
+    return ["**Reading the routing columns.** With `k_min = k_max = H` (the chapter's primary setting, and every "
+            "row of these tables but the learned-returns table's) every call that does not end with "
             "its episode is force-returned, so forced returns are 100% of the finished calls and Table 5.10's "
             "2.8-9.1% cannot hold as written; they need `k_min < k_max` with a learned return decision. For the same "
             "reason a call lasts H steps except the last of each episode, so the mean call is at most H, not 10.4-11.0. "
@@ -293,7 +342,7 @@ def _defaults(rows: dict[str, list[Run]]) -> dict[tuple[str, str], dict[str, lis
     out: dict[tuple[str, str], dict[str, list[dict]]] = {}
     for runs in rows.values():
         m = runs[0].metrics
-        if _is_default(m) and m.get("reward_scale", 1.0) == _main_scale(rows, m["env_id"]):
+        if _default(rows, m) and m.get("reward_scale", 1.0) == _main_scale(rows, m["env_id"]):
             out.setdefault((m["env_id"], _pool(m)), {}).setdefault(m["method"], []).extend(r.metrics for r in runs)
     return out
 
@@ -409,15 +458,19 @@ def _curves(runs: dict[str, Run], dest, written: list[str]) -> list[str]:
 
     groups: dict[tuple[str, str], dict[str, list[pd.DataFrame]]] = {}
     scales: dict[str, list[float]] = {}
+    pool_ks: dict[str, int] = {}
     for run in runs.values():
         if run.stage == "route":
             scales.setdefault(run.metrics["env_id"], []).append(run.metrics.get("reward_scale", 1.0))
+            if run.metrics.get("pool") and run.metrics["method"] != "hard":
+                pool_ks[run.metrics["env_id"]] = run.metrics["k"]
     for run in runs.values():
         m = run.metrics
         if run.stage != "route" or "start" in (run.manifest.get("inputs") or {}):
             continue
         main = max(set(scales[m["env_id"]]), key=scales[m["env_id"]].count)
-        if _is_default({**m, "distilled_from": None}) and m.get("reward_scale", 1.0) == main:
+        if (_is_default({**m, "distilled_from": None}, pool_ks.get(m["env_id"]))
+                and m.get("reward_scale", 1.0) == main):
             groups.setdefault((m["env_id"], _pool(m)), {}).setdefault(m["method"], []).append(pd.read_csv(run.file("curve.csv")))
     md = []
     for (env, pool), methods in sorted(groups.items()):

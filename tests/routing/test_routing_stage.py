@@ -176,6 +176,18 @@ def test_learned_returns_end_calls_between_k_min_and_k_max(tmp_path):
         assert all(c["duration"] == 6 for c in calls if c["ended"] == "forced")
     assert evs["sampled"]["chosen_calls"] > 0 and evs["sampled"]["forced_calls"] > 0  # heads near p = 1/5 per step
     assert evs["greedy"]["chosen_calls"] == 0  # greedy returns only where p > 0.5: none after 256 steps of training
+    # the synthesis route's `evaluate` runs the same heads (a route run is a student: student.pt + return_heads.pt)
+    from synth.finetune.config import EvaluateConfig
+
+    meta = load_json(tmp_path / "student.json")
+    student = NS(file=lambda name: tmp_path / name, metrics=m, stage="route", path=tmp_path)
+    ctx = StageContext(config=EvaluateConfig(episodes=3, mode="sampled", both_modes=False, strip_frames=0),
+                       inputs={"student": student, "teacher": None}, out=tmp_path / "evaluate", node="evaluate", key="k3")
+    ev = get_stage("evaluate").fn(ctx)
+    assert meta["k_min"] == 2 and ev["forced_return_pct"] < 100  # heads near p = 1/5 per step: many chosen returns
+    calls = [c for ep in load_json(tmp_path / "evaluate" / "traces.json") for c in ep["calls"] if c["caller"]]
+    assert {c["ended"] for c in calls} >= {"returned", "forced"}
+    assert all(2 <= c["duration"] <= 6 for c in calls if c["ended"] != "episode_end")
 
 
 def test_reward_scale_scales_training_rewards_and_is_checked():
