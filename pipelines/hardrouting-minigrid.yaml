@@ -14,7 +14,8 @@ description: >-
   penalty 0.05, K 3/6/9 (the synthesis route at a forced K: regimes.k, then the same distillation; the default
   row's K=4 is the silhouette's pick); top-k vs full is the soft rows. Soft-to-hard: each seed's soft MoE over the
   pool distilled into a hard router (imitating its dominant unit on 4,096 of its states), then 10,240 steps of
-  hard fine-tuning with commitment. The fresh-pool rows (K=6 fresh units, nothing learned at 10,240 steps last
+  hard fine-tuning with commitment. Budget: hard routing alone at 51,200 and 102,400 steps, 3 seeds (the soft MoE
+  is at 100% by 20,480). The fresh-pool rows (K=6 fresh units, nothing learned at 10,240 steps last
   session) stay one `synth run route_fresh eval_fresh` away.
 seed: 0
 stages:
@@ -64,6 +65,10 @@ stages:
   eval_abl_ac: {<<: *eval, name: "eval_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2]}, inputs: {policy: route_abl_ac}, episodes: 30}
   route_abl_switch: {<<: *route, name: "route_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2]}, method: hard}
   eval_abl_switch: {<<: *eval, name: "eval_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2]}, inputs: {policy: route_abl_switch}, episodes: 30}
+  # budget: hard routing alone at 2.5x and 5x the main rows' steps (how far behind the soft MoE it is)
+  route_abl_budget: {stage: route, name: "route_pool_hard_{total_timesteps}steps", matrix: {total_timesteps: [51200, 102400], seed: [1, 2, 3]},
+                     method: hard, inputs: {pool: distill}, env_id: MiniGrid-KeyCorridorS3R1-v0, t_max: 200, eval_every: 102400, checkpoint_every: 1}
+  eval_abl_budget: {<<: *eval, name: "eval_pool_hard_{total_timesteps}steps", matrix: {total_timesteps: [51200, 102400], seed: [1, 2, 3]}, inputs: {policy: route_abl_budget}}
   # K: the synthesis route with K forced (regimes.k; the sweep is still recorded), distilled as above
   regimes_k3: {stage: regimes, ks: [2, 3, 4], silhouette_sample: 3000, k: 3}
   regimes_k6: {stage: regimes, ks: [2, 3, 4], silhouette_sample: 3000, k: 6}

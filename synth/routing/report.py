@@ -67,6 +67,7 @@ def _learned(m: dict) -> bool:
 def _setting(m: dict) -> str:
     bits = [f"K={m['k']}"] + ([f"H={m['horizon']}"] if m["method"] == "hard" else [])
     bits += [f"k_min={m['k_min']}"] if _learned(m) else []
+    bits += [b for b in (m.get("off_main") or []) if b.endswith("steps")]
     bits += [f"k={m['top_k']}"] if m["method"] == "topk" else []
     if m["method"] == "hard" and m.get("usage_coef") is not None:
         bits += [f"λ_ac={m['usage_coef']}"] + ([f"switch {m['switch_penalty']}"] if m.get("switch_penalty") else [])
@@ -77,32 +78,33 @@ def _setting(m: dict) -> str:
     return ", ".join(bits) + extra
 
 
-def _is_default(m: dict, pool_k: int | None = None) -> bool:
+def _is_default(m: dict) -> bool:
     """The chapter's primary setting of a method: H=10, λ_ac=5, no switching penalty, fixed commitment, not
-    distilled (K: 6 for fresh units; over a synthesis pool ``pool_k``, the K its soft rows use, when given)."""
-    if m.get("distilled_from") or m.get("switch_penalty") or m["horizon"] != 10 or _learned(m):
+    distilled, K=6 for fresh units; and the main rows' K and budget of its env and pool (``off_main``, set by
+    :func:`_mark_main`: a synthesis pool at a forced K, or a hard row at another budget, is an ablation)."""
+    if m.get("distilled_from") or m.get("switch_penalty") or m["horizon"] != 10 or _learned(m) or m.get("off_main"):
         return False
-    if m.get("pool"):
-        if pool_k is not None and m["k"] != pool_k:
-            return False
-    elif m["k"] != DEFAULT_K:
+    if not m.get("pool") and m["k"] != DEFAULT_K:
         return False
     return m["method"] != "hard" or m.get("usage_coef") == 5.0
 
 
-def _pool_ks(rows: dict[str, list[Run]]) -> dict[str, int]:
-    """Env -> the K of its synthesis pool's soft / top-k rows (the silhouette's pick; a hard row over another K
-    is the K ablation's pool, the same chain at a forced K)."""
-    ks: dict[str, list[int]] = {}
-    for runs in rows.values():
-        m = runs[0].metrics
-        if m.get("pool") and m["method"] != "hard" and not m.get("distilled_from"):
-            ks.setdefault(m["env_id"], []).append(m["k"])
-    return {env: max(set(v), key=v.count) for env, v in ks.items()}
-
-
-def _default(rows: dict[str, list[Run]], m: dict) -> bool:
-    return _is_default(m, _pool_ks(rows).get(m["env_id"]))
+def _mark_main(metrics: list[dict], steps_key: str) -> None:
+    """Per env and pool, the main rows' K and budget are those of its soft / top-k rows (the synthesis pool's K
+    is the silhouette's pick; a hard row over a pool at a forced K, or trained for more steps, is an ablation):
+    each metric dict that differs gets ``off_main`` (in memory only), naming how."""
+    main: dict[tuple, list[tuple]] = {}
+    for m in metrics:
+        if m.get("method") in ("soft", "topk") and not m.get("distilled_from"):
+            main.setdefault((m["env_id"], _pool(m)), []).append((m["k"], m.get(steps_key)))
+    for m in metrics:
+        ref = main.get((m["env_id"], _pool(m)))
+        if not ref or m.get("distilled_from") or "start" in m:
+            continue
+        k, steps = max(set(ref), key=ref.count)
+        off = ([f"K={m['k']} pool"] if m.get("pool") and m["k"] != k else []) + (
+            [f"{m.get(steps_key)} steps"] if m.get(steps_key) != steps else [])
+        m["off_main"] = off or None
 
 
 def _attach_training(runs: dict[str, Run]) -> None:
@@ -125,6 +127,7 @@ def routing_section(ctx: ReportContext) -> list[str]:
     runs, dest = ctx.runs, ctx.dest
     _attach_training(runs)
     rows = _rows(runs)
+    _mark_main([r.metrics for rs in rows.values() for r in rs], "trained_steps")
     if not rows:
         return _learned_returns(runs)
     first = lambda row: rows[row][0].metrics  # noqa: E731
@@ -259,7 +262,7 @@ def _ablations(rows: dict[str, list[Run]]) -> list[str]:
 
 def _paper_ablation(paper, m: dict) -> str:
     """The chapter's Table 5.11 row for a hard-routing setting that differs from the default in one knob."""
-    if paper is None or m["method"] != "hard":
+    if paper is None or m["method"] != "hard" or any(b.endswith("steps") for b in m.get("off_main") or []):
         return "—"
     if m.get("usage_coef") == 0:
         return paper.cell("λ_ac=0")
@@ -267,7 +270,7 @@ def _paper_ablation(paper, m: dict) -> str:
         return "—"
     if m["horizon"] != 10:
         return paper.cell(f"H={m['horizon']}")
-    if m["k"] != DEFAULT_K:
+    if (m.get("pool") and m.get("off_main")) or (not m.get("pool") and m["k"] != DEFAULT_K):  # a K ablation
         return paper.cell(f"K={m['k']}")
     return f"H=10: {paper.cell('H=10')}; K=6: {paper.cell('K=6')}"
 
@@ -277,7 +280,7 @@ def _soft_to_hard(rows: dict[str, list[Run]]) -> list[str]:
     soft, hard = {}, {}
     for runs in rows.values():
         m = runs[0].metrics
-        if _default(rows, m) and m["method"] in ("soft", "hard"):
+        if _is_default(m) and m["method"] in ("soft", "hard"):
             (soft if m["method"] == "soft" else hard).setdefault((m["env_id"], _pool(m)), []).extend(
                 r.metrics for r in runs)
     out = []
@@ -342,7 +345,7 @@ def _defaults(rows: dict[str, list[Run]]) -> dict[tuple[str, str], dict[str, lis
     out: dict[tuple[str, str], dict[str, list[dict]]] = {}
     for runs in rows.values():
         m = runs[0].metrics
-        if _default(rows, m) and m.get("reward_scale", 1.0) == _main_scale(rows, m["env_id"]):
+        if _is_default(m) and m.get("reward_scale", 1.0) == _main_scale(rows, m["env_id"]):
             out.setdefault((m["env_id"], _pool(m)), {}).setdefault(m["method"], []).extend(r.metrics for r in runs)
     return out
 
@@ -458,19 +461,18 @@ def _curves(runs: dict[str, Run], dest, written: list[str]) -> list[str]:
 
     groups: dict[tuple[str, str], dict[str, list[pd.DataFrame]]] = {}
     scales: dict[str, list[float]] = {}
-    pool_ks: dict[str, int] = {}
     for run in runs.values():
         if run.stage == "route":
             scales.setdefault(run.metrics["env_id"], []).append(run.metrics.get("reward_scale", 1.0))
-            if run.metrics.get("pool") and run.metrics["method"] != "hard":
-                pool_ks[run.metrics["env_id"]] = run.metrics["k"]
-    for run in runs.values():
-        m = run.metrics
+    trained = {k: dict(r.metrics, start=True) if "start" in (r.manifest.get("inputs") or {}) else dict(r.metrics)
+               for k, r in runs.items() if r.stage == "route"}
+    _mark_main(list(trained.values()), "steps")
+    for name, run in runs.items():
         if run.stage != "route" or "start" in (run.manifest.get("inputs") or {}):
             continue
+        m = trained[name]
         main = max(set(scales[m["env_id"]]), key=scales[m["env_id"]].count)
-        if (_is_default({**m, "distilled_from": None}, pool_ks.get(m["env_id"]))
-                and m.get("reward_scale", 1.0) == main):
+        if _is_default({**m, "distilled_from": None}) and m.get("reward_scale", 1.0) == main:
             groups.setdefault((m["env_id"], _pool(m)), {}).setdefault(m["method"], []).append(pd.read_csv(run.file("curve.csv")))
     md = []
     for (env, pool), methods in sorted(groups.items()):
