@@ -5,7 +5,8 @@ description: >-
   (20,480 env steps per run, REDUCED: 2 shared cores; the chapter's 1M is --set 'route_*.total_timesteps=1000000'),
   3 seeds. Each unit's return head is the shared trainer's (GraphPPO, k_min): from k_min steps into a call it may
   return, at k_max = H the return is forced. Rows: H=10 with k_min 1 and 5, H=20 with k_min 5; the fixed-commitment
-  reference (k_min = k_max = 10, every completed call forced) is hardrouting-minigrid's eval_pool_hard. Evaluated
+  reference (k_min = k_max = 10, every completed call forced) is hardrouting-minigrid's route_pool_hard /
+  eval_pool_hard (the rows *_h10_fixed: the same configs, so the same runs). Evaluated
   by route_evaluate through the executor with each unit's return head (50 sampled episodes per seed, the
   reference mode, and 50 greedy: a return where its probability exceeds 0.5), so forced returns are counted in
   evaluation as well as in training.
@@ -50,3 +51,6 @@ stages:
   route_return_h20: {<<: *route, matrix: {horizon: [20], k_min: [5], seed: [1, 2, 3]}}
   eval_return_h20: {<<: *eval, matrix: {horizon: [20], k_min: [5], seed: [1, 2, 3]}, inputs: {policy: route_return_h20}}
   eval_return_greedy: {<<: *eval, name: "eval_ret_h{horizon}_kmin{k_min}_greedy", mode: greedy}
+  # fixed commitment (k_min = k_max = 10): hardrouting-minigrid's route_pool_hard / eval_pool_hard, same configs, same keys
+  route_fixed: {<<: *route, name: "route_ret_h10_fixed", matrix: {seed: [1, 2, 3]}}
+  eval_fixed: {<<: *eval, name: "eval_ret_h10_fixed", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_fixed}}

@@ -394,6 +394,8 @@ def _relative(rows: dict[str, list[Run]]) -> list[str]:
 def _compute(rows: dict[str, list[Run]]) -> list[str]:
     """Table 5.9's layout: expert, router and total FP per step and parameters, per env and pool, counted."""
     groups = _defaults(rows)
+    if not groups:
+        return []
     paper = paper_entry("5.9", "any")
     md = ["### Compute per env step (Table 5.9 layout, counted in evaluation)", "",
           "| env | pool | method | expert FP/step | router FP/step | total FP/step | params | chapter (expert / router "
@@ -412,6 +414,8 @@ def _behaviour(rows: dict[str, list[Run]], runs: dict[str, Run]) -> list[str]:
     """Table 5.10's layout: hard routing's usage entropy, switch rate, call durations (their distribution over
     every seed's calls) and forced returns, per env and pool; soft MoE's usage entropy beside."""
     groups = _defaults(rows)
+    if not groups:
+        return []
     md = ["### Routing behaviour (Table 5.10 layout, default setting)", "",
           "Call durations pooled over the seeds' evaluation calls (`call_durations.csv`): share of calls that ran the "
           "full H, and the 10th / 50th / 90th percentiles.", "",
