@@ -10,7 +10,7 @@ description: >-
   in about an hour); the chapter's 1M is one --set away (--set 'route_*.total_timesteps=1000000'), a greedy curve
   evaluation at the end (3 episodes), final evaluation 50 episodes per seed (30 for the ablations) with sampled
   actions and routing decisions (the teacher's reference mode; greedy MiniGrid policies loop at these budgets).
-  Ablations (Table 5.11 layout), hard routing on the synthesis pool, seeds 1-2: H 5/20, lambda_ac 0, switching
+  Ablations (Table 5.11 layout), hard routing on the synthesis pool, 3 seeds: H 5/20, lambda_ac 0, switching
   penalty 0.05, K 3/6/9 (the synthesis route at a forced K: regimes.k, then the same distillation; the default
   row's K=4 is the silhouette's pick); top-k vs full is the soft rows. Soft-to-hard: each seed's soft MoE over the
   pool distilled into a hard router (imitating its dominant unit on 4,096 of its states), then 10,240 steps of
@@ -58,13 +58,13 @@ stages:
   # ---- the same over K=6 fresh units (not run by default on 2 cores: `synth run route_fresh eval_fresh`) ----
   route_fresh: {<<: *route, name: "route_fresh_{method}", inputs: {}}
   eval_fresh: {<<: *eval, name: "eval_fresh_{method}", inputs: {policy: route_fresh}}
-  # ---- Table 5.11 layout: hard-routing ablations on the synthesis pool, seeds 1-2 ----
-  route_abl_h: {<<: *route, name: "route_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2]}, method: hard}
-  eval_abl_h: {<<: *eval, name: "eval_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2]}, inputs: {policy: route_abl_h}, episodes: 30}
-  route_abl_ac: {<<: *route, name: "route_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2]}, method: hard}
-  eval_abl_ac: {<<: *eval, name: "eval_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2]}, inputs: {policy: route_abl_ac}, episodes: 30}
-  route_abl_switch: {<<: *route, name: "route_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2]}, method: hard}
-  eval_abl_switch: {<<: *eval, name: "eval_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2]}, inputs: {policy: route_abl_switch}, episodes: 30}
+  # ---- Table 5.11 layout: hard-routing ablations on the synthesis pool, 3 seeds ----
+  route_abl_h: {<<: *route, name: "route_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, method: hard}
+  eval_abl_h: {<<: *eval, name: "eval_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, inputs: {policy: route_abl_h}, episodes: 30}
+  route_abl_ac: {<<: *route, name: "route_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, method: hard}
+  eval_abl_ac: {<<: *eval, name: "eval_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, inputs: {policy: route_abl_ac}, episodes: 30}
+  route_abl_switch: {<<: *route, name: "route_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, method: hard}
+  eval_abl_switch: {<<: *eval, name: "eval_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, inputs: {policy: route_abl_switch}, episodes: 30}
   # budget: hard routing alone at 2.5x and 5x the main rows' steps (how far behind the soft MoE it is)
   route_abl_budget: {stage: route, name: "route_pool_hard_{total_timesteps}steps", matrix: {total_timesteps: [51200, 102400], seed: [1, 2, 3]},
                      method: hard, inputs: {pool: distill}, env_id: MiniGrid-KeyCorridorS3R1-v0, t_max: 200, eval_every: 102400, checkpoint_every: 1}
@@ -76,12 +76,12 @@ stages:
   distill_k3: {stage: distill, specialist_steps: 800, router_steps: 800, inputs: {regimes: regimes_k3}}
   distill_k6: {stage: distill, specialist_steps: 800, router_steps: 800, inputs: {regimes: regimes_k6}}
   distill_k9: {stage: distill, specialist_steps: 800, router_steps: 800, inputs: {regimes: regimes_k9}}
-  route_abl_k3: {<<: *route, name: "route_pool_hard_k3", matrix: {seed: [1, 2]}, method: hard, inputs: {pool: distill_k3}}
-  eval_abl_k3: {<<: *eval, name: "eval_pool_hard_k3", matrix: {seed: [1, 2]}, inputs: {policy: route_abl_k3}, episodes: 30}
-  route_abl_k6: {<<: *route, name: "route_pool_hard_k6", matrix: {seed: [1, 2]}, method: hard, inputs: {pool: distill_k6}}
-  eval_abl_k6: {<<: *eval, name: "eval_pool_hard_k6", matrix: {seed: [1, 2]}, inputs: {policy: route_abl_k6}, episodes: 30}
-  route_abl_k9: {<<: *route, name: "route_pool_hard_k9", matrix: {seed: [1, 2]}, method: hard, inputs: {pool: distill_k9}}
-  eval_abl_k9: {<<: *eval, name: "eval_pool_hard_k9", matrix: {seed: [1, 2]}, inputs: {policy: route_abl_k9}, episodes: 30}
+  route_abl_k3: {<<: *route, name: "route_pool_hard_k3", matrix: {seed: [1, 2, 3]}, method: hard, inputs: {pool: distill_k3}}
+  eval_abl_k3: {<<: *eval, name: "eval_pool_hard_k3", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_abl_k3}, episodes: 30}
+  route_abl_k6: {<<: *route, name: "route_pool_hard_k6", matrix: {seed: [1, 2, 3]}, method: hard, inputs: {pool: distill_k6}}
+  eval_abl_k6: {<<: *eval, name: "eval_pool_hard_k6", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_abl_k6}, episodes: 30}
+  route_abl_k9: {<<: *route, name: "route_pool_hard_k9", matrix: {seed: [1, 2, 3]}, method: hard, inputs: {pool: distill_k9}}
+  eval_abl_k9: {<<: *eval, name: "eval_pool_hard_k9", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_abl_k9}, episodes: 30}
   # ---- the pool's soft MoE distilled into a hard router, then fine-tuned with commitment ----
   route_soft_src: {<<: *route, name: "route_pool_soft_src", matrix: {seed: [1, 2, 3]}, method: soft}
   distill_soft: {stage: route_distill, name: "distill_pool_soft", matrix: {seed: [1, 2, 3]}, inputs: {soft: route_soft_src}, imitation_steps: 4096}
