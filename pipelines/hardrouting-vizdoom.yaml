@@ -9,7 +9,9 @@ description: >-
   (V = sum_i w_i V_i) drives its router to one-hot weights within that one update (the row
   eval_basic_soft_rs1 keeps the unscaled setting to show it). The chapter's budget is --set
   'route_*.total_timesteps=1000000' --set 'route_*.n_steps=256'. Evaluation: 3 greedy episodes per run (the
-  chapter's protocol, max length 2000).
+  chapter's protocol, max length 2000). One longer row: basic, hard routing only, 40,960 steps (20 updates of the
+  chapter's 2048 steps), 1 seed, 10 greedy episodes (the soft MoE trains at a fifth of hard routing's steps/s here,
+  so its 40,960 steps did not fit the session; the other methods are two more values of the node's matrix).
 seed: 0
 stages:
   route_basic: &route
@@ -39,6 +41,11 @@ stages:
   # ---- the router saturation of unscaled rewards: soft MoE on basic at reward_scale 1.0 ----
   route_basic_soft_rs1: {<<: *route, name: "route_basic_soft_rs1", matrix: {seed: [1]}, method: soft, reward_scale: 1.0}
   eval_basic_soft_rs1: {<<: *eval, name: "eval_basic_soft_rs1", matrix: {seed: [1]}, inputs: {policy: route_basic_soft_rs1}}
+  # ---- one scenario at a budget where PPO starts to learn: basic, hard routing, 40,960 steps (20 updates of 8 x 256), 1 seed ----
+  route_basic_long: {<<: *route, name: "route_basic_long_{method}", matrix: {method: [hard], seed: [1]}, total_timesteps: 40960, n_steps: 256,
+                     checkpoint_every: 2}
+  eval_basic_long: {<<: *eval, name: "eval_basic_long_{method}", matrix: {method: [hard], seed: [1]}, inputs: {policy: route_basic_long},
+                    episodes: 10}
 report:
   notes:
     - >-
