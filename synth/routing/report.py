@@ -59,8 +59,15 @@ def _pool(m: dict) -> str:
     return "synthesis" if m.get("pool") else "fresh"
 
 
+def _learned(m: dict) -> bool:
+    """A hard-routing run or evaluation with learned returns (``k_min < k_max = H``)."""
+    return m.get("method") == "hard" and (m.get("k_min") or m["horizon"]) < m["horizon"]
+
+
 def _setting(m: dict) -> str:
     bits = [f"K={m['k']}"] + ([f"H={m['horizon']}"] if m["method"] == "hard" else [])
+    bits += [f"k_min={m['k_min']}"] if _learned(m) else []
+    bits += [b for b in (m.get("off_main") or []) if b.endswith("steps")]
     bits += [f"k={m['top_k']}"] if m["method"] == "topk" else []
     if m["method"] == "hard" and m.get("usage_coef") is not None:
         bits += [f"λ_ac={m['usage_coef']}"] + ([f"switch {m['switch_penalty']}"] if m.get("switch_penalty") else [])
@@ -72,13 +79,32 @@ def _setting(m: dict) -> str:
 
 
 def _is_default(m: dict) -> bool:
-    """The chapter's primary setting of a method: H=10, λ_ac=5, no switching penalty, not distilled (K: the
-    pool's, 6 for fresh units)."""
-    if m.get("distilled_from") or m.get("switch_penalty") or m["horizon"] != 10:
+    """The chapter's primary setting of a method: H=10, λ_ac=5, no switching penalty, fixed commitment, not
+    distilled, K=6 for fresh units; and the main rows' K and budget of its env and pool (``off_main``, set by
+    :func:`_mark_main`: a synthesis pool at a forced K, or a hard row at another budget, is an ablation)."""
+    if m.get("distilled_from") or m.get("switch_penalty") or m["horizon"] != 10 or _learned(m) or m.get("off_main"):
         return False
     if not m.get("pool") and m["k"] != DEFAULT_K:
         return False
     return m["method"] != "hard" or m.get("usage_coef") == 5.0
+
+
+def _mark_main(metrics: list[dict], steps_key: str) -> None:
+    """Per env and pool, the main rows' K and budget are those of its soft / top-k rows (the synthesis pool's K
+    is the silhouette's pick; a hard row over a pool at a forced K, or trained for more steps, is an ablation):
+    each metric dict that differs gets ``off_main`` (in memory only), naming how."""
+    main: dict[tuple, list[tuple]] = {}
+    for m in metrics:
+        if m.get("method") in ("soft", "topk") and not m.get("distilled_from"):
+            main.setdefault((m["env_id"], _pool(m)), []).append((m["k"], m.get(steps_key)))
+    for m in metrics:
+        ref = main.get((m["env_id"], _pool(m)))
+        if not ref or m.get("distilled_from") or "start" in m:
+            continue
+        k, steps = max(set(ref), key=ref.count)
+        off = ([f"K={m['k']} pool"] if m.get("pool") and m["k"] != k else []) + (
+            [f"{m.get(steps_key)} steps"] if m.get(steps_key) != steps else [])
+        m["off_main"] = off or None
 
 
 def _attach_training(runs: dict[str, Run]) -> None:
@@ -101,6 +127,7 @@ def routing_section(ctx: ReportContext) -> list[str]:
     runs, dest = ctx.runs, ctx.dest
     _attach_training(runs)
     rows = _rows(runs)
+    _mark_main([r.metrics for rs in rows.values() for r in rs], "trained_steps")
     if not rows:
         return _learned_returns(runs)
     first = lambda row: rows[row][0].metrics  # noqa: E731
@@ -137,7 +164,8 @@ def routing_section(ctx: ReportContext) -> list[str]:
 
 def _learned_returns(runs: dict[str, Run]) -> list[str]:
     """k_min < k_max: hard-routing `route` runs whose units' return heads may end a call between the bounds;
-    forced returns (k_max reached) as a share of the calls completed in training, beside fixed commitment."""
+    forced returns (k_max reached) as a share of the calls completed in training, and in each `route_evaluate`
+    of the run (the executor runs the heads: sampled, and greedy where evaluated), beside fixed commitment."""
     from synth.finetune.report import SEED_SUFFIX
 
     groups: dict[str, list[Run]] = {}
@@ -146,17 +174,25 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
         if run.stage == "route" and m.get("method") == "hard" and "forced_returns_pct" in m:
             match = SEED_SUFFIX.match(name)
             groups.setdefault(match["row"] if match else name, []).append(run)
-    if not any(r.metrics.get("k_min", r.metrics["horizon"]) < r.metrics["horizon"] for g in groups.values() for r in g):
+    if not any(_learned(r.metrics) for g in groups.values() for r in g):
         return []
+    evals: dict[str, dict[str, list[dict]]] = {}  # route key -> mode -> evaluation metrics
+    for run in runs.values():
+        if run.stage == "route_evaluate":
+            key = ((run.manifest.get("inputs") or {}).get("policy") or {}).get("key")
+            evals.setdefault(key, {}).setdefault(run.metrics["mode"], []).append(run.metrics)
     md = ["### Learned early returns (k_min < k_max; Table 5.10's forced returns)", "",
           "Hard routing with each unit's return head (the shared trainer's: from k_min steps into a call a unit may "
-          "return, at k_max = H it is forced). Forced returns: calls that reached k_max, as a share of the calls "
-          "completed in training (calls cut by an episode's end aside), over the whole run; mean call: the last "
-          "update's completed calls. These runs have no `route_evaluate` row: the executor's units have no return "
-          "head yet, so a greedy or sampled evaluation would run them at fixed commitment.", "",
-          "| row | env | K | H (k_max) | k_min | train steps | forced returns (%) | chosen returns | forced returns "
-          "| mean call, last update (steps) | train success, last 100 episodes (%) | seeds | keys |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "return, at k_max = H it is forced). Training: forced returns as a share of the calls completed in "
+          "training (calls cut by an episode's end aside), over the whole run; mean call: the last update's "
+          "completed calls. Evaluation: `route_evaluate` through the executor with each unit's return head "
+          "(`synth/graph/returning.py`): sampled (a Bernoulli draw of the head per step between the bounds, the "
+          "reference mode) and greedy (a return where its probability exceeds 0.5); forced returns as a share of "
+          "the evaluation's finished calls, chosen / forced calls summed over its episodes.", "",
+          "| row | env | K | H (k_max) | k_min | train steps | train forced returns (%) | train mean call | "
+          "eval mode | eval success (%) | eval forced returns (%) | eval chosen / forced calls | eval mean call "
+          "(steps) | eval expert FP/step | seeds | keys |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row, rs in sorted(groups.items(), key=lambda kv: (kv[1][0].metrics["horizon"],
                                                          kv[1][0].metrics.get("k_min") or 0, kv[0])):
         ms = [r.metrics for r in rs]
@@ -166,15 +202,29 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
             curve = pd.read_csv(r.file("curve.csv"))
             if "returns/mean_call_steps" in curve:
                 calls.append(float(curve["returns/mean_call_steps"].iloc[-1]))
-        md.append(f"| {row} | {m['env_id']} | {m['k']} | {m['horizon']} | {m.get('k_min') or m['horizon']} | "
-                  f"{m['steps']} | {_ms([x['forced_returns_pct'] for x in ms], 1)} | "
-                  f"{_ms([x['chosen_returns'] for x in ms], 0)} | {_ms([x['forced_returns'] for x in ms], 0)} | "
-                  f"{_ms(calls, 1)} | {_ms([100 * x['train_success_last'] for x in ms], 1)} | {len(ms)} | "
-                  f"{', '.join(f'`{r.key[:12]}`' for r in rs)} |")
+        train = (f"| {row} | {m['env_id']} | {m['k']} | {m['horizon']} | {m.get('k_min') or m['horizon']} | "
+                 f"{m['steps']} | {_ms([x['forced_returns_pct'] for x in ms], 1)} | {_ms(calls, 1)} | ")
+        modes = {}
+        for r in rs:
+            for mode, xs in evals.get(r.key, {}).items():
+                modes.setdefault(mode, []).extend(xs)
+        keys = ", ".join(f"`{r.key[:12]}`" for r in rs)
+        if not modes:
+            md.append(train + f"not evaluated | — | — | — | — | — | {len(ms)} | {keys} |")
+        for mode in sorted(modes, key=lambda x: x != "sampled"):
+            xs = modes[mode]
+            chosen = sum(x.get("chosen_calls") or 0 for x in xs)
+            forced = sum(x.get("forced_calls") or 0 for x in xs)
+            md.append(train + f"{mode} | {_ms([x['success_pct'] for x in xs], 1)} | "
+                      f"{_ms([x['forced_return_pct'] for x in xs], 1)} | {chosen} / {forced} | "
+                      f"{_ms([x['call_duration_mean'] for x in xs], 1)} | {_ms([x['expert_fp_per_step'] for x in xs])} | "
+                      f"{len(xs)} | {keys} |")
     paper = paper_entry("5.10", "any")
     if paper:
         md += ["", f"Chapter (Table 5.10): forced returns 2.8-9.1% per env, mean {paper.rows['hard (mean)']['forced_pct']}%, "
                f"mean call {paper.rows['hard (mean)']['call_duration']} steps at H=10.", ""]
+    md += ["Expert FP per step above 1.0 with learned returns: a step where a unit's head returns spends that unit's "
+           "forward on the decision, and the next unit forwards the same state again.", ""]
     return md
 
 
@@ -184,7 +234,7 @@ def _ablations(rows: dict[str, list[Run]]) -> list[str]:
     groups: dict[tuple[str, str], list[str]] = {}
     for row, runs in rows.items():
         m = runs[0].metrics
-        if not m.get("distilled_from"):
+        if not m.get("distilled_from") and not _learned(m):  # learned returns: their own table
             groups.setdefault((m["env_id"], _pool(m)), []).append(row)
     md = []
     paper = paper_entry("5.11", "any")
@@ -212,7 +262,7 @@ def _ablations(rows: dict[str, list[Run]]) -> list[str]:
 
 def _paper_ablation(paper, m: dict) -> str:
     """The chapter's Table 5.11 row for a hard-routing setting that differs from the default in one knob."""
-    if paper is None or m["method"] != "hard":
+    if paper is None or m["method"] != "hard" or any(b.endswith("steps") for b in m.get("off_main") or []):
         return "—"
     if m.get("usage_coef") == 0:
         return paper.cell("λ_ac=0")
@@ -220,7 +270,7 @@ def _paper_ablation(paper, m: dict) -> str:
         return "—"
     if m["horizon"] != 10:
         return paper.cell(f"H={m['horizon']}")
-    if m["k"] != DEFAULT_K:
+    if (m.get("pool") and m.get("off_main")) or (not m.get("pool") and m["k"] != DEFAULT_K):  # a K ablation
         return paper.cell(f"K={m['k']}")
     return f"H=10: {paper.cell('H=10')}; K=6: {paper.cell('K=6')}"
 
@@ -230,18 +280,20 @@ def _soft_to_hard(rows: dict[str, list[Run]]) -> list[str]:
     soft, hard = {}, {}
     for runs in rows.values():
         m = runs[0].metrics
-        if _is_default(m) and not m.get("pool") and m["method"] in ("soft", "hard"):
-            (soft if m["method"] == "soft" else hard).setdefault(m["env_id"], []).extend(r.metrics for r in runs)
+        if _is_default(m) and m["method"] in ("soft", "hard"):
+            (soft if m["method"] == "soft" else hard).setdefault((m["env_id"], _pool(m)), []).extend(
+                r.metrics for r in runs)
     out = []
     for row, runs in sorted(rows.items()):
         m = runs[0].metrics
-        if not m.get("distilled_from") or m["env_id"] not in soft:
+        group = (m["env_id"], _pool(m))
+        if not m.get("distilled_from") or group not in soft:
             continue
-        ref = soft[m["env_id"]]
+        ref = soft[group]
         ours = [r.metrics["return_mean"] for r in runs]
         kept = np.mean(ours) / max(np.mean([x["return_mean"] for x in ref]), 1e-9)
-        href = hard.get(m["env_id"], [])
-        out.append(f"| {row} | {m['env_id']} | {m.get('trained_steps') or 0} | {_ms(ours, 3)} | "
+        href = hard.get(group, [])
+        out.append(f"| {row} | {m['env_id']} | {_pool(m)} | {m.get('trained_steps') or 0} | {_ms(ours, 3)} | "
                    f"{_ms([x['return_mean'] for x in ref], 3)} | {_ms([x['return_mean'] for x in href], 3)} | "
                    f"{100 * kept:.1f}% | {_ms([r.metrics['success_pct'] for r in runs], 1)} vs "
                    f"{_ms([x['success_pct'] for x in ref], 1)} | {_ms([r.metrics['total_fp_per_step'] for r in runs])} vs "
@@ -252,9 +304,9 @@ def _soft_to_hard(rows: dict[str, list[Run]]) -> list[str]:
             "A fresh router imitates the soft MoE's dominant unit on the MoE's own states (`route_distill`), over the "
             "MoE's units at H=10; then fine-tuned with commitment (`route` with a `start` input; its train steps are "
             "the fine-tuning steps, on top of the soft MoE's). Kept: its mean return over the soft MoE's (same seeds).",
-            "", "| row | env | hard fine-tune steps | return | soft MoE return | hard routing (trained alone) return "
-            "| kept of soft | success (%) vs soft | total FP/step vs soft | seeds |",
-            "|---|---|---|---|---|---|---|---|---|---|", *out, ""]
+            "", "| row | env | pool | hard fine-tune steps | return | soft MoE return | hard routing (trained alone) "
+            "return | kept of soft | success (%) vs soft | total FP/step vs soft | seeds |",
+            "|---|---|---|---|---|---|---|---|---|---|---|", *out, ""]
 
 
 def _notes(rows: dict[str, list[Run]]) -> list[str]:
@@ -262,8 +314,8 @@ def _notes(rows: dict[str, list[Run]]) -> list[str]:
     hard = [r.metrics for runs in rows.values() for r in runs if r.metrics["method"] == "hard"]
     if not hard:
         return []
-    return ["**Reading the routing columns.** With `k_min = k_max = H` (the chapter's primary setting, and the only "
-            "one trained here: the shared trainer's units never return early) every call that does not end with "
+    return ["**Reading the routing columns.** With `k_min = k_max = H` (the chapter's primary setting, and every "
+            "row of these tables but the learned-returns table's) every call that does not end with "
             "its episode is force-returned, so forced returns are 100% of the finished calls and Table 5.10's "
             "2.8-9.1% cannot hold as written; they need `k_min < k_max` with a learned return decision. For the same "
             "reason a call lasts H steps except the last of each episode, so the mean call is at most H, not 10.4-11.0. "
@@ -342,6 +394,8 @@ def _relative(rows: dict[str, list[Run]]) -> list[str]:
 def _compute(rows: dict[str, list[Run]]) -> list[str]:
     """Table 5.9's layout: expert, router and total FP per step and parameters, per env and pool, counted."""
     groups = _defaults(rows)
+    if not groups:
+        return []
     paper = paper_entry("5.9", "any")
     md = ["### Compute per env step (Table 5.9 layout, counted in evaluation)", "",
           "| env | pool | method | expert FP/step | router FP/step | total FP/step | params | chapter (expert / router "
@@ -360,6 +414,8 @@ def _behaviour(rows: dict[str, list[Run]], runs: dict[str, Run]) -> list[str]:
     """Table 5.10's layout: hard routing's usage entropy, switch rate, call durations (their distribution over
     every seed's calls) and forced returns, per env and pool; soft MoE's usage entropy beside."""
     groups = _defaults(rows)
+    if not groups:
+        return []
     md = ["### Routing behaviour (Table 5.10 layout, default setting)", "",
           "Call durations pooled over the seeds' evaluation calls (`call_durations.csv`): share of calls that ran the "
           "full H, and the 10th / 50th / 90th percentiles.", "",
@@ -412,10 +468,13 @@ def _curves(runs: dict[str, Run], dest, written: list[str]) -> list[str]:
     for run in runs.values():
         if run.stage == "route":
             scales.setdefault(run.metrics["env_id"], []).append(run.metrics.get("reward_scale", 1.0))
-    for run in runs.values():
-        m = run.metrics
+    trained = {k: dict(r.metrics, start=True) if "start" in (r.manifest.get("inputs") or {}) else dict(r.metrics)
+               for k, r in runs.items() if r.stage == "route"}
+    _mark_main(list(trained.values()), "steps")
+    for name, run in runs.items():
         if run.stage != "route" or "start" in (run.manifest.get("inputs") or {}):
             continue
+        m = trained[name]
         main = max(set(scales[m["env_id"]]), key=scales[m["env_id"]].count)
         if _is_default({**m, "distilled_from": None}) and m.get("reward_scale", 1.0) == main:
             groups.setdefault((m["env_id"], _pool(m)), {}).setdefault(m["method"], []).append(pd.read_csv(run.file("curve.csv")))
