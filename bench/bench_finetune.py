@@ -3,10 +3,13 @@
 Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random actions,
 (2) the same envs driven through the policy-graph executor with random units (the cost of
 call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, with the
-envs stepped in this process (``env_workers=0``) and in a forked stepper process that overlaps
-with the nets' forwards (``env_workers=1``; 0 is the default), and the ratios of (2) and (3) to (1).
+collection's forwards in numpy (the default) and in torch (``numpy_forwards=False``, the path
+before), the envs stepped in this process (``env_workers=0``, the default) or in a forked stepper
+process that overlaps with the nets' forwards on a second core (``env_workers=1``), and the
+ratios of (2) and (3) to (1). Every GraphPPO measurement is paired with a raw chunk measured just
+before it (its ratio is to that chunk), so a change of machine load hits both.
 
-    python bench/bench_finetune.py [--steps 4096] [--k 5] [--out FILE]
+    python bench/bench_finetune.py [--rounds 5] [--steps 4096] [--k 5] [--out FILE]
 """
 
 from __future__ import annotations
@@ -62,10 +65,12 @@ def executor_rate(n_envs: int, steps: int, k: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def make_trainer(n_envs: int, k: int, steps: int, env_workers: int = 1) -> GraphPPO:
+def make_trainer(n_envs: int, k: int, steps: int, env_workers: int = 1, numpy_forwards: bool = True) -> GraphPPO:
     cfg = FinetuneConfig(total_timesteps=steps, n_envs=n_envs, n_steps=128, imitation_coef=0.0, env_workers=env_workers)
+    torch.manual_seed(0)
     specs = [PolicyNet("cnn", (7, 7, 3), 7) for _ in range(k)]
-    return GraphPPO(RouterNet("cnn", (7, 7, 3), k), specs, lambda i: make_teacher_env(ENV, 200), cfg, horizon=10)
+    return GraphPPO(RouterNet("cnn", (7, 7, 3), k), specs, lambda i: make_teacher_env(ENV, 200), cfg, horizon=10,
+                    numpy_forwards=numpy_forwards)
 
 
 def ppo_rate(trainer: GraphPPO, steps: int) -> tuple[float, float]:
@@ -94,30 +99,37 @@ def main() -> None:
     args = parser.parse_args()
     with tee_output(args.out):
         torch.set_num_threads(1)
-        local = make_trainer(args.n_envs, args.k, args.steps, env_workers=0)
-        trainer = make_trainer(args.n_envs, args.k, args.steps, env_workers=1)
-        rows = []
+        variants = {  # name -> (env_workers, numpy_forwards)
+            "numpy forwards, env_workers=0": (0, True), "torch forwards, env_workers=0": (0, False),
+            "numpy forwards, env_workers=1": (1, True), "torch forwards, env_workers=1": (1, False)}
+        trainers = {name: make_trainer(args.n_envs, args.k, args.steps, w, f) for name, (w, f) in variants.items()}
+        rows, ratios = [], []
         # the measurements alternate, round after round, so a change of machine load hits all of them
         for _ in range(args.rounds):
             raw = raw_rate(args.n_envs, args.steps)
             ex = executor_rate(args.n_envs, args.steps, args.k)
-            ppo0, collect0 = ppo_rate(local, args.steps)
-            ppo, collect = ppo_rate(trainer, args.steps)
-            rows.append((raw, ex, collect0, ppo0, collect, ppo))
-        med = np.median(np.array(rows), axis=0)
-        ratios = np.median(np.array([[v / r[0] for v in r[1:]] for r in rows]), axis=0)
-        forwards = trainer.forwards
-        trainer.close()
-        local.close()
+            row, ratio = [raw, ex], [ex / raw]
+            for trainer in trainers.values():
+                pair_raw = raw_rate(args.n_envs, args.steps)
+                ppo, collect = ppo_rate(trainer, args.steps)
+                row += [pair_raw, collect, ppo]
+                ratio += [collect / pair_raw, ppo / pair_raw]
+            rows.append(row)
+            ratios.append(ratio)
+        med, rat = np.median(np.array(rows), axis=0), np.median(np.array(ratios), axis=0)
         print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
               f"median of {args.rounds} interleaved rounds, torch threads 1")
-        print(f"raw env, random actions                      {med[0]:8.0f} steps/s   1.00")
-        names = ["executor, random units", "GraphPPO collection only, env_workers=0", "GraphPPO collect + update, env_workers=0",
-                 "GraphPPO collection only, env_workers=1", "GraphPPO collect + update, env_workers=1"]
-        for name, rate, ratio in zip(names, med[1:], ratios):
-            print(f"{name:<44} {rate:8.0f} steps/s   {ratio:.2f} of raw")
+        print(f"{'raw env, random actions':<56} {med[0]:8.0f} steps/s   1.00")
+        print(f"{'executor, random units':<56} {med[1]:8.0f} steps/s   {rat[0]:.2f} of raw")
+        for j, name in enumerate(trainers):
+            print(f"GraphPPO {name} (paired raw {med[2 + 3 * j]:.0f} steps/s)")
+            print(f"{'  collection only':<56} {med[3 + 3 * j]:8.0f} steps/s   {rat[1 + 2 * j]:.2f} of raw")
+            print(f"{'  collect + update':<56} {med[4 + 3 * j]:8.0f} steps/s   {rat[2 + 2 * j]:.2f} of raw")
+        forwards = trainers["numpy forwards, env_workers=0"].forwards
         print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
               f"router {forwards['router'] / forwards['steps']:.3f}")
+        for trainer in trainers.values():
+            trainer.close()
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ from synth.finetune.core import (
     balance_loss, bernoulli_logp, call_gae, explained_variance, imitation_kl, joint_ppo_terms, normalise, ppo_terms,
     sample_categorical, segment_ends, segment_gae, usage_shares,
 )
+from synth.finetune.infer import NumpyConvNets, router_heads, unit_heads
 from synth.finetune.stepper import make_stepper
 from synth.errors import ConfigError
 from synth.graph import RETURN, Commitment, Delegate, Executor, PolicyGraph, Unit, two_level_graph
@@ -119,12 +120,16 @@ class GraphPPO:
         router_loss: ``f(probs, choices) -> scalar`` added to the router's loss on every minibatch
             (``probs`` the router's ``(N, K)`` distribution at the calls, ``choices`` the units
             chosen), e.g. route 2's usage-threshold penalty; None adds nothing.
+        numpy_forwards: Collection forwards conv nets in numpy (:mod:`synth.finetune.infer`, the
+            default; other architectures always use torch); False: torch forwards per unit, the
+            reference path (same samples up to float rounding, tests/finetune/test_infer.py).
     """
 
     def __init__(self, router: RouterNet | None, specialists: Sequence[PolicyNet],
                  env_fn: Callable[[int], object], config: FinetuneConfig, horizon: int,
                  teacher_probs: Callable[[np.ndarray], np.ndarray] | None = None,
-                 router_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None):
+                 router_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+                 numpy_forwards: bool = True):
         self.router = router
         self.specialists = list(specialists)
         self.k = len(self.specialists)
@@ -177,6 +182,11 @@ class GraphPPO:
         #: Rows forwarded during collection: ``unit`` (every unit together), ``router``, ``steps``.
         self.forwards = {"unit": 0, "router": 0, "steps": 0}
         self._unit_index = {f"s{i}": i for i in range(self.k)}
+        #: numpy copies of the conv nets for collection's small forwards (None: torch forwards)
+        self._fast_units = (NumpyConvNets(self.specialists, unit_heads)
+                            if numpy_forwards and NumpyConvNets.supports(self.specialists) else None)
+        self._fast_router = (NumpyConvNets([router], router_heads)
+                             if numpy_forwards and router is not None and NumpyConvNets.supports([router]) else None)
         self._start_episodes()
 
     @property
@@ -205,6 +215,8 @@ class GraphPPO:
     @torch.no_grad()
     def _forward_router(self, obs: np.ndarray) -> np.ndarray:
         self.forwards["router"] += len(obs)
+        if self._fast_router is not None:
+            return self._fast_router(obs)[0].astype(np.float64)
         return self.router(torch.as_tensor(obs)).numpy().astype(np.float64)
 
     @torch.no_grad()
@@ -216,15 +228,25 @@ class GraphPPO:
         decided to go on), not forwarded again."""
         logits, values = None, np.zeros(len(obs), np.float32)
         known = known or {}
-        for k in np.unique(units):
-            rows = np.flatnonzero((units == k) & ~np.isin(np.arange(len(obs)), list(known)))
-            if len(rows) == 0:
-                continue
-            out, value = self.specialists[k].logits_and_value(torch.as_tensor(obs[rows]))
-            if logits is None:
+        fresh = np.ones(len(obs), bool)
+        fresh[list(known)] = False
+        if self._fast_units is not None:  # every acting unit on its rows, in numpy
+            rows = np.flatnonzero(fresh)
+            if len(rows):
+                out, value = self._fast_units(obs[rows], units[rows])
                 logits = np.zeros((len(obs), out.shape[1]), np.float64)
-            logits[rows], values[rows] = out.numpy(), value.numpy()
-            self.forwards["unit"] += len(rows)
+                logits[rows], values[rows] = out, value[:, 0]
+                self.forwards["unit"] += len(rows)
+        else:
+            for k in np.unique(units):
+                rows = np.flatnonzero((units == k) & fresh)
+                if len(rows) == 0:
+                    continue
+                out, value = self.specialists[k].logits_and_value(torch.as_tensor(obs[rows]))
+                if logits is None:
+                    logits = np.zeros((len(obs), out.shape[1]), np.float64)
+                logits[rows], values[rows] = out.numpy(), value.numpy()
+                self.forwards["unit"] += len(rows)
         for row, (out, value) in known.items():
             if logits is None:
                 logits = np.zeros((len(obs), len(out)), np.float64)
@@ -300,6 +322,9 @@ class GraphPPO:
         """One rollout of ``n_steps`` per env; returns the step arrays and completed calls."""
         # oneDNN's set-up costs more than a tiny net's forward on a handful of rows (87 vs 217 us
         # per forward on 2 rows, bench/bench_finetune.py); minibatch updates keep it
+        for fast in (self._fast_units, self._fast_router):
+            if fast is not None:  # the nets as they are now (updated since the last rollout)
+                fast.refresh()
         previous = torch.backends.mkldnn.enabled
         torch.backends.mkldnn.enabled = False
         try:
