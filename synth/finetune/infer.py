@@ -69,74 +69,89 @@ class NumpyConvNets:
 
     def refresh(self) -> None:
         """Take the nets' current weights (call after every change of them, e.g. each update)."""
-        self.layers = []
+        def lin(m: nn.Linear) -> tuple[np.ndarray, np.ndarray]:
+            return np.ascontiguousarray(m.weight.detach().numpy().T), m.bias.detach().numpy().copy()
+
+        self.fc, self.outs = [], []
+        c1, c2 = [], []
         for net in self.nets:
             enc = net.encoder
-            c2 = enc.conv[2].out_channels
-            fc = enc.fc[0]
-            hidden = fc.out_features
+            c1.append((_conv_matrix(enc.conv[0]), enc.conv[0].bias.detach().numpy()))
+            c2.append((_conv_matrix(enc.conv[2]), enc.conv[2].bias.detach().numpy()))
+            fc, channels = enc.fc[0], enc.conv[2].out_channels
+            side = int(round((fc.in_features // channels) ** 0.5))
             # torch flattens (c2, h, w); the patches keep channels last, (h, w, c2): permute fc's columns
-            side = fc.in_features // c2
-            h = int(round(side ** 0.5))
-            fc_w = fc.weight.detach().numpy().reshape(hidden, c2, h, side // h).transpose(0, 2, 3, 1).reshape(hidden, -1)
-            outs = []
-            for layers in self.heads(net):
-                outs.append([(np.ascontiguousarray(m.weight.detach().numpy().T), m.bias.detach().numpy().copy())
-                             if isinstance(m, nn.Linear) else None for m in layers])
-            self.layers.append({
-                "c1": (_conv_matrix(enc.conv[0]), enc.conv[0].bias.detach().numpy().copy()),
-                "c2": (_conv_matrix(enc.conv[2]), enc.conv[2].bias.detach().numpy().copy()),
-                "fc": (np.ascontiguousarray(fc_w.T), fc.bias.detach().numpy().copy()),
-                "outs": outs,
-            })
+            w = fc.weight.detach().numpy().reshape(fc.out_features, channels, side, side).transpose(0, 2, 3, 1)
+            self.fc.append((np.ascontiguousarray(w.reshape(fc.out_features, -1).T), fc.bias.detach().numpy().copy()))
+            self.outs.append([[lin(m) if isinstance(m, nn.Linear) else None for m in layers] for layers in self.heads(net)])
+        # the convolutions' weights stacked over the nets: gathered per row (they are small)
+        self.c1 = (np.stack([w for w, _ in c1]), np.stack([b for _, b in c1]))
+        self.c2 = (np.stack([w for w, _ in c2]), np.stack([b for _, b in c2]))
+        self.widths = [layers[-1][0].shape[1] for layers in self.outs[0]]
+        # heads that are one linear layer each: concatenated and stacked, gathered per row too
+        self.linear_heads = all(len(layers) == 1 for layers in self.outs[0])
+        if self.linear_heads:
+            self.heads_w = np.stack([np.concatenate([layers[0][0] for layers in outs], 1) for outs in self.outs])
+            self.heads_b = np.stack([np.concatenate([layers[0][1] for layers in outs]) for outs in self.outs])
+
+    @staticmethod
+    def _apply(y: np.ndarray, layers: list) -> np.ndarray:
+        for layer in layers:
+            if layer is None:
+                y = np.maximum(y, 0)
+            else:
+                y = y @ layer[0]
+                y += layer[1]
+        return y
 
     def __call__(self, obs: np.ndarray, units: np.ndarray | None = None) -> list[np.ndarray]:
         """The outputs (float32, one array per head) of row ``i`` through net ``units[i]`` (net 0 for
         every row when ``units`` is None)."""
         n = len(obs)
-        if units is None:
-            groups = [(0, np.arange(n))]
-        else:
-            groups = [(int(k), np.flatnonzero(units == k)) for k in np.unique(units)]
         x = obs.astype(np.float32, copy=False)
-        p1 = _patches(x)
-        outs: list[np.ndarray] | None = None
-        for k, rows in groups:
-            self.rows[k] += len(rows)
-            lay = self.layers[k]
-            whole = len(rows) == n
-            m = len(rows)
-            p = p1 if whole else p1[rows]
-            # 2-D matmuls throughout (a stacked operand would make numpy loop over tiny matmuls)
-            w, b = lay["c1"]
-            h = p.reshape(-1, p.shape[-1]) @ w
-            h += b
+        if units is None or (units == units[0]).all():  # one net: plain 2-D matmuls
+            k = 0 if units is None else int(units[0])
+            self.rows[k] += n
+            p = _patches(x)
+            h = p.reshape(-1, p.shape[-1]) @ self.c1[0][k]
+            h += self.c1[1][k]
             np.maximum(h, 0, out=h)
-            w, b = lay["c2"]
-            q = _patches(h.reshape(m, *p.shape[1:3], -1))
-            h = q.reshape(-1, q.shape[-1]) @ w
-            h += b
+            q = _patches(h.reshape(n, *p.shape[1:3], -1))
+            h = q.reshape(-1, q.shape[-1]) @ self.c2[0][k]
+            h += self.c2[1][k]
             np.maximum(h, 0, out=h)
-            w, b = lay["fc"]
-            f = h.reshape(m, -1) @ w
-            f += b
+            f = h.reshape(n, -1) @ self.fc[k][0]
+            f += self.fc[k][1]
             np.maximum(f, 0, out=f)
-            results = []
-            for layers in lay["outs"]:
-                y = f
-                for layer in layers:
-                    if layer is None:
-                        y = np.maximum(y, 0)
-                    else:
-                        y = y @ layer[0]
-                        y += layer[1]
-                results.append(y)
-            if whole:
-                return results
-            if outs is None:
-                outs = [np.zeros((n, r.shape[1]), np.float32) for r in results]
-            for out, r in zip(outs, results):
-                out[rows] = r
+            return [self._apply(f, layers) for layers in self.outs[k]]
+        # several nets: the convolutions as batched matmuls with each row's own net's weights, the
+        # (large) fc weights one matmul per net on its rows
+        groups = [(int(k), units == k) for k in np.unique(units)]
+        for k, rows in groups:
+            self.rows[k] += int(rows.sum())
+        p = _patches(x)
+        h = p.reshape(n, -1, p.shape[-1]) @ self.c1[0][units]
+        h += self.c1[1][units][:, None]
+        np.maximum(h, 0, out=h)
+        q = _patches(h.reshape(n, *p.shape[1:3], -1))
+        h = q.reshape(n, -1, q.shape[-1]) @ self.c2[0][units]
+        h += self.c2[1][units][:, None]
+        np.maximum(h, 0, out=h)
+        h = h.reshape(n, -1)
+        f = np.empty((n, self.fc[0][0].shape[1]), np.float32)
+        for k, rows in groups:
+            y = h[rows] @ self.fc[k][0]
+            y += self.fc[k][1]
+            f[rows] = y
+        np.maximum(f, 0, out=f)
+        if self.linear_heads:
+            y = (f[:, None] @ self.heads_w[units])[:, 0]
+            y += self.heads_b[units]
+            return np.split(y, np.cumsum(self.widths)[:-1], axis=1)
+        outs = [np.empty((n, w), np.float32) for w in self.widths]
+        for k, rows in groups:
+            for out, layers in zip(outs, self.outs[k]):
+                out[rows] = self._apply(f[rows], layers)
         return outs
 
 
