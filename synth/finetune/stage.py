@@ -19,6 +19,7 @@ from synth.finetune.report import evaluation_section
 from synth.finetune.trainer import GraphPPO
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
+from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
 VALIDATION_EVAL_SEED = 6_000_000  # episodes for choosing settings, disjoint from the reported ones
@@ -55,7 +56,6 @@ def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon:
        headline="success_rate_last", resumable=True)
 def finetune(ctx: StageContext) -> dict:
     """PPO on the whole graph: router on call-level transitions, specialists on unit-local steps."""
-    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     cfg: FinetuneConfig = ctx.config
     torch.set_num_threads(cfg.torch_threads)
@@ -141,7 +141,6 @@ def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
 @stage("evaluate", config=EvaluateConfig, inputs=("student", "teacher"), version="1", headline="success_rate")
 def evaluate(ctx: StageContext) -> dict:
     """Run the student graph for N episodes in the teacher's reference mode and measure its traces."""
-    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     cfg: EvaluateConfig = ctx.config
     torch.set_num_threads(1)
@@ -177,7 +176,6 @@ def evaluate(ctx: StageContext) -> dict:
 
 def _episodes(ctx: StageContext, graph: PolicyGraph, meta: dict, base: int, n: int, desc: str) -> list:
     """``n`` episodes of ``graph`` on the student's env, episode i seeded ``base + i``."""
-    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     env = make_teacher_env(meta["env_id"], meta["t_max"])
     executor = Executor(graph, record_buffers=False)
@@ -193,7 +191,6 @@ def _call_trace_strip(ctx, graph, meta, base, cfg, episodes) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
     pick = next((i for i, e in enumerate(episodes) if e.success), 0)
     env = make_teacher_env(meta["env_id"], meta["t_max"])

@@ -507,74 +507,63 @@ class GraphPPO:
                 "adv": (v_router - v_unit).astype(np.float32)}
 
     def _unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
-        """One PPO epoch of every unit over its own buffer (the steps it acted), in minibatches."""
-        if self.learned_returns:
-            return self._unit_epoch_returns(steps, stats, stopped)
+        """One PPO epoch of every unit over its own buffer, in minibatches: the steps it acted and,
+        with learned returns, its return rows (``log beta``, no action, no value target). With
+        learned returns an acting step's log-prob is the action's plus ``log(1 - beta)`` where the
+        unit's head decided to go on, and the entropy the action's plus the head's Bernoulli entropy
+        where it decided (:func:`~synth.finetune.core.joint_ppo_terms`); without, plain
+        :func:`~synth.finetune.core.ppo_terms`."""
         cfg = self.cfg
-        for k, net in enumerate(self.specialists):
-            rows = np.flatnonzero(steps["units"] == k)
-            if len(rows) == 0 or f"unit{k}" in stopped:
-                continue
-            order = self.rng.permutation(rows)
-            for start in range(0, len(order), cfg.batch_size):
-                sel = order[start:start + cfg.batch_size]
-                logits, values = net.logits_and_value(torch.as_tensor(steps["obs"][sel]))
-                t = ppo_terms(logits, values, torch.as_tensor(steps["actions"][sel]), torch.as_tensor(steps["logp"][sel]),
-                              normalise(torch.as_tensor(steps["adv"][sel])), torch.as_tensor(steps["returns"][sel]),
-                              cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
-                loss = t.loss
-                if steps["teacher"] is not None:
-                    kl = imitation_kl(torch.as_tensor(steps["teacher"][sel], dtype=torch.float32), t.logp_all)
-                    loss = loss + cfg.imitation_coef * kl
-                    stats.add(f"unit{k}/imitation_kl", kl.item())
-                    stats.add("imitation_kl", kl.item())
-                self._step(loss, [net], [self.optimizers[k]])
-                stats.add_terms(f"unit{k}", t)
-                stats.add("loss_units", loss.item())
-
-    def _unit_epoch_returns(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
-        """:meth:`_unit_epoch` with learned returns: a unit's buffer is its acting steps (the action's
-        log-prob, plus ``log(1 - beta)`` where its head decided to go on) and its return rows
-        (``log beta``, no action, no value target); the entropy is the action's plus the head's
-        Bernoulli entropy where it decided."""
-        cfg = self.cfg
-        ret = steps["return_rows"]
+        learned = self.learned_returns
+        ret = steps["return_rows"] if learned else None
         for k, net in enumerate(self.specialists):
             act_rows = np.flatnonzero(steps["units"] == k)
-            ret_rows = np.flatnonzero(ret["unit"] == k)
+            ret_rows = np.flatnonzero(ret["unit"] == k) if learned else act_rows[:0]
             if len(act_rows) + len(ret_rows) == 0 or f"unit{k}" in stopped:
                 continue
-            n_act = len(act_rows)
-            obs = np.concatenate([steps["obs"][act_rows]] + ([ret["obs"][ret_rows]] if len(ret_rows) else []))
-            actions = np.concatenate([steps["actions"][act_rows], np.zeros(len(ret_rows), np.int64)])
-            old_logp = np.concatenate([steps["logp"][act_rows]] + ([ret["logp"][ret_rows]] if len(ret_rows) else []))
-            adv = np.concatenate([steps["adv"][act_rows]] + ([ret["adv"][ret_rows]] if len(ret_rows) else []))
-            returns = np.concatenate([steps["returns"][act_rows], np.zeros(len(ret_rows), np.float32)])
-            is_act = np.arange(len(obs)) < n_act
-            decided = np.concatenate([steps["decided"][act_rows], np.ones(len(ret_rows), bool)])
+
+            def rows(name: str, fill=None) -> np.ndarray:
+                """``steps[name]`` of the unit's acting rows, then its return rows (``ret[name]``, or
+                ``fill`` where a return row has none)."""
+                parts = [steps[name][act_rows]]
+                if len(ret_rows):
+                    parts.append(ret[name][ret_rows] if fill is None else np.full(len(ret_rows), fill, parts[0].dtype))
+                return np.concatenate(parts)
+
+            obs, actions, old_logp = rows("obs"), rows("actions", 0), rows("logp")
+            adv, returns = rows("adv"), rows("returns", 0)
             teacher = steps["teacher"][act_rows] if steps["teacher"] is not None else None
+            if learned:
+                is_act = np.arange(len(obs)) < len(act_rows)
+                decided = np.concatenate([steps["decided"][act_rows], np.ones(len(ret_rows), bool)])
             order = self.rng.permutation(len(obs))
             for start in range(0, len(order), cfg.batch_size):
                 sel = order[start:start + cfg.batch_size]
                 h = net.encoder(torch.as_tensor(obs[sel]))
                 logits = nn.functional.linear(h, net.pi.weight, net.pi.bias)
                 values = nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1)
-                ret_logit = self.return_heads[k](h).squeeze(-1)
-                mask = torch.as_tensor(is_act[sel])
-                t = joint_ppo_terms(logits, values, ret_logit, torch.as_tensor(actions[sel]), mask,
-                                    torch.as_tensor(decided[sel]), torch.as_tensor(old_logp[sel]),
-                                    normalise(torch.as_tensor(adv[sel])), torch.as_tensor(returns[sel]),
-                                    cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+                old, norm_adv = torch.as_tensor(old_logp[sel]), normalise(torch.as_tensor(adv[sel]))
+                if learned:
+                    mask = torch.as_tensor(is_act[sel])
+                    t = joint_ppo_terms(logits, values, self.return_heads[k](h).squeeze(-1),
+                                        torch.as_tensor(actions[sel]), mask, torch.as_tensor(decided[sel]), old,
+                                        norm_adv, torch.as_tensor(returns[sel]), cfg.clip_range, cfg.vf_coef,
+                                        cfg.ent_coef)
+                    acting, logp_acting = sel[is_act[sel]], t.logp_all[mask]
+                else:
+                    t = ppo_terms(logits, values, torch.as_tensor(actions[sel]), old, norm_adv,
+                                  torch.as_tensor(returns[sel]), cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+                    acting, logp_acting = sel, t.logp_all
                 loss = t.loss
-                if teacher is not None and mask.any():
-                    acting = sel[is_act[sel]]
-                    kl = imitation_kl(torch.as_tensor(teacher[acting], dtype=torch.float32), t.logp_all[mask])
+                if teacher is not None and len(acting):
+                    kl = imitation_kl(torch.as_tensor(teacher[acting], dtype=torch.float32), logp_acting)
                     loss = loss + cfg.imitation_coef * kl
                     stats.add(f"unit{k}/imitation_kl", kl.item())
                     stats.add("imitation_kl", kl.item())
-                self._step(loss, [net, self.return_heads[k]], [self.optimizers[k]])
+                self._step(loss, [net, self.return_heads[k]] if learned else [net], [self.optimizers[k]])
                 stats.add_terms(f"unit{k}", t)
-                stats.add(f"unit{k}/return_prob", t.return_prob)
+                if learned:
+                    stats.add(f"unit{k}/return_prob", t.return_prob)
                 stats.add("loss_units", loss.item())
 
     def _router_epoch(self, route: dict, stats: _Stats) -> None:
