@@ -15,13 +15,17 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
+from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.preprocessing import preprocess_obs
+from stable_baselines3.common.utils import obs_as_tensor
 
 from synth.artifacts import load_json, save_json
 from synth.envs.minigrid import make_teacher_env, resolve_env_id
 from synth.teacher.config import TeacherConfig
-from synth.teacher.core import VALIDATION_SEED, evaluate, policy_kwargs
+from synth.teacher.core import VALIDATION_SEED, PaperCNN, evaluate, policy_kwargs
 
 log = logging.getLogger(__name__)
 
@@ -39,17 +43,104 @@ def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
 
 
 class TeacherPPO(PPO):
-    """SB3's PPO with oneDNN off while it collects rollouts: those forward the policy on one row per
-    env (8 by default), where oneDNN's set-up costs more than the convolution itself (8 rows, loaded
-    2-core machine: 11.1 ms per forward with it, 5.2 ms without). The minibatch updates keep it."""
+    """SB3's PPO with a lean rollout collection: the same samples, parameters and logs as SB3's PPO at
+    a seed (tests/teacher/test_teacher_ppo.py), at less cost per vector step.
 
-    def collect_rollouts(self, *args, **kwargs):
+    * oneDNN off while collecting: the policy is forwarded on one row per env (8 by default), where
+      oneDNN's set-up costs more than the convolution itself (8 rows, loaded 2-core machine: 11.1 ms
+      per forward with it, 5.2 ms without). The minibatch updates keep it.
+    * For a categorical policy (the teacher's), :meth:`_collect_lean` replaces SB3's per-step
+      ``policy(obs)``: features, logits and value by the policy's own modules, the action drawn by
+      the same ``torch.multinomial`` call on the same probabilities that SB3's ``Categorical``
+      distribution makes, without building the distribution objects; the paper's CNN as its layers'
+      functional ops (the same arithmetic without the module calls). Any other policy (a Gaussian
+      one, gSDE, separate extractors) runs SB3's loop unchanged.
+    * Adam's multi-tensor (``foreach``) step in the updates: the same arithmetic as the per-tensor
+      loop SB3's default gets on CPU (identical parameters, tested), in fewer ops.
+    """
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        optimizer = self.policy.optimizer
+        if isinstance(optimizer, torch.optim.Adam):
+            for group in optimizer.param_groups:
+                group["foreach"] = True
+
+    def _features(self, obs: torch.Tensor) -> torch.Tensor:
+        """``policy.extract_features(obs)``; for :class:`PaperCNN` its forward's functional ops."""
+        policy = self.policy
+        fe = policy.features_extractor
+        if type(fe) is not PaperCNN:
+            return policy.extract_features(obs)
+        x = preprocess_obs(obs, policy.observation_space, normalize_images=policy.normalize_images)
+        conv1, conv2, fc = fe.conv[0], fe.conv[2], fe.fc[0]
+        h = F.relu(conv1._conv_forward(x.permute(0, 3, 1, 2), conv1.weight, conv1.bias))
+        h = F.relu(conv2._conv_forward(h, conv2.weight, conv2.bias)).flatten(1)
+        return F.relu(F.linear(h, fc.weight, fc.bias))
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):
         previous = torch.backends.mkldnn.enabled
         torch.backends.mkldnn.enabled = False
         try:
-            return super().collect_rollouts(*args, **kwargs)
+            if self._lean_applies():
+                return self._collect_lean(env, callback, rollout_buffer, n_rollout_steps)
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         finally:
             torch.backends.mkldnn.enabled = previous
+
+    def _lean_applies(self) -> bool:
+        from stable_baselines3.common.distributions import CategoricalDistribution
+
+        return (isinstance(self.action_space, spaces.Discrete) and not self.use_sde
+                and isinstance(self.policy.action_dist, CategoricalDistribution)
+                and self.policy.share_features_extractor)
+
+    def _collect_lean(self, env, callback, rollout_buffer, n_rollout_steps) -> bool:
+        """SB3's ``OnPolicyAlgorithm.collect_rollouts`` for a categorical policy, step for step (the
+        callbacks see the same locals), with the policy's forward and sampling written out."""
+        assert self._last_obs is not None, "No previous observation was provided"
+        policy = self.policy
+        policy.set_training_mode(False)
+        n_steps = 0
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        while n_steps < n_rollout_steps:
+            with torch.no_grad():
+                obs_tensor = obs_as_tensor(self._last_obs, self.device)
+                latent_pi, latent_vf = policy.mlp_extractor(self._features(obs_tensor))
+                values = policy.value_net(latent_vf)
+                # torch.distributions.Categorical(logits=...): normalised logits, probs = their
+                # softmax, sample = multinomial(probs, 1, replacement), log_prob = gather
+                logits = policy.action_net(latent_pi)
+                logits = logits - logits.logsumexp(dim=-1, keepdim=True)
+                actions = torch.multinomial(torch.softmax(logits, dim=-1), 1, True)
+                log_probs = logits.gather(-1, actions).squeeze(-1)
+            actions = actions.numpy().reshape(-1)
+            clipped_actions = actions
+            new_obs, rewards, dones, infos = env.step(clipped_actions)
+            self.num_timesteps += env.num_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            n_steps += 1
+            actions = actions.reshape(-1, 1)
+            for idx, done in enumerate(dones):  # timeouts bootstrap with the value function (SB3 #633)
+                if (done and infos[idx].get("terminal_observation") is not None
+                        and infos[idx].get("TimeLimit.truncated", False)):
+                    terminal_obs = policy.obs_to_tensor(infos[idx]["terminal_observation"])[0]
+                    with torch.no_grad():
+                        terminal_value = policy.predict_values(terminal_obs)[0]
+                    rewards[idx] += self.gamma * terminal_value
+            rollout_buffer.add(self._last_obs, actions, rewards, self._last_episode_starts, values, log_probs)
+            self._last_obs = new_obs
+            self._last_episode_starts = dones
+        with torch.no_grad():
+            values = policy.predict_values(obs_as_tensor(new_obs, self.device))
+        rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
 
 
 def new_model(cfg: TeacherConfig, env, tensorboard_log: str | None = None):

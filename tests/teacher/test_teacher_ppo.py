@@ -1,0 +1,45 @@
+"""TeacherPPO's lean rollout collection against SB3's PPO: the same samples and parameters at a seed."""
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+
+from synth.envs.minigrid import make_teacher_env
+from synth.teacher.core import policy_kwargs
+from synth.teacher.training import TeacherPPO
+
+
+def model(cls, architecture):
+    # t_max 24: episodes are cut by the time limit inside the rollouts (SB3's timeout bootstrap)
+    env = make_vec_env(make_teacher_env, n_envs=3, seed=0,
+                       env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 24})
+    return cls("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, ent_coef=0.01,
+               policy_kwargs=policy_kwargs(architecture), seed=0, device="cpu", verbose=0)
+
+
+@pytest.mark.parametrize("architecture", ["cnn", "mlp"])
+def test_teacher_ppo_trains_exactly_as_sb3_ppo(architecture):
+    runs = []
+    for cls in (PPO, TeacherPPO):
+        m = model(cls, architecture)
+        if cls is TeacherPPO:
+            assert m._lean_applies()
+        buffers = []
+        for _ in range(2):  # two updates: the second collects with the once-updated policy
+            m.learn(3 * 64, reset_num_timesteps=False)
+            b = m.rollout_buffer
+            buffers.append([b.actions.copy(), b.log_probs.copy(), b.values.copy(), b.rewards.copy(),
+                            b.advantages.copy()])
+        params = [p.detach().clone() for p in m.policy.parameters()]
+        runs.append((buffers, params, [dict(e) for e in m.ep_info_buffer], m.num_timesteps))
+        m.get_env().close()
+    (b_sb3, p_sb3, ep_sb3, n_sb3), (b_ours, p_ours, ep_ours, n_ours) = runs
+    assert n_sb3 == n_ours
+    assert len(ep_sb3) > 0 and [(e["r"], e["l"]) for e in ep_sb3] == [(e["r"], e["l"]) for e in ep_ours]
+    for x, y in zip(b_sb3, b_ours):
+        for u, v in zip(x, y):
+            np.testing.assert_array_equal(u, v)
+    for p, q in zip(p_sb3, p_ours):
+        assert torch.equal(p, q)
