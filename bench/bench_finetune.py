@@ -15,6 +15,7 @@ before it (its ratio is to that chunk), so a change of machine load hits both.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -31,17 +32,20 @@ from _provenance import tee_output  # bench/_provenance.py, beside this script
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 
 
-def raw_rate(n_envs: int, steps: int) -> float:
+def raw_rate(n_envs: int, steps: int, cpu: list | None = None) -> float:
+    """Env steps/s (wall clock); ``cpu``, if given, gets the steps per CPU second of this process."""
     envs = [make_teacher_env(ENV, 200) for _ in range(n_envs)]
     for i, e in enumerate(envs):
         e.reset(seed=i)
     rng = np.random.default_rng(0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps // n_envs):
         for e in envs:
             _, _, term, trunc, _ = e.step(int(rng.integers(7)))
             if term or trunc:
                 e.reset()
+    if cpu is not None:
+        cpu.append(steps / (time.process_time() - c0))
     return steps / (time.perf_counter() - t0)
 
 
@@ -73,10 +77,12 @@ def make_trainer(n_envs: int, k: int, steps: int, env_workers: int = 1, numpy_fo
                     numpy_forwards=numpy_forwards)
 
 
-def ppo_rate(trainer: GraphPPO, steps: int) -> tuple[float, float]:
-    """(collect + update, collect only) steps/s over ``steps`` steps of an existing trainer."""
+def ppo_rate(trainer: GraphPPO, steps: int, cpu: list | None = None) -> tuple[float, float]:
+    """(collect + update, collect only) steps/s over ``steps`` steps of an existing trainer; ``cpu``, if
+    given, gets the collect + update steps per CPU second of this process (a stepper child's not counted)."""
     collect = update = 0.0
     per = trainer.cfg.n_envs * trainer.cfg.n_steps
+    c0 = time.process_time()
     for _ in range(max(1, steps // per)):
         t0 = time.perf_counter()
         buf = trainer.collect()
@@ -85,6 +91,8 @@ def ppo_rate(trainer: GraphPPO, steps: int) -> tuple[float, float]:
         collect += t1 - t0
         update += time.perf_counter() - t1
     done = max(1, steps // per) * per
+    if cpu is not None:
+        cpu.append(done / (time.process_time() - c0))
     return done / (collect + update), done / collect
 
 
@@ -103,28 +111,38 @@ def main() -> None:
             "numpy forwards, env_workers=0": (0, True), "torch forwards, env_workers=0": (0, False),
             "numpy forwards, env_workers=1": (1, True), "torch forwards, env_workers=1": (1, False)}
         trainers = {name: make_trainer(args.n_envs, args.k, args.steps, w, f) for name, (w, f) in variants.items()}
-        rows, ratios = [], []
+        rows, ratios, cpu_ratios = [], [], []
+        load = os.getloadavg()[0]
         # the measurements alternate, round after round, so a change of machine load hits all of them
         for _ in range(args.rounds):
             raw = raw_rate(args.n_envs, args.steps)
             ex = executor_rate(args.n_envs, args.steps, args.k)
-            row, ratio = [raw, ex], [ex / raw]
-            for trainer in trainers.values():
-                pair_raw = raw_rate(args.n_envs, args.steps)
-                ppo, collect = ppo_rate(trainer, args.steps)
+            row, ratio, cpu_ratio = [raw, ex], [ex / raw], []
+            for name, trainer in trainers.items():
+                cpu: list[float] = []
+                pair_raw = raw_rate(args.n_envs, args.steps, cpu)
+                ppo, collect = ppo_rate(trainer, args.steps, cpu)
                 row += [pair_raw, collect, ppo]
                 ratio += [collect / pair_raw, ppo / pair_raw]
+                if variants[name][0] == 0:
+                    cpu_ratio.append(cpu[1] / cpu[0])
             rows.append(row)
             ratios.append(ratio)
+            cpu_ratios.append(cpu_ratio)
         med, rat = np.median(np.array(rows), axis=0), np.median(np.array(ratios), axis=0)
+        cpu_rat = np.median(np.array(cpu_ratios), axis=0)
         print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
-              f"median of {args.rounds} interleaved rounds, torch threads 1")
+              f"median of {args.rounds} interleaved rounds, torch threads 1, "
+              f"load average (1 min) {load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end")
         print(f"{'raw env, random actions':<56} {med[0]:8.0f} steps/s   1.00")
         print(f"{'executor, random units':<56} {med[1]:8.0f} steps/s   {rat[0]:.2f} of raw")
         for j, name in enumerate(trainers):
             print(f"GraphPPO {name} (paired raw {med[2 + 3 * j]:.0f} steps/s)")
             print(f"{'  collection only':<56} {med[3 + 3 * j]:8.0f} steps/s   {rat[1 + 2 * j]:.2f} of raw")
             print(f"{'  collect + update':<56} {med[4 + 3 * j]:8.0f} steps/s   {rat[2 + 2 * j]:.2f} of raw")
+        in_process = [name for name in trainers if variants[name][0] == 0]
+        print("collect + update over raw in CPU time of this process (in-process stepping only; less "
+              "sensitive to other load): " + ", ".join(f"{name.split(',')[0]} {r:.2f}" for name, r in zip(in_process, cpu_rat)))
         forwards = trainers["numpy forwards, env_workers=0"].forwards
         print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
               f"router {forwards['router'] / forwards['steps']:.3f}")

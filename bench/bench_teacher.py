@@ -19,6 +19,7 @@ success is in the teacher runs' ``curve.csv`` (``wall_s``) and reports/teacher. 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -50,17 +51,21 @@ def vec(kind: str, n_envs: int):
                         env_kwargs={"env_id": ENV, "t_max": 200})
 
 
-def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator) -> float:
-    """Env steps/s of ``env`` stepped with random actions."""
-    t0 = time.perf_counter()
+def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator, cpu: list | None = None) -> float:
+    """Env steps/s of ``env`` stepped with random actions; ``cpu``, if given, gets steps per CPU second."""
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps // n_envs):
         env.step(rng.integers(0, 7, size=n_envs))
-    return (steps // n_envs) * n_envs / (time.perf_counter() - t0)
+    done = (steps // n_envs) * n_envs
+    if cpu is not None:
+        cpu.append(done / (time.process_time() - c0))
+    return done / (time.perf_counter() - t0)
 
 
 def compare(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048,
-            **kwargs) -> tuple[list[float], list[float], list[float]]:
-    """Raw chunk, SB3 PPO update, TeacherPPO update, ``reps`` times in turn: (raws, sb3, teacher)."""
+            **kwargs) -> tuple[list[float], list[float], list[float], list[list[float]]]:
+    """Raw chunk, SB3 PPO update, TeacherPPO update, ``reps`` times in turn: (raws, sb3, teacher, and
+    the same three as steps per CPU second of this process, which other load disturbs less)."""
     raw_env = vec(kind, n_envs)
     raw_env.reset()
     models = [cls("MlpPolicy", vec(kind, n_envs), n_steps=n_steps, policy_kwargs=policy_kwargs("cnn"), seed=0,
@@ -68,17 +73,19 @@ def compare(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 20
     for model in models:
         model.learn(n_steps * n_envs)  # warm-up update
     rng = np.random.default_rng(0)
-    raws, rates = [], [[], []]
+    raws, rates, cpu = [], [[], []], []
     for _ in range(reps):
-        raws.append(raw_rate(raw_env, n_envs, raw_steps, rng))
+        cpu.append([])
+        raws.append(raw_rate(raw_env, n_envs, raw_steps, rng, cpu[-1]))
         for model, out in zip(models, rates):
-            t0, before = time.perf_counter(), model.num_timesteps
+            t0, c0, before = time.perf_counter(), time.process_time(), model.num_timesteps
             model.learn(n_steps * n_envs, reset_num_timesteps=False)
             out.append((model.num_timesteps - before) / (time.perf_counter() - t0))
+            cpu[-1].append((model.num_timesteps - before) / (time.process_time() - c0))
     for model in models:
         model.get_env().close()
     raw_env.close()
-    return raws, rates[0], rates[1]
+    return raws, rates[0], rates[1], cpu
 
 
 def measure(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048, **kwargs) -> tuple[list[float], list[float]]:
@@ -122,23 +129,28 @@ def main() -> None:
         torch.set_num_threads(args.threads)
         kinds = ["dummy", "subproc"] if args.subproc else ["dummy"]
         print(f"{ENV}, {args.n_envs} envs (unless named), torch threads {args.threads}, n_steps 2048, {args.reps} interleaved "
-              f"raw/PPO pairs per variant (medians)")
+              f"raw/PPO pairs per variant (medians), load average (1 min) {os.getloadavg()[0]:.2f} at the start")
         for kind in kinds:
             for name, kwargs in VARIANTS.items():
                 if args.only not in name:
                     continue
                 kwargs = {"n_envs": args.n_envs, **kwargs}
                 if args.compare:
-                    raws, sb3, ours = compare(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
-                    for label, ppos in (("SB3 PPO", sb3), ("TeacherPPO", ours)):
+                    raws, sb3, ours, cpu = compare(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
+                    cpu = np.array(cpu)
+                    for j, (label, ppos) in enumerate((("SB3 PPO", sb3), ("TeacherPPO", ours))):
                         ratio = float(np.median(np.array(ppos) / np.array(raws)))
                         print(f"[{kind}] {name:<44} {label:<10} raw {np.median(raws):7.0f} steps/s  "
-                              f"PPO {np.median(ppos):7.0f} steps/s  ratio {ratio:.2f}")
+                              f"PPO {np.median(ppos):7.0f} steps/s  ratio {ratio:.2f}  "
+                              f"(CPU-time ratio {float(np.median(cpu[:, 1 + j] / cpu[:, 0])):.2f})")
+                    print(f"TeacherPPO over SB3 PPO, per pair: {float(np.median(np.array(ours) / np.array(sb3))):.2f}x "
+                          f"(CPU time {float(np.median(cpu[:, 2] / cpu[:, 1])):.2f}x)")
                     continue
                 raws, ppos = measure(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
                 ratio = float(np.median(np.array(ppos) / np.array(raws)))
                 print(f"[{kind}] {name:<44} raw {np.median(raws):7.0f} steps/s  PPO {np.median(ppos):7.0f} steps/s  "
                       f"ratio {ratio:.2f}")
+        print(f"load average (1 min) {os.getloadavg()[0]:.2f} at the end")
 
 
 if __name__ == "__main__":

@@ -63,7 +63,7 @@ class NumpyConvNets:
                 if conv.kernel_size != (2, 2) or conv.stride != (1, 1) or conv.padding != (0, 0) or conv.groups != 1:
                     return False
             side = enc.fc[0].in_features // enc.conv[2].out_channels
-            if int(round(side ** 0.5)) ** 2 != side:  # square observations only (the fc's column order)
+            if round(side ** 0.5) ** 2 != side:  # square observations only (the fc's column order)
                 return False
         return True
 
@@ -79,7 +79,7 @@ class NumpyConvNets:
             c1.append((_conv_matrix(enc.conv[0]), enc.conv[0].bias.detach().numpy()))
             c2.append((_conv_matrix(enc.conv[2]), enc.conv[2].bias.detach().numpy()))
             fc, channels = enc.fc[0], enc.conv[2].out_channels
-            side = int(round((fc.in_features // channels) ** 0.5))
+            side = round((fc.in_features // channels) ** 0.5)
             # torch flattens (c2, h, w); the patches keep channels last, (h, w, c2): permute fc's columns
             w = fc.weight.detach().numpy().reshape(fc.out_features, channels, side, side).transpose(0, 2, 3, 1)
             self.fc.append((np.ascontiguousarray(w.reshape(fc.out_features, -1).T), fc.bias.detach().numpy().copy()))

@@ -522,7 +522,7 @@ class GraphPPO:
             if len(act_rows) + len(ret_rows) == 0 or f"unit{k}" in stopped:
                 continue
 
-            def rows(name: str, fill=None) -> np.ndarray:
+            def rows(name: str, fill=None, act_rows=act_rows, ret_rows=ret_rows) -> np.ndarray:
                 """``steps[name]`` of the unit's acting rows, then its return rows (``ret[name]``, or
                 ``fill`` where a return row has none)."""
                 parts = [steps[name][act_rows]]
