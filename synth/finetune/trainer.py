@@ -3,8 +3,10 @@
 Each sub-environment has its own :class:`~synth.graph.Session`, so commitment, forced
 returns and the router's call-level transitions come from the executor itself. Collection
 forwards only what acts: the router on the envs whose call is due (batched), and each unit
-on the envs it acts in (one batched forward per acting unit; an idle unit is not forwarded).
-The counters in :attr:`GraphPPO.forwards` count those rows.
+on the envs it acts in (an idle unit is not forwarded); for the conv nets these small forwards
+run on numpy copies of the weights, every row through its own unit's weights
+(:mod:`synth.finetune.infer`), else one torch forward per acting unit. The counters in
+:attr:`GraphPPO.forwards` count those rows.
 
 Updates (after every rollout of ``n_envs * n_steps`` steps), maths in :mod:`synth.finetune.core`:
 
