@@ -2,9 +2,9 @@
 
 Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random actions,
 (2) the same envs driven through the policy-graph executor with random units (the cost of
-call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, with the
-collection's forwards in numpy (the default) and in torch (``numpy_forwards=False``, the path
-before), the envs stepped in this process (``env_workers=0``, the default) or in a forked stepper
+call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, with its
+fast paths (the default: collection's forwards in numpy, update minibatches laid out channels-first)
+and without (``fast_paths=False``: torch forwards per unit, plain minibatches, the path before), the envs stepped in this process (``env_workers=0``, the default) or in a forked stepper
 process that overlaps with the nets' forwards on a second core (``env_workers=1``), and the
 ratios of (2) and (3) to (1). Every GraphPPO measurement is paired with a raw chunk measured just
 before it (its ratio is to that chunk), so a change of machine load hits both.
@@ -69,12 +69,12 @@ def executor_rate(n_envs: int, steps: int, k: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def make_trainer(n_envs: int, k: int, steps: int, env_workers: int = 1, numpy_forwards: bool = True) -> GraphPPO:
+def make_trainer(n_envs: int, k: int, steps: int, env_workers: int = 1, fast_paths: bool = True) -> GraphPPO:
     cfg = FinetuneConfig(total_timesteps=steps, n_envs=n_envs, n_steps=128, imitation_coef=0.0, env_workers=env_workers)
     torch.manual_seed(0)
     specs = [PolicyNet("cnn", (7, 7, 3), 7) for _ in range(k)]
     return GraphPPO(RouterNet("cnn", (7, 7, 3), k), specs, lambda i: make_teacher_env(ENV, 200), cfg, horizon=10,
-                    numpy_forwards=numpy_forwards)
+                    fast_paths=fast_paths)
 
 
 def ppo_rate(trainer: GraphPPO, steps: int, cpu: list | None = None) -> tuple[float, float]:
@@ -107,9 +107,9 @@ def main() -> None:
     args = parser.parse_args()
     with tee_output(args.out):
         torch.set_num_threads(1)
-        variants = {  # name -> (env_workers, numpy_forwards)
-            "numpy forwards, env_workers=0": (0, True), "torch forwards, env_workers=0": (0, False),
-            "numpy forwards, env_workers=1": (1, True), "torch forwards, env_workers=1": (1, False)}
+        variants = {  # name -> (env_workers, fast_paths)
+            "fast paths, env_workers=0": (0, True), "reference path, env_workers=0": (0, False),
+            "fast paths, env_workers=1": (1, True), "reference path, env_workers=1": (1, False)}
         trainers = {name: make_trainer(args.n_envs, args.k, args.steps, w, f) for name, (w, f) in variants.items()}
         rows, ratios, cpu_ratios = [], [], []
         load = os.getloadavg()[0]
@@ -143,7 +143,7 @@ def main() -> None:
         in_process = [name for name in trainers if variants[name][0] == 0]
         print("collect + update over raw in CPU time of this process (in-process stepping only; less "
               "sensitive to other load): " + ", ".join(f"{name.split(',')[0]} {r:.2f}" for name, r in zip(in_process, cpu_rat)))
-        forwards = trainers["numpy forwards, env_workers=0"].forwards
+        forwards = trainers["fast paths, env_workers=0"].forwards
         print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
               f"router {forwards['router'] / forwards['steps']:.3f}")
         for trainer in trainers.values():

@@ -122,16 +122,18 @@ class GraphPPO:
         router_loss: ``f(probs, choices) -> scalar`` added to the router's loss on every minibatch
             (``probs`` the router's ``(N, K)`` distribution at the calls, ``choices`` the units
             chosen), e.g. route 2's usage-threshold penalty; None adds nothing.
-        numpy_forwards: Collection forwards conv nets in numpy (:mod:`synth.finetune.infer`, the
-            default; other architectures always use torch); False: torch forwards per unit, the
-            reference path (same samples up to float rounding, tests/finetune/test_infer.py).
+        fast_paths: The conv nets' fast paths (the default; other architectures have none):
+            collection forwards on numpy copies of the weights (:mod:`synth.finetune.infer`) and
+            update minibatches laid out channels-first in memory (:meth:`_minibatch`). False: the
+            reference path, torch forwards per unit and plain minibatches (the same samples and
+            parameters up to float rounding, tests/finetune/test_infer.py).
     """
 
     def __init__(self, router: RouterNet | None, specialists: Sequence[PolicyNet],
                  env_fn: Callable[[int], object], config: FinetuneConfig, horizon: int,
                  teacher_probs: Callable[[np.ndarray], np.ndarray] | None = None,
                  router_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
-                 numpy_forwards: bool = True):
+                 fast_paths: bool = True):
         self.router = router
         self.specialists = list(specialists)
         self.k = len(self.specialists)
@@ -186,9 +188,11 @@ class GraphPPO:
         self._unit_index = {f"s{i}": i for i in range(self.k)}
         #: numpy copies of the conv nets for collection's small forwards (None: torch forwards)
         self._fast_units = (NumpyConvNets(self.specialists, unit_heads)
-                            if numpy_forwards and NumpyConvNets.supports(self.specialists) else None)
+                            if fast_paths and NumpyConvNets.supports(self.specialists) else None)
         self._fast_router = (NumpyConvNets([router], router_heads)
-                             if numpy_forwards and router is not None and NumpyConvNets.supports([router]) else None)
+                             if fast_paths and router is not None and NumpyConvNets.supports([router]) else None)
+        self._conv_units = self._fast_units is not None
+        self._conv_router = fast_paths and router is not None and NumpyConvNets.supports([router])
         self._start_episodes()
 
     @property
@@ -410,15 +414,17 @@ class GraphPPO:
         for k in range(self.k):
             rows = need & (buf["units"] == k)
             if rows.any():
-                next_values[rows] = self.specialists[k].logits_and_value(torch.as_tensor(buf["next_obs"][rows]))[1].numpy()
+                next_values[rows] = self.specialists[k].logits_and_value(
+                    self._minibatch(buf["next_obs"][rows], self._conv_units))[1].numpy()
         return segment_gae(buf["rewards"], buf["values"], next_values, buf["terminated"].astype(np.float32),
                            ends, self.cfg.gamma, self.cfg.gae_lambda)
 
     @torch.no_grad()
     def _router_targets(self, calls: list[Call]) -> dict[str, np.ndarray]:
         """Log-probs, values, advantages and returns of the completed calls under the current router."""
-        logits, values = self.router.logits_and_value(torch.as_tensor(np.stack([c.obs for c in calls])))
-        next_values = self.router.logits_and_value(torch.as_tensor(np.stack([c.s_return for c in calls])))[1].numpy()
+        logits, values = self.router.logits_and_value(self._minibatch(np.stack([c.obs for c in calls]), self._conv_router))
+        next_values = self.router.logits_and_value(
+            self._minibatch(np.stack([c.s_return for c in calls]), self._conv_router))[1].numpy()
         choices = np.array([c.choice for c in calls])
         logp = torch.log_softmax(logits, -1).numpy()[np.arange(len(calls)), choices]
         values = values.numpy()
@@ -503,7 +509,7 @@ class GraphPPO:
         if not rows:
             return {"unit": np.zeros(0, np.int64)}
         obs = np.stack([r["obs"] for r in rows])
-        v_router = self.router.logits_and_value(torch.as_tensor(obs))[1].numpy()
+        v_router = self.router.logits_and_value(self._minibatch(obs, self._conv_router))[1].numpy()
         v_unit = np.array([r["value"] for r in rows], np.float32)
         return {"unit": np.array([r["unit"] for r in rows]), "obs": obs, "logp": np.array([r["logp"] for r in rows], np.float32),
                 "adv": (v_router - v_unit).astype(np.float32)}
@@ -541,7 +547,7 @@ class GraphPPO:
             order = self.rng.permutation(len(obs))
             for start in range(0, len(order), cfg.batch_size):
                 sel = order[start:start + cfg.batch_size]
-                h = net.encoder(torch.as_tensor(obs[sel]))
+                h = net.encoder(self._minibatch(obs[sel], self._conv_units))
                 logits = nn.functional.linear(h, net.pi.weight, net.pi.bias)
                 values = nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1)
                 old, norm_adv = torch.as_tensor(old_logp[sel]), normalise(torch.as_tensor(adv[sel]))
@@ -568,13 +574,25 @@ class GraphPPO:
                     stats.add(f"unit{k}/return_prob", t.return_prob)
                 stats.add("loss_units", loss.item())
 
+    @staticmethod
+    def _minibatch(obs: np.ndarray, conv: bool) -> torch.Tensor:
+        """A minibatch of observations as a net's input. For a conv net (``conv``) the same
+        ``(N, H, W, C)`` float tensor laid out channels-first in memory, so that the encoder's
+        permute to ``(N, C, H, W)`` is contiguous: oneDNN's convolutions, backward above all, run
+        ~20% faster on it (205 rows, bench/bench_finetune.py); the forward is the same, gradients
+        differ by float rounding (tests/finetune/test_infer.py)."""
+        x = torch.as_tensor(obs)
+        if conv:
+            x = x.float().permute(0, 3, 1, 2).contiguous().permute(0, 2, 3, 1)
+        return x
+
     def _router_epoch(self, route: dict, stats: _Stats) -> None:
         cfg = self.cfg
         order = self.rng.permutation(len(route["obs"]))
         for start in range(0, len(order), cfg.batch_size):
             idx = order[start:start + cfg.batch_size]
             choices = torch.as_tensor(route["choices"][idx])
-            logits, values = self.router.logits_and_value(torch.as_tensor(route["obs"][idx]))
+            logits, values = self.router.logits_and_value(self._minibatch(route["obs"][idx], self._conv_router))
             t = ppo_terms(logits, values, choices, torch.as_tensor(route["logp"][idx]),
                           normalise(torch.as_tensor(route["adv"][idx])), torch.as_tensor(route["returns"][idx]),
                           cfg.clip_range, cfg.vf_coef, cfg.ent_coef)

@@ -59,20 +59,20 @@ def test_other_architectures_keep_torch():
     assert not NumpyConvNets.supports([PolicyNet("nature", (4, 84, 84), 3)])
 
 
-def graph_ppo(numpy_forwards):
+def graph_ppo(fast_paths):
     torch.manual_seed(0)
     cfg = FinetuneConfig(total_timesteps=4 * 60, n_envs=4, n_steps=30, imitation_coef=0.0, batch_size=32, env_workers=0)
     units = [PolicyNet("cnn", SHAPE, 7) for _ in range(3)]
     return GraphPPO(RouterNet("cnn", SHAPE, 3), units, lambda i: make_teacher_env("MiniGrid-KeyCorridorS3R1-v0", 30),
-                    cfg, horizon=4, numpy_forwards=numpy_forwards)
+                    cfg, horizon=4, fast_paths=fast_paths)
 
 
 def test_numpy_and_torch_forwards_sample_the_same():
     """Two rollouts and updates at one seed: the same units, actions and calls with either forward path,
     log-probs and values equal to float rounding, and so the parameters after the updates."""
     runs = []
-    for numpy_forwards in (False, True):
-        tr = graph_ppo(numpy_forwards)
+    for fast_paths in (False, True):
+        tr = graph_ppo(fast_paths)
         bufs = []
         for _ in range(2):
             buf = tr.collect()

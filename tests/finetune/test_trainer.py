@@ -12,14 +12,14 @@ from synth.finetune.trainer import GraphPPO
 ENV, SHAPE = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3)
 
 
-def trainer(k=3, horizon=4, t_max=30, n_envs=3, n_steps=20, numpy_forwards=True, **cfg):
+def trainer(k=3, horizon=4, t_max=30, n_envs=3, n_steps=20, fast_paths=True, **cfg):
     torch.manual_seed(0)
     cfg.setdefault("env_workers", 0)
     config = FinetuneConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps,
                             imitation_coef=0.0, batch_size=32, **cfg)
     units = [PolicyNet("cnn", SHAPE, 7) for _ in range(k)]
     return GraphPPO(RouterNet("cnn", SHAPE, k), units, lambda i: make_teacher_env(ENV, t_max), config, horizon,
-                    numpy_forwards=numpy_forwards)
+                    fast_paths=fast_paths)
 
 
 def count_rows(net, method="logits_and_value"):
@@ -34,17 +34,17 @@ def count_rows(net, method="logits_and_value"):
     return rows
 
 
-@pytest.mark.parametrize("numpy_forwards", [False, True])
-def test_only_the_acting_unit_is_forwarded(numpy_forwards):
-    tr = trainer(k=3, numpy_forwards=numpy_forwards)
-    if numpy_forwards:  # the numpy copies count the rows each net's weights were applied to
+@pytest.mark.parametrize("fast_paths", [False, True])
+def test_only_the_acting_unit_is_forwarded(fast_paths):
+    tr = trainer(k=3, fast_paths=fast_paths)
+    if fast_paths:  # the numpy copies count the rows each net's weights were applied to
         rows = [[] for _ in range(3)]
         router_rows = []
     else:
         rows = [count_rows(net) for net in tr.specialists]
         router_rows = count_rows(tr.router, "forward")
     buf = tr.collect()
-    if numpy_forwards:
+    if fast_paths:
         rows = [[int(r)] for r in tr._fast_units.rows]
         router_rows = [int(tr._fast_router.rows[0])]
     steps = tr.cfg.n_envs * tr.cfg.n_steps
