@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.utils import obs_as_tensor
@@ -42,6 +43,17 @@ def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
                         env_kwargs={"env_id": env_id, "t_max": cfg.t_max})
 
 
+class ChannelsFirstRolloutBuffer(RolloutBuffer):
+    """SB3's rollout buffer whose minibatch observations ``(N, H, W, C)`` are laid out channels-first
+    in memory: the same tensor, strided so that :class:`PaperCNN`'s permute to ``(N, C, H, W)`` is
+    contiguous."""
+
+    def _get_samples(self, batch_inds, env=None):
+        samples = super()._get_samples(batch_inds, env)
+        obs = samples.observations
+        return samples._replace(observations=obs.permute(0, 3, 1, 2).contiguous().permute(0, 2, 3, 1))
+
+
 class TeacherPPO(PPO):
     """SB3's PPO with a lean rollout collection: the same samples, parameters and logs as SB3's PPO at
     a seed (tests/teacher/test_teacher_ppo.py), at less cost per vector step.
@@ -57,9 +69,21 @@ class TeacherPPO(PPO):
       one, gSDE, separate extractors) runs SB3's loop unchanged.
     * Adam's multi-tensor (``foreach``) step in the updates: the same arithmetic as the per-tensor
       loop SB3's default gets on CPU (identical parameters, tested), in fewer ops.
+    * ``channels_first`` (the default, the paper's CNN only): update minibatches laid out
+      channels-first in memory (:class:`ChannelsFirstRolloutBuffer`), so that the CNN's permute is
+      contiguous and oneDNN's convolutions run faster (256 rows, forward + backward: 8.4 -> 6.5 ms on
+      the loaded 2-core machine). The same arithmetic up to float rounding (not bit-identical to
+      SB3's PPO, which ``channels_first=False`` is).
     """
 
+    def __init__(self, *args, channels_first: bool = True, **kwargs):
+        self.channels_first = channels_first
+        super().__init__(*args, **kwargs)
+
     def _setup_model(self) -> None:
+        if (getattr(self, "channels_first", False) and self.rollout_buffer_class is None
+                and self.policy_kwargs.get("features_extractor_class") is PaperCNN):
+            self.rollout_buffer_class = ChannelsFirstRolloutBuffer
         super()._setup_model()
         optimizer = self.policy.optimizer
         if isinstance(optimizer, torch.optim.Adam):

@@ -11,19 +11,45 @@ from synth.teacher.core import policy_kwargs
 from synth.teacher.training import TeacherPPO
 
 
-def model(cls, architecture):
+def model(cls, architecture, **kwargs):
     # t_max 24: episodes are cut by the time limit inside the rollouts (SB3's timeout bootstrap)
     env = make_vec_env(make_teacher_env, n_envs=3, seed=0,
                        env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 24})
     return cls("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, ent_coef=0.01,
-               policy_kwargs=policy_kwargs(architecture), seed=0, device="cpu", verbose=0)
+               policy_kwargs=policy_kwargs(architecture), seed=0, device="cpu", verbose=0, **kwargs)
+
+
+def train_twice(cls, architecture, **kwargs):
+    m = model(cls, architecture, **kwargs)
+    buffers = []
+    for _ in range(2):  # two updates: the second collects with the once-updated policy
+        m.learn(3 * 64, reset_num_timesteps=False)
+        b = m.rollout_buffer
+        buffers.append([b.actions.copy(), b.log_probs.copy(), b.values.copy(), b.rewards.copy(), b.advantages.copy()])
+    params = [p.detach().clone() for p in m.policy.parameters()]
+    m.get_env().close()
+    return buffers, params, m
+
+
+def test_channels_first_minibatches_change_only_float_rounding():
+    """The CNN's minibatches laid out channels-first: the same tensors, so the same samples and
+    parameters to float rounding (bit-identical without the option, the test above)."""
+    (b_sb3, p_sb3, _), (b_ours, p_ours, m) = train_twice(PPO, "cnn"), train_twice(TeacherPPO, "cnn")
+    assert type(m.rollout_buffer).__name__ == "ChannelsFirstRolloutBuffer"
+    obs = m.rollout_buffer._get_samples(np.arange(8)).observations
+    assert obs.shape == (8, 7, 7, 3) and obs.permute(0, 3, 1, 2).is_contiguous()
+    np.testing.assert_array_equal(obs.numpy(), m.rollout_buffer.observations[np.arange(8)].reshape(8, 7, 7, 3))
+    np.testing.assert_array_equal(b_sb3[0][0], b_ours[0][0])  # the first rollout: before any update
+    for p, q in zip(p_sb3, p_ours):
+        torch.testing.assert_close(p, q, atol=1e-5, rtol=1e-4)
 
 
 @pytest.mark.parametrize("architecture", ["cnn", "mlp"])
 def test_teacher_ppo_trains_exactly_as_sb3_ppo(architecture):
+    """channels_first=False: bit-identical to SB3's PPO."""
     runs = []
     for cls in (PPO, TeacherPPO):
-        m = model(cls, architecture)
+        m = model(cls, architecture, **({"channels_first": False} if cls is TeacherPPO else {}))
         if cls is TeacherPPO:
             assert m._lean_applies()
         buffers = []
