@@ -5,15 +5,17 @@ Measures, on the same vectorised KeyCorridorS3R3 envs (T_max 200):
 * raw: the vector env stepped with random actions (what the env alone costs);
 * PPO variants: SB3 PPO with the paper's CNN, env steps/s over whole updates (rollout
   collection + optimisation), for SB3's defaults and for the teacher's defaults;
-* ``--compare``: the teacher's own PPO (:class:`synth.teacher.training.TeacherPPO`, oneDNN off
-  while collecting) against SB3's PPO on the same settings, each pair of PPO updates
-  interleaved with its raw chunk.
+* ``--compare``: the teacher's own PPO (:class:`synth.teacher.training.TeacherPPO`: lean
+  collection, foreach Adam; bit-identical to SB3), also with ``channels_first=True``
+  (channels-first minibatches, float-rounding-level changes), against SB3's PPO on the same
+  settings, each round's PPO updates interleaved with its raw chunk.
 
 Ratios are PPO steps/s over raw steps/s of the same vector env kind, measured in alternating
 pairs so that both see the same machine load. Wall-clock time to reach a given validation
 success is in the teacher runs' ``curve.csv`` (``wall_s``) and reports/teacher. Usage::
 
     python bench/bench_teacher.py [--reps 3] [--subproc] [--out reports/teacher/bench_teacher.txt]
+    python bench/bench_teacher.py --compare --only 'teacher default' --reps 5 --out reports/teacher/bench_teacher.txt
 """
 
 from __future__ import annotations
@@ -35,6 +37,12 @@ from synth.teacher.training import TeacherPPO
 from _provenance import tee_output  # bench/_provenance.py, beside this script
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
+#: ``--compare``: label -> (class, extra kwargs), each updated in turn after the raw chunk
+COMPARED = {
+    "SB3 PPO": (PPO, {}),
+    "TeacherPPO (default: lean collection, foreach Adam; bit-identical to SB3)": (TeacherPPO, {}),
+    "TeacherPPO, channels_first=True (float-rounding-level changes)": (TeacherPPO, {"channels_first": True}),
+}
 VARIANTS = {
     "sb3-defaults (10 ep, batch 64, ent 0)": dict(n_epochs=10, batch_size=64, ent_coef=0.0),
     "teacher default (4 ep, batch 256, ent 0.01)": dict(n_epochs=4, batch_size=256, ent_coef=0.01),
@@ -63,17 +71,17 @@ def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator, cpu: list |
 
 
 def compare(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048,
-            **kwargs) -> tuple[list[float], list[float], list[float], list[list[float]]]:
-    """Raw chunk, SB3 PPO update, TeacherPPO update, ``reps`` times in turn: (raws, sb3, teacher, and
-    the same three as steps per CPU second of this process, which other load disturbs less)."""
+            **kwargs) -> tuple[list[float], list[list[float]], list[list[float]]]:
+    """Raw chunk, then one update of each of :data:`COMPARED`, ``reps`` times in turn: (raws, the PPOs'
+    rates, and all of them as steps per CPU second of this process, which other load disturbs less)."""
     raw_env = vec(kind, n_envs)
     raw_env.reset()
     models = [cls("MlpPolicy", vec(kind, n_envs), n_steps=n_steps, policy_kwargs=policy_kwargs("cnn"), seed=0,
-                  device="cpu", verbose=0, **kwargs) for cls in (PPO, TeacherPPO)]
+                  device="cpu", verbose=0, **kwargs, **extra) for cls, extra in COMPARED.values()]
     for model in models:
         model.learn(n_steps * n_envs)  # warm-up update
     rng = np.random.default_rng(0)
-    raws, rates, cpu = [], [[], []], []
+    raws, rates, cpu = [], [[] for _ in models], []
     for _ in range(reps):
         cpu.append([])
         raws.append(raw_rate(raw_env, n_envs, raw_steps, rng, cpu[-1]))
@@ -85,7 +93,7 @@ def compare(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 20
     for model in models:
         model.get_env().close()
     raw_env.close()
-    return raws, rates[0], rates[1], cpu
+    return raws, rates, cpu
 
 
 def measure(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048, **kwargs) -> tuple[list[float], list[float]]:
@@ -136,15 +144,14 @@ def main() -> None:
                     continue
                 kwargs = {"n_envs": args.n_envs, **kwargs}
                 if args.compare:
-                    raws, sb3, ours, cpu = compare(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
+                    raws, rates, cpu = compare(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
                     cpu = np.array(cpu)
-                    for j, (label, ppos) in enumerate((("SB3 PPO", sb3), ("TeacherPPO", ours))):
+                    print(f"[{kind}] {name}: raw {np.median(raws):.0f} steps/s")
+                    for j, (label, ppos) in enumerate(zip(COMPARED, rates)):
                         ratio = float(np.median(np.array(ppos) / np.array(raws)))
-                        print(f"[{kind}] {name:<44} {label:<10} raw {np.median(raws):7.0f} steps/s  "
-                              f"PPO {np.median(ppos):7.0f} steps/s  ratio {ratio:.2f}  "
-                              f"(CPU-time ratio {float(np.median(cpu[:, 1 + j] / cpu[:, 0])):.2f})")
-                    print(f"TeacherPPO over SB3 PPO, per pair: {float(np.median(np.array(ours) / np.array(sb3))):.2f}x "
-                          f"(CPU time {float(np.median(cpu[:, 2] / cpu[:, 1])):.2f}x)")
+                        print(f"  {label:<78} PPO {np.median(ppos):6.0f} steps/s  ratio {ratio:.2f} of raw  "
+                              f"(CPU-time ratio {float(np.median(cpu[:, 1 + j] / cpu[:, 0])):.2f}), "
+                              f"{float(np.median(np.array(ppos) / np.array(rates[0]))):.2f}x SB3's per round")
                     continue
                 raws, ppos = measure(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
                 ratio = float(np.median(np.array(ppos) / np.array(raws)))

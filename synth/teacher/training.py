@@ -69,14 +69,16 @@ class TeacherPPO(PPO):
       one, gSDE, separate extractors) runs SB3's loop unchanged.
     * Adam's multi-tensor (``foreach``) step in the updates: the same arithmetic as the per-tensor
       loop SB3's default gets on CPU (identical parameters, tested), in fewer ops.
-    * ``channels_first`` (the default, the paper's CNN only): update minibatches laid out
+    * ``channels_first=True`` (off by default; the paper's CNN only): update minibatches laid out
       channels-first in memory (:class:`ChannelsFirstRolloutBuffer`), so that the CNN's permute is
       contiguous and oneDNN's convolutions run faster (256 rows, forward + backward: 8.4 -> 6.5 ms on
-      the loaded 2-core machine). The same arithmetic up to float rounding (not bit-identical to
-      SB3's PPO, which ``channels_first=False`` is).
+      the loaded 2-core machine). The same arithmetic up to float rounding, so no longer
+      bit-identical to SB3's PPO: a 40k-step quick-pipeline teacher then follows another trajectory
+      (validation 0.05/0.05/0.20/0.05/0.10 instead of 0.05/0.05/0.25/0.15/0.35), hence off by
+      default, where TeacherPPO trains exactly as SB3's PPO does.
     """
 
-    def __init__(self, *args, channels_first: bool = True, **kwargs):
+    def __init__(self, *args, channels_first: bool = False, **kwargs):
         self.channels_first = channels_first
         super().__init__(*args, **kwargs)
 

@@ -32,9 +32,9 @@ def train_twice(cls, architecture, **kwargs):
 
 
 def test_channels_first_minibatches_change_only_float_rounding():
-    """The CNN's minibatches laid out channels-first: the same tensors, so the same samples and
-    parameters to float rounding (bit-identical without the option, the test above)."""
-    (b_sb3, p_sb3, _), (b_ours, p_ours, m) = train_twice(PPO, "cnn"), train_twice(TeacherPPO, "cnn")
+    """channels_first=True: the CNN's minibatches laid out channels-first, the same tensors, so the
+    same first rollout and parameters to float rounding (bit-identical without it, the test below)."""
+    (b_sb3, p_sb3, _), (b_ours, p_ours, m) = train_twice(PPO, "cnn"), train_twice(TeacherPPO, "cnn", channels_first=True)
     assert type(m.rollout_buffer).__name__ == "ChannelsFirstRolloutBuffer"
     obs = m.rollout_buffer._get_samples(np.arange(8)).observations
     assert obs.shape == (8, 7, 7, 3) and obs.permute(0, 3, 1, 2).is_contiguous()
@@ -46,10 +46,10 @@ def test_channels_first_minibatches_change_only_float_rounding():
 
 @pytest.mark.parametrize("architecture", ["cnn", "mlp"])
 def test_teacher_ppo_trains_exactly_as_sb3_ppo(architecture):
-    """channels_first=False: bit-identical to SB3's PPO."""
+    """The default (channels_first=False): bit-identical to SB3's PPO."""
     runs = []
     for cls in (PPO, TeacherPPO):
-        m = model(cls, architecture, **({"channels_first": False} if cls is TeacherPPO else {}))
+        m = model(cls, architecture)
         if cls is TeacherPPO:
             assert m._lean_applies()
         buffers = []
