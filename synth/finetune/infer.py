@@ -11,7 +11,8 @@ claim of hard routing), and the same float32 arithmetic up to summation order (l
 ~1e-6 of torch's, checked in tests/finetune/test_infer.py).
 
 Nets of another architecture (MLP, the pixel ``nature`` CNN) are not supported
-(:meth:`NumpyConvNets.supports` is False) and keep the torch forward.
+(:meth:`NumpyConvNets.supports` is False) and keep the torch forward, as do nets watched by
+forward hooks (:meth:`NumpyConvNets.hooked`: a forward-pass counter must see the rows).
 """
 
 from __future__ import annotations
@@ -66,6 +67,15 @@ class NumpyConvNets:
             if round(side ** 0.5) ** 2 != side:  # square observations only (the fc's column order)
                 return False
         return True
+
+    def hooked(self) -> bool:
+        """True when a forward hook watches one of the nets or their modules (e.g. route 2's
+        ForwardCounter): the numpy forward would bypass it, so the caller forwards in torch."""
+        from torch.nn.modules import module as torch_module
+
+        if torch_module._global_forward_hooks or torch_module._global_forward_pre_hooks:
+            return True
+        return any(m._forward_hooks or m._forward_pre_hooks for net in self.nets for m in net.modules())
 
     def refresh(self) -> None:
         """Take the nets' current weights (call after every change of them, e.g. each update)."""

@@ -192,6 +192,7 @@ class GraphPPO:
         self._fast_router = (NumpyConvNets([router], router_heads)
                              if fast_paths and router is not None and NumpyConvNets.supports([router]) else None)
         self._conv_units = self._fast_units is not None
+        self._numpy_units = self._numpy_router = False  # set at each rollout (collect)
         self._conv_router = fast_paths and router is not None and NumpyConvNets.supports([router])
         self._start_episodes()
 
@@ -221,7 +222,7 @@ class GraphPPO:
     @torch.no_grad()
     def _forward_router(self, obs: np.ndarray) -> np.ndarray:
         self.forwards["router"] += len(obs)
-        if self._fast_router is not None:
+        if self._numpy_router:
             return self._fast_router(obs)[0].astype(np.float64)
         return self.router(torch.as_tensor(obs)).numpy().astype(np.float64)
 
@@ -236,7 +237,7 @@ class GraphPPO:
         known = known or {}
         fresh = np.ones(len(obs), bool)
         fresh[list(known)] = False
-        if self._fast_units is not None:  # every acting unit on its rows, in numpy
+        if self._numpy_units:  # every acting unit on its rows, in numpy
             rows = np.flatnonzero(fresh)
             if len(rows):
                 out, value = self._fast_units(obs[rows], units[rows])
@@ -328,8 +329,12 @@ class GraphPPO:
         """One rollout of ``n_steps`` per env; returns the step arrays and completed calls."""
         # oneDNN's set-up costs more than a tiny net's forward on a handful of rows (87 vs 217 us
         # per forward on 2 rows, bench/bench_finetune.py); minibatch updates keep it
-        for fast in (self._fast_units, self._fast_router):
-            if fast is not None:  # the nets as they are now (updated since the last rollout)
+        # the numpy copies as the nets are now (updated since the last rollout); nets watched by
+        # forward hooks (a forward-pass counter) are forwarded in torch, where the hooks see them
+        self._numpy_units, self._numpy_router = (fast is not None and not fast.hooked()
+                                                 for fast in (self._fast_units, self._fast_router))
+        for fast, used in ((self._fast_units, self._numpy_units), (self._fast_router, self._numpy_router)):
+            if used:
                 fast.refresh()
         previous = torch.backends.mkldnn.enabled
         torch.backends.mkldnn.enabled = False
@@ -547,9 +552,13 @@ class GraphPPO:
             order = self.rng.permutation(len(obs))
             for start in range(0, len(order), cfg.batch_size):
                 sel = order[start:start + cfg.batch_size]
-                h = net.encoder(self._minibatch(obs[sel], self._conv_units))
-                logits = nn.functional.linear(h, net.pi.weight, net.pi.bias)
-                values = nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1)
+                x = self._minibatch(obs[sel], self._conv_units)
+                if learned:  # the return head sits on the unit's features
+                    h = net.encoder(x)
+                    logits = nn.functional.linear(h, net.pi.weight, net.pi.bias)
+                    values = nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1)
+                else:  # any unit with logits_and_value (route 2's mixture too)
+                    logits, values = net.logits_and_value(x)
                 old, norm_adv = torch.as_tensor(old_logp[sel]), normalise(torch.as_tensor(adv[sel]))
                 if learned:
                     mask = torch.as_tensor(is_act[sel])

@@ -89,3 +89,18 @@ def test_numpy_and_torch_forwards_sample_the_same():
         assert [(c.env, c.choice, c.dt) for c in a["calls"]] == [(c.env, c.choice, c.dt) for c in b["calls"]]
     for p, q in zip(ref_params, fast_params):
         torch.testing.assert_close(p, q, atol=1e-4, rtol=1e-4)
+
+
+def test_nets_watched_by_forward_hooks_are_forwarded_in_torch():
+    """A forward-pass counter (route 2's ForwardCounter hooks the encoders) sees every acting row."""
+    tr = graph_ppo(True)
+    rows = []
+    handles = [net.encoder.register_forward_hook(lambda m, args, out: rows.append(len(args[0])))
+               for net in tr.specialists]
+    buf = tr.collect()
+    assert sum(rows) == buf["units"].size and tr._fast_units.rows.sum() == 0
+    for h in handles:
+        h.remove()
+    tr.collect()  # unwatched again: numpy
+    assert tr._fast_units.rows.sum() == buf["units"].size
+    tr.close()
