@@ -3,8 +3,10 @@
 Each sub-environment has its own :class:`~synth.graph.Session`, so commitment, forced
 returns and the router's call-level transitions come from the executor itself. Collection
 forwards only what acts: the router on the envs whose call is due (batched), and each unit
-on the envs it acts in (one batched forward per acting unit; an idle unit is not forwarded).
-The counters in :attr:`GraphPPO.forwards` count those rows.
+on the envs it acts in (an idle unit is not forwarded); for the conv nets these small forwards
+run on numpy copies of the weights, every row through its own unit's weights
+(:mod:`synth.finetune.infer`), else one torch forward per acting unit. The counters in
+:attr:`GraphPPO.forwards` count those rows.
 
 Updates (after every rollout of ``n_envs * n_steps`` steps), maths in :mod:`synth.finetune.core`:
 
@@ -42,6 +44,7 @@ from synth.finetune.core import (
     balance_loss, bernoulli_logp, call_gae, explained_variance, imitation_kl, joint_ppo_terms, normalise, ppo_terms,
     sample_categorical, segment_ends, segment_gae, usage_shares,
 )
+from synth.finetune.infer import NumpyConvNets, router_heads, unit_heads
 from synth.finetune.stepper import make_stepper
 from synth.errors import ConfigError
 from synth.graph import RETURN, Commitment, Delegate, Executor, PolicyGraph, Unit, two_level_graph
@@ -119,12 +122,18 @@ class GraphPPO:
         router_loss: ``f(probs, choices) -> scalar`` added to the router's loss on every minibatch
             (``probs`` the router's ``(N, K)`` distribution at the calls, ``choices`` the units
             chosen), e.g. route 2's usage-threshold penalty; None adds nothing.
+        fast_paths: The conv nets' fast paths (the default; other architectures have none):
+            collection forwards on numpy copies of the weights (:mod:`synth.finetune.infer`) and
+            update minibatches laid out channels-first in memory (:meth:`_minibatch`). False: the
+            reference path, torch forwards per unit and plain minibatches (the same samples and
+            parameters up to float rounding, tests/finetune/test_infer.py).
     """
 
     def __init__(self, router: RouterNet | None, specialists: Sequence[PolicyNet],
                  env_fn: Callable[[int], object], config: FinetuneConfig, horizon: int,
                  teacher_probs: Callable[[np.ndarray], np.ndarray] | None = None,
-                 router_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None):
+                 router_loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+                 fast_paths: bool = True):
         self.router = router
         self.specialists = list(specialists)
         self.k = len(self.specialists)
@@ -177,6 +186,14 @@ class GraphPPO:
         #: Rows forwarded during collection: ``unit`` (every unit together), ``router``, ``steps``.
         self.forwards = {"unit": 0, "router": 0, "steps": 0}
         self._unit_index = {f"s{i}": i for i in range(self.k)}
+        #: numpy copies of the conv nets for collection's small forwards (None: torch forwards)
+        self._fast_units = (NumpyConvNets(self.specialists, unit_heads)
+                            if fast_paths and NumpyConvNets.supports(self.specialists) else None)
+        self._fast_router = (NumpyConvNets([router], router_heads)
+                             if fast_paths and router is not None and NumpyConvNets.supports([router]) else None)
+        self._conv_units = self._fast_units is not None
+        self._numpy_units = self._numpy_router = False  # set at each rollout (collect)
+        self._conv_router = fast_paths and router is not None and NumpyConvNets.supports([router])
         self._start_episodes()
 
     @property
@@ -205,6 +222,8 @@ class GraphPPO:
     @torch.no_grad()
     def _forward_router(self, obs: np.ndarray) -> np.ndarray:
         self.forwards["router"] += len(obs)
+        if self._numpy_router:
+            return self._fast_router(obs)[0].astype(np.float64)
         return self.router(torch.as_tensor(obs)).numpy().astype(np.float64)
 
     @torch.no_grad()
@@ -216,15 +235,25 @@ class GraphPPO:
         decided to go on), not forwarded again."""
         logits, values = None, np.zeros(len(obs), np.float32)
         known = known or {}
-        for k in np.unique(units):
-            rows = np.flatnonzero((units == k) & ~np.isin(np.arange(len(obs)), list(known)))
-            if len(rows) == 0:
-                continue
-            out, value = self.specialists[k].logits_and_value(torch.as_tensor(obs[rows]))
-            if logits is None:
+        fresh = np.ones(len(obs), bool)
+        fresh[list(known)] = False
+        if self._numpy_units:  # every acting unit on its rows, in numpy
+            rows = np.flatnonzero(fresh)
+            if len(rows):
+                out, value = self._fast_units(obs[rows], units[rows])
                 logits = np.zeros((len(obs), out.shape[1]), np.float64)
-            logits[rows], values[rows] = out.numpy(), value.numpy()
-            self.forwards["unit"] += len(rows)
+                logits[rows], values[rows] = out, value[:, 0]
+                self.forwards["unit"] += len(rows)
+        else:
+            for k in np.unique(units):
+                rows = np.flatnonzero((units == k) & fresh)
+                if len(rows) == 0:
+                    continue
+                out, value = self.specialists[k].logits_and_value(torch.as_tensor(obs[rows]))
+                if logits is None:
+                    logits = np.zeros((len(obs), out.shape[1]), np.float64)
+                logits[rows], values[rows] = out.numpy(), value.numpy()
+                self.forwards["unit"] += len(rows)
         for row, (out, value) in known.items():
             if logits is None:
                 logits = np.zeros((len(obs), len(out)), np.float64)
@@ -300,6 +329,13 @@ class GraphPPO:
         """One rollout of ``n_steps`` per env; returns the step arrays and completed calls."""
         # oneDNN's set-up costs more than a tiny net's forward on a handful of rows (87 vs 217 us
         # per forward on 2 rows, bench/bench_finetune.py); minibatch updates keep it
+        # the numpy copies as the nets are now (updated since the last rollout); nets watched by
+        # forward hooks (a forward-pass counter) are forwarded in torch, where the hooks see them
+        self._numpy_units, self._numpy_router = (fast is not None and not fast.hooked()
+                                                 for fast in (self._fast_units, self._fast_router))
+        for fast, used in ((self._fast_units, self._numpy_units), (self._fast_router, self._numpy_router)):
+            if used:
+                fast.refresh()
         previous = torch.backends.mkldnn.enabled
         torch.backends.mkldnn.enabled = False
         try:
@@ -383,15 +419,17 @@ class GraphPPO:
         for k in range(self.k):
             rows = need & (buf["units"] == k)
             if rows.any():
-                next_values[rows] = self.specialists[k].logits_and_value(torch.as_tensor(buf["next_obs"][rows]))[1].numpy()
+                next_values[rows] = self.specialists[k].logits_and_value(
+                    self._minibatch(buf["next_obs"][rows], self._conv_units))[1].numpy()
         return segment_gae(buf["rewards"], buf["values"], next_values, buf["terminated"].astype(np.float32),
                            ends, self.cfg.gamma, self.cfg.gae_lambda)
 
     @torch.no_grad()
     def _router_targets(self, calls: list[Call]) -> dict[str, np.ndarray]:
         """Log-probs, values, advantages and returns of the completed calls under the current router."""
-        logits, values = self.router.logits_and_value(torch.as_tensor(np.stack([c.obs for c in calls])))
-        next_values = self.router.logits_and_value(torch.as_tensor(np.stack([c.s_return for c in calls])))[1].numpy()
+        logits, values = self.router.logits_and_value(self._minibatch(np.stack([c.obs for c in calls]), self._conv_router))
+        next_values = self.router.logits_and_value(
+            self._minibatch(np.stack([c.s_return for c in calls]), self._conv_router))[1].numpy()
         choices = np.array([c.choice for c in calls])
         logp = torch.log_softmax(logits, -1).numpy()[np.arange(len(calls)), choices]
         values = values.numpy()
@@ -476,81 +514,86 @@ class GraphPPO:
         if not rows:
             return {"unit": np.zeros(0, np.int64)}
         obs = np.stack([r["obs"] for r in rows])
-        v_router = self.router.logits_and_value(torch.as_tensor(obs))[1].numpy()
+        v_router = self.router.logits_and_value(self._minibatch(obs, self._conv_router))[1].numpy()
         v_unit = np.array([r["value"] for r in rows], np.float32)
         return {"unit": np.array([r["unit"] for r in rows]), "obs": obs, "logp": np.array([r["logp"] for r in rows], np.float32),
                 "adv": (v_router - v_unit).astype(np.float32)}
 
     def _unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
-        """One PPO epoch of every unit over its own buffer (the steps it acted), in minibatches."""
-        if self.learned_returns:
-            return self._unit_epoch_returns(steps, stats, stopped)
+        """One PPO epoch of every unit over its own buffer, in minibatches: the steps it acted and,
+        with learned returns, its return rows (``log beta``, no action, no value target). With
+        learned returns an acting step's log-prob is the action's plus ``log(1 - beta)`` where the
+        unit's head decided to go on, and the entropy the action's plus the head's Bernoulli entropy
+        where it decided (:func:`~synth.finetune.core.joint_ppo_terms`); without, plain
+        :func:`~synth.finetune.core.ppo_terms`."""
         cfg = self.cfg
-        for k, net in enumerate(self.specialists):
-            rows = np.flatnonzero(steps["units"] == k)
-            if len(rows) == 0 or f"unit{k}" in stopped:
-                continue
-            order = self.rng.permutation(rows)
-            for start in range(0, len(order), cfg.batch_size):
-                sel = order[start:start + cfg.batch_size]
-                logits, values = net.logits_and_value(torch.as_tensor(steps["obs"][sel]))
-                t = ppo_terms(logits, values, torch.as_tensor(steps["actions"][sel]), torch.as_tensor(steps["logp"][sel]),
-                              normalise(torch.as_tensor(steps["adv"][sel])), torch.as_tensor(steps["returns"][sel]),
-                              cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
-                loss = t.loss
-                if steps["teacher"] is not None:
-                    kl = imitation_kl(torch.as_tensor(steps["teacher"][sel], dtype=torch.float32), t.logp_all)
-                    loss = loss + cfg.imitation_coef * kl
-                    stats.add(f"unit{k}/imitation_kl", kl.item())
-                    stats.add("imitation_kl", kl.item())
-                self._step(loss, [net], [self.optimizers[k]])
-                stats.add_terms(f"unit{k}", t)
-                stats.add("loss_units", loss.item())
-
-    def _unit_epoch_returns(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
-        """:meth:`_unit_epoch` with learned returns: a unit's buffer is its acting steps (the action's
-        log-prob, plus ``log(1 - beta)`` where its head decided to go on) and its return rows
-        (``log beta``, no action, no value target); the entropy is the action's plus the head's
-        Bernoulli entropy where it decided."""
-        cfg = self.cfg
-        ret = steps["return_rows"]
+        learned = self.learned_returns
+        ret = steps["return_rows"] if learned else None
         for k, net in enumerate(self.specialists):
             act_rows = np.flatnonzero(steps["units"] == k)
-            ret_rows = np.flatnonzero(ret["unit"] == k)
+            ret_rows = np.flatnonzero(ret["unit"] == k) if learned else act_rows[:0]
             if len(act_rows) + len(ret_rows) == 0 or f"unit{k}" in stopped:
                 continue
-            n_act = len(act_rows)
-            obs = np.concatenate([steps["obs"][act_rows]] + ([ret["obs"][ret_rows]] if len(ret_rows) else []))
-            actions = np.concatenate([steps["actions"][act_rows], np.zeros(len(ret_rows), np.int64)])
-            old_logp = np.concatenate([steps["logp"][act_rows]] + ([ret["logp"][ret_rows]] if len(ret_rows) else []))
-            adv = np.concatenate([steps["adv"][act_rows]] + ([ret["adv"][ret_rows]] if len(ret_rows) else []))
-            returns = np.concatenate([steps["returns"][act_rows], np.zeros(len(ret_rows), np.float32)])
-            is_act = np.arange(len(obs)) < n_act
-            decided = np.concatenate([steps["decided"][act_rows], np.ones(len(ret_rows), bool)])
+
+            def rows(name: str, fill=None, act_rows=act_rows, ret_rows=ret_rows) -> np.ndarray:
+                """``steps[name]`` of the unit's acting rows, then its return rows (``ret[name]``, or
+                ``fill`` where a return row has none)."""
+                parts = [steps[name][act_rows]]
+                if len(ret_rows):
+                    parts.append(ret[name][ret_rows] if fill is None else np.full(len(ret_rows), fill, parts[0].dtype))
+                return np.concatenate(parts)
+
+            obs, actions, old_logp = rows("obs"), rows("actions", 0), rows("logp")
+            adv, returns = rows("adv"), rows("returns", 0)
             teacher = steps["teacher"][act_rows] if steps["teacher"] is not None else None
+            if learned:
+                is_act = np.arange(len(obs)) < len(act_rows)
+                decided = np.concatenate([steps["decided"][act_rows], np.ones(len(ret_rows), bool)])
             order = self.rng.permutation(len(obs))
             for start in range(0, len(order), cfg.batch_size):
                 sel = order[start:start + cfg.batch_size]
-                h = net.encoder(torch.as_tensor(obs[sel]))
-                logits = nn.functional.linear(h, net.pi.weight, net.pi.bias)
-                values = nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1)
-                ret_logit = self.return_heads[k](h).squeeze(-1)
-                mask = torch.as_tensor(is_act[sel])
-                t = joint_ppo_terms(logits, values, ret_logit, torch.as_tensor(actions[sel]), mask,
-                                    torch.as_tensor(decided[sel]), torch.as_tensor(old_logp[sel]),
-                                    normalise(torch.as_tensor(adv[sel])), torch.as_tensor(returns[sel]),
-                                    cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+                x = self._minibatch(obs[sel], self._conv_units)
+                if learned:  # the return head sits on the unit's features
+                    h = net.encoder(x)
+                    logits = nn.functional.linear(h, net.pi.weight, net.pi.bias)
+                    values = nn.functional.linear(h, net.v.weight, net.v.bias).squeeze(-1)
+                else:  # any unit with logits_and_value (route 2's mixture too)
+                    logits, values = net.logits_and_value(x)
+                old, norm_adv = torch.as_tensor(old_logp[sel]), normalise(torch.as_tensor(adv[sel]))
+                if learned:
+                    mask = torch.as_tensor(is_act[sel])
+                    t = joint_ppo_terms(logits, values, self.return_heads[k](h).squeeze(-1),
+                                        torch.as_tensor(actions[sel]), mask, torch.as_tensor(decided[sel]), old,
+                                        norm_adv, torch.as_tensor(returns[sel]), cfg.clip_range, cfg.vf_coef,
+                                        cfg.ent_coef)
+                    acting, logp_acting = sel[is_act[sel]], t.logp_all[mask]
+                else:
+                    t = ppo_terms(logits, values, torch.as_tensor(actions[sel]), old, norm_adv,
+                                  torch.as_tensor(returns[sel]), cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+                    acting, logp_acting = sel, t.logp_all
                 loss = t.loss
-                if teacher is not None and mask.any():
-                    acting = sel[is_act[sel]]
-                    kl = imitation_kl(torch.as_tensor(teacher[acting], dtype=torch.float32), t.logp_all[mask])
+                if teacher is not None and len(acting):
+                    kl = imitation_kl(torch.as_tensor(teacher[acting], dtype=torch.float32), logp_acting)
                     loss = loss + cfg.imitation_coef * kl
                     stats.add(f"unit{k}/imitation_kl", kl.item())
                     stats.add("imitation_kl", kl.item())
-                self._step(loss, [net, self.return_heads[k]], [self.optimizers[k]])
+                self._step(loss, [net, self.return_heads[k]] if learned else [net], [self.optimizers[k]])
                 stats.add_terms(f"unit{k}", t)
-                stats.add(f"unit{k}/return_prob", t.return_prob)
+                if learned:
+                    stats.add(f"unit{k}/return_prob", t.return_prob)
                 stats.add("loss_units", loss.item())
+
+    @staticmethod
+    def _minibatch(obs: np.ndarray, conv: bool) -> torch.Tensor:
+        """A minibatch of observations as a net's input. For a conv net (``conv``) the same
+        ``(N, H, W, C)`` float tensor laid out channels-first in memory, so that the encoder's
+        permute to ``(N, C, H, W)`` is contiguous: oneDNN's convolutions, backward above all, run
+        ~20% faster on it (205 rows, bench/bench_finetune.py); the forward is the same, gradients
+        differ by float rounding (tests/finetune/test_infer.py)."""
+        x = torch.as_tensor(obs)
+        if conv:
+            x = x.float().permute(0, 3, 1, 2).contiguous().permute(0, 2, 3, 1)
+        return x
 
     def _router_epoch(self, route: dict, stats: _Stats) -> None:
         cfg = self.cfg
@@ -558,7 +601,7 @@ class GraphPPO:
         for start in range(0, len(order), cfg.batch_size):
             idx = order[start:start + cfg.batch_size]
             choices = torch.as_tensor(route["choices"][idx])
-            logits, values = self.router.logits_and_value(torch.as_tensor(route["obs"][idx]))
+            logits, values = self.router.logits_and_value(self._minibatch(route["obs"][idx], self._conv_router))
             t = ppo_terms(logits, values, choices, torch.as_tensor(route["logp"][idx]),
                           normalise(torch.as_tensor(route["adv"][idx])), torch.as_tensor(route["returns"][idx]),
                           cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
