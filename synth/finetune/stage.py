@@ -17,6 +17,7 @@ from synth.finetune.report import evaluation_section
 from synth.finetune.trainer import GraphPPO
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
+from synth.routing.rollout import hard_graph, load_return_heads
 from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
@@ -45,8 +46,6 @@ def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon:
     """The executable graph of a student: router + K specialists (with their return heads, bounded
     ``(k_min, horizon)``, where it was fine-tuned with learned returns), or a single unit."""
     if router is not None:
-        from synth.routing.rollout import hard_graph
-
         return hard_graph(router, specialists, horizon, greedy, seed, return_heads, k_min)
     rng = np.random.default_rng(seed)
     unit = TorchUnit(specialists[0], greedy=greedy, preprocess=lambda o: torch.as_tensor(np.asarray(o)), rng=rng)
@@ -57,7 +56,6 @@ def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon:
        headline="success_rate_last", resumable=True)
 def finetune(ctx: StageContext) -> dict:
     """PPO on the whole graph: router on call-level transitions, specialists on unit-local steps."""
-
     cfg: FinetuneConfig = ctx.config
     torch.set_num_threads(cfg.torch_threads)
     router, specialists, meta = load_student(ctx.inputs["student"])
@@ -142,11 +140,8 @@ def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:
 @stage("evaluate", config=EvaluateConfig, inputs=("student", "teacher"), version="1", headline="success_rate")
 def evaluate(ctx: StageContext) -> dict:
     """Run the student graph for N episodes in the teacher's reference mode and measure its traces."""
-
     cfg: EvaluateConfig = ctx.config
     torch.set_num_threads(1)
-    from synth.routing.rollout import load_return_heads
-
     router, specialists, meta = load_student(ctx.inputs["student"])
     heads = load_return_heads(ctx.inputs["student"], specialists, meta)  # None unless k_min < horizon
     mode = meta["reference_mode"] if cfg.mode == "reference" else cfg.mode
@@ -179,7 +174,6 @@ def evaluate(ctx: StageContext) -> dict:
 
 def _episodes(ctx: StageContext, graph: PolicyGraph, meta: dict, base: int, n: int, desc: str) -> list:
     """``n`` episodes of ``graph`` on the student's env, episode i seeded ``base + i``."""
-
     env = make_teacher_env(meta["env_id"], meta["t_max"])
     executor = Executor(graph, record_buffers=False)
     episodes = [executor.run_episode(env, seed=base + i) for i in ctx.progress(range(n), desc=desc, unit="ep")]
@@ -193,7 +187,6 @@ def _call_trace_strip(ctx, graph, meta, base, cfg, episodes) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
 
     pick = next((i for i, e in enumerate(episodes) if e.success), 0)
     env = make_teacher_env(meta["env_id"], meta["t_max"])
