@@ -1,24 +1,31 @@
 description: >-
   Route 1 (teacher-guided synthesis, Section 5.6) on BrowserEnv, beyond the chapter (which names it as an open
-  challenge): form filling at level 1 (one text field, no autofocus, 2 tokens, cursor near the field, 40 steps), zoomed
-  96x96 RGB frames in [0, 1], relative primitives. A neural teacher (behaviour cloning of the scripted agent into the
-  chapter's pixel CNN, then PPO), rollouts with every state's labels read from BrowserEnv's info, action-conditioned
-  saliency on the zoomed frames, regimes (saliency features, K by silhouette) with a random decomposition of the same K,
-  regime descriptors and form-phase alignment from info, distillation (specialists + router, H=10) and a
-  parameter-matched monolithic student, PPO fine-tuning, evaluation: a Table 5.4 analogue.
-  REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps at tens of steps a second at best, far fewer at this machine's load): 30 scripted demonstrations,
-  1,024 PPO steps for the teacher (evaluated over 10 episodes per mode), 500 rollout frames, 512 fine-tuning steps per student (2 envs x 128 steps per
-  update, 2 updates), 10 sampled evaluation episodes, one seed. The chapter's fine-tuning budget (1M steps, Table 5.2) is
-  --set 'finetune*.total_timesteps=1000000' away; the teacher's --set teacher.ppo_timesteps=N.
+  challenge): form filling at level 1 with the hint (one text field, no autofocus, 2 tokens, cursor near the field,
+  40 steps; the field shows its target token as a centred placeholder, so the 96 x 96 fovea sees what to type once
+  the cursor is at the field: without it the token is only in the instruction above the form, outside the crop, and a
+  pixel policy can at best guess one of the two tokens), zoomed 96x96 RGB frames in [0, 1], relative primitives. A
+  neural teacher: behaviour cloning of the form expert (privileged, acts from any state) into the chapter's pixel CNN,
+  then DAgger (the learner acts, the expert labels every state it visits, cloning goes on over the aggregated frames),
+  rollouts with every state's labels read from BrowserEnv's info, action-conditioned saliency on the zoomed frames,
+  regimes (saliency features, K by silhouette) with a random decomposition of the same K, regime descriptors and
+  form-phase alignment from info, distillation (specialists + router, H=10) and a parameter-matched monolithic
+  student, PPO fine-tuning, evaluation over 50 sampled episodes: a Table 5.4 analogue.
+  REDUCED BUDGET for 2 shared CPU cores: 30 expert demonstrations, 4 DAgger iterations of 20 learner episodes, no PPO
+  for the teacher, 500 rollout frames, 512 fine-tuning steps per student (2 envs x 128 steps per update, 2 updates),
+  one seed. The chapter's fine-tuning budget (1M steps, Table 5.2) is --set 'finetune*.total_timesteps=1000000'
+  away; PPO for the teacher --set teacher.ppo_timesteps=N.
 seed: 0
 stages:
   teacher:
     stage: browser_teacher
-    env_id: synth/BrowserEnv-Form-L1-Frames-v0
+    env_id: synth/BrowserEnv-Form-L1-Hint-Frames-v0
     demo_episodes: 30
     bc_epochs: 30
-    ppo_timesteps: 1024
-    eval_episodes: 10
+    dagger_iterations: 4
+    dagger_episodes: 20
+    dagger_epochs: 10
+    ppo_timesteps: 0
+    eval_episodes: 50
   rollouts:
     stage: browser_rollouts
     frames: 500
@@ -68,35 +75,19 @@ stages:
   evaluate_graph: &ev
     stage: evaluate
     inputs: {student: finetune}
-    episodes: 10
+    episodes: 50
     mode: sampled
     strip_frames: 0
   evaluate_random: {<<: *ev, inputs: {student: finetune_random}}
   evaluate_monolithic: {<<: *ev, inputs: {student: finetune_mono}}
   evaluate_distilled: {<<: *ev, inputs: {student: distill}}
 report:
-  notes:
-    - >-
-      Read plainly: the teacher is not competent at this budget. Cloning the scripted agent reaches a high
-      per-step accuracy on its own frames but the cloned policy does not finish episodes (compounding errors off
-      the demonstrated states, and the token to type is shown in the instruction, outside the 96 x 96 fovea);
-      the PPO steps after it leave it at about the random agent's level (hardrouting-browser's `agents_l1`).
-      Everything downstream inherits that teacher, so the Table 5.4 rows compare students of a weak teacher at
-      one seed and a few hundred fine-tuning steps; their differences are within what 10 sampled episodes can
-      resolve.
-    - >-
-      Do the regimes line up with the form's phases? Only weakly: the saliency regimes carry more phase
-      information than the same labels shuffled over the states and than the random decomposition, but no
-      regime is one phase (purity stays near the largest phase's own share). The clearest regime is the one whose
-      states all have the cursor over the submit button with the text field focused (its dominant actions are
-      nudges and the click): a "submit" regime by what the cursor is over, split across the type and to-submit
-      phases.
   labels:
     evaluate_graph: Saliency graph, fine-tuned
     evaluate_random: Random decomposition (same K), fine-tuned
     evaluate_monolithic: Monolithic (parameter-matched), fine-tuned
     evaluate_distilled: Saliency graph, distilled only
   tables:
-    "BrowserEnv-Form-L1 (Table 5.4 analogue)":
+    "BrowserEnv-Form-L1-Hint (Table 5.4 analogue)":
       teacher: teacher
       rows: [evaluate_graph, evaluate_random, evaluate_monolithic, evaluate_distilled]

@@ -9,6 +9,9 @@ labels of the routing and synthesis studies are read from its ``info``).
 
 * ``synth/BrowserEnv-Form-L{0..4}-Frames-v0``: the form task at levels 0 to 4, zoomed 96 x 96,
   ``Box(0, 1, (3, 96, 96), float32)``, relative actions.
+* ``synth/BrowserEnv-Form-L{0..4}-Hint-Frames-v0``: the same with ``form_hint=True``: each text field
+  shows its target value as a centred placeholder, so the fovea sees what to type once the cursor is
+  at the field (without it the value is only in the instruction, outside the 96 x 96 crop).
 """
 
 from __future__ import annotations
@@ -41,14 +44,15 @@ def make_form_frames(level: int = 0, **kwargs) -> gym.Env:
 
 
 def register_browser_frames_envs() -> list[str]:
-    """Register ``synth/BrowserEnv-Form-L{level}-Frames-v0`` (idempotent); returns the ids."""
+    """Register ``synth/BrowserEnv-Form-L{level}[-Hint]-Frames-v0`` (idempotent); returns the ids."""
     ids = []
     for level in range(FORM_LEVELS):
-        env_id = f"synth/BrowserEnv-Form-L{level}-Frames-v0"
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="synth.envs.browser_frames:make_form_frames",
-                         kwargs={"level": level}, nondeterministic=True)
-        ids.append(env_id)
+        for suffix, extra in (("", {}), ("-Hint", {"form_hint": True})):
+            env_id = f"synth/BrowserEnv-Form-L{level}{suffix}-Frames-v0"
+            if env_id not in gym.registry:
+                gym.register(id=env_id, entry_point="synth.envs.browser_frames:make_form_frames",
+                             kwargs={"level": level, **extra}, nondeterministic=True)
+            ids.append(env_id)
     return ids
 
 

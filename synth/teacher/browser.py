@@ -1,7 +1,9 @@
 """A neural teacher on BrowserEnv and its rollouts (route 1 on BrowserEnv, beyond the chapter).
 
-`browser_teacher` clones the scripted agent (privileged: it reads element positions from the page, then
-acts with the ordinary actions) into the chapter's pixel CNN on the zoomed frames, refines it with PPO
+`browser_teacher` clones the form expert (:class:`~synth.envs.browser.agents.FormExpert`, privileged: it
+reads the page, then acts with the ordinary actions, from any state) into the chapter's pixel CNN on the
+zoomed frames, runs DAgger (the learner acts, the expert labels the states it visits, cloning goes on
+over the aggregated frames: the cure for compounding errors off the demonstrated states), refines it with PPO
 (the shared trainer, :class:`~synth.finetune.trainer.GraphPPO`, as a one-unit graph) and evaluates it
 greedy and sampled. It writes ``student.pt`` / ``student.json`` (a monolithic student, so the synthesis
 stages read it as they read any network) and the metrics the Table 5.4 analogue's teacher row reads.
@@ -31,40 +33,77 @@ from synth.teacher.browser_config import BrowserRolloutsConfig, BrowserTeacherCo
 from synth.teacher.core import EVALUATION_SEED, HELD_OUT_SEED
 
 DEMO_SEED = 4_000_000
+DAGGER_SEED = 4_500_000
 #: Codes of the categorical labels stored in ``rollouts.npz``.
 CURSOR_OVER = ("none", "field", "submit")
 FOCUS = ("none", "text", "checkbox", "select")
 
 
 def _demos(env: LabelledStates, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """(frames, actions) of the scripted agent's episodes and its success rate."""
-    from synth.envs.browser.agents import ScriptedAgent, run_episode
+    """(frames as uint8, actions) of the expert's own episodes and its success rate."""
+    from synth.envs.browser.agents import FormExpert, run_episode
 
-    agent, frames, actions, ok = ScriptedAgent(env), [], [], []
+    agent, frames, actions, ok = FormExpert(env), [], [], []
     for i in range(episodes):
         obs_ep, act_ep = [], []
         r = run_episode(env, agent, seed=DEMO_SEED + seed * 10_000 + i,
-                        on_step=lambda o, info, a, rew: (obs_ep.append(np.asarray(o)), act_ep.append(a)))
+                        on_step=lambda o, info, a, rew: (obs_ep.append(_to_uint8(o)), act_ep.append(a)))
         frames += obs_ep[:-1]
         actions += [int(a) for a in act_ep[1:]]
         ok.append(r["success"])
-    return np.stack(frames).astype(np.float32), np.asarray(actions, np.int64), float(np.mean(ok))
+    return np.stack(frames), np.asarray(actions, np.int64), float(np.mean(ok))
+
+
+def _to_uint8(obs) -> np.ndarray:
+    """A [0, 1] float frame (BrowserEnv's uint8 pixels / 255) back to its uint8 pixels, exactly."""
+    return np.rint(np.asarray(obs, np.float32) * 255).astype(np.uint8)
+
+
+@torch.no_grad()
+def dagger_rollouts(net: PolicyNet, env: LabelledStates, episodes: int, greedy: bool, seed: int):
+    """DAgger's data: the learner ``net`` acts (greedy or sampled), the form expert labels every state it
+    visits with its own action. Returns (frames as uint8, expert actions, learner success rate, share of
+    steps where the learner's action was the expert's)."""
+    from synth.envs.browser.agents import FormExpert
+
+    expert, rng = FormExpert(env), np.random.default_rng(seed)
+    frames, labels, agree, ok = [], [], [], []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed + i)
+        done = False
+        while not done:
+            label = int(expert.act(obs, info))
+            probs = torch.softmax(net(torch.as_tensor(np.asarray(obs))[None]), -1)[0].numpy().astype(np.float64)
+            action = int(probs.argmax()) if greedy else int(rng.choice(len(probs), p=probs / probs.sum()))
+            frames.append(_to_uint8(obs))
+            labels.append(label)
+            agree.append(action == label)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        ok.append(bool(info.get("is_success", False)))
+    return np.stack(frames), np.asarray(labels, np.int64), float(np.mean(ok)), float(np.mean(agree))
 
 
 def behaviour_clone(net: PolicyNet, obs: np.ndarray, actions: np.ndarray, epochs: int, batch_size: int,
                     lr: float, seed: int) -> float:
-    """Cross-entropy of ``net``'s action logits on (obs, action) pairs; returns the final training accuracy."""
+    """Cross-entropy of ``net``'s action logits on (obs, action) pairs; returns the final training accuracy.
+    uint8 frames are scaled to [0, 1] a minibatch at a time (the aggregated DAgger data stays small)."""
     gen = torch.Generator().manual_seed(seed)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     x, y = torch.as_tensor(obs), torch.as_tensor(actions)
+
+    def frames(idx):
+        return x[idx].float() / 255 if x.dtype == torch.uint8 else x[idx]
+
     for _ in range(epochs):
         for idx in torch.randperm(len(x), generator=gen).split(batch_size):
-            loss = F.cross_entropy(net(x[idx]), y[idx])
+            loss = F.cross_entropy(net(frames(idx)), y[idx])
             opt.zero_grad()
             loss.backward()
             opt.step()
     with torch.no_grad():
-        return float((net(x).argmax(-1) == y).float().mean())
+        hits = sum(int((net(frames(idx)).argmax(-1) == y[idx]).sum()) for idx in torch.arange(len(x)).split(256))
+    return hits / len(x)
 
 
 @torch.no_grad()
@@ -96,7 +135,7 @@ def policy_episodes(net: PolicyNet, env: gym.Env, episodes: int, greedy: bool, s
 
 @stage("browser_teacher", config=BrowserTeacherConfig, inputs=(), version="1", headline="success_sampled")
 def browser_teacher(ctx: StageContext) -> dict:
-    """Clone the scripted agent into the chapter's pixel CNN, refine with PPO, evaluate greedy and sampled."""
+    """Clone the form expert into the chapter's pixel CNN, DAgger, refine with PPO, evaluate greedy and sampled."""
     cfg: BrowserTeacherConfig = ctx.config
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
@@ -108,6 +147,26 @@ def browser_teacher(ctx: StageContext) -> dict:
     n_actions = int(env.action_space.n)
     net = PolicyNet(cfg.architecture, tuple(obs.shape[1:]), n_actions)
     bc_accuracy = behaviour_clone(net, obs, actions, cfg.bc_epochs, cfg.bc_batch_size, cfg.bc_learning_rate, cfg.seed)
+    demo_frames = int(len(obs))
+    dagger = []
+    if cfg.dagger_iterations:
+        env = LabelledStates(gym.make(cfg.env_id))
+        try:
+            for it in range(1, cfg.dagger_iterations + 1):
+                new_obs, new_act, learner_success, agreement = dagger_rollouts(
+                    net, env, cfg.dagger_episodes, cfg.reference_mode == "greedy",
+                    DAGGER_SEED + cfg.seed * 100_000 + it * 1_000)
+                obs, actions = np.concatenate([obs, new_obs]), np.concatenate([actions, new_act])
+                acc = behaviour_clone(net, obs, actions, cfg.dagger_epochs, cfg.bc_batch_size, cfg.bc_learning_rate,
+                                      cfg.seed + it)
+                dagger.append({"iteration": it, "learner_success": learner_success, "expert_agreement": agreement,
+                               "new_frames": int(len(new_obs)), "frames": int(len(obs)), "train_accuracy": acc})
+                ctx.log.info(f"DAgger iteration {it}: learner success {learner_success:.0%} over {cfg.dagger_episodes} "
+                        f"episodes, agreement with the expert {agreement:.2f}, {len(obs)} frames, "
+                        f"train accuracy {acc:.3f}")
+        finally:
+            env.close()
+    pd.DataFrame(dagger).to_csv(ctx.out / "dagger.csv", index=False)
     bc_eval, _ = _evaluate(net, cfg, cfg.reference_mode == "greedy", HELD_OUT_SEED + 500_000 + cfg.seed * 10_000)
     curve = []
     if cfg.ppo_timesteps:
@@ -133,7 +192,9 @@ def browser_teacher(ctx: StageContext) -> dict:
             "reference_mode": cfg.reference_mode}
     save_student(ctx.out, None, [net], meta)
     metrics = {"env_id": cfg.env_id, "t_max": None, "reference_mode": cfg.reference_mode,
-               "demo_frames": int(len(obs)), "demo_success": demo_success, "bc_accuracy": bc_accuracy,
+               "demo_frames": demo_frames, "demo_success": demo_success, "bc_accuracy": bc_accuracy,
+               "dagger_iterations": cfg.dagger_iterations, "dagger_episodes": cfg.dagger_episodes,
+               "dagger": dagger, "labelled_frames": int(len(obs)),
                "bc_success_reference": bc_eval["success"], "ppo_timesteps": cfg.ppo_timesteps,
                "total_timesteps": int(len(obs)) + cfg.ppo_timesteps, "eval_episodes": cfg.eval_episodes}
     evaluation = {}
@@ -207,8 +268,9 @@ def browser_rollouts(ctx: StageContext) -> dict:
 @summary("browser_teacher")
 def describe_teacher(run: Run) -> str:
     m = run.metrics
-    return (f"teacher on {m['env_id']}: {m['demo_frames']} cloned frames (scripted success {m['demo_success']:.0%}, "
-            f"BC accuracy {m['bc_accuracy']:.2f}), {m['ppo_timesteps']} PPO steps; success greedy "
+    return (f"teacher on {m['env_id']}: {m['demo_frames']} cloned frames (expert success {m['demo_success']:.0%}, "
+            f"BC accuracy {m['bc_accuracy']:.2f}), {m.get('dagger_iterations', 0)} DAgger iterations, "
+            f"{m['ppo_timesteps']} PPO steps; success greedy "
             f"{m['success_greedy']:.1%}, sampled {m['success_sampled']:.1%} over {m['eval_episodes']} episodes")
 
 
@@ -220,16 +282,25 @@ def report_teacher(ctx: ReportContext) -> list[str]:
         run = ctx.runs[name]
         m = run.metrics
         md += [f"## Teacher `{name}` on {m['env_id']}", "",
-               "Behaviour cloning of the scripted agent (privileged: it reads element positions from the page and acts "
-               "with the ordinary actions) into the chapter's pixel CNN, then PPO (the shared trainer as a one-unit "
-               "graph).", "",
-               "| demo frames | scripted success (%) | BC train accuracy | after BC, success (%) | PPO steps | "
+               "Behaviour cloning of the form expert (privileged: it reads field values, the focus and element "
+               "positions from the page, and acts with the ordinary actions from any state) into the chapter's pixel "
+               "CNN, DAgger on the learner's own states, then PPO (the shared trainer as a one-unit graph).", "",
+               "| demo frames | expert success (%) | BC train accuracy | after BC + DAgger, success (%) | PPO steps | "
                "greedy success (%) | sampled success (%) | sampled return | episodes | key |",
                "|---|---|---|---|---|---|---|---|---|---|",
                f"| {m['demo_frames']} | {100 * m['demo_success']:.1f} | {m['bc_accuracy']:.3f} | "
                f"{100 * m['bc_success_reference']:.1f} ({m['reference_mode']}) | {m['ppo_timesteps']} | "
                f"{100 * m['success_greedy']:.1f} | {100 * m['success_sampled']:.1f} | {m['return_sampled']:.3f} | "
                f"{m['eval_episodes']} | `{short_key(run)}` |", ""]
+        if m.get("dagger"):
+            md += [f"DAgger ({m['dagger_iterations']} iterations of {m['dagger_episodes']} learner episodes, actions "
+                   f"{m['reference_mode']}; the form expert labels every visited state; cloning goes on over the "
+                   f"aggregated frames). The learner's success is that of the policy before the iteration's update.",
+                   "", "| iteration | learner success (%) | learner = expert (% of steps) | new frames | frames | "
+                   "train accuracy |", "|---|---|---|---|---|---|"]
+            md += [f"| {d['iteration']} | {100 * d['learner_success']:.1f} | {100 * d['expert_agreement']:.1f} | "
+                   f"{d['new_frames']} | {d['frames']} | {d['train_accuracy']:.3f} |" for d in m["dagger"]]
+            md += [""]
         ctx.data.setdefault("browser_teacher", {})[name] = m
     return md
 

@@ -11,7 +11,7 @@ from synth.pipeline.config import check_positive
 
 @dataclass(frozen=True)
 class BrowserTeacherConfig:
-    """A neural teacher on a BrowserEnv task: behaviour cloning of the scripted agent, then PPO."""
+    """A neural teacher on a BrowserEnv task: behaviour cloning of the form expert, DAgger, then PPO."""
 
     env_id: str = "synth/BrowserEnv-Form-L1-Frames-v0"
     """BrowserEnv id with channel-first [0, 1] frames (``synth/BrowserEnv-Form-L*-Frames-v0``)."""
@@ -25,6 +25,13 @@ class BrowserTeacherConfig:
     """Behaviour-cloning minibatch size."""
     bc_learning_rate: float = 1e-3
     """Adam learning rate of behaviour cloning."""
+    dagger_iterations: int = 0
+    """DAgger iterations after cloning: the learner acts, the form expert (which acts from any state)
+    labels the states it visits, the labelled frames join the data and cloning goes on over all of it."""
+    dagger_episodes: int = 20
+    """Learner episodes per DAgger iteration."""
+    dagger_epochs: int = 10
+    """Cross-entropy epochs over the aggregated data after each DAgger iteration."""
     ppo_timesteps: int = 1024
     """PPO env steps after cloning (0: the cloned policy is the teacher)."""
     n_envs: int = 2
@@ -48,7 +55,9 @@ class BrowserTeacherConfig:
 
     def __post_init__(self):
         check_positive(self, "demo_episodes", "bc_epochs", "bc_batch_size", "n_envs", "n_steps", "batch_size",
-                       "n_epochs", "eval_episodes")
+                       "n_epochs", "eval_episodes", "dagger_episodes", "dagger_epochs")
+        if self.dagger_iterations < 0:
+            raise ConfigError(f"dagger_iterations: expected a value >= 0, got {self.dagger_iterations}")
         if self.ppo_timesteps < 0:
             raise ConfigError(f"ppo_timesteps: expected a value >= 0, got {self.ppo_timesteps}")
         for name in ("bc_learning_rate", "learning_rate"):

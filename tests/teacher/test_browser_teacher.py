@@ -27,7 +27,7 @@ CHAIN = """\
 seed: 0
 stages:
   teacher: {stage: browser_teacher, env_id: synth/BrowserEnv-Form-L0-Frames-v0, demo_episodes: 2, bc_epochs: 2,
-    ppo_timesteps: 16, n_envs: 1, n_steps: 16, batch_size: 8, n_epochs: 1, eval_episodes: 1}
+    dagger_iterations: 1, dagger_episodes: 1, dagger_epochs: 1, ppo_timesteps: 16, n_envs: 1, n_steps: 16, batch_size: 8, n_epochs: 1, eval_episodes: 1}
   rollouts: {stage: browser_rollouts, frames: 20}
   saliency: {stage: browser_saliency, pool: 8, figure_frames: 2}
   regimes: {feature: saliency, ks: [2], random_segment_mean: 4.0}
@@ -48,6 +48,8 @@ def test_tiny_synthesis_chain_on_browserenv(tmp_path):
     t = runs["teacher"].metrics
     assert t["demo_success"] == 1.0 and t["demo_frames"] > 0 and t["ppo_timesteps"] == 16
     assert 0.0 <= t["success_sampled"] <= 1.0 and t["env_id"] == "synth/BrowserEnv-Form-L0-Frames-v0"
+    (dagger,) = t["dagger"]  # one DAgger iteration: the learner's episode, labelled by the expert, joins the data
+    assert dagger["new_frames"] > 0 and dagger["frames"] == t["demo_frames"] + dagger["new_frames"] == t["labelled_frames"]
     d = load_npz(runs["rollouts"].file("rollouts.npz"))
     n = len(d["obs"])
     assert n >= 20 and d["obs"].shape[1:] == (3, 96, 96) and d["probs"].shape == (n, 17)  # 13 pointer actions + 1 token + Tab, Enter, Backspace

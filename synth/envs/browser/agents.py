@@ -193,3 +193,99 @@ def run_episode(env, agent, seed: int | None = None, on_step=None) -> dict:
         if terminated or truncated:
             return {"success": bool(info["is_success"]), "return": total, "steps": steps,
                     "warnings": warnings}
+
+
+_FIELD_STATE_JS = """(names) => names.map((n) => {
+  const e = document.getElementById(n);
+  if (!e) return null;
+  const v = e.type === "checkbox" ? (e.checked ? "on" : "") : String(e.value);
+  const end = e.type === "text" && e.selectionStart === v.length && e.selectionEnd === v.length;
+  return [v, end];
+})"""
+
+
+class FormExpert:
+    """The form task's expert that acts from whatever state an episode is in (DAgger's labeller).
+
+    :class:`ScriptedAgent` plans a whole episode at its reset and replays the plan; a learner's own
+    states (a field left unfocused, a wrong token typed, the cursor elsewhere) are off that plan. This
+    expert reads the state afresh at every step (privileged: field values, the caret, element
+    positions, the focus) and returns the next action of a shortest completion, with the ordinary
+    actions: for each field of the page in order, a text field whose value is the target is done; a
+    focused one that is empty gets its token typed; a focused one with a wrong value is cleared with
+    Backspace (after a click at its right end when the caret is not at the end); any other field is
+    clicked (nudges to its centre, then ``click``); with every field right, the submit button is
+    clicked. A held mouse button is released first. Off the form's pages it nudges (no-op).
+
+    Args:
+        env: A BrowserEnv ``form`` task in ``relative`` action mode (or a wrapper of one).
+    """
+
+    def __init__(self, env):
+        self.env: BrowserEnv = env.unwrapped
+        if self.env.config.task != "form" or self.env.codec.mode != "relative":
+            raise ValueError("FormExpert needs a BrowserEnv form task with relative actions.")
+        self._moves = ScriptedAgent(env)
+        self.names = self._moves.names
+
+    def reset(self, info: dict) -> None:
+        """Start of an episode (the expert keeps no plan)."""
+
+    def _click(self, x: float, y: float) -> int:
+        moves = self._moves._moves_to(x, y)
+        return moves[0] if moves else self.names.index("click")
+
+    def act(self, obs, info: dict) -> int:
+        """The expert's action in the current state."""
+        env, op = self.env, self.names.index
+        if info.get("mouse_held"):
+            return op("release")
+        goal = info.get("goal") or {}
+        form = env.web.forms.get(goal.get("form_id", "")) if env.web is not None else None
+        url = info.get("url", "").split("?")[0].rstrip("/")
+        page = next((p for p in range(len(form.pages)) if url.endswith(f"/form/{form.form_id}/{p}")), None) \
+            if form is not None else None
+        if page is None:
+            return op("move_up")
+        fields = form.pages[page]
+        state = env._guarded(lambda: env._chromium.page.evaluate(_FIELD_STATE_JS, [f.name for f in fields]),
+                             "expert") or [None] * len(fields)
+        focus = info.get("focus") or {}
+        focused = focus.get("name", "") if focus.get("tag") in ("input", "select") else ""
+        for f, st in zip(fields, state):
+            value, caret_at_end = st if st is not None else ("", False)
+            if f.kind == "text":
+                if value == f.target:
+                    continue
+                rect = env.element_rect(f"#{f.name}")
+                if rect is None:
+                    return op("move_up")
+                scroll = self._moves._scroll_into_view(rect)
+                if scroll:
+                    return scroll[0]
+                if focused == f.name and value == "":
+                    return op(f"type:{f.target}")
+                if focused == f.name and caret_at_end:
+                    return op("key:Backspace")
+                x, y = self._moves._centre(rect)
+                if focused == f.name:  # a wrong value, the caret inside it: click at its right end
+                    x = rect[0] + rect[2] - 8
+                return self._click(x, y)
+            if f.kind == "checkbox":
+                if value == "on":
+                    continue
+                selector = f"#{f.name}"
+            else:
+                if value == f.target:
+                    continue
+                selector = f"#{f.name} option[value='{f.target}']"
+            rect = env.element_rect(selector)
+            if rect is None:
+                return op("move_up")
+            scroll = self._moves._scroll_into_view(rect)
+            return scroll[0] if scroll else self._click(*self._moves._centre(rect))
+        rect = env.element_rect("#submit")
+        if rect is None:
+            return op("move_up")
+        scroll = self._moves._scroll_into_view(rect)
+        return scroll[0] if scroll else self._click(*self._moves._centre(rect))

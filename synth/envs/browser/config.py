@@ -48,6 +48,9 @@ class BrowserEnvConfig:
     MiniWoB++ tasks only."""
     level: int = 0
     """Difficulty level of the task (0 is the easiest)."""
+    form_hint: bool = False
+    """``form`` task only: each text field shows its target value as a centred placeholder (visible
+    in a zoomed view at the field; without it the value is only in the instruction)."""
     observation_mode: Literal["full", "zoomed", "both"] = "full"
     """``full`` frame, ``zoomed`` crop around the cursor, or ``both`` (a ``Dict``)."""
     action_mode: Literal["relative", "absolute"] = "relative"
@@ -121,6 +124,8 @@ class BrowserEnvConfig:
             check_choice("miniwob_reward", self.miniwob_reward, MINIWOB_REWARDS)
         elif self.utterance_in_obs:
             raise ConfigError("utterance_in_obs needs task='miniwob' (only MiniWoB++ pages have an utterance).")
+        if self.form_hint and self.task != "form":
+            raise ConfigError(f"form_hint needs task='form', got task={self.task!r}.")
         for name in ("viewport", "full_size", "fovea_size"):
             v = getattr(self, name)
             if len(v) != 2 or any(int(x) < 8 for x in v):

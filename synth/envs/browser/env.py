@@ -178,6 +178,8 @@ class BrowserEnv(gym.Env):
         if cfg.task == "miniwob":
             extra = {"miniwob_task": cfg.miniwob_task, "clock": cfg.miniwob_clock,
                      "reward": cfg.miniwob_reward}
+        elif cfg.task == "form":
+            extra = {"hint": cfg.form_hint}
         self.task = make_task(cfg.task, cfg.level, min_scroll_px=cfg.min_scroll_px,
                               min_selection_chars=cfg.min_selection_chars, **extra)
         keys = cfg.keys if cfg.keys is not None else self.task.keys

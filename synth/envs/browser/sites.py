@@ -84,6 +84,8 @@ nav a{display:inline-block;margin:4px 10px 4px 0}
 .field label{display:inline-block;min-width:150px}
 input[type=text]{font-size:22px;width:260px;padding:6px;border:3px solid #777}
 input[type=text]:focus{border-color:#e0360b;background:#fff4ef;outline:none}
+input.hint{text-align:center}
+input.hint::placeholder{color:#b05a00;opacity:1}
 input[type=checkbox]{width:32px;height:32px;vertical-align:middle}
 select{font-size:20px;width:200px;border:3px solid #777}
 select:focus{border-color:#e0360b;outline:none}
@@ -124,12 +126,15 @@ class Form:
         title: Heading.
         pages: The fields of each page.
         host: Host that serves it.
+        hint: Show each text field's target value inside the field (a centred placeholder), so an
+            observer whose view is a small crop round the cursor sees what to type once it is there.
     """
 
     form_id: str
     title: str
     pages: tuple[tuple[FormField, ...], ...]
     host: str = TASK_HOST
+    hint: bool = False
 
     @property
     def fields(self) -> tuple[FormField, ...]:
@@ -217,7 +222,8 @@ def form_html(form: Form, page: int) -> str:
         af = " autofocus" if f.autofocus else ""
         label = html.escape(f.label)
         if f.kind == "text":
-            control = f"<input type='text' name='{f.name}' id='{f.name}' autocomplete='off'{af}>"
+            hint = f" class='hint' placeholder='{html.escape(f.target)}'" if form.hint else ""
+            control = f"<input type='text' name='{f.name}' id='{f.name}' autocomplete='off'{hint}{af}>"
         elif f.kind == "checkbox":
             control = f"<input type='checkbox' name='{f.name}' id='{f.name}'{af}>"
         else:

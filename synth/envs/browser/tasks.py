@@ -244,6 +244,8 @@ class FormTask(Task):
     success. Level parameters: ``fields`` (kinds per page), ``tokens`` (size of the token
     vocabulary the text values are drawn from; the rest are distractors), ``autofocus``,
     ``cursor`` (``"field"`` on the first field, ``"near"`` within 48 px of it, ``"random"``).
+    With ``hint`` each text field shows its target value as a centred placeholder (the zoomed view
+    at the field then sees what to type; without it the value is only in the instruction above).
     """
 
     name = "form"
@@ -262,6 +264,10 @@ class FormTask(Task):
         "checkbox": ("Subscribe", "Agree"),
         "select": ("Colour", "Size"),
     }
+
+    def __init__(self, level: int = 0, *, hint: bool = False, **options: Any):
+        super().__init__(level, **options)
+        self.hint = bool(hint)
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -288,7 +294,7 @@ class FormTask(Task):
                 first = False
                 fields.append(fld)
             pages.append(tuple(fields))
-        form = Form(f"task{int(rng.integers(1_000_000))}", "Form", tuple(pages))
+        form = Form(f"task{int(rng.integers(1_000_000))}", "Form", tuple(pages), hint=self.hint)
         web.add_form(form)
         first_field = f"#{form.pages[0][0].name}"
         mode = self.params["cursor"]
