@@ -1,59 +1,69 @@
 description: >-
   Section 5.7's BrowserEnv transfer evaluation ("BrowserEnv Transfer Evaluation"): form filling, zoomed 96x96 RGB in
   [0, 1], 1 frame, discrete relative primitives; hard routing (K=6 fresh units, H=10, usage-threshold penalty) vs soft
-  MoE (soft top-2: see the notes) trained end to end with PPO (Adam 3e-4, minibatch 32, 4 epochs, the chapter's CNN). The level is
-  BrowserEnv-Form-L1 (one text field, no autofocus, 2 tokens, cursor near the field, 40 steps): measured by the
-  `agents_*` nodes, random success is above 0 there and the scripted agent's is 100%, so a learner can be at neither
-  end; L0 hands the agent a focused field (random succeeds most often there) and at L2 random is at 0.
-  REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps at tens of steps a second at best, far fewer at this machine's load): 2,048 env steps per run
-  (2 envs x 128 steps per update, 8 updates), 2 seeds, 10 sampled evaluation episodes; the chapter runs 200k-500k
-  steps per seed with 8 x 256 steps per update and 3 seeds, which is --set 'route_form_*.total_timesteps=200000'
-  --set 'route_form_*.n_envs=8' --set 'route_form_*.n_steps=256' away (plus a third seed in the matrix).
-  `labels_form_*`: per-specialist activation shares on labelled states (text field focused, cursor over submit,
-  page 2 of a two-page form) and the forced-return failure analysis, on the hard runs.
+  MoE vs soft top-2 (compute-matched: the two highest-weighted units per step), and hard routing with learned early
+  returns (k_min=1 < k_max=H=10: each unit's return head may end its call), trained end to end with PPO (Adam 3e-4,
+  minibatch 32, 4 epochs, the chapter's CNN). The level is BrowserEnv-Form-L1 with the hint (one text field, no
+  autofocus, 2 tokens, cursor near the field, 40 steps; the field shows its target token as a centred placeholder,
+  so the 96 x 96 fovea sees what to type once the cursor is at the field: without it a pixel policy can at best guess
+  one of the two tokens). Measured by the `agents_*` nodes: random success is above 0 at level 1 and the scripted
+  agent's is 100%, so a learner can be at neither end; L0 hands the agent a focused field (random succeeds most often
+  there) and at L2 random is at 0. REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps at tens of steps a
+  second at best): 2,048 env steps per run (2 envs x 128 steps per update, 8 updates, a checkpoint every 4), 3 seeds,
+  10 sampled evaluation episodes; the chapter runs 200k-500k steps per seed with 8 x 256 steps per update, which is
+  --set 'route_form*.total_timesteps=200000' --set 'route_form*.n_envs=8' --set 'route_form*.n_steps=256' away.
+  `labels_form_*`: per-specialist activation shares on labelled states (text field focused, cursor over submit, page 2
+  of a two-page form) and the failure analysis (field -> submit sequences interrupted by a forced return, or by a
+  unit returning early), on the hard runs.
 seed: 0
 stages:
   agents_l0: {stage: browser_agents, env_id: synth/BrowserEnv-Form-L0-Frames-v0, random_episodes: 15, scripted_episodes: 5}
-  agents_l1: {stage: browser_agents, env_id: synth/BrowserEnv-Form-L1-Frames-v0, random_episodes: 15, scripted_episodes: 5}
+  agents_l1: {stage: browser_agents, env_id: synth/BrowserEnv-Form-L1-Hint-Frames-v0, random_episodes: 15, scripted_episodes: 5}
   agents_l2: {stage: browser_agents, env_id: synth/BrowserEnv-Form-L2-Frames-v0, random_episodes: 15, scripted_episodes: 5}
-  route_form:
+  route_form: &route
     stage: route
     name: "route_form_{method}"
-    matrix: {method: [hard, soft], seed: [1, 2]}
-    env_id: synth/BrowserEnv-Form-L1-Frames-v0
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
+    env_id: synth/BrowserEnv-Form-L1-Hint-Frames-v0
     architecture: nature
     total_timesteps: 2048
     n_envs: 2
     n_steps: 128
     eval_episodes: 0
-    checkpoint_every: 1
-  eval_form:
+    checkpoint_every: 4
+  route_form_ret:
+    <<: *route
+    name: "route_form_hardret"
+    matrix: {seed: [1, 2, 3]}
+    method: hard
+    k_min: 1
+  eval_form: &eval
     stage: route_evaluate
     name: "eval_form_{method}"
-    matrix: {method: [hard, soft], seed: [1, 2]}
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
     inputs: {policy: route_form}
     episodes: 10
     mode: sampled
-  labels_form:
+  eval_form_ret:
+    <<: *eval
+    name: "eval_form_hardret"
+    matrix: {seed: [1, 2, 3]}
+    inputs: {policy: route_form_ret}
+  labels_form: &labels
     stage: route_labels
     name: "labels_form_{method}"
-    matrix: {method: [hard], seed: [1, 2]}
+    matrix: {method: [hard], seed: [1, 2, 3]}
     inputs: {policy: route_form}
     episodes: 10
     mode: sampled
     probe_episodes: 2
+  labels_form_ret:
+    <<: *labels
+    name: "labels_form_hardret"
+    matrix: {seed: [1, 2, 3]}
+    inputs: {policy: route_form_ret}
 report:
   notes:
-    - >-
-      Not in this report: soft top-2. Its run was started and stopped after one update: at the machine's load
-      (2 cores shared by five engineers and their runs) it could not finish before the deadline. It is one
-      node away (`stage: route, method: topk` with the same settings and a `route_evaluate` on it).
-    - >-
-      Not in this report: the same hard-routing run with k_min < k_max (units returning early). Learned early
-      returns landed on branch `trainer` (commit d834879, "RETURN-HEAD READY") after these runs had started;
-      merging it changes the shared trainer's code, which re-keys every route run here (code-aware keys), and
-      RouteConfig does not pass k_min to the trainer yet. With k_min = k_max every call boundary inside a
-      field -> submit sequence is a forced return, which is what the failure table counts.
     - >-
       The probe rows ask the router of a policy trained on level 1 (one text field) about the states of the
       scripted agent on level 4 (two pages, text, checkbox and select fields): off-policy, and on a level the

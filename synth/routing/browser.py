@@ -18,7 +18,6 @@ import pandas as pd
 import torch
 
 from synth.artifacts import save_json
-from synth.distill.core import student_graph
 from synth.envs.browser_frames import STATE_LABELS, LabelledStates
 from synth.errors import StageError
 from synth.graph import Executor
@@ -27,7 +26,7 @@ from synth.pipeline.store import Run
 from synth.report.context import ReportContext, short_key
 from synth.routing.browser_config import BrowserAgentsConfig, RouteLabelsConfig
 from synth.routing.labels import field_submit_sequences, interrupted, label_table
-from synth.routing.rollout import EVAL_SEED, load_routed
+from synth.routing.rollout import EVAL_SEED, hard_graph, load_routed
 
 #: The chapter's activation shares on labelled BrowserEnv states (one specialist each, Section 5.7).
 PAPER_SHARES = {"text_focus": 62.0, "over_submit": 71.0, "page2": 58.0}
@@ -71,9 +70,12 @@ def _own_episodes(policy, cfg: RouteLabelsConfig, env: LabelledStates) -> tuple[
     """The policy's own episodes: per-step rows (acting unit, labels, action, call start) and the
     failure analysis of its field -> submit sequences."""
     greedy = cfg.mode == "greedy"
-    graph = student_graph(policy.router, policy.units, policy.horizon, greedy, cfg.seed)
+    # k_min < k_max: each unit's return head decides its returns (the executor's ReturnHeadUnit)
+    graph = hard_graph(policy.router, policy.units, policy.horizon, greedy, cfg.seed, policy.return_heads,
+                       policy.k_min)
     executor = Executor(graph, record_buffers=False)
-    rows, sequences, cut, cut_forced, successes = [], 0, 0, 0, []
+    rows, sequences, cut, cut_forced, cut_chosen, successes = [], 0, 0, 0, 0, []
+    ends = {"forced": 0, "returned": 0}
     for i in range(cfg.episodes):
         ep = executor.run_episode(env, seed=EVAL_SEED + cfg.seed * 10_000 + i)
         states, actions = env.states[:-1], env.actions  # state t is the one action t was chosen in
@@ -81,6 +83,9 @@ def _own_episodes(policy, cfg: RouteLabelsConfig, env: LabelledStates) -> tuple[
         calls = [r for r in ep.trace if r.caller is not None]
         starts = sorted(r.start_step for r in calls)
         ended = {r.end_step: r.ended for r in calls}
+        for r in calls:
+            if r.ended in ends:
+                ends[r.ended] += 1
         successes.append(ep.success)
         for seq in field_submit_sequences(actions, [s["text_focus"] for s in states], ep.terminated):
             sequences += 1
@@ -88,10 +93,13 @@ def _own_episodes(policy, cfg: RouteLabelsConfig, env: LabelledStates) -> tuple[
                 cut += 1
                 boundary = min(s for s in starts if seq[0] < s <= seq[1])
                 cut_forced += ended.get(boundary) == "forced"
+                cut_chosen += ended.get(boundary) == "returned"
         for t, (s, a, u) in enumerate(zip(states, actions, acting)):
             rows.append({"episode": i, "step": t, "unit": u, "action": a, "call_start": t in starts,
                          "success": ep.success, **s})
     failure = {"sequences": sequences, "interrupted": cut, "interrupted_forced": cut_forced,
+               "interrupted_chosen": cut_chosen, "k_min": policy.k_min, "forced_calls": ends["forced"],
+               "chosen_calls": ends["returned"],
                "interrupted_pct": 100 * cut / sequences if sequences else None,
                "success_pct": 100 * float(np.mean(successes))}
     return rows, failure
@@ -220,15 +228,20 @@ def report_labels(ctx: ReportContext) -> list[str]:
     md += ["", "## Forced returns inside field -> submit sequences", "",
            "A field -> submit sequence runs from the last step that typed into a focused text field to the "
            "submission that ended the episode. It is interrupted when a new call starts inside it (the unit that "
-           "typed is not the one that submits); with `k_min = k_max = H` every such boundary is a forced return.", "",
-           "| node | env | H | episodes | success (%) | sequences | interrupted | of which forced | interrupted (%) | key |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "typed is not the one that submits); with `k_min = k_max = H` every such boundary is a forced return, with "
+           "`k_min < k_max` a boundary is forced (k_max reached) or chosen (the unit's return head returned). The "
+           "last two columns count every call of the episodes by how it ended.", "",
+           "| node | env | k_min | H | episodes | success (%) | sequences | interrupted | of which forced | of which "
+           "chosen | interrupted (%) | calls forced | calls returned early | key |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in nodes:
         run = ctx.runs[name]
         m = run.metrics
         pct = "—" if m["interrupted_pct"] is None else f"{m['interrupted_pct']:.1f}"
-        md.append(f"| {name} | {m['env_id'].split('/')[-1]} | {m['horizon']} | {m['episodes']} | {m['success_pct']:.1f} | "
-                  f"{m['sequences']} | {m['interrupted']} | {m['interrupted_forced']} | {pct} | `{short_key(run)}` |")
+        md.append(f"| {name} | {m['env_id'].split('/')[-1]} | {m.get('k_min', m['horizon'])} | {m['horizon']} | "
+                  f"{m['episodes']} | {m['success_pct']:.1f} | {m['sequences']} | {m['interrupted']} | "
+                  f"{m['interrupted_forced']} | {m.get('interrupted_chosen', '—')} | {pct} | "
+                  f"{m.get('forced_calls', '—')} | {m.get('chosen_calls', '—')} | `{short_key(run)}` |")
     md += ["", "Paper (Section 5.7): forced returns \"occasionally interrupt\" field -> submit sequences; no rate is given.", ""]
     return md
 

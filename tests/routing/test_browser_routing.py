@@ -59,6 +59,9 @@ stages:
     total_timesteps: 32, n_envs: 1, n_steps: 32, batch_size: 16, n_epochs: 1, eval_episodes: 0, checkpoint_every: 1, horizon: 3}
   labels: {stage: route_labels, inputs: {policy: route_hard}, episodes: 2, probe_env_id: synth/BrowserEnv-Form-L0-Frames-v0,
     probe_episodes: 1}
+  route_ret: {stage: route, method: hard, k_min: 1, env_id: synth/BrowserEnv-Form-L0-Frames-v0, architecture: nature,
+    total_timesteps: 32, n_envs: 1, n_steps: 32, batch_size: 16, n_epochs: 1, eval_episodes: 0, checkpoint_every: 1, horizon: 3}
+  labels_ret: {stage: route_labels, inputs: {policy: route_ret}, episodes: 2, probe_env_id: null}
 """
 
 
@@ -85,3 +88,9 @@ def test_tiny_route_labels_pipeline(tmp_path):
 
     states = pd.read_csv(runs["labels"].file("states.csv"))
     assert len(states) == m["steps"] and states.unit.between(0, 5).all() and states.call_start.iloc[0]
+    assert m["k_min"] == 3 and m["chosen_calls"] == 0 and m["interrupted_chosen"] == 0  # fixed commitment
+    # learned returns (k_min=1 < k_max=3): the units' return heads run in the executor; an untrained head
+    # (p ~ 0.5, sampled) returns early in some calls, and every call ends forced, returned or with its episode
+    r = runs["labels_ret"].metrics
+    assert r["k_min"] == 1 and r["horizon"] == 3 and "probe" not in r
+    assert r["chosen_calls"] > 0 and r["interrupted_forced"] + r["interrupted_chosen"] <= r["interrupted"]
