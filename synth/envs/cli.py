@@ -39,12 +39,17 @@ def add_env_parser(subparsers) -> argparse.ArgumentParser:
     env = subparsers.add_parser("env", help="run an interface environment and record it")
     kinds = env.add_subparsers(dest="env_kind", required=True, metavar="KIND")
     b = kinds.add_parser("browser", help="BrowserEnv on a real Chromium")
-    b.add_argument("--task", default="form", help="explore | form | navigate | select")
+    b.add_argument("--task", default="form",
+                   help="explore | form | navigate | select | miniwob (with --miniwob-task), or a MiniWoB++ id "
+                        "such as BrowserEnv-MiniWoB-click-button-v0")
+    b.add_argument("--miniwob-task", default=None,
+                   help="the MiniWoB++ page with --task miniwob (click-test, click-button, enter-text, ...)")
     b.add_argument("--level", type=int, default=0, help="difficulty level (0 = easiest)")
     b.add_argument("--policy", default="scripted", help="random | scripted")
     b.add_argument("--episodes", type=int, default=1, help="episodes to run (>= 1)")
     b.add_argument("--seed", type=int, default=0, help="seed of the first episode (>= 0)")
-    b.add_argument("--observation-mode", default="zoomed", help="full | zoomed | both")
+    b.add_argument("--observation-mode", default=None,
+                   help="full | zoomed | both (default: zoomed; for miniwob the id's own, full)")
     b.add_argument("--action-mode", default="relative", help="relative | absolute")
     b.add_argument("--max-steps", type=int, default=None,
                    help="steps before truncation (>= 1; default: the task's)")
@@ -108,15 +113,33 @@ def _check_counts(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _resolve_miniwob(args: argparse.Namespace, names: tuple[str, ...]) -> str | None:
+    """``--task BrowserEnv-MiniWoB-<name>-v0`` becomes ``--task miniwob --miniwob-task <name>``; checks the
+    page name. Returns an error line or None."""
+    task = args.task
+    if task.startswith("BrowserEnv-MiniWoB-"):
+        name = task.removeprefix("BrowserEnv-MiniWoB-").removesuffix("-v0")
+        if args.miniwob_task not in (None, name):
+            return f"--task {task} and --miniwob-task {args.miniwob_task} name two pages."
+        args.task, args.miniwob_task = "miniwob", name
+    elif task != "miniwob":
+        if args.miniwob_task is not None:
+            return f"--miniwob-task needs --task miniwob, got --task {task}."
+        return None
+    args.miniwob_task = args.miniwob_task or "click-test"
+    return _check("MiniWoB++ task", args.miniwob_task, names)
+
+
 def run_env_command(args: argparse.Namespace) -> int:
     """Run the episodes of ``args``; returns the exit status (2 for a user error)."""
     if args.env_kind == "files":
         return run_files_command(args)
+    from synth.envs import BROWSER_VARIANTS, MINIWOB_NAMES
     from synth.envs.browser import BrowserEnv
     from synth.envs.browser.agents import RandomAgent, ScriptedAgent
-    from synth.envs.browser.tasks import TASKS
+    from synth.envs.browser.tasks import TASK_NAMES
 
-    checks = [_check("task", args.task, tuple(TASKS)),
+    checks = [_resolve_miniwob(args, MINIWOB_NAMES), _check("task", args.task, TASK_NAMES),
               _check("policy", args.policy, ("random", "scripted")), _check_counts(args)]
     for msg in checks:
         if msg:
@@ -124,17 +147,27 @@ def run_env_command(args: argparse.Namespace) -> int:
             return 2
     if args.policy == "scripted" and args.task == "explore":
         print("synth env browser: the scripted policy needs a goal task "
-              "(form, navigate or select); use --policy random for explore.", file=sys.stderr)
+              "(form, navigate, select or miniwob); use --policy random for explore.", file=sys.stderr)
         return 2
-    kwargs = dict(task=args.task, level=args.level, observation_mode=args.observation_mode,
+    kwargs = dict(task=args.task, level=args.level, observation_mode=args.observation_mode or "zoomed",
                   action_mode=args.action_mode, max_steps=args.max_steps,
                   start_url=args.start_url)
+    if args.task == "miniwob":  # the registered id's page geometry (the 160 x 210 task area, 8 px nudges)
+        kwargs = {**BROWSER_VARIANTS[f"BrowserEnv-MiniWoB-{args.miniwob_task}-v0"],
+                  **{k: v for k, v in kwargs.items() if k != "observation_mode" or args.observation_mode}}
     try:
         env = BrowserEnv(**kwargs)
     except SynthError as exc:  # a bad option value, a missing Chromium
         print(f"synth env browser: {exc}", file=sys.stderr)
         return 2
-    agent = RandomAgent(env, seed=args.seed) if args.policy == "random" else ScriptedAgent(env)
+    if args.policy == "random":
+        agent = RandomAgent(env, seed=args.seed)
+    elif args.task == "miniwob":
+        from synth.envs.browser.miniwob import MiniWoBScriptedAgent
+
+        agent = MiniWoBScriptedAgent(env)
+    else:
+        agent = ScriptedAgent(env)
     return _run_and_record(env, agent, args)
 
 
@@ -157,6 +190,7 @@ def _run_and_record(env, agent, args: argparse.Namespace) -> int:
         env.close()
     summary = {
         "task": args.task, "level": args.level, "policy": args.policy,
+        **({"miniwob_task": args.miniwob_task} if args.task == "miniwob" else {}),
         "episodes": len(results),
         "success_rate": float(np.mean([r["success"] for r in results])) if results else 0.0,
         "results": results,

@@ -66,3 +66,40 @@ def test_record_writes_frames_a_person_can_look_at(tmp_path):
 
     assert Image.open(frames[0]).size[1] == 480
     assert json.loads(steps[-1])["is_success"] is True
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--task", "miniwob", "--miniwob-task", "clik-button"], "Did you mean: `click-button`?"),
+        (["--task", "BrowserEnv-MiniWoB-enter-txt-v0"], "Did you mean: `enter-text`?"),
+        (["--task", "form", "--miniwob-task", "click-button"], "--miniwob-task needs --task miniwob"),
+        (["--task", "BrowserEnv-MiniWoB-click-test-v0", "--miniwob-task", "click-link"], "name two pages"),
+    ],
+)
+def test_bad_miniwob_pages_are_refused_in_one_line(args, message):
+    proc = subprocess.run([sys.executable, "-m", "synth.cli", "env", "browser", *args],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("synth env browser: ") and message in lines[0]
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("task", [["--task", "BrowserEnv-MiniWoB-click-button-v0"],
+                                  ["--task", "miniwob", "--miniwob-task", "click-button"]])
+def test_miniwob_ids_run_and_record_with_the_scripted_agent(tmp_path, task):
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "synth.cli", "env", "browser", *task, "--policy", "scripted", "--episodes", "1",
+         "--record", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["task"] == "miniwob" and summary["miniwob_task"] == "click-button"
+    assert summary["success_rate"] == 1.0 and summary["results"][0]["return"] > 0
+    from PIL import Image
+
+    frames = sorted((out / "episode_000").glob("frame_*.png"))
+    assert Image.open(frames[0]).size == (160, 210)  # the registered id's task area, full frame
