@@ -6,6 +6,7 @@
     python bench/bench_browser.py replot [--level 0]   # curve vs agents.csv's random agent
     python bench/bench_browser.py miniwob [--episodes 50] [--tasks click-test ...]
     python bench/bench_browser.py ab     [--rounds 7]   # each change vs the old path, one run
+    python bench/bench_browser.py targets [--rounds 3]  # the issue's absolute targets, PASS / FAIL
 
 ``speed`` prints steps/s for one instance in each observation mode (cursor nudges, the
 commonest action, and a random action mix) with the per-step split (action, events,
@@ -16,7 +17,10 @@ its success against the random agent's. ``miniwob`` runs ``check_env`` on every
 ``BrowserEnv-MiniWoB-*`` id and measures the random and scripted agents on each. ``ab``
 measures each speed change against the old path in one run (interleaved rounds, medians):
 the zoomed frame from a screenshot clip vs cropped from the full shot, a click in one driver
-call vs three; then 4 instances side by side. Every command writes CSV (and PNG) under ``--out``,
+call vs three; then 4 instances side by side. ``targets`` measures the two absolute targets of
+#14 (4 zoomed instances in an ``AsyncVectorEnv`` >= 50 steps/s in all; one zoomed instance with
+random actions >= 25 steps/s), each with the default capture and with ``zoomed_clip``, in
+interleaved rounds (medians), and prints PASS or FAIL for each with the load before and after. Every command writes CSV (and PNG) under ``--out``,
 each file with ``<file>.provenance.json`` beside it (command, commit, packages, machine, date).
 """
 
@@ -44,8 +48,8 @@ def _split(infos: list[dict]) -> dict[str, float]:
     return {k: float(np.mean([i["timing_ms"].get(k, 0.0) for i in infos])) for k in keys}
 
 
-def bench_single(mode: str, steps: int, policy: str) -> dict:
-    env = gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9)
+def bench_single(mode: str, steps: int, policy: str, zoomed_clip: bool = False) -> dict:
+    env = gym.make("BrowserEnv-v0", observation_mode=mode, max_steps=10**9, zoomed_clip=zoomed_clip)
     rng = np.random.default_rng(0)
     try:
         env.reset(seed=0)
@@ -65,7 +69,7 @@ def bench_single(mode: str, steps: int, policy: str) -> dict:
         dt = time.perf_counter() - t
     finally:
         env.close()
-    return {"bench": "single", "mode": mode, "policy": policy, "instances": 1,
+    return {"bench": "single", "mode": mode, "policy": policy, "instances": 1, "zoomed_clip": zoomed_clip,
             "steps": steps, "seconds": dt, "steps_per_s": steps / dt, **_split(infos)}
 
 
@@ -413,6 +417,39 @@ def cmd_replot(args) -> None:
     print(json.dumps(summary, indent=2))
 
 
+TARGETS = {"4 instances, AsyncVectorEnv, zoomed, nudges": 50.0, "4 instances, AsyncVectorEnv, zoomed, random": 50.0,
+           "1 instance, zoomed, random": 25.0}
+
+
+def cmd_targets(args) -> None:
+    """The absolute targets, default capture and zoomed_clip, interleaved rounds, medians, PASS / FAIL."""
+    load_before = open("/proc/loadavg").read().strip()
+    print(f"load before: {load_before} on {os.cpu_count()} cores", flush=True)
+    rates: dict[tuple[str, bool], list[float]] = {}
+    for r in range(args.rounds):
+        for clip in (False, True):
+            for name in TARGETS:
+                if name.startswith("4"):
+                    res = bench_vector(4, args.steps // 4, policy=name.rsplit(" ", 1)[-1], zoomed_clip=clip)
+                else:
+                    res = bench_single("zoomed", args.steps, "random", zoomed_clip=clip)
+                rates.setdefault((name, clip), []).append(res["steps_per_s"])
+                print(f"round {r + 1}: {name}{', zoomed_clip' if clip else ''}: {res['steps_per_s']:.1f} steps/s",
+                      flush=True)
+    load_after = open("/proc/loadavg").read().strip()
+    rows = []
+    for (name, clip), rs in rates.items():
+        med = float(np.median(rs))
+        ok = med >= TARGETS[name]
+        rows.append({"bench": "target", "target": name, "zoomed_clip": clip, "steps_per_s": med,
+                     "rounds": args.rounds, "steps_per_round": args.steps, "goal_steps_per_s": TARGETS[name],
+                     "pass": ok, "load_before": load_before, "load_after": load_after, "cores": os.cpu_count()})
+        print(f"{'PASS' if ok else 'FAIL'}  {name}{', zoomed_clip' if clip else ''}: {med:.1f} steps/s "
+              f"(median of {args.rounds}; target {TARGETS[name]:.0f})", flush=True)
+    print(f"load after: {load_after}", flush=True)
+    _write(args.out / "speed_targets.csv", rows)
+
+
 def _write(path: Path, rows: list[dict]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     keys = sorted({k for r in rows for k in r})
@@ -437,6 +474,9 @@ def main(argv=None) -> int:
     b.add_argument("--rounds", type=int, default=7)
     b.add_argument("--steps", type=int, default=60)
     b.add_argument("--captures", type=int, default=20)
+    t = sub.add_parser("targets")
+    t.add_argument("--rounds", type=int, default=3)
+    t.add_argument("--steps", type=int, default=300, help="env steps per measurement (all instances together)")
     m = sub.add_parser("miniwob")
     m.add_argument("--episodes", type=int, default=50)
     m.add_argument("--scripted-episodes", type=int, default=10)
@@ -455,7 +495,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     {"speed": cmd_speed, "agents": cmd_agents, "ppo": cmd_ppo, "replot": cmd_replot,
-     "miniwob": cmd_miniwob, "ab": cmd_ab}[args.cmd](args)
+     "miniwob": cmd_miniwob, "ab": cmd_ab, "targets": cmd_targets}[args.cmd](args)
     return 0
 
 
