@@ -5,12 +5,14 @@ description: >-
   the cursor is at the field: without it the token is only in the instruction above the form, outside the crop, and a
   pixel policy can at best guess one of the two tokens), zoomed 96x96 RGB frames in [0, 1], relative primitives. A
   neural teacher: behaviour cloning of the form expert (privileged, acts from any state) into the chapter's pixel CNN,
-  then DAgger (the learner acts, the expert labels every state it visits, cloning goes on over the aggregated frames),
+  then DAgger (Ross et al. 2011: in iteration i the expert's action is taken with probability 0.5^i, else the
+  learner's greedy one; the expert labels every state visited; cloning goes on over the aggregated frames; the teacher
+  acts greedily, its reference mode, as the students are evaluated),
   rollouts with every state's labels read from BrowserEnv's info, action-conditioned saliency on the zoomed frames,
   regimes (saliency features, K by silhouette) with a random decomposition of the same K, regime descriptors and
   form-phase alignment from info, distillation (specialists + router, H=10) and a parameter-matched monolithic
-  student, PPO fine-tuning, evaluation over 50 sampled episodes: a Table 5.4 analogue.
-  REDUCED BUDGET for 2 shared CPU cores: 30 expert demonstrations, 4 DAgger iterations of 20 learner episodes, no PPO
+  student, PPO fine-tuning, evaluation over 50 episodes: a Table 5.4 analogue.
+  REDUCED BUDGET for 2 shared CPU cores: 30 expert demonstrations, 6 DAgger iterations of 20 episodes, no PPO
   for the teacher, 500 rollout frames, 512 fine-tuning steps per student (2 envs x 128 steps per update, 2 updates),
   one seed. The chapter's fine-tuning budget (1M steps, Table 5.2) is --set 'finetune*.total_timesteps=1000000'
   away; PPO for the teacher --set teacher.ppo_timesteps=N.
@@ -21,11 +23,14 @@ stages:
     env_id: synth/BrowserEnv-Form-L1-Hint-Frames-v0
     demo_episodes: 30
     bc_epochs: 30
-    dagger_iterations: 4
+    dagger_iterations: 6
     dagger_episodes: 20
-    dagger_epochs: 10
+    dagger_epochs: 15
+    dagger_beta: 0.5
+    dagger_mode: greedy
     ppo_timesteps: 0
     eval_episodes: 50
+    reference_mode: greedy
   rollouts:
     stage: browser_rollouts
     frames: 500
@@ -76,7 +81,7 @@ stages:
     stage: evaluate
     inputs: {student: finetune}
     episodes: 50
-    mode: sampled
+    mode: greedy
     strip_frames: 0
   evaluate_random: {<<: *ev, inputs: {student: finetune_random}}
   evaluate_monolithic: {<<: *ev, inputs: {student: finetune_mono}}

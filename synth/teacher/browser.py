@@ -60,10 +60,12 @@ def _to_uint8(obs) -> np.ndarray:
 
 
 @torch.no_grad()
-def dagger_rollouts(net: PolicyNet, env: LabelledStates, episodes: int, greedy: bool, seed: int):
-    """DAgger's data: the learner ``net`` acts (greedy or sampled), the form expert labels every state it
-    visits with its own action. Returns (frames as uint8, expert actions, learner success rate, share of
-    steps where the learner's action was the expert's)."""
+def dagger_rollouts(net: PolicyNet, env: LabelledStates, episodes: int, greedy: bool, seed: int,
+                    beta: float = 0.0):
+    """DAgger's data (Ross et al. 2011): at each step the form expert's action is taken with probability
+    ``beta``, else the learner ``net``'s (greedy or sampled); the expert labels every visited state with its
+    own action. Returns (frames as uint8, expert actions, success rate of the mixture, share of steps where
+    the learner's action was the expert's)."""
     from synth.envs.browser.agents import FormExpert
 
     expert, rng = FormExpert(env), np.random.default_rng(seed)
@@ -78,6 +80,8 @@ def dagger_rollouts(net: PolicyNet, env: LabelledStates, episodes: int, greedy: 
             frames.append(_to_uint8(obs))
             labels.append(label)
             agree.append(action == label)
+            if beta > 0 and rng.random() < beta:
+                action = label
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
         ok.append(bool(info.get("is_success", False)))
@@ -153,13 +157,15 @@ def browser_teacher(ctx: StageContext) -> dict:
         env = LabelledStates(gym.make(cfg.env_id))
         try:
             for it in range(1, cfg.dagger_iterations + 1):
+                beta = cfg.dagger_beta ** it
                 new_obs, new_act, learner_success, agreement = dagger_rollouts(
-                    net, env, cfg.dagger_episodes, cfg.reference_mode == "greedy",
-                    DAGGER_SEED + cfg.seed * 100_000 + it * 1_000)
+                    net, env, cfg.dagger_episodes, cfg.dagger_mode == "greedy",
+                    DAGGER_SEED + cfg.seed * 100_000 + it * 1_000, beta)
                 obs, actions = np.concatenate([obs, new_obs]), np.concatenate([actions, new_act])
                 acc = behaviour_clone(net, obs, actions, cfg.dagger_epochs, cfg.bc_batch_size, cfg.bc_learning_rate,
                                       cfg.seed + it)
-                dagger.append({"iteration": it, "learner_success": learner_success, "expert_agreement": agreement,
+                dagger.append({"iteration": it, "beta": beta, "learner_success": learner_success,
+                               "expert_agreement": agreement,
                                "new_frames": int(len(new_obs)), "frames": int(len(obs)), "train_accuracy": acc})
                 ctx.log.info(f"DAgger iteration {it}: learner success {learner_success:.0%} over {cfg.dagger_episodes} "
                         f"episodes, agreement with the expert {agreement:.2f}, {len(obs)} frames, "
@@ -194,6 +200,7 @@ def browser_teacher(ctx: StageContext) -> dict:
     metrics = {"env_id": cfg.env_id, "t_max": None, "reference_mode": cfg.reference_mode,
                "demo_frames": demo_frames, "demo_success": demo_success, "bc_accuracy": bc_accuracy,
                "dagger_iterations": cfg.dagger_iterations, "dagger_episodes": cfg.dagger_episodes,
+               "dagger_beta": cfg.dagger_beta, "dagger_mode": cfg.dagger_mode,
                "dagger": dagger, "labelled_frames": int(len(obs)),
                "bc_success_reference": bc_eval["success"], "ppo_timesteps": cfg.ppo_timesteps,
                "total_timesteps": int(len(obs)) + cfg.ppo_timesteps, "eval_episodes": cfg.eval_episodes}
@@ -293,13 +300,16 @@ def report_teacher(ctx: ReportContext) -> list[str]:
                f"{100 * m['success_greedy']:.1f} | {100 * m['success_sampled']:.1f} | {m['return_sampled']:.3f} | "
                f"{m['eval_episodes']} | `{short_key(run)}` |", ""]
         if m.get("dagger"):
-            md += [f"DAgger ({m['dagger_iterations']} iterations of {m['dagger_episodes']} learner episodes, actions "
-                   f"{m['reference_mode']}; the form expert labels every visited state; cloning goes on over the "
-                   f"aggregated frames). The learner's success is that of the policy before the iteration's update.",
-                   "", "| iteration | learner success (%) | learner = expert (% of steps) | new frames | frames | "
-                   "train accuracy |", "|---|---|---|---|---|---|"]
-            md += [f"| {d['iteration']} | {100 * d['learner_success']:.1f} | {100 * d['expert_agreement']:.1f} | "
-                   f"{d['new_frames']} | {d['frames']} | {d['train_accuracy']:.3f} |" for d in m["dagger"]]
+            md += [f"DAgger ({m['dagger_iterations']} iterations of {m['dagger_episodes']} episodes, the learner's "
+                   f"actions {m.get('dagger_mode', m['reference_mode'])}; in iteration i the expert's action is taken "
+                   "with probability beta = dagger_beta^i, else the learner's; the form expert labels every visited "
+                   "state; cloning goes on over the aggregated frames). Success is that of the collecting mixture, "
+                   "agreement that of the learner's own choice with the expert's label, both before the iteration's "
+                   "update.", "", "| iteration | beta | success while collecting (%) | learner = expert (% of steps) | "
+                   "new frames | frames | train accuracy |", "|---|---|---|---|---|---|---|"]
+            md += [f"| {d['iteration']} | {d.get('beta', 0.0):.3f} | {100 * d['learner_success']:.1f} | "
+                   f"{100 * d['expert_agreement']:.1f} | {d['new_frames']} | {d['frames']} | {d['train_accuracy']:.3f} |"
+                   for d in m["dagger"]]
             md += [""]
         ctx.data.setdefault("browser_teacher", {})[name] = m
     return md

@@ -32,6 +32,11 @@ class BrowserTeacherConfig:
     """Learner episodes per DAgger iteration."""
     dagger_epochs: int = 10
     """Cross-entropy epochs over the aggregated data after each DAgger iteration."""
+    dagger_beta: float = 0.5
+    """DAgger's mixture: in iteration i the expert's action is taken with probability ``dagger_beta ** i``
+    (else the learner's), so the visited states drift from the expert's towards the learner's own."""
+    dagger_mode: Literal["greedy", "sampled"] = "greedy"
+    """How the learner picks its actions while DAgger collects (the evaluation runs both modes)."""
     ppo_timesteps: int = 1024
     """PPO env steps after cloning (0: the cloned policy is the teacher)."""
     n_envs: int = 2
@@ -56,6 +61,8 @@ class BrowserTeacherConfig:
     def __post_init__(self):
         check_positive(self, "demo_episodes", "bc_epochs", "bc_batch_size", "n_envs", "n_steps", "batch_size",
                        "n_epochs", "eval_episodes", "dagger_episodes", "dagger_epochs")
+        if not 0 <= self.dagger_beta <= 1:
+            raise ConfigError(f"dagger_beta: expected a value in [0, 1], got {self.dagger_beta}")
         if self.dagger_iterations < 0:
             raise ConfigError(f"dagger_iterations: expected a value >= 0, got {self.dagger_iterations}")
         if self.ppo_timesteps < 0:
