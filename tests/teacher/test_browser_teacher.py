@@ -62,3 +62,16 @@ def test_tiny_synthesis_chain_on_browserenv(tmp_path):
     assert 0.0 <= labels["phase_nmi"] <= 1.0 and sum(labels["phase_share_pct"]) == pytest.approx(100.0)
     e = runs["evaluate"].metrics
     assert e["kind"] == "graph" and e["k"] == 2 and e["episodes"] == 1
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("dagger_beta", 1.5, "dagger_beta: expected a value in [0, 1], got 1.5"),
+    ("dagger_iterations", -1, "dagger_iterations: expected a value >= 0, got -1"),
+    ("dagger_episodes", 0, "dagger_episodes"),
+])
+def test_bad_dagger_settings_are_refused_in_one_line(field, value, message):
+    from synth.errors import ConfigError
+    from synth.teacher.browser_config import BrowserTeacherConfig
+
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        BrowserTeacherConfig(**{field: value})
