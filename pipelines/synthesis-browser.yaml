@@ -87,6 +87,30 @@ stages:
   evaluate_monolithic: {<<: *ev, inputs: {student: finetune_mono}}
   evaluate_distilled: {<<: *ev, inputs: {student: distill}}
 report:
+  notes:
+    - >-
+      The teacher. The cloned policy of the earlier session failed from compounding errors off the demonstrated
+      states, and it could not see the token to type (it is written only in the instruction, outside the 96 x 96
+      fovea once the cursor is at the field). Both are addressed here: the level with the hint shows the token in the
+      field, and DAgger trains the policy on the states it visits itself, labelled by an expert that acts from any
+      state (FormExpert). The DAgger table shows the collecting mixture's success and the learner's agreement with
+      the expert per iteration; the teacher row gives its greedy (reference) and sampled success over 50 episodes,
+      and the "after BC + DAgger" column the same policy on a second set of 50 held-out seeds (the gap between the
+      two is seed-to-seed spread at 50 episodes). The teacher is far better than the earlier session's but not at the
+      expert's ceiling: the form-phase shares of its rollouts (below) show where its steps go: most of them after
+      the token is typed, on the way from the field to the submit button, which lies outside the fovea from the
+      field.
+    - >-
+      The students. Distillation is behaviour cloning of the teacher's rollouts, so the students meet the same
+      compounding errors that DAgger cured for the teacher: on few hundred frames, with a few hundred PPO steps
+      of fine-tuning, none of them reaches the teacher (see the table). A DAgger-style distillation (the teacher
+      labelling the student's own states) would be the analogue of the teacher's cure; it is not built.
+    - >-
+      Do the regimes line up with the form's phases? No. The saliency regimes carry a little more phase
+      information than the same labels shuffled and than the random decomposition (normalised mutual information
+      in the descriptor tables), but the size-weighted purity equals the largest phase's own share for both the
+      saliency and the random regimes: no regime is purer than the phase mix of the whole data set, which is
+      dominated by the to-submit phase.
   labels:
     evaluate_graph: Saliency graph, fine-tuned
     evaluate_random: Random decomposition (same K), fine-tuned
