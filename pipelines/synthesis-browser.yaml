@@ -98,8 +98,12 @@ report:
       and the "after BC + DAgger" column the same policy on a second set of 50 held-out seeds (the gap between the
       two is seed-to-seed spread at 50 episodes). The teacher is far better than the earlier session's but not at the
       expert's ceiling: the form-phase shares of its rollouts (below) show where its steps go: most of them after
-      the token is typed, on the way from the field to the submit button, which lies outside the fovea from the
-      field.
+      the first token is typed, and the dominant actions of those regimes are Backspace and nudges. The reason is
+      in the hint's design: it is the field's placeholder, which disappears once the field holds text, so after
+      typing the frame no longer shows the target and a wrong token cannot be told from the right one; the
+      expert's labels there (Backspace for a wrong token, on to the submit button for the right one) depend on
+      state the frame does not show, and the submit button lies outside the fovea from the field. A hint that
+      stays (a label at the field) is the next fix; it is not made here.
     - >-
       The students. Distillation is behaviour cloning of the teacher's rollouts, so the students meet the same
       compounding errors that DAgger cured for the teacher: on few hundred frames, with a few hundred PPO steps
