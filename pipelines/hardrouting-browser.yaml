@@ -65,6 +65,29 @@ stages:
 report:
   notes:
     - >-
+      Read plainly: at this budget nothing is learned beyond the random agent's level (the reference-agents
+      table); the success rows differ by less than 10 sampled episodes per seed can resolve. What this report
+      measures is the compute of each method (forward passes per step, in evaluation and training), the routing
+      behaviour and the failure counts.
+    - >-
+      Learned early returns (`eval_form_hardret`, `labels_form_hardret`: k_min=1 < k_max=H=10). The units' return
+      heads, trained only as long as the rest, end most calls early (the failure table's last two columns), so
+      calls are about half as long, the router is asked more often, and a unit that returns hands the same state to
+      the next unit (expert forward passes per step above 1). The routing-columns paragraph below ("the only one
+      trained here") was written before this row existed: for `eval_form_hardret` forced returns are a share of the
+      finished calls below 100%. The per-environment table's "Hard routing" column pools the fixed-commitment and
+      the learned-return runs; read the per-row table.
+    - >-
+      Failure analysis. Field -> submit sequences (a typed token, then the submission) are rare in the policies'
+      own episodes at this budget; under fixed commitment every one that was interrupted was cut by a forced
+      return; with k_min < k_max the interrupting boundaries split between forced returns and units returning early.
+      The counts are too small for a rate; the chapter gives none either.
+    - >-
+      Activation shares. On text-field-focused states the most active unit's share exceeds its base rate in every
+      run, a weak specialisation, below the chapter's share. The policies' own episodes never put the cursor over
+      the submit button and never reach a second page (one-page form): their successes submit with Enter in the
+      focused field, a shortcut the expert does not take. The submit and page-2 rows exist only in the probe.
+    - >-
       The probe rows ask the router of a policy trained on level 1 (one text field) about the states of the
       scripted agent on level 4 (two pages, text, checkbox and select fields): off-policy, and on a level the
       policy never trained on; they show which unit the router would call, not what a policy does there.
