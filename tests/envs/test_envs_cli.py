@@ -86,12 +86,12 @@ def test_bad_miniwob_pages_are_refused_in_one_line(args, message):
 
 
 @pytest.mark.browser
-@pytest.mark.parametrize("task", [["--task", "BrowserEnv-MiniWoB-click-button-v0"],
-                                  ["--task", "miniwob", "--miniwob-task", "click-button"]])
-def test_miniwob_ids_run_and_record_with_the_scripted_agent(tmp_path, task):
+def test_miniwob_ids_run_and_record_with_the_scripted_agent(tmp_path):
+    # the id form; --task miniwob --miniwob-task click-button resolves to the same (the refusals above check it)
     out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "synth.cli", "env", "browser", *task, "--policy", "scripted", "--episodes", "1",
+        [sys.executable, "-m", "synth.cli", "env", "browser", "--task", "BrowserEnv-MiniWoB-click-button-v0",
+         "--policy", "scripted", "--episodes", "1",
          "--record", str(out)],
         capture_output=True, text=True, timeout=120,
     )
