@@ -1,7 +1,12 @@
 import pandas as pd
 old = pd.concat([pd.read_csv(f"reports/browser/miniwob/miniwob_part{i}.csv") for i in (1, 2)])
-new = pd.read_csv("reports/browser/miniwob/miniwob50_part1.csv")
-src = {r.env_id: ("miniwob50_part1.csv", r) for r in new.itertuples()}
+src = {}
+for part in ("miniwob50_part1.csv", "miniwob50_part2.csv"):
+    try:
+        new = pd.read_csv(f"reports/browser/miniwob/{part}")
+    except FileNotFoundError:
+        continue
+    src.update({r.env_id: (part, r) for r in new.itertuples()})
 for r in old.itertuples():
     src.setdefault(r.env_id, (f"miniwob_part{1 if r.env_id in set(pd.read_csv('reports/browser/miniwob/miniwob_part1.csv').env_id) else 2}.csv", r))
 print("| id | check_env | random episodes | random success | random return | random steps | scripted success | scripted return | file |")
