@@ -73,10 +73,9 @@ report:
       Learned early returns (`eval_form_hardret`, `labels_form_hardret`: k_min=1 < k_max=H=10). The units' return
       heads, trained only as long as the rest, end most calls early (the failure table's last two columns), so
       calls are about half as long, the router is asked more often, and a unit that returns hands the same state to
-      the next unit (expert forward passes per step above 1). The routing-columns paragraph below ("the only one
-      trained here") was written before this row existed: for `eval_form_hardret` forced returns are a share of the
-      finished calls below 100%. The per-environment table's "Hard routing" column pools the fixed-commitment and
-      the learned-return runs; read the per-row table.
+      the next unit (expert forward passes per step above 1). For `eval_form_hardret` forced returns are a share of the
+      finished calls below 100%; the per-environment and compute tables hold the fixed-commitment rows only, the
+      learned-return rows have their own table.
     - >-
       Failure analysis. Field -> submit sequences (a typed token, then the submission) are rare in the policies'
       own episodes at this budget; under fixed commitment every one that was interrupted was cut by a forced
