@@ -193,7 +193,7 @@ class GraphPPO:
                              if fast_paths and router is not None and NumpyConvNets.supports([router]) else None)
         self._conv_units = self._fast_units is not None
         self._numpy_units = self._numpy_router = False  # set at each rollout (collect)
-        self._conv_router = fast_paths and router is not None and NumpyConvNets.supports([router])
+        self._conv_router = self._fast_router is not None
         self._start_episodes()
 
     @property
