@@ -4,8 +4,10 @@ Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random a
 (2) the same envs driven through the policy-graph executor with random units (the cost of
 call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, with its
 fast paths (the default: collection's forwards in numpy, update minibatches laid out channels-first)
-and without (``fast_paths=False``: torch forwards per unit, plain minibatches, the path before), the envs stepped in this process (``env_workers=0``, the default) or in a forked stepper
-process that overlaps with the nets' forwards on a second core (``env_workers=1``), and the
+and without (``fast_paths=False``: torch forwards per unit, plain minibatches, the path before), the
+envs stepped in this process (``env_workers=0``) or in a forked stepper process that overlaps with
+the nets' forwards on a second core (``env_workers=1``; the default ``auto`` is 1 on a machine with
+two or more cores, 0 on one: the header names which), and the
 ratios of (2) and (3) to (1). Every GraphPPO measurement is paired with a raw chunk measured just
 before it (its ratio is to that chunk), so a change of machine load hits both.
 
@@ -134,6 +136,9 @@ def main() -> None:
         print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
               f"median of {args.rounds} interleaved rounds, torch threads 1, "
               f"load average (1 min) {load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end")
+        default = FinetuneConfig().workers()
+        print(f"the default env_workers=auto resolves to {default} here ({len(os.sched_getaffinity(0))} usable cores): "
+              f"the default trainer is 'fast paths, env_workers={default}'")
         print(f"{'raw env, random actions':<56} {med[0]:8.0f} steps/s   1.00")
         print(f"{'executor, random units':<56} {med[1]:8.0f} steps/s   {rat[0]:.2f} of raw")
         for j, name in enumerate(trainers):

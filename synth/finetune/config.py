@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Literal
 
@@ -60,10 +61,14 @@ class FinetuneConfig:
     """Updates between checkpoints (a killed run resumes from the last one)."""
     eval_episodes: int = 20
     """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
-    env_workers: int = 0
+    env_workers: int | Literal["auto"] = "auto"
     """0: every env stepped in this process; 1: a forked process steps the envs, in two groups that
-    alternate with the nets' forwards on the other core (faster only where a core is free: on the
-    shared 2-core machine 0.25 vs 0.26 of raw at load 6, 0.28 vs 0.17 at load 30; bench_finetune.py)."""
+    alternate with the nets' forwards on the other core; ``auto`` (default): 1 where this process may
+    run on two or more cores (``os.sched_getaffinity``), else 0. The stepper is faster where a second
+    core is free (idle 2-core machine: 0.43 vs 0.40 of raw, bench/bench_finetune.py) and slower where
+    it is not (0.17 vs 0.28 of raw at load 30): set 0 when other jobs fill the cores (``-j N`` on N
+    cores). The two groups change the forwards' batches, so 0 and 1 differ by float rounding; on one
+    machine ``auto`` always resolves the same way."""
     torch_threads: int = 1
     """torch threads (tiny nets are fastest single-threaded)."""
     seed: int = 0
@@ -76,8 +81,8 @@ class FinetuneConfig:
             raise ConfigError(f"target_kl: expected a positive value or null, got {self.target_kl}")
         if self.k_min is not None and self.k_min < 1:
             raise ConfigError(f"k_min: expected a positive integer or null, got {self.k_min}")
-        if self.env_workers not in (0, 1):
-            raise ConfigError(f"env_workers: expected 0 or 1, got {self.env_workers}")
+        if self.env_workers not in (0, 1, "auto"):
+            raise ConfigError(f"env_workers: expected 0, 1 or auto, got {self.env_workers}")
         if self.horizon is not None and self.horizon < 1:
             raise ConfigError(f"horizon: expected a positive integer or null, got {self.horizon}")
         for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes"):
@@ -85,6 +90,12 @@ class FinetuneConfig:
                 raise ConfigError(f"{name}: expected a value >= 0, got {getattr(self, name)}")
         if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:
             raise ConfigError(f"gamma and gae_lambda: expected values in (0, 1], got {self.gamma}, {self.gae_lambda}")
+
+    def workers(self) -> int:
+        """``env_workers`` resolved: 0 or 1 (``auto``: 1 where this process may use two or more cores)."""
+        if self.env_workers == "auto":
+            return 1 if len(os.sched_getaffinity(0)) >= 2 else 0
+        return int(self.env_workers)
 
     @property
     def updates(self) -> int:

@@ -80,7 +80,7 @@ def finetune(ctx: StageContext) -> dict:
     forced, chosen = trainer.state.forced_returns, trainer.state.chosen_returns
     return {"steps": trainer.state.steps, "updates": trainer.state.update, "horizon": horizon, "k_min": trainer.k_min,
             "success_rate_last": last.get("train_success", 0.0), "return_last": last.get("train_return", 0.0),
-            "forced_returns": forced, "chosen_returns": chosen,
+            "forced_returns": forced, "chosen_returns": chosen, "env_workers": cfg.workers(),
             "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
 
 

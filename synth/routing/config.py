@@ -129,7 +129,8 @@ class RouteConfig:
             batch_size=self.batch_size, learning_rate=self.learning_rate, gamma=self.gamma,
             gae_lambda=self.gae_lambda, clip_range=self.clip_range, ent_coef=self.ent_coef, vf_coef=self.vf_coef,
             max_grad_norm=self.max_grad_norm, imitation_coef=0.0, balance_coef=0.0, horizon=self.horizon, k_min=self.k_min,
-            checkpoint_every=self.checkpoint_every, torch_threads=self.torch_threads, seed=self.seed)
+            checkpoint_every=self.checkpoint_every, torch_threads=self.torch_threads, seed=self.seed,
+            env_workers=0)  # in-process: route 2 counts forwards with hooks and runs beside browser envs
 
 
 @dataclass(frozen=True)

@@ -178,7 +178,8 @@ def browser_teacher(ctx: StageContext) -> dict:
     if cfg.ppo_timesteps:
         ft = FinetuneConfig(total_timesteps=cfg.ppo_timesteps, n_envs=cfg.n_envs, n_steps=cfg.n_steps,
                             n_epochs=cfg.n_epochs, batch_size=cfg.batch_size, learning_rate=cfg.learning_rate,
-                            ent_coef=cfg.ent_coef, imitation_coef=0.0, balance_coef=0.0, seed=cfg.seed)
+                            ent_coef=cfg.ent_coef, imitation_coef=0.0, balance_coef=0.0, seed=cfg.seed,
+                            env_workers=0)  # Chromium envs stay in this process
         trainer = GraphPPO(None, [net], lambda i: gym.make(cfg.env_id), ft, horizon=1)
         try:
             recent: list = []

@@ -243,3 +243,21 @@ def test_return_log_probs_join_the_action_only_between_the_bounds():
     stats = tr.update(buf)
     assert [h.bias.item() for h in tr.return_heads] != before  # the head is trained with its unit
     assert 0 < stats["returns/forced_pct"] < 100 and np.isfinite(stats["unit0/return_prob"])
+
+
+def test_env_workers_auto_takes_the_stepper_only_where_a_second_core_is_usable(monkeypatch):
+    import os
+
+    from synth.errors import ConfigError
+    from synth.finetune.stepper import ForkedStepper, Stepper
+
+    for cores, expected, stepper in ((1, 0, Stepper), (2, 1, ForkedStepper), (16, 1, ForkedStepper)):
+        monkeypatch.setattr(os, "sched_getaffinity", lambda pid, n=cores: set(range(n)))
+        assert FinetuneConfig().workers() == expected
+        tr = trainer(k=2, n_envs=4, n_steps=5, env_workers="auto")
+        assert type(tr.stepper) is stepper and len(tr._groups) == 1 + expected
+        tr.collect()
+        tr.close()
+    assert FinetuneConfig(env_workers=0).workers() == 0 and FinetuneConfig(env_workers=1).workers() == 1
+    with pytest.raises(ConfigError, match="env_workers: expected 0, 1 or auto, got 2"):
+        FinetuneConfig(env_workers=2)

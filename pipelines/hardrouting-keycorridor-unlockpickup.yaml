@@ -1,0 +1,80 @@
+description: >-
+  Section 5.7 on the two MiniGrid tasks the issue names, KeyCorridorS3R3 (T_max 200) and UnlockPickup
+  (T_max 500): hard routing (H=10, usage-threshold penalty) vs soft MoE vs soft top-2, trained end to end
+  with PPO at the chapter's hyperparameters (Adam 3e-4, 2048 steps per update, minibatch 32, 4 epochs), over
+  two pools each: the synthesis route's (the distilled graph's K specialists, each under a fresh router) and
+  K=6 fresh units; 3 seeds. The KeyCorridorS3R3 synthesis pool is pipelines/keycorridor.yaml's weak chain
+  (the committed teacher of the paper's strength, zoo/keycorridor-s3r3-weak-seed0: the same nodes and configs,
+  so the same keys as reports/keycorridor); the UnlockPickup pool is the same chain over the committed
+  zoo/unlockpickup-seed0 teacher (pipelines/unlockpickup.yaml's teacher, rollouts and saliency configs).
+  REDUCED BUDGET: 30,720 env steps per run (15 updates: the chapter's evaluation interval), so that the 36
+  runs fit one shared core in about an hour; the chapter's 1M is one --set away
+  (--set 'route_*.total_timesteps=1000000'). Final evaluation: 50 episodes per seed with sampled actions and
+  routing decisions (the teachers' reference mode).
+seed: 0
+stages:
+  # ---- KeyCorridorS3R3: pipelines/keycorridor.yaml's weak chain, unchanged ----
+  teacher_weak:
+    stage: teacher
+    env_id: MiniGrid-KeyCorridorS3R3-v0
+    t_max: 200
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 400000}
+      - {env_id: MiniGrid-KeyCorridorS3R2-v0, steps: 600000}
+      - {env_id: MiniGrid-KeyCorridorS3R3-v0, steps: 32768}
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+    load: zoo/keycorridor-s3r3-weak-seed0/teacher.zip
+  rollouts_weak: {stage: rollouts, frames: 76000, inputs: {teacher: teacher_weak}}
+  saliency_weak: {stage: saliency, norm: max, inputs: {teacher: teacher_weak, rollouts: rollouts_weak}}
+  regimes_weak: {stage: regimes, feature: saliency, inputs: {rollouts: rollouts_weak, saliency: saliency_weak}}
+  distill_weak: {stage: distill, inputs: {teacher: teacher_weak, rollouts: rollouts_weak, regimes: regimes_weak}}
+  # ---- UnlockPickup: pipelines/unlockpickup.yaml's teacher (loaded from zoo/), then the same chain ----
+  teacher_up:
+    stage: teacher
+    env_id: MiniGrid-UnlockPickup-v0
+    t_max: 500
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-Unlock-v0, steps: 500000}
+      - {env_id: MiniGrid-UnlockPickup-v0, steps: 2500000}
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+    load: zoo/unlockpickup-seed0/teacher.zip
+  rollouts_up: {stage: rollouts, frames: 76000, inputs: {teacher: teacher_up}}
+  saliency_up: {stage: saliency, norm: max, inputs: {teacher: teacher_up, rollouts: rollouts_up}}
+  regimes_up: {stage: regimes, feature: saliency, inputs: {rollouts: rollouts_up, saliency: saliency_up}}
+  distill_up: {stage: distill, inputs: {teacher: teacher_up, rollouts: rollouts_up, regimes: regimes_up}}
+  # ---- Tables 5.8-5.10: three methods x two pools x 3 seeds, per task ----
+  route_kc_pool: &route
+    stage: route
+    name: "route_kc_pool_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
+    inputs: {pool: distill_weak}
+    env_id: MiniGrid-KeyCorridorS3R3-v0
+    t_max: 200
+    total_timesteps: 30720
+    eval_every: 30720
+    checkpoint_every: 1
+  eval_kc_pool: &eval
+    stage: route_evaluate
+    name: "eval_kc_pool_{method}"
+    matrix: {method: [hard, soft, topk], seed: [1, 2, 3]}
+    inputs: {policy: route_kc_pool}
+    episodes: 50
+    mode: sampled
+  route_kc_fresh: {<<: *route, name: "route_kc_fresh_{method}", inputs: {}}
+  eval_kc_fresh: {<<: *eval, name: "eval_kc_fresh_{method}", inputs: {policy: route_kc_fresh}}
+  route_up_pool: {<<: *route, name: "route_up_pool_{method}", inputs: {pool: distill_up}, env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
+  eval_up_pool: {<<: *eval, name: "eval_up_pool_{method}", inputs: {policy: route_up_pool}}
+  route_up_fresh: {<<: *route, name: "route_up_fresh_{method}", inputs: {}, env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
+  eval_up_fresh: {<<: *eval, name: "eval_up_fresh_{method}", inputs: {policy: route_up_fresh}}
+report:
+  notes:
+    - >-
+      Each synthesis pool keeps its K (the silhouette's pick), so its soft MoE forwards K experts per step; the
+      fresh pools have K=6. The distilled graphs themselves (before any routing) are evaluated in
+      reports/keycorridor (evaluate_weak_distilled) for KeyCorridorS3R3.
