@@ -16,7 +16,7 @@ description: >-
   pool distilled into a hard router (imitating its dominant unit on 4,096 of its states), then 10,240 steps of
   hard fine-tuning with commitment. Budget: hard routing alone at 51,200 and 102,400 steps, 3 seeds (the soft MoE
   is at 100% by 20,480). The fresh-pool rows (K=6 fresh units, nothing learned at 10,240 steps last
-  session) stay one `synth run route_fresh eval_fresh` away.
+  session) stay one `synth run route_fresh eval_fresh -p hardrouting-minigrid` away (a matrix entry runs by its name).
 seed: 0
 stages:
   # ---- the synthesis route (pipelines/quick.yaml's nodes, unchanged): teacher -> ... -> distilled graph ----

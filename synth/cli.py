@@ -57,10 +57,7 @@ def cmd_run(args) -> int:
     from synth.pipeline.runner import dry_run, load_pipeline, run_pipeline
 
     pipe = load_pipeline(args.pipeline, args.overrides, args.root)
-    targets = args.stages or ["all"]
-    for t in targets:
-        if t != "all":
-            pipe.node(t)
+    targets = pipe.targets(args.stages or ["all"])
     force = list(pipe.nodes) if args.force and targets == ["all"] else (targets if args.force else [])
     if args.jobs < 1:
         raise ConfigError(f"-j expects a positive number of workers, got {args.jobs}")
@@ -302,7 +299,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser = add_parser
 
     p = sub.add_parser("run", help="run stages of a pipeline (cached runs are reused)")
-    p.add_argument("stages", nargs="*", metavar="STAGE", help="stages to run, with what they need (default: all)")
+    p.add_argument("stages", nargs="*", metavar="STAGE", help="stages to run, with what they need (default: all): node names, a matrix entry's "
+                   "name for all its nodes, or globs ('eval_*_s1')")
     _common(p)
     p.add_argument("--force", action="store_true", help="rerun the named stages even if cached")
     p.add_argument("-j", "--jobs", type=int, default=1, metavar="N",

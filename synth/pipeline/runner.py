@@ -102,6 +102,25 @@ class Pipeline:
             hashes[field_name] = sha256_file(path)
         return hashes
 
+    def targets(self, names: list[str]) -> list[str]:
+        """Command-line targets as node names: ``all``, a node, a matrix entry's YAML name (all its
+        nodes, e.g. ``route_fresh``), or a glob over node names (``'eval_*_s1'``); an unknown name or a
+        glob matching nothing is an error."""
+        out: list[str] = []
+        for name in names:
+            if name == "all" or name in self.nodes:
+                found = [name]
+            elif name in self.matrices:
+                found = list(self.matrices[name].nodes.values())
+            elif any(c in name for c in "*?["):
+                found = [n for n in self.nodes if fnmatch.fnmatchcase(n, name)]
+                if not found:
+                    raise StageError(f"pipeline {self.name}: the pattern `{name}` matches no stage")
+            else:
+                self.node(name)  # raises, with the closest names
+            out += [n for n in found if n not in out]
+        return out
+
     def node(self, name: str) -> Node:
         if name not in self.nodes:
             raise StageError(

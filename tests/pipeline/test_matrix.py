@@ -84,3 +84,20 @@ def test_keycorridor_matrix_file_keys_equal_the_hand_written_file():
         assert new.nodes[n].inputs == {s: renamed[src] for s, src in old.nodes[o].inputs.items()}, n
         assert new.key(n) == old.key(o), n
     assert sum(1 for line in (Path(__file__).parents[2] / "pipelines" / "keycorridor.yaml").open()) < 112  # 250 by hand
+
+
+def test_run_targets_a_matrix_by_its_name_or_nodes_by_a_glob(tmp_path, capsys):
+    from synth.cli import main
+    from synth.errors import StageError
+
+    pipe = _pipe(tmp_path, GRID)
+    assert pipe.targets(["count"]) == ["count_n2_s0", "count_n2_s1", "count_n4_s0", "count_n4_s1"]
+    assert pipe.targets(["scale_*_s1", "scale_n2_s1", "toy_count"]) == ["scale_n2_s1", "scale_n4_s1", "toy_count"]
+    with pytest.raises(StageError, match=r"^pipeline grid: the pattern `nope\*` matches no stage$"):
+        pipe.targets(["nope*"])
+    with pytest.raises(StageError, match=r"^pipeline grid has no stage `scal`"):
+        pipe.targets(["scal"])
+    (tmp_path / "grid.yaml").write_text(GRID)
+    assert main(["run", "scale_shared", "-p", str(tmp_path / "grid.yaml"), "--root", str(tmp_path / "runs"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "would run  shared_x1" in out and "would run  shared_x2" in out and "count_n2_s0" not in out
