@@ -30,6 +30,7 @@ if TYPE_CHECKING:
 STAGE_MODULES = (
     "synth.demo.stage",
     "synth.teacher.stage",
+    "synth.teacher.rollouts",
     "synth.saliency.stage",
     "synth.regimes.stage",
     "synth.distill.stage",

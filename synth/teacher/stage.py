@@ -1,4 +1,5 @@
-"""The ``teacher`` and ``rollouts`` stages: train (or load) pi_T, freeze it, roll out D.
+"""The ``teacher`` stage: train (or load) pi_T and freeze it (the ``rollouts`` stage, which rolls it
+out, is :mod:`synth.teacher.rollouts`).
 
 teacher writes ``teacher.zip`` (the frozen best checkpoint, SB3 format), ``evaluation.json``
 (200 episodes greedy and sampled), ``curve.csv`` and ``learning_curve.png``. While it trains,
@@ -15,20 +16,21 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from synth.artifacts import save_json, save_npz, sha256_file
-from synth.envs.minigrid import make_teacher_env, resolve_env_id
+from synth.artifacts import save_json, sha256_file
+from synth.envs.minigrid import resolve_env_id
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.report.context import ReportContext, short_key
-from synth.teacher.config import RolloutsConfig, TeacherConfig
+from synth.teacher.config import TeacherConfig
 from synth.teacher.core import (
-    EVALUATION_SEED, carried_object, dataset_arrays, evaluate, policy_actor, run_episodes, torch_threads,
+    EVALUATION_SEED,
+    evaluate,
+    torch_threads,
 )
+from synth.teacher.loading import TEACHER_FILE, load_policy, model_path
 from synth.teacher.report import paper_teacher_line, teacher_section_across
-from synth.teacher.loading import TEACHER_FILE, load_policy, model_path, teacher_of
 from synth.teacher.training import CURVE_COLUMNS, TeacherTrainer
 
 log = logging.getLogger(__name__)
@@ -165,32 +167,3 @@ def report(ctx: ReportContext) -> list[str]:
 def report_across(ctx: ReportContext) -> list[str]:
     """Every run of the report's teacher nodes: references, learning curves, time to a validation success."""
     return teacher_section_across(ctx)
-
-
-@stage("rollouts", config=RolloutsConfig, inputs=("teacher",), version="1", headline="frames")
-def rollouts(ctx: StageContext) -> dict:
-    """Roll the frozen teacher out on its env and store D (obs, actions, rewards, probs, hidden, ...)."""
-    with torch_threads(1):
-        return _rollouts(ctx, ctx.config)
-
-
-def _rollouts(ctx: StageContext, cfg: RolloutsConfig) -> dict:
-    model, teacher_metrics, _ = teacher_of(ctx)
-    env_id, t_max = teacher_metrics["env_id"], teacher_metrics["t_max"]
-    mode = cfg.mode or teacher_metrics["reference_mode"]
-    rng = np.random.default_rng(cfg.seed)
-    seeds = [cfg.seed * 1_000_003 + i for i in range(10 * cfg.frames)]
-    bar = ctx.progress(total=cfg.frames, desc="rollouts", unit="frame")
-    eps = run_episodes(lambda: make_teacher_env(env_id, t_max), policy_actor(model.policy, mode, rng, True),
-                       seeds, n_parallel=cfg.n_parallel, min_frames=cfg.frames, record=True,
-                       probe=carried_object, progress=bar.update)
-    bar.close()
-    d = dataset_arrays(eps)
-    save_npz(ctx.out / "rollouts.npz", **d)
-    pd.DataFrame({"episode": np.arange(len(eps.episode_seed)), "seed": eps.episode_seed,
-                  "return": eps.episode_return, "length": eps.episode_length,
-                  "success": eps.episode_success}).to_csv(ctx.out / "episodes.csv", index=False)
-    return {"frames": eps.frames, "episodes": len(eps.episode_seed), "success_rate": eps.success_rate,
-            "return_mean": float(eps.episode_return.mean()), "mode": mode, "env_id": env_id}
-
-

@@ -91,6 +91,9 @@ def test_code_set_follows_imports_and_leaves_out_the_runner():
     loaded = code.code_hashes(["synth.teacher.loading"])
     assert "synth/teacher/loading.py" in loaded and "synth/teacher/training.py" not in loaded
     assert "synth/teacher/training.py" in code.code_hashes(["synth.teacher.stage"])
+    rollouts = code.code_hashes(["synth.teacher.rollouts"])  # rolling a teacher out runs no PPO training code
+    assert {"synth/teacher/rollouts.py", "synth/teacher/core.py"} <= set(rollouts)
+    assert "synth/teacher/training.py" not in rollouts and "synth/teacher/stage.py" not in rollouts
 
 
 def test_code_edit_marks_runs_stale_with_the_module(codepkg, tmp_path):
