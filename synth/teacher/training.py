@@ -22,6 +22,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from synth.artifacts import load_json, save_json
 from synth.envs.minigrid import make_teacher_env, resolve_env_id
@@ -36,7 +37,7 @@ CURVE_COLUMNS = ["timesteps", "phase_env", "val_success", "val_return", "train_r
 def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
     """The teacher's vectorised training env for one curriculum phase."""
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     cls = SubprocVecEnv if cfg.vec_env == "subproc" else DummyVecEnv
     return make_vec_env(make_teacher_env, n_envs=cfg.n_envs, seed=seed, vec_env_cls=cls,
@@ -67,6 +68,8 @@ class TeacherPPO(PPO):
       distribution makes, without building the distribution objects; the paper's CNN as its layers'
       functional ops (the same arithmetic without the module calls). Any other policy (a Gaussian
       one, gSDE, separate extractors) runs SB3's loop unchanged.
+    * A plain DummyVecEnv is stepped by :func:`_vec_step`: SB3's ``step_wait`` without the deep copy
+      of the info dicts.
     * Adam's multi-tensor (``foreach``) step in the updates: the same arithmetic as the per-tensor
       loop SB3's default gets on CPU (identical parameters, tested), in fewer ops.
     * ``channels_first=True`` (off by default; the paper's CNN only): update minibatches laid out
@@ -143,7 +146,7 @@ class TeacherPPO(PPO):
                 log_probs = logits.gather(-1, actions).squeeze(-1)
             actions = actions.numpy().reshape(-1)
             clipped_actions = actions
-            new_obs, rewards, dones, infos = env.step(clipped_actions)
+            new_obs, rewards, dones, infos = _vec_step(env, clipped_actions)
             self.num_timesteps += env.num_envs
             callback.update_locals(locals())
             if not callback.on_step():
@@ -167,6 +170,25 @@ class TeacherPPO(PPO):
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+
+def _vec_step(env, actions: np.ndarray):
+    """``env.step(actions)``; for a plain :class:`DummyVecEnv` its ``step_wait`` written out with the
+    info dicts returned in a new list instead of deep-copied (the copy is ~40 us of a vector step's
+    ~1 ms). The same values: each sub-env's step returns a new info dict, and the collection reads the
+    dicts before the next step (its bootstrapping, the episode buffer, the callbacks' ``infos``)."""
+    if type(env) is not DummyVecEnv:
+        return env.step(actions)
+    env.step_async(actions)
+    for i in range(env.num_envs):
+        obs, env.buf_rews[i], terminated, truncated, env.buf_infos[i] = env.envs[i].step(env.actions[i])
+        env.buf_dones[i] = terminated or truncated
+        env.buf_infos[i]["TimeLimit.truncated"] = truncated and not terminated
+        if env.buf_dones[i]:
+            env.buf_infos[i]["terminal_observation"] = obs
+            obs, env.reset_infos[i] = env.envs[i].reset()
+        env._save_obs(i, obs)
+    return env._obs_from_buf(), np.copy(env.buf_rews), np.copy(env.buf_dones), list(env.buf_infos)
 
 
 def new_model(cfg: TeacherConfig, env, tensorboard_log: str | None = None):

@@ -69,3 +69,29 @@ def test_teacher_ppo_trains_exactly_as_sb3_ppo(architecture):
             np.testing.assert_array_equal(u, v)
     for p, q in zip(p_sb3, p_ours):
         assert torch.equal(p, q)
+
+
+def test_lean_vec_step_returns_what_dummy_vec_env_step_returns():
+    from synth.teacher.training import _vec_step
+
+    envs = [make_vec_env(make_teacher_env, n_envs=3, seed=0, env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 7})
+            for _ in range(2)]
+    for e in envs:
+        e.reset()
+    rng, ends = np.random.default_rng(0), 0
+    for _ in range(30):  # t_max 7: several episodes end by the time limit inside the loop
+        actions = rng.integers(0, 7, size=3)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = envs[0].step(actions), _vec_step(envs[1], actions)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            assert a.keys() == b.keys() and a.get("TimeLimit.truncated") == b.get("TimeLimit.truncated")
+            if "terminal_observation" in a:
+                np.testing.assert_array_equal(a["terminal_observation"], b["terminal_observation"])
+                assert (a["episode"]["r"], a["episode"]["l"]) == (b["episode"]["r"], b["episode"]["l"])
+                ends += 1
+        i2[0]["mutated"] = True  # the returned dicts are not the ones the next step writes into
+        assert "mutated" not in _vec_step(envs[1], actions)[3][0]
+        envs[0].step(actions)
+    assert ends >= 6
