@@ -205,3 +205,41 @@ def evaluation_section(ctx: ReportContext) -> list[str]:
         if fig:
             md += [f"### Call trace of `{nodes[0]}` (Fig. 5.12 analogue)", "", f"![call trace]({fig})", ""]
     return md
+
+
+def _cells(row, names: list[str], digits: int = 2) -> str:
+    """``a/b/...`` of the row's values of ``names`` (``-`` where a value is missing)."""
+    return "/".join("-" if name not in row or not np.isfinite(row[name]) else f"{row[name]:.{digits}f}" for name in names)
+
+
+def diagnostics_lines(run: Run) -> list[str]:
+    """The trainer's diagnostics over a fine-tuning run, read from its ``curve.csv`` (the same scalars as
+    its TensorBoard events) at five points of training: training success, the router's entropy,
+    usage and explained variance, and per unit its usage, explained variance, entropy and imitation KL
+    (units in order, ``/``-separated). Empty for a run without a curve."""
+    import pandas as pd
+
+    path = run.path / "curve.csv"
+    if not path.is_file():
+        return []
+    curve = pd.read_csv(path)
+    if curve.empty:
+        return []
+    units = sorted({int(m.group(1)) for c in curve.columns if (m := re.match(r"unit(\d+)/usage$", c))})
+    routed = "router/entropy" in curve.columns
+    router_usage = [c for c in curve.columns if re.match(r"router/usage\d+$", c)]
+    picks = sorted({0, len(curve) // 4, len(curve) // 2, 3 * len(curve) // 4, len(curve) - 1})
+    head = ("| steps | train SR | " + ("router entropy | router usage | router EV | " if routed else "")
+            + "unit usage | unit EV | unit entropy | imitation KL |")
+    md = ["Diagnostics over training (from `curve.csv`, the run's TensorBoard scalars; units in order, `/`-separated; "
+          "EV: explained variance of the value head on the update's returns):", "", head,
+          "|" + "---|" * (head.count("|") - 1)]
+    for i in picks:
+        row = curve.iloc[i]
+        cells = [f"{int(row['steps'])}", f"{100 * row['train_success']:.1f}%"]
+        if routed:
+            cells += [f"{row['router/entropy']:.3f}", _cells(row, router_usage), f"{row.get('router/explained_variance', float('nan')):.2f}"]
+        cells += [_cells(row, [f"unit{k}/usage" for k in units]), _cells(row, [f"unit{k}/explained_variance" for k in units]),
+                  _cells(row, [f"unit{k}/entropy" for k in units]), _cells(row, [f"unit{k}/imitation_kl" for k in units], 3)]
+        md.append("| " + " | ".join(cells) + " |")
+    return md + [""]

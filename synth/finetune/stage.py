@@ -13,7 +13,7 @@ from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.finetune.config import EvaluateConfig, FinetuneConfig
-from synth.finetune.report import evaluation_section
+from synth.finetune.report import diagnostics_lines, evaluation_section
 from synth.finetune.trainer import GraphPPO
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
@@ -228,8 +228,13 @@ def describe_finetune(run: Run) -> str:
 
 @report_section("finetune")
 def report_finetune(ctx: ReportContext) -> list[str]:
-    """The learning curve of each fine-tuning node."""
-    return ctx.figure_sections("finetune", "learning_curve.png", "Fine-tuning `{node}`", "fine-tuning curve")
+    """The learning curve of each fine-tuning node, and the trainer's diagnostics over it."""
+    md: list[str] = []
+    for node in ctx.nodes("finetune"):
+        fig = ctx.figure(ctx.runs[node], "learning_curve.png", node)
+        if fig:
+            md += [f"## Fine-tuning `{node}`", "", f"![fine-tuning curve]({fig})", "", *diagnostics_lines(ctx.runs[node])]
+    return md
 
 
 @summary("evaluate")

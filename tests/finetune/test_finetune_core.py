@@ -133,3 +133,23 @@ def test_usage_and_explained_variance():
     assert usage_shares(np.array([0, 0, 2, 2]), 3).tolist() == [0.5, 0.0, 0.5]
     assert explained_variance(np.array([1.0, 2.0]), np.array([1.0, 2.0])) == pytest.approx(1.0)
     assert explained_variance(np.zeros(2), np.array([1.0, 3.0])) == pytest.approx(0.0)  # a constant guess
+
+
+def test_diagnostics_table_reads_five_points_of_the_curve(tmp_path):
+    import pandas as pd
+
+    from synth.finetune.report import diagnostics_lines
+
+    class FakeRun:  # diagnostics_lines reads only run.path / curve.csv
+        path = tmp_path
+
+    assert diagnostics_lines(FakeRun()) == []  # no curve: no table
+    rows = [{"steps": 1024 * (i + 1), "train_success": i / 10, "router/entropy": 1.0 - i / 10, "router/usage0": 0.5,
+             "router/usage1": 0.5, "router/explained_variance": 0.1 * i, "unit0/usage": 0.25, "unit1/usage": 0.75,
+             "unit0/explained_variance": -1.0, "unit1/explained_variance": float("nan"), "unit0/entropy": 1.9,
+             "unit1/entropy": 1.8, "unit0/imitation_kl": 0.01, "unit1/imitation_kl": 0.02} for i in range(9)]
+    pd.DataFrame(rows).to_csv(tmp_path / "curve.csv", index=False)
+    md = diagnostics_lines(FakeRun())
+    table = [line for line in md if line.startswith("| ") and line[2].isdigit()]
+    assert [line.split(" | ")[0] for line in table] == ["| 1024", "| 3072", "| 5120", "| 7168", "| 9216"]  # rows 0, 2, 4, 6, 8
+    assert table[-1] == "| 9216 | 80.0% | 0.200 | 0.50/0.50 | 0.80 | 0.25/0.75 | -1.00/- | 1.90/1.80 | 0.010/0.020 |"
