@@ -14,6 +14,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext, fmt_mean_std, short_key
@@ -217,8 +218,6 @@ def diagnostics_lines(run: Run) -> list[str]:
     its TensorBoard events) at five points of training: training success, the router's entropy,
     usage and explained variance, and per unit its usage, explained variance, entropy and imitation KL
     (units in order, ``/``-separated). Empty for a run without a curve."""
-    import pandas as pd
-
     path = run.path / "curve.csv"
     if not path.is_file():
         return []
