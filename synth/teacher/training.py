@@ -65,8 +65,9 @@ class TeacherPPO(PPO):
     * For a categorical policy (the teacher's), :meth:`_collect_lean` replaces SB3's per-step
       ``policy(obs)``: features, logits and value by the policy's own modules, the action drawn by
       the same ``torch.multinomial`` call on the same probabilities that SB3's ``Categorical``
-      distribution makes, without building the distribution objects; the paper's CNN as its layers'
-      functional ops (the same arithmetic without the module calls). Any other policy (a Gaussian
+      distribution makes, without building the distribution objects; the paper's CNN and the linear
+      heads as their layers' functional ops, an empty ``mlp_extractor`` skipped (the same arithmetic
+      without the module calls). Any other policy (a Gaussian
       one, gSDE, separate extractors) runs SB3's loop unchanged.
     * A plain DummyVecEnv is stepped by :func:`_vec_step`: SB3's ``step_wait`` without the deep copy
       of the info dicts.
@@ -107,6 +108,21 @@ class TeacherPPO(PPO):
         h = F.relu(conv2._conv_forward(h, conv2.weight, conv2.bias)).flatten(1)
         return F.relu(F.linear(h, fc.weight, fc.bias))
 
+    def _heads(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(action logits, values)``: ``mlp_extractor`` then ``action_net`` and ``value_net``, with an
+        empty extractor (the teacher's ``net_arch=[]``: the identity) skipped and linear heads called as
+        ``F.linear`` (the same ops without the module calls)."""
+        policy = self.policy
+        ex = policy.mlp_extractor
+        if all(isinstance(m, torch.nn.Sequential) and len(m) == 0 for m in (ex.policy_net, ex.value_net)):
+            latent_pi = latent_vf = features
+        else:
+            latent_pi, latent_vf = ex(features)
+        heads = []
+        for net, latent in ((policy.action_net, latent_pi), (policy.value_net, latent_vf)):
+            heads.append(F.linear(latent, net.weight, net.bias) if type(net) is torch.nn.Linear else net(latent))
+        return heads[0], heads[1]
+
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):
         previous = torch.backends.mkldnn.enabled
         torch.backends.mkldnn.enabled = False
@@ -136,11 +152,9 @@ class TeacherPPO(PPO):
         while n_steps < n_rollout_steps:
             with torch.no_grad():
                 obs_tensor = obs_as_tensor(self._last_obs, self.device)
-                latent_pi, latent_vf = policy.mlp_extractor(self._features(obs_tensor))
-                values = policy.value_net(latent_vf)
+                logits, values = self._heads(self._features(obs_tensor))
                 # torch.distributions.Categorical(logits=...): normalised logits, probs = their
                 # softmax, sample = multinomial(probs, 1, replacement), log_prob = gather
-                logits = policy.action_net(latent_pi)
                 logits = logits - logits.logsumexp(dim=-1, keepdim=True)
                 actions = torch.multinomial(torch.softmax(logits, dim=-1), 1, True)
                 log_probs = logits.gather(-1, actions).squeeze(-1)
