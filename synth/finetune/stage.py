@@ -13,7 +13,7 @@ from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.finetune.config import EvaluateConfig, FinetuneConfig
-from synth.finetune.report import diagnostics_lines, evaluation_section
+from synth.finetune.report import evaluation_section
 from synth.finetune.trainer import GraphPPO
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
@@ -229,6 +229,9 @@ def describe_finetune(run: Run) -> str:
 @report_section("finetune")
 def report_finetune(ctx: ReportContext) -> list[str]:
     """The learning curve of each fine-tuning node, and the trainer's diagnostics over it."""
+    # imported here: the module's import lines enter its runs' keys, this function does not (synth/pipeline/code.py)
+    from synth.finetune.report import diagnostics_lines
+
     md: list[str] = []
     for node in ctx.nodes("finetune"):
         fig = ctx.figure(ctx.runs[node], "learning_curve.png", node)
