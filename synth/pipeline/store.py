@@ -242,7 +242,9 @@ class Store:
                     found.append(self._read(path))
                 except ArtifactError:
                     continue
-        return sorted(found, key=lambda r: r.manifest.get("finished", ""))
+        # "finished" has whole seconds: runs finished within one second keep their order by the
+        # manifest's modification time (written once, when the run is renamed into place)
+        return sorted(found, key=lambda r: (r.manifest.get("finished", ""), (r.path / MANIFEST).stat().st_mtime_ns))
 
     def node_runs(self, stage: str, pipeline: str, node: str) -> list[Run]:
         """Finished runs of one pipeline node (any config), oldest first."""

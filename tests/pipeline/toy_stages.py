@@ -32,7 +32,9 @@ def count(ctx):
     start = load_json(ckpt)["i"] if ckpt.exists() else 0
     for i in range(start, ctx.config.n):
         time.sleep(ctx.config.sleep)
-        save_json(ckpt, {"i": i + 1, "pid": os.getpid()})
+        # atomically, as the real stages checkpoint: a reader (or a kill) never meets a half-written file
+        save_json(ckpt.with_name("state.json.tmp"), {"i": i + 1, "pid": os.getpid()})
+        os.replace(ckpt.with_name("state.json.tmp"), ckpt)
     rng = np.random.default_rng(ctx.config.seed)
     save_npz(ctx.out / "counts.npz", counts=np.arange(ctx.config.n), noise=rng.normal(size=3))
     return {"total": int(np.arange(ctx.config.n).sum()), "resumed_from": start}
