@@ -1,6 +1,6 @@
 description: KeyCorridorS3R3 (Section 5.6) - teacher 3M steps (curriculum), T_max 200, rollouts, saliency, masking, regimes and baselines, distillation, fine-tuning (Table 5.4 rows at 1M steps, Table 5.5 sweeps at 50k), evaluation over 200 episodes.
 # Sweeps are `matrix:` nodes (synth/pipeline/matrix.py): `name:` templates keep the row names of the
-# chapter's tables; the weak teacher's graph and monolithic rows run 3 fine-tuning seeds (_s0.._s2).
+# chapter's tables; the weak teacher's graph and monolithic rows run 6 fine-tuning seeds (_s0.._s5).
 seed: 0
 stages:
   teacher: &recipe
@@ -67,15 +67,15 @@ stages:
   distill_weak_features: {stage: distill, name: "distill_weak_{feature}", matrix: {feature: [random, raw, hidden]}, inputs: {<<: *weak_chain, regimes: regimes_weak_features}}
   distill_weak_nosmooth: {stage: distill, inputs: {<<: *weak_chain, regimes: regimes_weak_nosmooth}}
   monolithic_weak: {stage: monolithic, inputs: *weak_chain}
-  finetune_weak: {stage: finetune, matrix: {seed: [0, 1, 2]}, inputs: &weak_graph {student: distill_weak, teacher: teacher_weak}, total_timesteps: 1000000}
+  finetune_weak: {stage: finetune, matrix: {seed: [0, 1, 2, 3, 4, 5]}, inputs: &weak_graph {student: distill_weak, teacher: teacher_weak}, total_timesteps: 1000000}
   finetune_weak_features: {stage: finetune, name: "finetune_weak_{feature}", matrix: {feature: [random, raw, hidden]}, inputs: {student: distill_weak_features, teacher: teacher_weak}, total_timesteps: 1000000}
   finetune_weak_nosmooth: {stage: finetune, inputs: {student: distill_weak_nosmooth, teacher: teacher_weak}, total_timesteps: 1000000}
-  finetune_weak_mono_std: {<<: *mono_std, matrix: {seed: [0, 1, 2]}, inputs: &weak_mono {student: monolithic_weak, teacher: teacher_weak}}
+  finetune_weak_mono_std: {<<: *mono_std, matrix: {seed: [0, 1, 2, 3, 4, 5]}, inputs: &weak_mono {student: monolithic_weak, teacher: teacher_weak}}
   finetune_weak_mono_teacher: {<<: *mono_teacher, inputs: *weak_mono}
-  evaluate_weak: {stage: evaluate, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_weak, teacher: teacher_weak}}
+  evaluate_weak: {stage: evaluate, matrix: {seed: [0, 1, 2, 3, 4, 5]}, inputs: {student: finetune_weak, teacher: teacher_weak}}
   evaluate_weak_features: {stage: evaluate, name: "evaluate_weak_{feature}", matrix: {feature: [random, raw, hidden]}, inputs: {student: finetune_weak_features, teacher: teacher_weak}}
   evaluate_weak_nosmooth: {stage: evaluate, inputs: {student: finetune_weak_nosmooth, teacher: teacher_weak}}
-  evaluate_weak_mono_std: {stage: evaluate, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_weak_mono_std, teacher: teacher_weak}}
+  evaluate_weak_mono_std: {stage: evaluate, matrix: {seed: [0, 1, 2, 3, 4, 5]}, inputs: {student: finetune_weak_mono_std, teacher: teacher_weak}}
   evaluate_weak_mono_teacher: {stage: evaluate, inputs: {student: finetune_weak_mono_teacher, teacher: teacher_weak}}
   evaluate_weak_distilled: {stage: evaluate, inputs: {student: distill_weak, teacher: teacher_weak}}
 report:

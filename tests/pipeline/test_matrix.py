@@ -78,7 +78,10 @@ def test_keycorridor_matrix_file_keys_equal_the_hand_written_file():
     new = load_pipeline("keycorridor", root="/nonexistent")
     seeded = {n.removesuffix("_s0") for n in new.nodes if n.endswith("_s0")}
     renamed = {o: (f"{o}_s0" if o in seeded else o) for o in old.nodes}
-    assert sorted(renamed.values()) == sorted(new.nodes)
+    extra = sorted(set(new.nodes) - set(renamed.values()))  # seeds the hand-written file did not have
+    assert extra == sorted(f"{row}_s{seed}" for row in ("finetune_weak", "finetune_weak_mono_std", "evaluate_weak",
+                                                        "evaluate_weak_mono_std") for seed in (3, 4, 5))
+    assert set(renamed.values()) <= set(new.nodes)
     for o, n in renamed.items():
         assert new.nodes[n].config_dict == old.nodes[o].config_dict, n
         assert new.nodes[n].inputs == {s: renamed[src] for s, src in old.nodes[o].inputs.items()}, n
