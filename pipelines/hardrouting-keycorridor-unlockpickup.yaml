@@ -48,6 +48,10 @@ stages:
   saliency_up: {stage: saliency, norm: max, inputs: {teacher: teacher_up, rollouts: rollouts_up}}
   regimes_up: {stage: regimes, feature: saliency, inputs: {rollouts: rollouts_up, saliency: saliency_up}}
   distill_up: {stage: distill, inputs: {teacher: teacher_up, rollouts: rollouts_up, regimes: regimes_up}}
+  # ---- each synthesis pool under its own distilled router (the synthesis route's graph before any routing
+  # training; evaluate_kc_distilled is pipelines/keycorridor.yaml's evaluate_weak_distilled, the same key) ----
+  evaluate_kc_distilled: {stage: evaluate, inputs: {student: distill_weak, teacher: teacher_weak}}
+  evaluate_up_distilled: {stage: evaluate, inputs: {student: distill_up, teacher: teacher_up}}
   # ---- Tables 5.8-5.10: three methods x two pools x 3 seeds, per task ----
   route_kc_pool: &route
     stage: route
@@ -76,5 +80,10 @@ report:
   notes:
     - >-
       Each synthesis pool keeps its K (the silhouette's pick), so its soft MoE forwards K experts per step; the
-      fresh pools have K=6. The distilled graphs themselves (before any routing) are evaluated in
-      reports/keycorridor (evaluate_weak_distilled) for KeyCorridorS3R3.
+      fresh pools have K=6. Each pool under its own distilled router, before any routing training, is the
+      row evaluate_kc_distilled or evaluate_up_distilled (200 episodes, sampled; the first is
+      reports/keycorridor's evaluate_weak_distilled).
+    - >-
+      The KeyCorridorS3R3 synthesis pool has K=2 (the silhouette's pick for the weak teacher's regimes), so its soft
+      top-2 mixes both units at every step: it is the soft MoE, and with the same seeds its rows equal the soft MoE's
+      to the last digit.
