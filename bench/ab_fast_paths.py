@@ -1,13 +1,14 @@
 """A/B of the fine-tuner's fast paths at a full budget: the keycorridor pipeline's graph rows rerun with
-``GraphPPO(fast_paths=False)`` (the reference path: torch forwards per unit, plain minibatches) and the envs
-stepped in-process, against the same nodes run by the pipeline with the defaults.
+``GraphPPO(fast_paths=...)`` (False, the default here: the reference path, torch forwards per unit, plain
+minibatches) and ``env_workers`` (0 by default: the envs stepped in-process), against the same nodes run by the
+pipeline with the defaults (fast paths, ``env_workers=auto``).
 
 The reference rows are made by the pipeline's own stage code with that one switch flipped (``GraphPPO`` in
 ``synth.finetune.stage`` replaced by a partial with ``fast_paths=False``), so their manifests do not record the
 switch: they go to their own runs root (default ``runs-ab``), never to a root the pipeline's cache reads.
 The upstream runs (teacher, rollouts, saliency, regimes, distillation) are hard-linked from ``--from``.
 
-    python bench/ab_fast_paths.py --from /work/runs-s6 --root runs-ab --seeds 0 1 2 [--out FILE]
+    python bench/ab_fast_paths.py --from /work/runs-s6 --root runs-ab --seeds 0 1 2 [--fast-paths 0] [--env-workers 0] [--out FILE]
 """
 
 from __future__ import annotations
@@ -33,11 +34,13 @@ def main() -> None:
     parser.add_argument("--from", dest="source", required=True, help="runs root holding the pipeline's runs")
     parser.add_argument("--root", default="runs-ab", help="runs root of the reference-path rows")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--fast-paths", type=int, choices=(0, 1), default=0, help="GraphPPO's fast_paths in the B rows")
+    parser.add_argument("--env-workers", type=int, choices=(0, 1), default=0, help="env_workers of the B rows")
     parser.add_argument("--out", help="also write the output to this file, with its provenance beside it")
     args = parser.parse_args()
     with tee_output(args.out):
         fast = load_pipeline("keycorridor", OVERRIDES, root=args.source)
-        sets = OVERRIDES + [f"finetune_weak_s{s}.env_workers=0" for s in args.seeds]
+        sets = OVERRIDES + [f"finetune_weak_s{s}.env_workers={args.env_workers}" for s in args.seeds]
         ref = load_pipeline("keycorridor", sets, root=args.root)
         for node in UPSTREAM:  # the same runs, linked into the reference root
             run = fast.store.get(fast.nodes[node].spec.name, fast.key(node))
@@ -46,7 +49,7 @@ def main() -> None:
             dest = Path(args.root) / run.path.parent.name / run.path.name
             if not dest.exists():
                 shutil.copytree(run.path, dest, copy_function=os.link)
-        finetune_stage.GraphPPO = functools.partial(finetune_stage.GraphPPO, fast_paths=False)
+        finetune_stage.GraphPPO = functools.partial(finetune_stage.GraphPPO, fast_paths=bool(args.fast_paths))
         targets = [f"evaluate_weak_s{s}" for s in args.seeds]
         ref_runs = run_pipeline(ref, targets, quiet=True)
         rows = []
@@ -54,9 +57,10 @@ def main() -> None:
             node = f"evaluate_weak_s{s}"
             a = fast.store.get("evaluate", fast.key(node))
             b = ref_runs[node]
-            rows.append({"seed": s, "fast_paths_default": a.metrics["success_rate"] if a else None,
-                         "fast_key": fast.key(node)[:12], "reference_path_in_process": b.metrics["success_rate"],
-                         "reference_key_in_ab_root": b.key[:12],
+            rows.append({"seed": s, "default (fast paths, env_workers auto)": a.metrics["success_rate"] if a else None,
+                         "default_key": fast.key(node)[:12],
+                         f"B: fast_paths={bool(args.fast_paths)}, env_workers={args.env_workers}": b.metrics["success_rate"],
+                         "B_key_in_ab_root": b.key[:12],
                          "finetune_s": ref_runs[f"finetune_weak_s{s}"].manifest.get("duration_s")})
         print("KeyCorridorS3R3, teacher of the paper's strength, saliency graph fine-tuned 1M steps, 200 sampled episodes")
         print(json.dumps(rows, indent=1))
