@@ -308,11 +308,26 @@ def test_instances_side_by_side_see_only_their_own_sandbox(make_env):
 # --------------------------------------------------------------------------- faults
 
 
+def _wait_dead(pid: int, timeout_s: float = 5.0) -> None:
+    """Until ``pid`` is a zombie or gone (a SIGKILLed process dies when it is next scheduled)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat", "rb") as f:
+                if f.read().rsplit(b")", 1)[-1].split()[0] in (b"Z", b"X"):
+                    return
+        except OSError:
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"pid {pid} still running {timeout_s} s after SIGKILL")
+
+
 def test_killed_file_manager_is_restarted_within_the_step(make_env):
     env = make_env("FilesEnv-Copy-L1-v0")
     env.reset(seed=4)
     pid = env.unwrapped.manager_pid
     os.kill(pid, signal.SIGKILL)
+    _wait_dead(pid)  # the kill has landed (kill() only queues the signal): the step must see it
     info = _act(env, "move_down")
     assert "restarted" in info["warning"] and info["restarts"] == 1
     assert env.unwrapped.manager_pid not in (None, pid)
