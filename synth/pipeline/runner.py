@@ -103,21 +103,16 @@ class Pipeline:
         return hashes
 
     def targets(self, names: list[str]) -> list[str]:
-        """Command-line targets as node names: ``all``, a node, a matrix entry's YAML name (all its
-        nodes, e.g. ``route_fresh``), or a glob over node names (``'eval_*_s1'``); an unknown name or a
-        glob matching nothing is an error."""
+        """Command-line targets as node names: ``all``, or what :func:`match_nodes` selects (a node, a
+        matrix entry's YAML name for all its nodes, e.g. ``route_fresh``, a glob ``'eval_*_s1'``); an
+        unknown name or a glob matching nothing is an error."""
         out: list[str] = []
         for name in names:
-            if name == "all" or name in self.nodes:
-                found = [name]
-            elif name in self.matrices:
-                found = list(self.matrices[name].nodes.values())
-            elif any(c in name for c in "*?["):
-                found = [n for n in self.nodes if fnmatch.fnmatchcase(n, name)]
-                if not found:
-                    raise StageError(f"pipeline {self.name}: the pattern `{name}` matches no stage")
-            else:
+            found = ["all"] if name == "all" else match_nodes(name, self.nodes, self.matrices)
+            if found is None:
                 self.node(name)  # raises, with the closest names
+            if not found:
+                raise StageError(f"pipeline {self.name}: the pattern `{name}` matches no stage")
             out += [n for n in found if n not in out]
         return out
 
@@ -259,6 +254,18 @@ def _build_node(node_name: str, entry: dict, stages: dict[str, dict], seed: Any)
     return Node(node_name, spec, build_config(spec.config, entry, node_name), inputs)
 
 
+def match_nodes(name: str, nodes, matrices: dict[str, Matrix] | None = None) -> list[str] | None:
+    """The node names ``name`` selects among ``nodes``: itself, a matrix entry's nodes (its YAML name),
+    or a glob's matches (``[]`` when it matches none); None when it is none of these."""
+    if name in nodes:
+        return [name]
+    if matrices and name in matrices:
+        return list(matrices[name].nodes.values())
+    if any(c in name for c in "*?["):
+        return fnmatch.filter(nodes, name)
+    return None
+
+
 def _apply_overrides(stages: dict[str, dict], overrides: list[str], pipeline: str,
                      matrices: dict[str, Matrix] | None = None) -> None:
     """Apply ``--set node.key=value`` (``node.a.0.b=value`` for a nested path) to the raw stages;
@@ -267,22 +274,19 @@ def _apply_overrides(stages: dict[str, dict], overrides: list[str], pipeline: st
         node, key, value = parse_override(text)
         if key.split(".")[0] in RESERVED:
             raise ConfigError(f"--set {node}.{key}: `{key}` is part of the pipeline's structure, not a config value")
-        if matrices and node in matrices and node not in stages:
-            if key.split(".")[0] in matrices[node].axes:
-                raise ConfigError(f"--set {node}.{key}: `{key}` is an axis of matrix {node}; set one node "
-                                  f"({next(iter(matrices[node].nodes.values()))}.{key}=...) or edit the matrix")
-            matched = list(matrices[node].nodes.values())
-        elif any(c in node for c in "*?["):  # a glob over node names: --set 'finetune*.total_timesteps=1e5'
-            matched = fnmatch.filter(stages, node)
-            if not matched:
-                raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {pipeline}. "
-                                  f"Stages: {', '.join(stages)}")
-            log.info("--set %s.%s applies to %s", node, key, ", ".join(matched))
-        elif node not in stages:
+        matched = match_nodes(node, stages, matrices)  # a glob too: --set 'finetune*.total_timesteps=1e5'
+        if matched is None:
             raise ConfigError(f"--set {node}.{key}: pipeline {pipeline} has no stage `{node}`."
                               f"{did_you_mean(node, stages)} Stages: {', '.join(stages)}")
-        else:
-            matched = [node]
+        if not matched:
+            raise ConfigError(f"--set {node}.{key}: the pattern matches no stage of pipeline {pipeline}. "
+                              f"Stages: {', '.join(stages)}")
+        if node not in stages and matrices and node in matrices:
+            if key.split(".")[0] in matrices[node].axes:
+                raise ConfigError(f"--set {node}.{key}: `{key}` is an axis of matrix {node}; set one node "
+                                  f"({matched[0]}.{key}=...) or edit the matrix")
+        elif node not in stages:
+            log.info("--set %s.%s applies to %s", node, key, ", ".join(matched))
         for name in matched:
             if "." in key:  # a path into a list or mapping; missing fields start from their default
                 config = get_stage(str(stages[name].get("stage", name))).config
