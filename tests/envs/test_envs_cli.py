@@ -26,6 +26,15 @@ def test_bad_choice_is_one_line_with_a_suggestion():
     assert "Did you mean: `form`?" in proc.stderr and "Traceback" not in proc.stderr
 
 
+def _refused_in_one_line(args: list[str], message: str) -> None:
+    """``synth env browser ARGS`` exits 2 with one stderr line naming ``message``."""
+    proc = subprocess.run([sys.executable, "-m", "synth.cli", "env", "browser", *args],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("synth env browser: ") and message in lines[0]
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -39,13 +48,7 @@ def test_bad_choice_is_one_line_with_a_suggestion():
 )
 def test_bad_counts_and_values_are_refused_in_one_line(args, message):
     # through `synth env`, the way a user runs it; refused before any browser starts
-    proc = subprocess.run(
-        [sys.executable, "-m", "synth.cli", "env", "browser", *args],
-        capture_output=True, text=True, timeout=60,
-    )
-    assert proc.returncode == 2, proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("synth env browser: ") and message in lines[0]
+    _refused_in_one_line(args, message)
 
 
 @pytest.mark.browser
@@ -78,11 +81,7 @@ def test_record_writes_frames_a_person_can_look_at(tmp_path):
     ],
 )
 def test_bad_miniwob_pages_are_refused_in_one_line(args, message):
-    proc = subprocess.run([sys.executable, "-m", "synth.cli", "env", "browser", *args],
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2, proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("synth env browser: ") and message in lines[0]
+    _refused_in_one_line(args, message)
 
 
 @pytest.mark.browser
