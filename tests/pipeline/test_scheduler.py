@@ -60,15 +60,22 @@ def test_failed_stage_stops_its_dependants_only(tmp_path, cli_env):
                                                                "good": "cached"}
 
 
-def test_sigterm_stops_all_workers_and_stages_resume(tmp_path, cli_env):
-    (tmp_path / "slow.yaml").write_text("stages:\n  c1: {stage: toy_count, n: 200, sleep: 0.05}\n"
-                                        "  c2: {stage: toy_count, n: 200, sleep: 0.05, seed: 1}\n")
-    args = [sys.executable, "-m", "synth.cli", "--quiet", "run", "-j", "2", "-p", str(tmp_path / "slow.yaml")]
+def _run_until_two_checkpoint(pipeline, cli_env):
+    """``synth run -j 2`` on ``pipeline`` in the background, returned once two of its toy_count stages
+    have checkpointed (or after 180 s); ``(process, the toy_count runs folder)``."""
+    args = [sys.executable, "-m", "synth.cli", "--quiet", "run", "-j", "2", "-p", str(pipeline)]
     proc = subprocess.Popen(args, env=cli_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    root = tmp_path / "runs" / "toy_count"
+    root = pipeline.parent / "runs" / "toy_count"
     deadline = time.time() + 180
     while len(list(root.glob(".work-*/.ckpt/state.json"))) < 2 and time.time() < deadline:
         time.sleep(0.2)
+    return proc, root
+
+
+def test_sigterm_stops_all_workers_and_stages_resume(tmp_path, cli_env):
+    (tmp_path / "slow.yaml").write_text("stages:\n  c1: {stage: toy_count, n: 200, sleep: 0.05}\n"
+                                        "  c2: {stage: toy_count, n: 200, sleep: 0.05, seed: 1}\n")
+    proc, root = _run_until_two_checkpoint(tmp_path / "slow.yaml", cli_env)
     assert len(list(root.glob(".work-*/.ckpt/state.json"))) == 2, "both stages should be running"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
@@ -87,12 +94,7 @@ def test_sigterm_starts_no_queued_stage(tmp_path, cli_env):
     # after SIGTERM that worker must exit once its stage has unwound, not go on to the queued one
     (tmp_path / "queue.yaml").write_text("".join(f"  c{i}: {{stage: toy_count, n: 100, sleep: 0.05, seed: {i}}}\n"
                                                  for i in range(5)).join(["stages:\n", ""]))
-    args = [sys.executable, "-m", "synth.cli", "--quiet", "run", "-j", "2", "-p", str(tmp_path / "queue.yaml")]
-    proc = subprocess.Popen(args, env=cli_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    root = tmp_path / "runs" / "toy_count"
-    deadline = time.time() + 180
-    while len(list(root.glob(".work-*/.ckpt/state.json"))) < 2 and time.time() < deadline:
-        time.sleep(0.2)
+    proc, root = _run_until_two_checkpoint(tmp_path / "queue.yaml", cli_env)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err, err
