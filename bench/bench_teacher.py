@@ -6,9 +6,13 @@ Measures, on the same vectorised KeyCorridorS3R3 envs (T_max 200):
 * PPO variants: SB3 PPO with the paper's CNN, env steps/s over whole updates (rollout
   collection + optimisation), for SB3's defaults and for the teacher's defaults;
 * ``--compare``: the teacher's own PPO (:class:`synth.teacher.training.TeacherPPO`: lean
-  collection, foreach Adam; bit-identical to SB3), also with ``channels_first=True``
-  (channels-first minibatches, float-rounding-level changes), against SB3's PPO on the same
-  settings, each round's PPO updates interleaved with its raw chunk.
+  collection and update, foreach Adam; bit-identical to SB3) in-process and at its default (a
+  :class:`synth.teacher.vec_env.ForkedVecEnv`: a forked worker steps half the envs), also with
+  ``channels_first=True`` (channels-first minibatches, float-rounding-level changes), against SB3's
+  PPO on the same settings, each round's PPO updates interleaved with its raw chunks.
+
+Ratios are over raw stepping in one process (SB3's ``DummyVecEnv``, the issue's baseline); the
+forked default is also given over raw stepping forked the same way.
 
 Ratios are PPO steps/s over raw steps/s of the same vector env kind, measured in alternating
 pairs so that both see the same machine load. Wall-clock time to reach a given validation
@@ -32,16 +36,21 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from synth.envs.minigrid import make_teacher_env
 from synth.teacher.core import policy_kwargs
-from synth.teacher.training import TeacherPPO
+from synth.teacher.training import TeacherPPO, _vec_step
+from synth.teacher.vec_env import ForkedVecEnv
 
 from _provenance import tee_output  # bench/_provenance.py, beside this script
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 #: ``--compare``: label -> (class, extra kwargs), each updated in turn after the raw chunk
+#: (``forked``: on a :class:`ForkedVecEnv`, what the teacher's ``env_workers: auto`` gives on two or more
+#: cores; else on the round's vector env kind)
 COMPARED = {
-    "SB3 PPO": (PPO, {}),
-    "TeacherPPO (default: lean collection, foreach Adam; bit-identical to SB3)": (TeacherPPO, {}),
-    "TeacherPPO, channels_first=True (float-rounding-level changes)": (TeacherPPO, {"channels_first": True}),
+    "SB3 PPO": (PPO, {}, False),
+    "TeacherPPO, env_workers 0 (in-process; bit-identical to SB3)": (TeacherPPO, {}, False),
+    "TeacherPPO default (env_workers auto: forked env worker; bit-identical to SB3)": (TeacherPPO, {}, True),
+    "TeacherPPO, channels_first=True, in-process (float-rounding-level changes)": (TeacherPPO, {"channels_first": True},
+                                                                                    False),
 }
 VARIANTS = {
     "sb3-defaults (10 ep, batch 64, ent 0)": dict(n_epochs=10, batch_size=64, ent_coef=0.0),
@@ -54,7 +63,7 @@ VARIANTS = {
 
 
 def vec(kind: str, n_envs: int):
-    cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
+    cls = {"subproc": SubprocVecEnv, "forked": ForkedVecEnv}.get(kind, DummyVecEnv)
     return make_vec_env(make_teacher_env, n_envs=n_envs, seed=0, vec_env_cls=cls,
                         env_kwargs={"env_id": ENV, "t_max": 200})
 
@@ -62,8 +71,9 @@ def vec(kind: str, n_envs: int):
 def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator, cpu: list | None = None) -> float:
     """Env steps/s of ``env`` stepped with random actions; ``cpu``, if given, gets steps per CPU second."""
     t0, c0 = time.perf_counter(), time.process_time()
+    step = env.step if type(env) is not ForkedVecEnv else lambda a: _vec_step(env, a)
     for _ in range(steps // n_envs):
-        env.step(rng.integers(0, 7, size=n_envs))
+        step(rng.integers(0, 7, size=n_envs))
     done = (steps // n_envs) * n_envs
     if cpu is not None:
         cpu.append(done / (time.process_time() - c0))
@@ -71,20 +81,25 @@ def raw_rate(env, n_envs: int, steps: int, rng: np.random.Generator, cpu: list |
 
 
 def compare(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048,
-            **kwargs) -> tuple[list[float], list[list[float]], list[list[float]]]:
-    """Raw chunk, then one update of each of :data:`COMPARED`, ``reps`` times in turn: (raws, the PPOs'
-    rates, and all of them as steps per CPU second of this process, which other load disturbs less)."""
-    raw_env = vec(kind, n_envs)
+            **kwargs) -> tuple[list[float], list[float], list[list[float]], list[list[float]]]:
+    """Raw chunks (``kind``, then forked over two processes), then one update of each of
+    :data:`COMPARED`, ``reps`` times in turn: (raws, forked raws, the PPOs' rates, and all of them as
+    steps per CPU second of this process, which other load disturbs less; a forked worker's CPU time
+    is not counted there)."""
+    raw_env, forked_env = vec(kind, n_envs), vec("forked", n_envs)
     raw_env.reset()
-    models = [cls("MlpPolicy", vec(kind, n_envs), n_steps=n_steps, policy_kwargs=policy_kwargs("cnn"), seed=0,
-                  device="cpu", verbose=0, **kwargs, **extra) for cls, extra in COMPARED.values()]
+    forked_env.reset()
+    models = [cls("MlpPolicy", vec("forked" if forked and kind == "dummy" else kind, n_envs), n_steps=n_steps,
+                  policy_kwargs=policy_kwargs("cnn"), seed=0, device="cpu", verbose=0, **kwargs, **extra)
+              for cls, extra, forked in COMPARED.values()]
     for model in models:
         model.learn(n_steps * n_envs)  # warm-up update
     rng = np.random.default_rng(0)
-    raws, rates, cpu = [], [[] for _ in models], []
+    raws, forked_raws, rates, cpu = [], [], [[] for _ in models], []
     for _ in range(reps):
         cpu.append([])
         raws.append(raw_rate(raw_env, n_envs, raw_steps, rng, cpu[-1]))
+        forked_raws.append(raw_rate(forked_env, n_envs, raw_steps, rng))
         for model, out in zip(models, rates):
             t0, c0, before = time.perf_counter(), time.process_time(), model.num_timesteps
             model.learn(n_steps * n_envs, reset_num_timesteps=False)
@@ -93,7 +108,8 @@ def compare(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 20
     for model in models:
         model.get_env().close()
     raw_env.close()
-    return raws, rates, cpu
+    forked_env.close()
+    return raws, forked_raws, rates, cpu
 
 
 def measure(kind: str, n_envs: int, reps: int, raw_steps: int, n_steps: int = 2048, **kwargs) -> tuple[list[float], list[float]]:
@@ -144,14 +160,19 @@ def main() -> None:
                     continue
                 kwargs = {"n_envs": args.n_envs, **kwargs}
                 if args.compare:
-                    raws, rates, cpu = compare(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
+                    raws, forked_raws, rates, cpu = compare(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps,
+                                                            **kwargs)
                     cpu = np.array(cpu)
-                    print(f"[{kind}] {name}: raw {np.median(raws):.0f} steps/s")
+                    print(f"[{kind}] {name}: raw {np.median(raws):.0f} steps/s in one process; "
+                          f"{np.median(forked_raws):.0f} steps/s forked over two processes")
                     for j, (label, ppos) in enumerate(zip(COMPARED, rates)):
                         ratio = float(np.median(np.array(ppos) / np.array(raws)))
-                        print(f"  {label:<78} PPO {np.median(ppos):6.0f} steps/s  ratio {ratio:.2f} of raw  "
-                              f"(CPU-time ratio {float(np.median(cpu[:, 1 + j] / cpu[:, 0])):.2f}), "
-                              f"{float(np.median(np.array(ppos) / np.array(rates[0]))):.2f}x SB3's per round")
+                        forked = COMPARED[label][2] and kind == "dummy"
+                        extra = (f"{float(np.median(np.array(ppos) / np.array(forked_raws))):.2f} of forked raw"
+                                 if forked else
+                                 f"CPU-time ratio {float(np.median(cpu[:, 1 + j] / cpu[:, 0])):.2f}")
+                        print(f"  {label:<80} PPO {np.median(ppos):6.0f} steps/s  ratio {ratio:.2f} of raw  "
+                              f"({extra}), {float(np.median(np.array(ppos) / np.array(rates[0]))):.2f}x SB3's per round")
                     continue
                 raws, ppos = measure(kind, kwargs.pop("n_envs"), args.reps, args.raw_steps, **kwargs)
                 ratio = float(np.median(np.array(ppos) / np.array(raws)))

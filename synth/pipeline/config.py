@@ -147,17 +147,46 @@ def check_positive(config: Any, *names: str) -> None:
             raise ConfigError(f"{name}: expected a positive integer, got {value}")
 
 
-def config_to_dict(config: Any) -> dict[str, Any]:
-    """Return a dataclass config as plain JSON-able values (tuples become lists)."""
+#: ``dataclasses.field(metadata=UNKEYED)``: a field of how a stage runs, not of what it computes (a
+#: worker count whose runs give the same artifacts either way). Left out of the node's cache key and
+#: of ``config_to_dict(..., keyed=True)``, so setting it (or adding it) never re-keys a run; recorded in
+#: the manifest's ``settings``.
+UNKEYED = {"keyed": False}
+
+
+def is_keyed(f: dataclasses.Field) -> bool:
+    """Whether a config field enters the cache key (all do except those marked :data:`UNKEYED`)."""
+    return f.metadata.get("keyed", True)
+
+
+def config_to_dict(config: Any, keyed: bool = False) -> dict[str, Any]:
+    """Return a dataclass config as plain JSON-able values (tuples become lists); ``keyed``: only
+    the fields that enter the cache key (:data:`UNKEYED` ones left out, at any depth).
+
+    >>> from dataclasses import dataclass, field
+    >>> @dataclass(frozen=True)
+    ... class C:
+    ...     k: int = 2
+    ...     workers: int = field(default=1, metadata=UNKEYED)
+    >>> config_to_dict(C()), config_to_dict(C(), keyed=True)
+    ({'k': 2, 'workers': 1}, {'k': 2})
+    """
 
     def plain(v: Any) -> Any:
         if dataclasses.is_dataclass(v):
-            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v) if not keyed or is_keyed(f)}
         if isinstance(v, (list, tuple)):
             return [plain(x) for x in v]
         return v
 
     return plain(config)
+
+
+def unkeyed_settings(config: Any) -> dict[str, Any]:
+    """The top-level :data:`UNKEYED` fields of a dataclass config and their values (``{}`` if none)."""
+    if not dataclasses.is_dataclass(config):
+        return {}
+    return {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if not is_keyed(f)}
 
 
 @cache
@@ -291,7 +320,10 @@ def _index(items: list, part: str, above: list[str], label: str) -> int:
 __all__ = [
     "build_config",
     "check_positive",
+    "UNKEYED",
     "config_to_dict",
+    "is_keyed",
+    "unkeyed_settings",
     "describe_config",
     "field_docs",
     "parse_override",

@@ -37,7 +37,7 @@ import yaml
 from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
 from synth.pipeline.code import changed_modules, code_hashes, combined_hash
-from synth.pipeline.config import build_config, config_to_dict, parse_override, set_nested
+from synth.pipeline.config import build_config, config_to_dict, parse_override, set_nested, unkeyed_settings
 from synth.pipeline.matrix import Matrix, expand
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
 from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
@@ -59,7 +59,13 @@ class Node:
 
     @property
     def config_dict(self) -> dict[str, Any]:
-        return config_to_dict(self.config)
+        """The config's keyed fields (what the cache key and the manifest's ``config`` hold)."""
+        return config_to_dict(self.config, keyed=True)
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The config's unkeyed fields: how the node runs, not what it computes (the manifest's ``settings``)."""
+        return unkeyed_settings(self.config)
 
 
 @dataclass
@@ -435,6 +441,7 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
             "version": n.spec.version,
             "code": pipeline.code(n.name),
             "config": n.config_dict,
+            **({"settings": n.settings} if n.settings else {}),
             "seed": ctx.seed,
             "inputs": {s: {"node": pipeline.nodes[n.name].inputs[s], "stage": r.stage, "key": r.key}
                        for s, r in sorted(inputs.items())},

@@ -8,12 +8,13 @@ phase's env is usually the target env. Derived values (the total budget, ...) ar
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
 from typing import Literal
 
 from synth.errors import ConfigError
 from synth.envs.minigrid import resolve_env_id
-from synth.pipeline.config import check_positive
+from synth.pipeline.config import UNKEYED, check_positive
 
 Architecture = Literal["cnn", "mlp"]
 ActionMode = Literal["sampled", "greedy"]
@@ -62,6 +63,11 @@ class TeacherConfig:
     """Parallel training envs."""
     vec_env: VecEnvKind = "dummy"
     """SB3 vector env: ``dummy`` (one process) or ``subproc`` (one process per env)."""
+    env_workers: int | Literal["auto"] = field(default="auto", metadata=UNKEYED)
+    """``dummy`` only. 0: every env stepped in this process; 1: a forked process steps the upper half of
+    the envs while this one steps the lower half, on the second core (the same episodes, samples and
+    parameters either way, so not part of the cache key); ``auto`` (default): 1 where this process may
+    use two or more cores. Set 0 on a machine busy with other jobs."""
     learning_rate: float = 3e-4
     """Adam learning rate (constant)."""
     n_steps: int = 2048
@@ -115,6 +121,18 @@ class TeacherConfig:
             raise ConfigError(f"stop_at_success: expected a success rate in (0, 1] or null, got {self.stop_at_success}")
         if self.learning_rate <= 0:
             raise ConfigError(f"learning_rate: expected a positive value, got {self.learning_rate}")
+        if self.env_workers not in (0, 1, "auto"):
+            raise ConfigError(f"env_workers: expected 0, 1 or auto, got {self.env_workers!r}")
+        if self.env_workers == 1 and (self.vec_env != "dummy" or self.n_envs < 2):
+            raise ConfigError(f"env_workers: 1 splits a `dummy` vec_env of at least 2 envs, got vec_env "
+                              f"{self.vec_env!r} with {self.n_envs} envs (set env_workers 0 or auto)")
+
+    def workers(self) -> int:
+        """``env_workers`` resolved: 0 or 1 (``auto``: 1 for a ``dummy`` vec_env of two or more envs where
+        this process may use two or more cores)."""
+        if self.env_workers == "auto":
+            return int(self.vec_env == "dummy" and self.n_envs >= 2 and len(os.sched_getaffinity(0)) >= 2)
+        return int(self.env_workers)
 
     @property
     def total_timesteps(self) -> int:

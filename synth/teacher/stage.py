@@ -48,8 +48,11 @@ def _loaded_code(cfg: TeacherConfig) -> tuple[str, ...] | None:
 
 
 def _cpus(cfg: TeacherConfig) -> int:
-    """Cores a run uses: one per env with subprocess envs, else its torch threads."""
-    return cfg.n_envs if cfg.vec_env == "subproc" and cfg.load is None else cfg.torch_threads
+    """Cores a run uses: one per env with subprocess envs, else its torch threads (and one more for a
+    forked env worker)."""
+    if cfg.load is not None:
+        return cfg.torch_threads
+    return cfg.n_envs if cfg.vec_env == "subproc" else cfg.torch_threads + cfg.workers()
 
 
 @stage("teacher", config=TeacherConfig, inputs=(), version="1", headline="success_sampled", resumable=True,
@@ -84,7 +87,7 @@ def _teacher(ctx: StageContext, cfg: TeacherConfig) -> dict:
                        stopped_at=(state.get("stopped") or {}).get("timesteps"),
                        train_seconds=round(state["train_seconds"], 1),
                        fps=round(final.num_timesteps / max(state["train_seconds"], 1e-9), 1),
-                       this_session_seconds=round(time.time() - t0, 1))
+                       this_session_seconds=round(time.time() - t0, 1), env_workers=cfg.workers())
         model = load_policy(ctx.out / TEACHER_FILE)
     evaluation = {}
     for mode in ("greedy", "sampled"):

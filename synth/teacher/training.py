@@ -21,13 +21,14 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.preprocessing import preprocess_obs
-from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from synth.artifacts import load_json, save_json
 from synth.envs.minigrid import make_teacher_env, resolve_env_id
 from synth.teacher.config import TeacherConfig
 from synth.teacher.core import VALIDATION_SEED, PaperCNN, evaluate, policy_kwargs
+from synth.teacher.vec_env import ForkedVecEnv, step_one
 
 log = logging.getLogger(__name__)
 
@@ -35,11 +36,12 @@ CURVE_COLUMNS = ["timesteps", "phase_env", "val_success", "val_return", "train_r
 
 
 def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
-    """The teacher's vectorised training env for one curriculum phase."""
+    """The teacher's vectorised training env for one curriculum phase: SB3's ``SubprocVecEnv``, a
+    :class:`ForkedVecEnv` (``env_workers`` 1) or SB3's ``DummyVecEnv``."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    cls = SubprocVecEnv if cfg.vec_env == "subproc" else DummyVecEnv
+    cls = SubprocVecEnv if cfg.vec_env == "subproc" else ForkedVecEnv if cfg.workers() else DummyVecEnv
     return make_vec_env(make_teacher_env, n_envs=cfg.n_envs, seed=seed, vec_env_cls=cls,
                         env_kwargs={"env_id": env_id, "t_max": cfg.t_max})
 
@@ -123,6 +125,82 @@ class TeacherPPO(PPO):
             heads.append(F.linear(latent, net.weight, net.bias) if type(net) is torch.nn.Linear else net(latent))
         return heads[0], heads[1]
 
+    def _evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
+        """``policy.evaluate_actions(obs, actions)`` for a categorical policy: (values, log-probs,
+        entropies) by the same ops as SB3's ``Categorical`` distribution (normalised logits; log-prob by
+        ``gather``; entropy from the logits clamped at the dtype's minimum times their softmax), without
+        building the distribution object or validating its arguments (bit-identical values and
+        gradients, tested)."""
+        logits, values = self._heads(self._features(obs))
+        logits = logits - logits.logsumexp(dim=-1, keepdim=True)
+        index, log_pmf = torch.broadcast_tensors(actions.long().unsqueeze(-1), logits)
+        log_prob = log_pmf.gather(-1, index[..., :1]).squeeze(-1)
+        clamped = torch.clamp(logits, min=torch.finfo(logits.dtype).min)
+        entropy = -(clamped * F.softmax(logits, dim=-1)).sum(-1)
+        return values, log_prob, entropy
+
+    def train(self) -> None:
+        """SB3's ``PPO.train``, minibatch for minibatch (the same losses, clipping, early stop on
+        ``target_kl``, logged scalars), with :meth:`_evaluate_actions` for a categorical policy. Any
+        other policy trains by SB3's own ``train``."""
+        if not self._lean_applies():
+            return super().train()
+        policy = self.policy
+        policy.set_training_mode(True)
+        self._update_learning_rate(policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)
+        clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
+        logged: dict[str, list] = {"entropy_loss": [], "policy_gradient_loss": [], "value_loss": [],
+                                   "clip_fraction": []}
+        continue_training = True
+        for epoch in range(self.n_epochs):
+            approx_kl_divs = []
+            for data in self.rollout_buffer.get(self.batch_size):
+                values, log_prob, entropy = self._evaluate_actions(data.observations, data.actions.long().flatten())
+                values = values.flatten()
+                advantages = data.advantages
+                if self.normalize_advantage and len(advantages) > 1:  # SB3 #325: not for a batch of one
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                ratio = torch.exp(log_prob - data.old_log_prob)
+                policy_loss = -torch.min(advantages * ratio,
+                                         advantages * torch.clamp(ratio, 1 - clip_range, 1 + clip_range)).mean()
+                logged["policy_gradient_loss"].append(policy_loss.item())
+                logged["clip_fraction"].append(torch.mean((torch.abs(ratio - 1) > clip_range).float()).item())
+                values_pred = values if clip_range_vf is None else data.old_values + torch.clamp(
+                    values - data.old_values, -clip_range_vf, clip_range_vf)
+                value_loss = F.mse_loss(data.returns, values_pred)
+                logged["value_loss"].append(value_loss.item())
+                entropy_loss = -torch.mean(entropy)
+                logged["entropy_loss"].append(entropy_loss.item())
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                with torch.no_grad():  # the approximate reverse KL of SB3 #417
+                    log_ratio = log_prob - data.old_log_prob
+                    approx_kl_div = torch.mean((torch.exp(log_ratio) - 1) - log_ratio).cpu().numpy()
+                    approx_kl_divs.append(approx_kl_div)
+                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
+                    break
+                policy.optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
+                policy.optimizer.step()
+            self._n_updates += 1
+            if not continue_training:
+                break
+        buffer = self.rollout_buffer
+        for name, values_logged in logged.items():
+            self.logger.record(f"train/{name}", np.mean(values_logged))
+        self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+        self.logger.record("train/loss", loss.item())
+        self.logger.record("train/explained_variance",
+                           explained_variance(buffer.values.flatten(), buffer.returns.flatten()))
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
+
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps):
         previous = torch.backends.mkldnn.enabled
         torch.backends.mkldnn.enabled = False
@@ -150,7 +228,7 @@ class TeacherPPO(PPO):
         rollout_buffer.reset()
         callback.on_rollout_start()
         while n_steps < n_rollout_steps:
-            with torch.no_grad():
+            with torch.inference_mode():  # no_grad's values, without autograd's version counters
                 obs_tensor = obs_as_tensor(self._last_obs, self.device)
                 logits, values = self._heads(self._features(obs_tensor))
                 # torch.distributions.Categorical(logits=...): normalised logits, probs = their
@@ -187,21 +265,16 @@ class TeacherPPO(PPO):
 
 
 def _vec_step(env, actions: np.ndarray):
-    """``env.step(actions)``; for a plain :class:`DummyVecEnv` its ``step_wait`` written out with the
-    info dicts returned in a new list instead of deep-copied (the copy is ~40 us of a vector step's
-    ~1 ms). The same values: each sub-env's step returns a new info dict, and the collection reads the
-    dicts before the next step (its bootstrapping, the episode buffer, the callbacks' ``infos``)."""
+    """``env.step(actions)``; for a plain :class:`DummyVecEnv` its ``step_wait`` (:func:`step_one` for
+    each sub-env) with the info dicts returned in a new list instead of deep-copied (the copy is ~40 us
+    of a vector step's ~1 ms). The same values: each sub-env's step returns a new info dict, and the
+    collection reads the dicts before the next step (its bootstrapping, the episode buffer, the
+    callbacks' ``infos``). A :class:`ForkedVecEnv` returns them so by itself."""
     if type(env) is not DummyVecEnv:
         return env.step(actions)
     env.step_async(actions)
     for i in range(env.num_envs):
-        obs, env.buf_rews[i], terminated, truncated, env.buf_infos[i] = env.envs[i].step(env.actions[i])
-        env.buf_dones[i] = terminated or truncated
-        env.buf_infos[i]["TimeLimit.truncated"] = truncated and not terminated
-        if env.buf_dones[i]:
-            env.buf_infos[i]["terminal_observation"] = obs
-            obs, env.reset_infos[i] = env.envs[i].reset()
-        env._save_obs(i, obs)
+        step_one(env, i, env.actions[i])
     return env._obs_from_buf(), np.copy(env.buf_rews), np.copy(env.buf_dones), list(env.buf_infos)
 
 

@@ -44,6 +44,22 @@ def test_cache_hit_and_miss_after_config_change(toy_pipeline, tmp_path, caplog):
     assert states(changed) == {"toy_count": "cached", "toy_scale": "cached"}
 
 
+def test_unkeyed_field_is_recorded_but_never_rekeys(toy_pipeline, tmp_path):
+    """A field marked UNKEYED (how a stage runs, e.g. a worker count) stays out of the key and of the
+    manifest's config, and is recorded in its settings: setting it hits the cache."""
+    root = str(tmp_path / "runs")
+    pipe = load_pipeline(str(toy_pipeline), root=root)
+    first = run_pipeline(pipe, quiet=True)["toy_scale"]
+    assert first.manifest["config"] == {"factor": 3} and first.manifest["settings"] == {"workers": 0}
+    assert "settings" not in run_pipeline(pipe, quiet=True)["toy_count"].manifest  # a config without any
+    other = load_pipeline(str(toy_pipeline), ["toy_scale.workers=2"], root=root)
+    assert other.nodes["toy_scale"].config.workers == 2 and other.nodes["toy_scale"].settings == {"workers": 2}
+    assert other.key("toy_scale") == pipe.key("toy_scale")
+    assert states(other) == {"toy_count": "cached", "toy_scale": "cached"}
+    assert run_pipeline(other, quiet=True)["toy_scale"].path == first.path
+    assert load_pipeline(str(toy_pipeline), ["toy_scale.factor=4"], root=root).key("toy_scale") != pipe.key("toy_scale")
+
+
 def test_same_seed_same_artifacts(toy_pipeline, tmp_path):
     a = run_pipeline(load_pipeline(str(toy_pipeline), root=str(tmp_path / "a")), quiet=True)
     b = run_pipeline(load_pipeline(str(toy_pipeline), root=str(tmp_path / "b")), quiet=True)

@@ -11,7 +11,7 @@ def test_bad_set_is_one_line_error(toy_pipeline, cli_env):
     out = synth("run", "-p", str(toy_pipeline), "--set", "toy_scale.factr=2", env=cli_env)
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
-    assert lines == ["synth: error: unknown key `toy_scale.factr`. Did you mean: `factor`? Valid keys: factor"]
+    assert lines == ["synth: error: unknown key `toy_scale.factr`. Did you mean: `factor`? Valid keys: factor, workers"]
     assert "Traceback" not in out.stderr
 
 

@@ -145,4 +145,6 @@ def test_stages_declare_their_cpu_needs():
 
     teacher = get_stage("teacher")
     assert teacher.cpus(TeacherConfig(vec_env="subproc", n_envs=4)) == 4
-    assert teacher.cpus(TeacherConfig()) == 1 and get_stage("toy_count").cpus(None) == 1
+    assert teacher.cpus(TeacherConfig(env_workers=0)) == 1 and get_stage("toy_count").cpus(None) == 1
+    assert teacher.cpus(TeacherConfig(env_workers=1)) == 2  # a forked env worker on a core of its own
+    assert teacher.cpus(TeacherConfig(load="zoo/x.zip", env_workers=1)) == 1  # a loaded teacher trains nothing

@@ -2,12 +2,13 @@
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from synth.artifacts import load_json, load_npz, save_json, save_npz
 from synth.errors import ConfigError
+from synth.pipeline.config import UNKEYED
 from synth.pipeline.registry import stage
 
 
@@ -44,6 +45,8 @@ def count(ctx):
 class ScaleConfig:
     factor: int = 2
     """Multiplier."""
+    workers: int = field(default=0, metadata=UNKEYED)
+    """How the stage runs, not what it computes (changes nothing: the unkeyed-field tests)."""
 
 
 @stage("toy_scale", config=ScaleConfig, inputs=("toy_count",), version="1", headline="total")

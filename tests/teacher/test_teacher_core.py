@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -106,3 +108,9 @@ def test_config_validation_names_the_key():
                                                       {"env_id": "KeyCorridorS3R3", "steps": 5}]}, "teacher")
     assert cfg.total_timesteps == 15 and cfg.phase_ends == (10, 15)
     assert TeacherConfig().total_timesteps == 3_000_000  # the paper's budget by default
+    with pytest.raises(ConfigError, match="env_workers: expected 0, 1 or auto, got 2"):
+        build_config(TeacherConfig, {"env_workers": 2}, "teacher")
+    with pytest.raises(ConfigError, match="env_workers: 1 splits a `dummy` vec_env"):
+        TeacherConfig(env_workers=1, vec_env="subproc")
+    assert TeacherConfig(vec_env="subproc").workers() == 0 and TeacherConfig(env_workers=0).workers() == 0
+    assert TeacherConfig().workers() == int(len(os.sched_getaffinity(0)) >= 2)

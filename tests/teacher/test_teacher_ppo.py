@@ -5,15 +5,17 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from synth.envs.minigrid import make_teacher_env
 from synth.teacher.core import policy_kwargs
 from synth.teacher.training import TeacherPPO
+from synth.teacher.vec_env import ForkedVecEnv
 
 
-def model(cls, architecture, **kwargs):
+def model(cls, architecture, vec_env_cls=DummyVecEnv, **kwargs):
     # t_max 24: episodes are cut by the time limit inside the rollouts (SB3's timeout bootstrap)
-    env = make_vec_env(make_teacher_env, n_envs=3, seed=0,
+    env = make_vec_env(make_teacher_env, n_envs=3, seed=0, vec_env_cls=vec_env_cls,
                        env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 24})
     return cls("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, ent_coef=0.01,
                policy_kwargs=policy_kwargs(architecture), seed=0, device="cpu", verbose=0, **kwargs)
@@ -46,10 +48,11 @@ def test_channels_first_minibatches_change_only_float_rounding():
 
 @pytest.mark.parametrize("architecture", ["cnn", "mlp"])
 def test_teacher_ppo_trains_exactly_as_sb3_ppo(architecture):
-    """The default (channels_first=False): bit-identical to SB3's PPO."""
+    """The default (channels_first=False): bit-identical to SB3's PPO (its own collection and update,
+    in-process and with the envs split over a forked worker), the same logged training scalars."""
     runs = []
-    for cls in (PPO, TeacherPPO):
-        m = model(cls, architecture)
+    for cls, vec_env_cls in ((PPO, DummyVecEnv), (TeacherPPO, DummyVecEnv), (TeacherPPO, ForkedVecEnv)):
+        m = model(cls, architecture, vec_env_cls)
         if cls is TeacherPPO:
             assert m._lean_applies()
         buffers = []
@@ -59,16 +62,20 @@ def test_teacher_ppo_trains_exactly_as_sb3_ppo(architecture):
             buffers.append([b.actions.copy(), b.log_probs.copy(), b.values.copy(), b.rewards.copy(),
                             b.advantages.copy()])
         params = [p.detach().clone() for p in m.policy.parameters()]
-        runs.append((buffers, params, [dict(e) for e in m.ep_info_buffer], m.num_timesteps))
+        logged = {k: v for k, v in m.logger.name_to_value.items() if k.startswith("train/")}
+        runs.append((buffers, params, [dict(e) for e in m.ep_info_buffer], m.num_timesteps, logged))
         m.get_env().close()
-    (b_sb3, p_sb3, ep_sb3, n_sb3), (b_ours, p_ours, ep_ours, n_ours) = runs
-    assert n_sb3 == n_ours
-    assert len(ep_sb3) > 0 and [(e["r"], e["l"]) for e in ep_sb3] == [(e["r"], e["l"]) for e in ep_ours]
-    for x, y in zip(b_sb3, b_ours):
-        for u, v in zip(x, y):
-            np.testing.assert_array_equal(u, v)
-    for p, q in zip(p_sb3, p_ours):
-        assert torch.equal(p, q)
+    b_sb3, p_sb3, ep_sb3, n_sb3, log_sb3 = runs[0]
+    assert len(ep_sb3) > 0 and len(log_sb3) >= 8
+    for b_ours, p_ours, ep_ours, n_ours, log_ours in runs[1:]:
+        assert n_sb3 == n_ours
+        assert [(e["r"], e["l"]) for e in ep_sb3] == [(e["r"], e["l"]) for e in ep_ours]
+        for x, y in zip(b_sb3, b_ours):
+            for u, v in zip(x, y):
+                np.testing.assert_array_equal(u, v)
+        for p, q in zip(p_sb3, p_ours):
+            assert torch.equal(p, q)
+        assert log_ours == log_sb3
 
 
 def test_lean_vec_step_returns_what_dummy_vec_env_step_returns():

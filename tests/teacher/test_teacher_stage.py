@@ -56,6 +56,22 @@ def test_same_config_and_seed_give_the_same_teacher(tiny_runs, tmp_path):
     assert da.keys() == db.keys() and all(np.array_equal(da[k], db[k]) for k in da)
 
 
+def test_env_workers_change_nothing_but_how_the_envs_are_stepped(tiny_runs, tmp_path):
+    """env_workers 0 (one process) and 1 (half the envs in a forked worker): the same key, teacher and
+    evaluation; the manifest records the setting, the metrics what it resolved to."""
+    _, runs = tiny_runs
+    in_process = run_quick(tmp_path, ["teacher"], ["teacher.env_workers=0"])["teacher"]
+    assert in_process.key == runs["teacher"].key
+    assert in_process.path != runs["teacher"].path  # a run of its own, under tmp_path
+    forked = run_quick(tmp_path / "forked", ["teacher"], ["teacher.env_workers=1"])["teacher"]
+    assert (in_process.manifest["settings"], forked.manifest["settings"]) == ({"env_workers": 0}, {"env_workers": 1})
+    assert (in_process.metrics["env_workers"], forked.metrics["env_workers"]) == (0, 1)
+    a = load_policy(in_process.file("teacher.zip")).policy.state_dict()
+    b = load_policy(forked.file("teacher.zip")).policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert load_json(in_process.file("evaluation.json")) == load_json(forked.file("evaluation.json"))
+
+
 def test_rollouts_store_the_dataset_d(tiny_runs):
     _, runs = tiny_runs
     d = load_npz(runs["rollouts"].file("rollouts.npz"))

@@ -1,0 +1,92 @@
+"""ForkedVecEnv: SB3's DummyVecEnv with half its envs stepped by a forked worker, the same values."""
+
+import os
+import signal
+
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from synth.envs.minigrid import make_teacher_env
+from synth.teacher.training import _vec_step
+from synth.teacher.vec_env import ForkedVecEnv
+
+
+def pair(n_envs=5, t_max=7):
+    """The same envs as a DummyVecEnv and as a ForkedVecEnv (t_max 7: episodes end by the time limit)."""
+    kw = dict(n_envs=n_envs, seed=3, env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": t_max})
+    return make_vec_env(make_teacher_env, vec_env_cls=DummyVecEnv, **kw), make_vec_env(make_teacher_env, vec_env_cls=ForkedVecEnv, **kw)
+
+
+def assert_same_step(x, y):
+    for u, v in zip(x[:3], y[:3]):
+        np.testing.assert_array_equal(u, v)
+    for a, b in zip(x[3], y[3]):
+        assert a.keys() == b.keys()
+        assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+        if "terminal_observation" in a:
+            np.testing.assert_array_equal(a["terminal_observation"], b["terminal_observation"])
+            assert (a["episode"]["r"], a["episode"]["l"]) == (b["episode"]["r"], b["episode"]["l"])
+
+
+def test_forked_vec_env_steps_resets_and_seeds_as_dummy_vec_env():
+    dummy, forked = pair()
+    try:
+        assert forked.split == 2 and forked._proc.is_alive()
+        np.testing.assert_array_equal(dummy.reset(), forked.reset())
+        rng, ends = np.random.default_rng(0), 0
+        for _ in range(40):
+            actions = rng.integers(0, 7, size=5)
+            x, y = dummy.step(actions), forked.step(actions)
+            assert_same_step(x, y)
+            ends += int(x[2].sum())
+        assert ends >= 20  # both halves went through several resets
+        for venv in (dummy, forked):  # seeds given for the next reset only, as SB3's VecEnv.seed does
+            venv.seed(11)
+        np.testing.assert_array_equal(dummy.reset(), forked.reset())
+        actions = rng.integers(0, 7, size=5)
+        assert_same_step(dummy.step(actions), _vec_step(forked, actions))
+    finally:
+        dummy.close()
+        forked.close()
+
+
+def test_calls_by_index_reach_the_process_holding_each_env():
+    dummy, forked = pair()
+    try:
+        assert forked.env_is_wrapped(Monitor) == [True] * 5
+        assert forked.get_attr("max_steps") == dummy.get_attr("max_steps") == [7] * 5
+        forked.set_attr("marker", 3, indices=[1, 4])
+        assert forked.get_attr("marker", indices=[4, 1]) == [3, 3]
+        forked.reset()
+        forked.step(np.zeros(5, dtype=np.int64))
+        # the worker's copy of env 4 is the one stepped: its step count moved, not this process's copy
+        assert forked.env_method("get_wrapper_attr", "step_count", indices=[1, 4]) == [1, 1]
+        assert getattr(forked.envs[4].unwrapped, "step_count", None) != 1
+        with pytest.raises(RuntimeError, match="teacher env worker: AttributeError"):
+            forked.env_method("no_such_method", indices=[4])
+        assert forked.get_attr("max_steps", indices=[4]) == [7]  # the worker goes on after an error
+    finally:
+        dummy.close()
+        forked.close()
+
+
+def test_dead_worker_is_one_clear_error_and_close_ends_it():
+    _, forked = pair(n_envs=2)
+    forked.reset()
+    os.kill(forked._proc.pid, signal.SIGKILL)
+    forked._proc.join(timeout=10)
+    with pytest.raises(RuntimeError, match=r"^the teacher's env worker process died"):
+        forked.step(np.zeros(2, dtype=np.int64))
+    forked.close()
+    forked.close()  # a second close is a no-op
+    _, live = pair(n_envs=2)
+    live.close()
+    assert live._proc.exitcode == 0
+
+
+def test_forked_vec_env_needs_two_envs():
+    with pytest.raises(ValueError, match="at least 2 envs"):
+        pair(n_envs=1)
