@@ -170,7 +170,10 @@ class ForkedVecEnv(DummyVecEnv):
         return self._obs_from_buf()
 
     def _routed(self, name: str, args: tuple, kwargs: dict, indices: VecEnvIndices) -> list[Any]:
-        """``DummyVecEnv.<name>`` over ``indices``, each env's part answered by the process holding it."""
+        """``DummyVecEnv.<name>`` over ``indices``, each env's part answered by the process holding it
+        (all by this one before the fork: ``VecEnv.__init__`` reads ``render_mode`` so)."""
+        if "_proc" not in self.__dict__:
+            return getattr(DummyVecEnv, name)(self, *args, indices=indices, **kwargs)
         idx = list(self._get_indices(indices))
         own, theirs = [i for i in idx if i < self.split], [i for i in idx if i >= self.split]
         remote = iter(self._ask("call", (name, args, {**kwargs, "indices": theirs})) if theirs else ())
