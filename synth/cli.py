@@ -181,6 +181,8 @@ def cmd_inspect(args) -> int:
     print(f"  finished {m.get('finished')}  in {m.get('duration_s', 0):.1f}s  seed {m.get('seed')}  "
           f"integrity: {'OK' if not problems else 'CORRUPTED: ' + '; '.join(problems)}")
     print("  config: " + ", ".join(f"{k}={v}" for k, v in m.get("config", {}).items()))
+    if m.get("settings"):
+        print("  settings (not in the key): " + ", ".join(f"{k}={v}" for k, v in m["settings"].items()))
     for slot, ref in m.get("inputs", {}).items():
         print(f"  input {slot}: {ref['stage']} {ref['key'][:12]}")
     print("  files:")

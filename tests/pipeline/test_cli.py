@@ -42,6 +42,7 @@ def test_run_status_inspect_clean(toy_pipeline, cli_env):
     assert "toy_count" in status and "cached" in status and "total=10" in status and "total=30" in status
     inspect = synth("inspect", "toy_scale", "-p", str(toy_pipeline), env=cli_env)
     assert inspect.returncode == 0 and "integrity: OK" in inspect.stdout and "scaled.npz" in inspect.stdout
+    assert "  config: factor=3\n  settings (not in the key): workers=0\n" in inspect.stdout
     changed = synth("status", "-p", str(toy_pipeline), "--set", "toy_scale.factor=4", env=cli_env).stdout
     assert "stale" in changed and "config changed: toy_scale.factor" in changed
     synth("--quiet", "run", "-p", str(toy_pipeline), "--set", "toy_scale.factor=4", env=cli_env)
