@@ -199,18 +199,6 @@ class Run:
         return problems
 
 
-def close_inherited_locks() -> None:
-    """Close the run lock files a forked child inherited from its parent (call it first thing in the
-    child): a child holding its parent's ``flock`` would make a killed run look running until the child
-    is gone."""
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            if os.path.basename(os.readlink(f"/proc/self/fd/{fd}")).startswith(LOCK_PREFIX):
-                os.close(int(fd))
-        except OSError:
-            pass
-
-
 class Store:
     """Runs under one root folder, by stage and key."""
 

@@ -93,6 +93,9 @@ class TeacherPPO(PPO):
                 and self.policy_kwargs.get("features_extractor_class") is PaperCNN):
             self.rollout_buffer_class = ChannelsFirstRolloutBuffer
         super()._setup_model()
+        ex = self.policy.mlp_extractor  # the teacher's net_arch=[]: the identity, skipped by _heads
+        self._identity_extractor = all(isinstance(m, torch.nn.Sequential) and len(m) == 0
+                                       for m in (ex.policy_net, ex.value_net))
         optimizer = self.policy.optimizer
         if isinstance(optimizer, torch.optim.Adam):
             for group in optimizer.param_groups:
@@ -115,15 +118,8 @@ class TeacherPPO(PPO):
         empty extractor (the teacher's ``net_arch=[]``: the identity) skipped and linear heads called as
         ``F.linear`` (the same ops without the module calls)."""
         policy = self.policy
-        ex = policy.mlp_extractor
-        if all(isinstance(m, torch.nn.Sequential) and len(m) == 0 for m in (ex.policy_net, ex.value_net)):
-            latent_pi = latent_vf = features
-        else:
-            latent_pi, latent_vf = ex(features)
-        heads = []
-        for net, latent in ((policy.action_net, latent_pi), (policy.value_net, latent_vf)):
-            heads.append(F.linear(latent, net.weight, net.bias) if type(net) is torch.nn.Linear else net(latent))
-        return heads[0], heads[1]
+        latent_pi, latent_vf = (features, features) if self._identity_extractor else policy.mlp_extractor(features)
+        return _linear(policy.action_net, latent_pi), _linear(policy.value_net, latent_vf)
 
     def _evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
         """``policy.evaluate_actions(obs, actions)`` for a categorical policy: (values, log-probs,
@@ -262,6 +258,11 @@ class TeacherPPO(PPO):
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+
+def _linear(net: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``net(x)``; for a plain ``nn.Linear`` its ``F.linear`` (the same op without the module call)."""
+    return F.linear(x, net.weight, net.bias) if type(net) is torch.nn.Linear else net(x)
 
 
 def _vec_step(env, actions: np.ndarray):

@@ -21,6 +21,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
+from synth.pipeline.children import close_inherited_locks, stop_child
+
 def step_one(venv: DummyVecEnv, i: int, action) -> None:
     """Step sub-env ``i`` of ``venv`` as ``DummyVecEnv.step_wait`` does, into its buffers: the SB3 done
     flag and ``TimeLimit.truncated``, and at an episode's end the final observation in the info and
@@ -36,8 +38,6 @@ def step_one(venv: DummyVecEnv, i: int, action) -> None:
 
 def _serve(venv: ForkedVecEnv, conn) -> None:
     """The worker's loop: steps, resets and routed calls on sub-envs ``split:`` of its copy of ``venv``."""
-    from synth.pipeline.store import close_inherited_locks
-
     close_inherited_locks()
     mine = range(venv.split, venv.num_envs)
     try:
@@ -204,15 +204,6 @@ class ForkedVecEnv(DummyVecEnv):
         if self._closed:
             return
         self._closed = True
-        if self._proc.is_alive():
-            try:
-                self._conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-            self._proc.join(timeout=5)
-            if self._proc.is_alive():
-                self._proc.kill()
-                self._proc.join()
-        self._conn.close()
+        stop_child(self._proc, self._conn)
         for i in range(self.split):
             self.envs[i].close()
