@@ -7,8 +7,19 @@ stopped changes no artifact.
 from __future__ import annotations
 
 import os
+import signal
 
 from synth.pipeline.store import LOCK_PREFIX
+
+
+def become_child() -> None:
+    """What a forked worker does first: close the run locks it inherited
+    (:func:`close_inherited_locks`), ignore Ctrl-C (the terminal sends it to the whole process
+    group: the parent handles it and stops the child) and take SIGTERM's default (die), not the
+    parent's handler."""
+    close_inherited_locks()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def close_inherited_locks() -> None:

@@ -21,7 +21,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from synth.pipeline.children import close_inherited_locks, stop_child
+from synth.pipeline.children import become_child, stop_child
 
 def step_one(venv: DummyVecEnv, i: int, action) -> None:
     """Step sub-env ``i`` of ``venv`` as ``DummyVecEnv.step_wait`` does, into its buffers: the SB3 done
@@ -38,7 +38,7 @@ def step_one(venv: DummyVecEnv, i: int, action) -> None:
 
 def _serve(venv: ForkedVecEnv, conn) -> None:
     """The worker's loop: steps, resets and routed calls on sub-envs ``split:`` of its copy of ``venv``."""
-    close_inherited_locks()
+    become_child()
     mine = range(venv.split, venv.num_envs)
     try:
         while True:

@@ -91,3 +91,37 @@ def test_dead_worker_is_one_clear_error_and_close_ends_it():
 def test_forked_vec_env_needs_two_envs():
     with pytest.raises(ValueError, match="at least 2 envs"):
         pair(n_envs=1)
+
+
+STEP_UNTIL_INTERRUPTED = """
+import numpy as np
+from stable_baselines3.common.env_util import make_vec_env
+from synth.envs.minigrid import make_teacher_env
+from synth.teacher.vec_env import ForkedVecEnv
+env = make_vec_env(make_teacher_env, n_envs=2, seed=0, vec_env_cls=ForkedVecEnv,
+                   env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 50})
+env.reset()
+print("stepping", flush=True)
+try:
+    while True:
+        env.step(np.zeros(2, dtype=np.int64))
+except KeyboardInterrupt:
+    env.close()
+    print("worker exit code", env._proc.exitcode, flush=True)
+"""
+
+
+def test_ctrl_c_stops_the_worker_quietly_through_its_parent():
+    """Ctrl-C reaches the whole process group: the worker ignores it, the parent stops it."""
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", STEP_UNTIL_INTERRUPTED], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    assert proc.stdout.readline() == "stepping\n"
+    time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and "Traceback" not in out, out
+    assert out.strip().splitlines()[-1] == "worker exit code 0"
