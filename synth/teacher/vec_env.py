@@ -145,9 +145,11 @@ class ForkedVecEnv(DummyVecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         self._send("step", list(self.actions[self.split:]))
-        for i in range(self.split):
-            step_one(self, i, self.actions[i])
-        obs, rews, dones, infos, reset_infos = self._answer()
+        try:
+            for i in range(self.split):
+                step_one(self, i, self.actions[i])
+        finally:  # the worker's answer is read even if a step here raised: the next request gets its own
+            obs, rews, dones, infos, reset_infos = self._answer()
         for j, i in enumerate(range(self.split, self.num_envs)):
             self._save_obs(i, obs[j])
             self.buf_infos[i], self.reset_infos[i] = infos[j], reset_infos[j]
@@ -157,11 +159,13 @@ class ForkedVecEnv(DummyVecEnv):
     def reset(self):
         theirs = [(self._seeds[i], self._options[i]) for i in range(self.split, self.num_envs)]
         self._send("reset", theirs)
-        for i in range(self.split):
-            maybe_options = {"options": self._options[i]} if self._options[i] else {}
-            obs, self.reset_infos[i] = self.envs[i].reset(seed=self._seeds[i], **maybe_options)
-            self._save_obs(i, obs)
-        obs, reset_infos = self._answer()
+        try:
+            for i in range(self.split):
+                maybe_options = {"options": self._options[i]} if self._options[i] else {}
+                obs, self.reset_infos[i] = self.envs[i].reset(seed=self._seeds[i], **maybe_options)
+                self._save_obs(i, obs)
+        finally:
+            obs, reset_infos = self._answer()
         for j, i in enumerate(range(self.split, self.num_envs)):
             self._save_obs(i, obs[j])
             self.reset_infos[i] = reset_infos[j]

@@ -125,3 +125,25 @@ def test_ctrl_c_stops_the_worker_quietly_through_its_parent():
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 0 and "Traceback" not in out, out
     assert out.strip().splitlines()[-1] == "worker exit code 0"
+
+
+def test_an_error_in_this_process_half_leaves_the_worker_in_step():
+    """A sub-env of this process raising mid-step: the error is raised and the worker's answer is still
+    read, so the next request gets its own answer."""
+    dummy, forked = pair(n_envs=4)
+    try:
+        for venv in (dummy, forked):
+            venv.reset()
+        original = forked.envs[0].step
+        forked.envs[0].step = lambda action: (_ for _ in ()).throw(ValueError("broken env"))
+        with pytest.raises(ValueError, match="broken env"):
+            forked.step(np.zeros(4, dtype=np.int64))
+        for i in (2, 3):  # what that step did: the worker's half stepped, this process's stopped at env 0
+            dummy.envs[i].step(0)
+        forked.envs[0].step = original
+        assert forked.get_attr("max_steps", indices=[3]) == [7]
+        actions = np.ones(4, dtype=np.int64)
+        np.testing.assert_array_equal(dummy.step(actions)[0], forked.step(actions)[0])
+    finally:
+        dummy.close()
+        forked.close()
