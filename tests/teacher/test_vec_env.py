@@ -94,6 +94,9 @@ def test_forked_vec_env_needs_two_envs():
 
 
 STEP_UNTIL_INTERRUPTED = """
+import signal
+# as in a terminal: a test run in the background (nohup, a shell's `&`) inherits SIGINT ignored
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 from synth.envs.minigrid import make_teacher_env
