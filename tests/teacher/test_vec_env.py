@@ -2,6 +2,7 @@
 
 import os
 import signal
+import warnings
 
 import numpy as np
 import pytest
@@ -54,9 +55,11 @@ def test_forked_vec_env_steps_resets_and_seeds_as_dummy_vec_env():
 
 
 def test_calls_by_index_reach_the_process_holding_each_env():
-    dummy, forked = pair()
+    with warnings.catch_warnings():  # VecEnv.__init__ reads render_mode before the fork: from the envs,
+        warnings.simplefilter("error", UserWarning)  # not SB3's "not defined" warning and a guess
+        dummy, forked = pair()
     try:
-        assert forked.render_mode == dummy.render_mode  # read from the envs, not a warning and a guess
+        assert forked.render_mode == dummy.render_mode
         assert forked.env_is_wrapped(Monitor) == [True] * 5
         assert forked.get_attr("max_steps") == dummy.get_attr("max_steps") == [7] * 5
         forked.set_attr("marker", 3, indices=[1, 4])
