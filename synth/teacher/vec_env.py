@@ -39,6 +39,7 @@ def step_one(venv: DummyVecEnv, i: int, action) -> None:
 def _serve(venv: ForkedVecEnv, conn) -> None:
     """The worker's loop: steps, resets and routed calls on sub-envs ``split:`` of its copy of ``venv``."""
     become_child()
+    venv._conn.close()  # the parent's end, inherited: held here, a dead parent would never read as EOF
     mine = range(venv.split, venv.num_envs)
     try:
         while True:

@@ -125,10 +125,14 @@ def test_ctrl_c_stops_the_worker_quietly_through_its_parent():
 
     proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", STEP_UNTIL_INTERRUPTED], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    assert proc.stdout.readline() == "stepping\n"
-    time.sleep(0.5)
-    os.killpg(proc.pid, signal.SIGINT)
-    out, _ = proc.communicate(timeout=30)
+    try:
+        assert proc.stdout.readline() == "stepping\n"
+        time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:  # a failed test leaves nothing stepping in the background
+            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0 and "Traceback" not in out, out
     assert out.strip().splitlines()[-1] == "worker exit code 0"
 
@@ -153,3 +157,27 @@ def test_an_error_in_this_process_half_leaves_the_worker_in_step():
     finally:
         dummy.close()
         forked.close()
+
+
+def test_worker_exits_when_its_parent_is_killed():
+    """A SIGKILLed training process (a killed run) leaves no worker behind: the worker reads EOF."""
+    import subprocess
+    import sys
+    import time
+
+    script = STEP_UNTIL_INTERRUPTED.replace('print("stepping", flush=True)', 'print(env._proc.pid, flush=True)')
+    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", script], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        worker = int(proc.stdout.readline())
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and os.path.exists(f"/proc/{worker}"):
+            time.sleep(0.05)
+        assert not os.path.exists(f"/proc/{worker}"), "the worker outlived its parent"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # nothing left running if the test fails
+        except ProcessLookupError:
+            pass
