@@ -36,6 +36,13 @@ def step_one(venv: DummyVecEnv, i: int, action) -> None:
     venv._save_obs(i, obs)
 
 
+def reset_one(venv: DummyVecEnv, i: int, seed, options) -> None:
+    """Reset sub-env ``i`` of ``venv`` as ``DummyVecEnv.reset`` does (its seed and options, if any), into
+    its buffers."""
+    obs, venv.reset_infos[i] = venv.envs[i].reset(seed=seed, **({"options": options} if options else {}))
+    venv._save_obs(i, obs)
+
+
 def _serve(venv: ForkedVecEnv, conn) -> None:
     """The worker's loop: steps, resets and routed calls on sub-envs ``split:`` of its copy of ``venv``."""
     become_child()
@@ -66,11 +73,9 @@ def _answer_request(venv: ForkedVecEnv, mine: range, kind: str, args) -> Any:
         return ([_obs_of(venv, i) for i in mine], venv.buf_rews[venv.split:].copy(),
                 venv.buf_dones[venv.split:].copy(), venv.buf_infos[venv.split:], venv.reset_infos[venv.split:])
     if kind == "reset":
-        obs = []
         for i, (seed, options) in zip(mine, args):
-            o, venv.reset_infos[i] = venv.envs[i].reset(seed=seed, **({"options": options} if options else {}))
-            obs.append(o)
-        return obs, venv.reset_infos[venv.split:]
+            reset_one(venv, i, seed, options)
+        return [_obs_of(venv, i) for i in mine], venv.reset_infos[venv.split:]
     name, a, kw = args  # a routed DummyVecEnv method
     return getattr(DummyVecEnv, name)(venv, *a, **kw)
 
@@ -151,9 +156,8 @@ class ForkedVecEnv(DummyVecEnv):
                 step_one(self, i, self.actions[i])
         finally:  # the worker's answer is read even if a step here raised: the next request gets its own
             obs, rews, dones, infos, reset_infos = self._answer()
-        for j, i in enumerate(range(self.split, self.num_envs)):
-            self._save_obs(i, obs[j])
-            self.buf_infos[i], self.reset_infos[i] = infos[j], reset_infos[j]
+        self._take_theirs(obs, reset_infos)
+        self.buf_infos[self.split:] = infos
         self.buf_rews[self.split:], self.buf_dones[self.split:] = rews, dones
         return self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones), list(self.buf_infos)
 
@@ -162,17 +166,19 @@ class ForkedVecEnv(DummyVecEnv):
         self._send("reset", theirs)
         try:
             for i in range(self.split):
-                maybe_options = {"options": self._options[i]} if self._options[i] else {}
-                obs, self.reset_infos[i] = self.envs[i].reset(seed=self._seeds[i], **maybe_options)
-                self._save_obs(i, obs)
+                reset_one(self, i, self._seeds[i], self._options[i])
         finally:
             obs, reset_infos = self._answer()
-        for j, i in enumerate(range(self.split, self.num_envs)):
-            self._save_obs(i, obs[j])
-            self.reset_infos[i] = reset_infos[j]
+        self._take_theirs(obs, reset_infos)
         self._reset_seeds()
         self._reset_options()
         return self._obs_from_buf()
+
+    def _take_theirs(self, obs: list, reset_infos: list) -> None:
+        """The worker's sub-envs' observations and reset infos into this process's buffers."""
+        for j, i in enumerate(range(self.split, self.num_envs)):
+            self._save_obs(i, obs[j])
+        self.reset_infos[self.split:] = reset_infos
 
     def _routed(self, name: str, args: tuple, kwargs: dict, indices: VecEnvIndices) -> list[Any]:
         """``DummyVecEnv.<name>`` over ``indices``, each env's part answered by the process holding it
