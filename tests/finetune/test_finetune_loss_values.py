@@ -347,3 +347,50 @@ def test_stored_log_probs_equal_the_updates_before_any_step(monkeypatch, k_min):
         np.testing.assert_allclose(logp.detach().numpy(), old.numpy(), atol=2e-5)
         assert out.approx_kl == pytest.approx(0.0, abs=1e-9) and out.clip_fraction == 0.0
         assert out.policy_loss == pytest.approx(-adv.mean().item(), abs=1e-5)
+
+
+def test_router_loss_and_its_gradient_are_the_sum_of_its_terms():
+    """The router's loss on one minibatch of calls: ``-L^CLIP(normalised A) + vf (V - R)^2 - ent H[pi] +
+    balance_coef * K sum_i f_i P_i + router_loss(P, choices)`` ([Switch] eq. (4) for the balance; the hook
+    here a stand-in for route 2's penalty, ``2 mean(P_0^2)``), with stored log-probs moved off the router's
+    so that the clip shows. The gradient left on the router's parameters is that of this sum (clipped to
+    ``max_grad_norm``): every term is back-propagated, none detached."""
+    import copy
+
+    from synth.finetune.trainer import _Stats
+
+    tr = make_trainer(k=2, horizon=2, balance_coef=0.3, imitation_coef=0.0)
+    tr.router_loss = lambda probs, choices: 2.0 * (probs[:, 0] ** 2).mean()
+    buf = tr.collect()
+    route = tr._router_targets(buf["calls"])
+    assert len(route["choices"]) >= 6 and len(set(route["choices"].tolist())) == 2
+    route["logp"] = (route["logp"] - np.resize(OFFSETS, len(route["logp"]))).astype(np.float32)
+    cfg, k = tr.cfg, tr.k
+    reference = copy.deepcopy(tr.router)  # float32, as the trainer's (the encoder casts to float)
+    logits, values = reference.logits_and_value(torch.as_tensor(route["obs"]))
+    lp = torch.log_softmax(logits, -1)
+    choices = torch.as_tensor(route["choices"])
+    a = torch.as_tensor(route["adv"])
+    a = (a - a.mean()) / (a.std() + 1e-8)
+    r = torch.exp(lp.gather(1, choices[:, None]).squeeze(1) - torch.as_tensor(route["logp"]))
+    eps = cfg.clip_range
+    p = lp.exp()
+    f = torch.bincount(choices, minlength=k).float() / len(choices)
+    terms = {"policy_loss": -torch.min(r * a, r.clamp(1 - eps, 1 + eps) * a).mean(),
+             "value_loss": ((values - torch.as_tensor(route["returns"])) ** 2).mean(),
+             "entropy": -(p * lp).sum(-1).mean(), "balance": k * (f * p.mean(0)).sum(),
+             "router_extra_loss": 2.0 * (p[:, 0] ** 2).mean()}
+    loss = (terms["policy_loss"] + cfg.vf_coef * terms["value_loss"] - cfg.ent_coef * terms["entropy"]
+            + cfg.balance_coef * terms["balance"] + terms["router_extra_loss"])
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(reference.parameters(), cfg.max_grad_norm)
+    seen = capture_losses(tr)
+    stats = _Stats()
+    tr._router_epoch(route, stats)
+    assert len(seen) == 1 and seen[0][1] == [tr.router]
+    assert seen[0][0] == pytest.approx(loss.item(), rel=1e-5)
+    for name, value in terms.items():
+        got = stats.mean(name if name in ("balance", "router_extra_loss") else f"router/{name}")
+        assert got == pytest.approx(value.item(), rel=1e-5, abs=1e-6), name
+    for mine, ref in zip(tr.router.parameters(), reference.parameters()):
+        np.testing.assert_allclose(mine.grad.numpy(), ref.grad.numpy(), rtol=1e-4, atol=1e-6)
