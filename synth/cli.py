@@ -272,12 +272,18 @@ def cmd_demo(args) -> int:
 
 def cmd_report(args) -> int:
     from synth.pipeline.runner import load_pipeline
+    from synth.report.compare import compare, read_numbers
     from synth.report.core import build_report
 
     pipes = [load_pipeline(name, args.overrides, args.root) for name in args.pipeline]
-    path = build_report(pipes, args.out, name=args.name)
-    print(f"wrote {path}")
-    return 0
+    reference = read_numbers(args.compare) if args.compare else None  # read first: --out may overwrite it
+    path = build_report(pipes, args.out, name=args.name, teacher_level=args.teacher_level)
+    print(f"report: {path} (and {path.with_name('REPORT.html').name} beside it)")
+    if reference is None:
+        return 0
+    result = compare(read_numbers(path.parent), reference, args.compare)
+    print(result.line())
+    return 0 if result.reproduced else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -332,12 +338,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="only list what would be removed")
     p.set_defaults(fn=cmd_clean)
 
-    p = sub.add_parser("report", help="write reports/<pipeline>/REPORT.md from the cached runs (or one "
+    p = sub.add_parser("report", help="write <runs root>/reports/<pipeline>/REPORT.md from the cached runs (or one "
                        "report over several pipelines: -p A -p B --name NAME)")
     _common(p, repeat_pipeline=True)
     p.add_argument("--name", help="the report's folder under --out (default: the pipeline's name; "
                    "required with several pipelines)")
-    p.add_argument("--out", default="reports", help="parent folder of the report (default: reports)")
+    p.add_argument("--out", metavar="DIR", help="parent folder of the report (default: <runs root>/reports, "
+                   "git-ignored; `--out reports` writes the committed reference reports/<pipeline>)")
+    p.add_argument("--compare", metavar="REPORT_DIR", help="compare the new report's numbers with a reference "
+                   "report's (e.g. reports/quick) and print one line; exit 1 if they differ")
+    p.add_argument("--teacher-level", type=float, metavar="P", help="sampled success under which a teacher makes "
+                   "every row below it uninformative (default: the pipeline's report.teacher_level, else 0.8)")
     p.set_defaults(fn=cmd_report)
 
     p = sub.add_parser("stages", help="list stages, or one stage's config fields")

@@ -19,6 +19,7 @@ import pandas as pd
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext, fmt_mean_std, short_key
 from synth.report.paper import PaperEntry, paper_entry
+from synth.report.summary import RESUMED_MARK, resumed_rows
 
 SEED_SUFFIX = re.compile(r"^(?P<row>.+)_s(?P<seed>\d+)$")
 
@@ -131,14 +132,19 @@ def render_table(ctx: ReportContext, spec: TableSpec, groups: dict[str, list[str
     md = [f"## {spec.title}", "", header, rule]
     if teacher is not None:
         md.append(_teacher_line(teacher) + suffix("Teacher (reference)"))
-    first = None
+    first, resumed = None, False
     for row in present:
         nodes = groups[row]
         first = ctx.runs[nodes[0]].metrics
         numbers = _row_numbers(ctx, nodes)
         ctx.data.setdefault("evaluation", {})[row] = numbers
-        md.append(_row_line(ctx.label(row), numbers, first, len(nodes)) + suffix(ctx.label(row)))
+        mark = f" {RESUMED_MARK}" if resumed_rows(ctx, nodes) else ""
+        resumed |= bool(mark)
+        md.append(_row_line(ctx.label(row) + mark, numbers, first, len(nodes)) + suffix(ctx.label(row)))
     md.append("")
+    if resumed:
+        md.append(f"{RESUMED_MARK} The row depends on a run resumed on an env that cannot be checkpointed (its manifest "
+                  "records `resumes`): not bit-identical to an uninterrupted run of the same key.")
     if first is not None:
         md.append(f"Rows evaluated over {first['episodes']} episodes per seed, actions {first['mode']} "
                   "(the teacher's reference mode). Rows over several seeds: mean ± sample standard deviation "
@@ -242,3 +248,81 @@ def diagnostics_lines(run: Run) -> list[str]:
                   _cells(row, [f"unit{k}/entropy" for k in units]), _cells(row, [f"unit{k}/imitation_kl" for k in units], 3)]
         md.append("| " + " | ".join(cells) + " |")
     return md + [""]
+
+
+def _teacher_of(ctx: ReportContext, run: Run) -> Run | None:
+    """The teacher a fine-tuning run learned from (its ``teacher`` input), if the store has it."""
+    ref = run.manifest.get("inputs", {}).get("teacher")
+    return ctx.pipe.store.get(ref["stage"], ref["key"]) if isinstance(ref, dict) and "key" in ref else None
+
+
+def plot_finetune_curves(curves: dict[str, pd.DataFrame], teacher: dict | None, path, title: str) -> None:
+    """Training success and return against fine-tuning env steps, one line per seed (their mean in black
+    when there are several), the teacher's level in its reference mode as a dashed line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from synth.report.style import BODY_PT
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
+    for ax, column, name in ((axes[0], "train_success", "success rate"), (axes[1], "train_return", "return")):
+        frames = [c for c in curves.values() if len(c) and column in c]
+        for node, curve in curves.items():
+            if len(curve) and column in curve:
+                ax.plot(curve["steps"], curve[column], lw=1, alpha=0.6 if len(frames) > 1 else 1,
+                        label=node if len(frames) > 1 else f"{node}")
+        if len(frames) > 1 and all(len(f) == len(frames[0]) for f in frames):
+            mean = np.mean([f[column].to_numpy() for f in frames], axis=0)
+            ax.plot(frames[0]["steps"], mean, color="black", lw=2, label=f"mean of {len(frames)} seeds")
+        if teacher is not None and teacher.get(column) is not None:
+            ax.axhline(teacher[column], color="grey", ls="--", lw=1.2,
+                       label=f"teacher ({teacher['mode']}, {teacher['episodes']} ep.): {teacher[column]:.2f}")
+        ax.set_xlabel("fine-tuning env steps", fontsize=BODY_PT)
+        ax.set_ylabel(f"training {name}, last 100 episodes", fontsize=BODY_PT)
+        if column == "train_success":
+            ax.set_ylim(-0.02, 1.02)
+        ax.tick_params(labelsize=BODY_PT - 1)
+        ax.legend(fontsize=BODY_PT - 2, loc="best")
+    fig.suptitle(title, fontsize=BODY_PT + 1)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def finetune_section(ctx: ReportContext) -> list[str]:
+    """Each fine-tuning row (nodes ``x``, ``x_s1``, ... are its seeds): its learning curves in one figure with
+    the teacher's level as a reference line, then the trainer's diagnostics of each seed."""
+    md: list[str] = []
+    for row, nodes in seed_groups(ctx.nodes("finetune")).items():
+        curves = {}
+        for node in nodes:
+            path = ctx.runs[node].path / "curve.csv"
+            curves[node] = pd.read_csv(path) if path.is_file() else pd.DataFrame()
+        teacher_run = _teacher_of(ctx, ctx.runs[nodes[0]])
+        teacher = None
+        if teacher_run is not None:
+            m = teacher_run.metrics
+            mode = m.get("reference_mode", "sampled")
+            teacher = {"mode": mode, "episodes": m.get("eval_episodes", "?"),
+                       "train_success": m.get(f"success_{mode}"), "train_return": m.get(f"return_{mode}")}
+        heading = f"Fine-tuning `{row}`" + (f" ({len(nodes)} seeds: {', '.join(f'`{n}`' for n in nodes)})" if len(nodes) > 1 else "")
+        md += [f"## {heading}", ""]
+        if any(len(c) for c in curves.values()):
+            title = f"fine-tuning {row}" + (f", {len(nodes)} seeds" if len(nodes) > 1 else "")
+            fig = ctx.save_figure(f"{row}_learning_curve.png",
+                                  lambda path: plot_finetune_curves(curves, teacher, path, title))
+            md += [f"![fine-tuning curves of {row}]({fig})", "",
+                   "Training success and return over the last 100 training episodes (the run's `curve.csv`); dashed: "
+                   "the teacher's level in its reference mode, from its evaluation.", ""]
+        else:
+            fig = ctx.figure(ctx.runs[nodes[0]], "learning_curve.png", nodes[0])
+            if fig:
+                md += [f"![fine-tuning curve]({fig})", ""]
+        for node in nodes:
+            lines = diagnostics_lines(ctx.runs[node])
+            if lines and len(nodes) > 1:
+                md += [f"### `{node}`", ""]
+            md += lines
+    return md

@@ -228,16 +228,12 @@ def describe_finetune(run: Run) -> str:
 
 @report_section("finetune")
 def report_finetune(ctx: ReportContext) -> list[str]:
-    """The learning curve of each fine-tuning node, and the trainer's diagnostics over it."""
+    """The learning curves of each fine-tuning row (its seeds together, the teacher's level marked), and the
+    trainer's diagnostics over them (:func:`synth.finetune.report.finetune_section`)."""
     # imported here: the module's import lines enter its runs' keys, this function does not (synth/pipeline/code.py)
-    from synth.finetune.report import diagnostics_lines
+    from synth.finetune.report import finetune_section
 
-    md: list[str] = []
-    for node in ctx.nodes("finetune"):
-        fig = ctx.figure(ctx.runs[node], "learning_curve.png", node)
-        if fig:
-            md += [f"## Fine-tuning `{node}`", "", f"![fine-tuning curve]({fig})", "", *diagnostics_lines(ctx.runs[node])]
-    return md
+    return finetune_section(ctx)
 
 
 @summary("evaluate")

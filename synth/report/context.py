@@ -53,6 +53,7 @@ class ReportContext:
         runs: Node -> finished run with the node's current config (the first pipeline's).
         data: What ``report.json`` records; each section adds its numbers under its stage.
         files: Names of the files the report wrote into ``dest`` (figures), for the next rebuild.
+        settings: The report's own settings (``teacher_level``), from ``synth report``'s options.
     """
 
     pipes: tuple[Pipeline, ...]
@@ -60,6 +61,7 @@ class ReportContext:
     runs: dict[str, Run] = field(default_factory=dict)
     data: dict[str, Any] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
+    settings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def pipe(self) -> Pipeline:

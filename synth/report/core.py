@@ -6,10 +6,16 @@ manifest (or a file the manifest lists) by the stage's own section
 came from. This module only orders the sections (pipeline order), writes the header, the list
 of nodes not run yet, the benchmark outputs kept beside the report and the provenance table.
 
-One pipeline (``synth report -p P``) gives ``reports/P/``, its nodes' current runs. Several
-(``synth report -p A -p B --name N``) give ``reports/N/`` from the stages' ``across`` sections,
-which read every run of the pipelines' nodes (each config it was run with), e.g. the teacher
-report: every teacher's curves and references and every masking check.
+One pipeline (``synth report -p P``) gives ``<runs root>/reports/P/``, from its nodes' current runs:
+the runs root is git-ignored, so a clone stays clean; ``--out DIR`` writes ``DIR/P/`` instead (the
+committed reference: ``synth report -p quick --out reports``). Several pipelines (``synth report
+-p A -p B --name N``) give ``.../reports/N/`` from the stages' ``across`` sections, which read every
+run of the pipelines' nodes (each config it was run with), e.g. the teacher report: every
+teacher's curves and references and every masking check.
+
+A one-pipeline report opens with a summary (:mod:`synth.report.summary`) and writes its numbers
+beside it in ``numbers.json`` (:mod:`synth.report.compare`), which ``--compare`` checks against a
+reference's.
 """
 
 from __future__ import annotations
@@ -25,16 +31,29 @@ from synth.pipeline.runner import Pipeline, cached_run
 from synth.pipeline.store import PROVENANCE_SUFFIX
 from synth.report.context import ReportContext, short_key
 from synth.report.html import write_html
+from synth.report.compare import NUMBERS_FILE, table_numbers
+from synth.report.summary import summary_section
+
+#: Folder under the runs root that reports go to by default.
+REPORTS_DIR = "reports"
 
 
-def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path = "reports",
-                 name: str | None = None) -> Path:
+def default_out(pipes: Pipeline | Sequence[Pipeline]) -> Path:
+    """Where ``synth report`` writes without ``--out``: ``<runs root of the first pipeline>/reports``."""
+    first = pipes if isinstance(pipes, Pipeline) else pipes[0]
+    return Path(first.store.root) / REPORTS_DIR
+
+
+def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path | None = None,
+                 name: str | None = None, teacher_level: float | None = None) -> Path:
     """Write the report of one pipeline, or of several, and return the path of its REPORT.md.
 
     Args:
         pipes: A loaded pipeline, or several for a report across them.
-        out_dir: Parent folder; the report goes to ``out_dir/<name>/``.
+        out_dir: Parent folder; the report goes to ``out_dir/<name>/`` (default: :func:`default_out`).
         name: The report's name; by default the pipeline's (required for several pipelines).
+        teacher_level: Sampled success under which a teacher makes the rows below it uninformative
+            (default: the pipeline's ``report.teacher_level``, else 0.8).
 
     Raises:
         ConfigError: Several pipelines and no ``name``.
@@ -45,7 +64,9 @@ def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path = "re
     if across and not name:
         raise ConfigError(f"a report over several pipelines ({', '.join(p.name for p in pipes)}) needs "
                           "a name: add `--name NAME` (it is written to reports/NAME/)")
-    ctx = ReportContext(pipes=pipes, dest=Path(out_dir) / (name or pipes[0].name))
+    out_dir = default_out(pipes) if out_dir is None else Path(out_dir)
+    ctx = ReportContext(pipes=pipes, dest=out_dir / (name or pipes[0].name),
+                        settings={} if teacher_level is None else {"teacher_level": teacher_level})
     _clear(ctx.dest)
     ctx.data.update({"report": ctx.dest.name, "pipelines": [p.name for p in pipes],
                      "generated": time.strftime("%Y-%m-%d %H:%M:%S"), "synth": __version__})
@@ -60,6 +81,9 @@ def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path = "re
         md += _provenance(ctx)
     ctx.data["files"] = sorted(ctx.files)
     (ctx.dest / "REPORT.md").write_text("\n".join(md))
+    save_json(ctx.dest / NUMBERS_FILE, {"report": ctx.dest.name, "pipelines": ctx.data["pipelines"],
+                                         "numbers": table_numbers(md),
+                                         "keys": {n: r.key for n, r in ctx.runs.items()}})
     write_html(ctx, md)
     save_json(ctx.dest / "report.json", ctx.data)
     return ctx.dest / "REPORT.md"
@@ -85,7 +109,7 @@ def _clear(dest: Path) -> None:
     listed = load_json(previous).get("files") if previous.is_file() else None
     figures = [dest / f for f in listed] if listed is not None else [
         p for p in dest.glob("*.png") if not p.with_name(p.name + PROVENANCE_SUFFIX).is_file()]
-    for path in [*figures, dest / "REPORT.md", dest / "REPORT.html", previous]:
+    for path in [*figures, dest / "REPORT.md", dest / "REPORT.html", dest / NUMBERS_FILE, previous]:
         path.unlink(missing_ok=True)
 
 
@@ -100,6 +124,8 @@ def _header(ctx: ReportContext) -> list[str]:
             ctx.runs[node] = run
     ctx.data.update({"pipeline": pipe.name, "runs": {n: r.key for n, r in ctx.runs.items()}, "missing": missing})
     md = [f"# Report: pipeline `{pipe.name}`", "", pipe.description.strip(), ""]
+    md += summary_section(ctx)
+    md += ["## About this report", ""]
     if pipe.overrides:
         md += [f"Overrides: `{' '.join('--set ' + o for o in pipe.overrides)}`.", ""]
     md += [f"Generated {ctx.data['generated']} by synth {__version__} from the cached runs under "

@@ -3,8 +3,8 @@
 One self-contained file: the Markdown of the report rendered to HTML, a few lines of inline
 JavaScript that sort a table by the column clicked, and a per-episode viewer of every
 evaluate (and demo) run's call traces (``traces.json``): the acting unit at each step as a
-timeline, the call stack over it (one band per depth, bars coloured by unit, forced returns
-marked), and a step slider that names the acting unit and the stack at that step. Evaluate runs
+timeline, the call stack over it (one band per depth, bars coloured by unit as in every figure of
+the report, forced returns marked), and a step slider that names the acting unit and the stack at that step. Evaluate runs
 store no frames, so the timeline is drawn from the traces. Nothing is fetched: no script, font
 or style from the network; figures are the PNG files beside the report.
 """
@@ -17,6 +17,7 @@ from pathlib import Path
 
 from synth.artifacts import load_json
 from synth.report.context import ReportContext
+from synth.report.style import UNIT_COLOURS
 
 #: Stages whose runs carry ``traces.json`` the viewer shows.
 TRACE_STAGES = ("evaluate", "demo")
@@ -48,7 +49,7 @@ def write_html(ctx: ReportContext, md_lines: list[str]) -> Path:
     data = json.dumps(viewer_data(ctx)).replace("</", "<\\/")
     title = html.escape(f"synth report {ctx.dest.name}")
     page = (_PAGE.replace("@TITLE@", title).replace("@BODY@", body).replace("@DATA@", data)
-            .replace("@STYLE@", _STYLE).replace("@SCRIPT@", _SCRIPT))
+            .replace("@STYLE@", _STYLE).replace("@SCRIPT@", _SCRIPT.replace("@PALETTE@", json.dumps(list(UNIT_COLOURS)))))
     path = ctx.dest / "REPORT.html"
     path.write_text(page)
     return path
@@ -114,9 +115,18 @@ document.querySelectorAll("table").forEach(function (table) {
 });
 // episode viewer
 const DATA = JSON.parse(document.getElementById("trace-data").textContent);
-const PALETTE = ["#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2", "#edc948", "#b07aa1", "#ff9da7", "#9c755f", "#bab0ac"];
+// unit s<i> has colour PALETTE[i], as in every figure of the report (synth/report/style.py); units with
+// other names (a demo's scripted units) take the colours in the order they first act
+const PALETTE = @PALETTE@;
 const colours = {};
-function colour(unit) { if (!(unit in colours)) colours[unit] = PALETTE[Object.keys(colours).length % PALETTE.length]; return colours[unit]; }
+let named = 0;
+function colour(unit) {
+  if (!(unit in colours)) {
+    const m = /^s(\d+)$/.exec(unit);
+    colours[unit] = PALETTE[(m ? +m[1] : named++) % PALETTE.length];
+  }
+  return colours[unit];
+}
 const runSel = document.getElementById("v-run"), epSel = document.getElementById("v-episode");
 const stepIn = document.getElementById("v-step"), info = document.getElementById("v-info");
 const canvas = document.getElementById("v-canvas"), legend = document.getElementById("v-legend");
@@ -142,7 +152,7 @@ function draw() {
   const stack = ep.calls.filter(c => c[2] <= t && t < c[2] + Math.max(c[3], 1)).sort((a, b) => a[1] - b[1]).map(c => c[0]);
   info.textContent = "step " + t + " / " + (n - 1) + ": acting " + (ep.acting[t] || "-") + "; stack " + (stack.join(" > ") || "-");
   legend.innerHTML = "";
-  Object.keys(colours).forEach(function (u) {
+  Object.keys(colours).sort().forEach(function (u) {
     const s = document.createElement("span"); const i = document.createElement("i");
     i.style.background = colours[u]; s.appendChild(i); s.appendChild(document.createTextNode(u)); legend.appendChild(s);
   });

@@ -43,7 +43,7 @@ def test_report_numbers_equal_manifests(tiny_runs, tmp_path):
     ev = runs["evaluate"].metrics
     assert data["evaluation"]["evaluate"]["success_pct"] == [ev["success_pct"]]
     assert data["evaluation"]["evaluate"]["return"] == [ev["return_mean"]]
-    row = next(line for line in text.splitlines() if line.startswith("| evaluate |"))
+    row = next(line for line in text.split("## Evaluation")[1].splitlines() if line.startswith("| evaluate |"))
     assert f"| {ev['return_mean']:.3f} | {ev['success_pct']:.1f} |" in row
     reg = runs["regimes"].metrics
     assert f"K={reg['k']}" in text and f"silhouette {reg['silhouette']:.3f}" in text
@@ -87,7 +87,7 @@ def test_no_paper_numbers_beside_runs_on_another_env(tiny_runs, tmp_path):
               "tables": {"Mine": {"rows": ["evaluate"], "teacher": "teacher", "paper": "5.4"}}}
     path = _with_report(TINY, tmp_path, report, "tiny")
     text = build_report(load_pipeline(str(path), root=str(pipe.store.root)), tmp_path / "out").read_text()
-    row = next(line for line in text.splitlines() if line.startswith("| Saliency graph (ours) |"))
+    row = next(line for line in text.split("## Mine")[1].splitlines() if line.startswith("| Saliency graph (ours) |"))
     assert row.endswith(f"`{runs['evaluate'].key[:12]}` |")
     assert "| Teacher (reference) |" in text
     for chapter_only in ("paper:", "Paper", "0.295", "21.5", "FourRooms", "MemoryS13", "KeyCorridorS3R3"):
@@ -99,7 +99,8 @@ def test_paper_numbers_beside_runs_on_the_chapters_env(s3r3_runs, tmp_path):
     path = build_report(pipe, tmp_path)
     text = path.read_text()
     table = paper_entry("5.4", S3R3)
-    teacher_row = next(line for line in text.splitlines() if line.startswith("| Teacher (reference) |"))
+    teacher_row = next(line for line in text.split("## About this report")[1].splitlines()
+                       if line.startswith("| Teacher (reference) |"))
     assert "paper: return / SR (%) / entropy / collapse |" in text
     assert teacher_row.endswith(f"`{runs['teacher'].key[:12]}` | {table.cell('Teacher (reference)')} |")
     assert "Not run yet in this table: evaluate." in text
@@ -181,11 +182,23 @@ def test_cli_end_to_end_teacher_to_report(tmp_path):
     run = subprocess.run([sys.executable, "-m", "synth.cli", "--quiet", "run", "all", "-p", str(TINY)],
                          env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    report = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY)],
+    reference = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY), "--out", "committed"],
+                               env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert reference.returncode == 0, reference.stderr
+    report = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY), "--compare", "committed/tiny"],
                             env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert report.returncode == 0, report.stderr
-    text = (tmp_path / "reports" / "tiny" / "REPORT.md").read_text()
+    out = report.stdout.splitlines()
+    assert out[0] == f"report: {tmp_path / 'runs' / 'reports' / 'tiny' / 'REPORT.md'} (and REPORT.html beside it)"
+    assert out[1].startswith("reproduced: all ") and out[1].endswith(
+        "numbers equal the committed reference (committed/tiny); run keys: all 12 equal the reference's")
+    assert not (tmp_path / "reports").exists()  # nothing written beside the clone's committed reports
+    text = (tmp_path / "runs" / "reports" / "tiny" / "REPORT.md").read_text()
     assert "Table 5.4 analogue" in text and "Table 5.3 analogue" in text and "Provenance" in text
+    assert (tmp_path / "committed" / "tiny" / "numbers.json").is_file()
+    missing = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY), "--compare", "nowhere"],
+                             env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert missing.returncode == 2 and "no reference to compare with: nowhere/numbers.json does not exist" in missing.stderr
     status = subprocess.run([sys.executable, "-m", "synth.cli", "status", "-p", str(TINY)],
                             env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path).stdout
     assert status.count("cached") == 12 and "missing" not in status and "stale" not in status
@@ -193,7 +206,7 @@ def test_cli_end_to_end_teacher_to_report(tmp_path):
     across = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY), "-p", str(TINY),
                              "-p", "other.yaml", "--name", "twice"], env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert across.returncode == 0, across.stderr
-    text = (tmp_path / "reports" / "twice" / "REPORT.md").read_text()
+    text = (tmp_path / "runs" / "reports" / "twice" / "REPORT.md").read_text()
     assert "## Teacher references" in text and text.count("| `tiny.teacher` |") == 2  # references, time to success
     assert "`other`:" in text and "other.teacher" not in text
     unnamed = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY), "-p", "other.yaml"],
