@@ -185,6 +185,7 @@ def cmd_inspect(args) -> int:
         print("  settings (not in the key): " + ", ".join(f"{k}={v}" for k, v in m["settings"].items()))
     for slot, ref in m.get("inputs", {}).items():
         print(f"  input {slot}: {ref['stage']} {ref['key'][:12]}")
+    _print_numerics(m.get("numerics"))
     print("  files:")
     for f in m.get("files", []):
         print(f"    {f['path']:<40} {f['size']:>10} B  {f['sha256'][:12]}")
@@ -202,6 +203,21 @@ def cmd_inspect(args) -> int:
     if figures:
         print("\nfigures:\n" + "\n".join(f"  {run.path / p}" for p in figures))
     return 0
+
+
+def _print_numerics(record: dict | None) -> None:
+    """The numerics lines of ``synth inspect``: the profile (in the key), what ran, the machine."""
+    if not record:
+        print("  numerics: not recorded (the run predates numerics profiles)")
+        return
+    seen = record.get("observed", {})
+    print(f"  numerics (in the key): {record['profile']}: {record.get('description', '')}")
+    print(f"    ran: torch {seen.get('aten_capability')} kernels, {seen.get('torch_threads')} torch thread(s), "
+          f"deterministic={seen.get('deterministic')}, oneDNN max ISA {seen.get('ONEDNN_MAX_CPU_ISA') or 'native'}, "
+          f"MKL_CBWR {seen.get('MKL_CBWR') or 'native'}, OpenBLAS {seen.get('openblas_coretype') or '-'}")
+    builds = record.get("builds", {})
+    print(f"    machine: {record.get('cpu_model') or '?'} ({' '.join(record.get('isa', []))}); "
+          + ", ".join(f"{k} {v.split(' ')[0]}" for k, v in builds.items()))
 
 
 def _export_trace(run, out: str) -> int:
@@ -293,6 +309,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="no progress bars or info logs")
     flags.add_argument("--verbose", "-v", action="store_true", default=argparse.SUPPRESS,
                        help="debug logs and tracebacks")
+    flags.add_argument("--numerics", default=argparse.SUPPRESS, metavar="PROFILE",
+                       help="numerics profile every stage computes under and is keyed by: avx2 (default: AVX2 code paths "
+                            "and one thread in every library, for any x86-64 CPU with AVX2), baseline (pre-AVX paths), "
+                            "native (each library's own choice: fastest, this kind of CPU only); also $SYNTH_NUMERICS "
+                            "(synth/numerics.py)")
     parser = _Parser(prog="synth", description="Policy graphs: synthesis from a teacher, and hard routing over a specialist pool.",
                                      parents=[flags])
     from synth import __version__
@@ -373,7 +394,23 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def _apply_numerics(argv: list[str] | None) -> None:
+    """Put this process under its numerics profile before anything loads numpy or torch (OpenBLAS
+    reads its core type when it loads): ``--numerics`` is read ahead of the parser, which imports them."""
+    from synth import numerics
+
+    early = argparse.ArgumentParser(add_help=False)
+    early.add_argument("--numerics")
+    known, _ = early.parse_known_args(sys.argv[1:] if argv is None else argv)
+    numerics.apply(known.numerics)
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        _apply_numerics(argv)
+    except SynthError as exc:
+        print(f"synth: error: {exc}", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     args.quiet = getattr(args, "quiet", False)

@@ -3,7 +3,13 @@
 import os
 from pathlib import Path
 
-import pytest
+from synth import numerics
+
+# every test computes under the default numerics profile, as `synth` does; set before anything
+# loads numpy (OpenBLAS reads its core type when it loads) or runs a torch kernel
+numerics.apply()
+
+import pytest  # noqa: E402
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 TINY = Path(__file__).parent / "data" / "tiny.yaml"

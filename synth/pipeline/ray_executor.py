@@ -80,14 +80,14 @@ class RayExecutor:
                 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in dict.fromkeys(path) if p)
                 try:  # the local instance's workers inherit this environment
                     ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
-                             configure_logging=False)
+                             configure_logging=False, runtime_env=_numerics_env())
                 finally:
                     if old is None:
                         os.environ.pop("PYTHONPATH", None)
                     else:
                         os.environ["PYTHONPATH"] = old
             else:
-                ray.init(address=address, log_to_driver=False, configure_logging=False)
+                ray.init(address=address, log_to_driver=False, configure_logging=False, runtime_env=_numerics_env())
             self._started = True
         self._remote = ray.remote(max_retries=max_retries)(_task)
         self._pending: set = set()
@@ -122,6 +122,16 @@ class RayExecutor:
         self._pending.clear()
         if self._started:
             self.ray.shutdown()
+
+
+def _numerics_env() -> dict:
+    """A runtime env that starts every Ray worker under this process's numerics profile (a worker
+    process outlives its tasks, so the variables must be there before it loads numpy and torch)."""
+    from synth import numerics
+
+    profile = numerics.get_profile()
+    env = {var: value for var, value in profile.environment().items() if value is not None}
+    return {"env_vars": {**env, numerics.PROFILE_VAR: profile.name}}
 
 
 def _absolute(pipeline: str) -> str:

@@ -34,6 +34,7 @@ from typing import Any
 
 import yaml
 
+from synth import numerics as num
 from synth.artifacts import sha256_file
 from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
 from synth.pipeline.code import changed_modules, code_hashes, combined_hash
@@ -81,6 +82,7 @@ class Pipeline:
     overrides: tuple[str, ...] = ()
     axes: dict[str, dict[str, Any]] = field(default_factory=dict)
     matrices: dict[str, Matrix] = field(default_factory=dict)
+    numerics: num.NumericsProfile = field(default_factory=num.get_profile)
     _keys: dict[str, str] = field(default_factory=dict)
 
     def key(self, node: str) -> str:
@@ -89,7 +91,8 @@ class Pipeline:
             n = self.nodes[node]
             upstream = {slot: self.key(src) for slot, src in sorted(n.inputs.items())}
             self._keys[node] = compute_key(n.spec.name, n.spec.version, n.config_dict, upstream,
-                                           self._file_hashes(n), combined_hash(self.code(node)))
+                                           self._file_hashes(n), combined_hash(self.code(node)),
+                                           self.numerics.key_payload())
         return self._keys[node]
 
     def code(self, node: str) -> dict[str, str]:
@@ -171,13 +174,16 @@ def find_pipeline(name: str) -> Path:
     )
 
 
-def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None) -> Pipeline:
+def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None,
+                  numerics: str | None = None) -> Pipeline:
     """Load, override and validate a pipeline; every error is one ConfigError line.
 
     Args:
         name: Pipeline name (searched in :func:`pipeline_search_path`) or a YAML path.
         overrides: ``node.key=value`` strings (``--set``), applied before validation.
         root: Runs root (``--root``); see :func:`synth.pipeline.store.runs_root` for the order.
+        numerics: Numerics profile its runs compute under, and are keyed by (default: the process's,
+            ``$SYNTH_NUMERICS``, else ``avx2``; see :mod:`synth.numerics`).
     """
     path = find_pipeline(name)
     raw = _read_pipeline_file(path)
@@ -192,7 +198,7 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None)
     nodes = {node_name: _build_node(node_name, entry, stages, seed) for node_name, entry in stages.items()}
     return Pipeline(name=path.stem, path=path, nodes=_topo_order(nodes), store=Store(runs_root(root, raw.get("root"))),
                     description=str(raw.get("description", "")), report=report,
-                    overrides=tuple(overrides), axes=axes, matrices=matrices)
+                    overrides=tuple(overrides), axes=axes, matrices=matrices, numerics=num.get_profile(numerics))
 
 
 def _fields_of(stage_name: str) -> tuple[set[str], tuple[str, ...]]:
@@ -429,6 +435,7 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
         log.info("%s: %s %s (%s)", n.name, verb, key[:12], reason)
         ctx = StageContext(config=n.config, inputs=inputs, out=writer.work, node=n.name,
                            key=key, quiet=quiet)
+        seen = num.check(pipeline.numerics)
         t0 = time.time()
         metrics = n.spec.fn(ctx) or {}
         if not isinstance(metrics, dict):
@@ -448,6 +455,7 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
             "metrics": metrics,
             "headline": n.spec.headline,
             "reason": reason,
+            "numerics": num.manifest_record(pipeline.numerics, seen),
         }
         run = writer.commit(manifest)
         log.info("%s: done in %.1fs -> %s", n.name, time.time() - t0, run.path)

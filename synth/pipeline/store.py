@@ -52,13 +52,16 @@ TRACKED_PACKAGES = (
 
 
 def compute_key(stage: str, version: str, config: dict[str, Any], inputs: dict[str, str],
-                files: dict[str, str] | None = None, code: str | None = None) -> str:
+                files: dict[str, str] | None = None, code: str | None = None,
+                numerics: dict[str, Any] | None = None) -> str:
     """sha256 of the canonical JSON of everything that determines a run's outputs.
 
     ``files`` maps config fields naming external files (e.g. ``teacher.load``) to the sha256 of
     their content, so a file replaced under the same path gives a new key; left out when empty,
     so stages without such fields keep their keys. ``code`` is the combined hash of the
-    normalised source the run depends on (:func:`synth.pipeline.code.combined_hash`).
+    normalised source the run depends on (:func:`synth.pipeline.code.combined_hash`). ``numerics``
+    is the numerics profile the run computes under (:meth:`synth.numerics.NumericsProfile.key_payload`):
+    the same run under another profile is another result.
 
     >>> compute_key("demo", "1", {"k": 1}, {}) == compute_key("demo", "1", {"k": 1}, {})
     True
@@ -68,6 +71,8 @@ def compute_key(stage: str, version: str, config: dict[str, Any], inputs: dict[s
         payload["files"] = files
     if code:
         payload["code"] = code
+    if numerics:
+        payload["numerics"] = numerics
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()
 

@@ -1,0 +1,241 @@
+"""Numerics profiles: one declared set of code paths, threads and determinism switches per process.
+
+The same stage, config, inputs and code give the same bytes only if the floating-point kernels
+that run are the same. On x86-64 three libraries choose their kernels from the CPU they find:
+
+- ATen (torch's own vectorised ops: activations, reductions, Adam's foreach updates) dispatches
+  to ``DEFAULT``, ``AVX2`` or ``AVX512`` builds of each kernel (``ATEN_CPU_CAPABILITY``);
+- oneDNN (torch's convolutions on CPU) JIT-compiles ``avx2`` or ``avx512_core`` kernels whose
+  blocking, and so whose order of summation, follows the vector width (``ONEDNN_MAX_CPU_ISA``);
+- MKL (torch's GEMMs: every ``nn.Linear``) picks a code path by CPU and thread count
+  (``MKL_CBWR``, "conditional numerical reproducibility");
+- OpenBLAS in numpy/scipy (PCA, least squares, K-means' distance GEMMs) picks a core type at
+  load time (``OPENBLAS_CORETYPE``),
+
+and all of them split reductions across however many threads the machine offers. A profile pins
+each of these, so that a run keyed under it computes the same numbers on any x86-64 machine
+whose CPU has the profile's ISA. The profile's name and settings are part of every cache key
+(:func:`synth.pipeline.store.compute_key`), and each manifest records the profile with what the
+process actually ran (:func:`observed`) and the machine (:func:`machine_info`).
+
+The environment variables are read by the libraries lazily or at load: OpenBLAS when numpy is
+first imported, the others at their first kernel call. :func:`apply` therefore runs first thing
+in the ``synth`` command and in every worker process it spawns (the variables are inherited),
+and :func:`check` verifies, before a stage runs, that this process really is under the profile.
+
+>>> PROFILES["avx2"].env["ATEN_CPU_CAPABILITY"]
+'avx2'
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+
+from synth.errors import ConfigError
+
+#: Environment variable naming the profile of a process (set by ``synth --numerics``).
+PROFILE_VAR = "SYNTH_NUMERICS"
+#: The profile every run uses unless told otherwise.
+DEFAULT_PROFILE = "avx2"
+
+#: Thread-count variables pinned by every profile: OpenMP (torch, scikit-learn's K-means),
+#: MKL and OpenBLAS. One thread makes every reduction's order independent of the machine's
+#: core count; the stages' nets are tiny, and their torch threads are a config field anyway.
+_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class NumericsProfile:
+    """A named set of kernel choices, thread counts and determinism switches.
+
+    Attributes:
+        name: Its name in keys, manifests and ``--numerics``.
+        description: One line for ``synth inspect`` and the report.
+        env: Environment variables that select the libraries' code paths (empty values are
+            removed from the environment: the library's own choice).
+        threads: Threads of every pool (OpenMP, MKL, OpenBLAS); torch's intra-op count of a
+            stage stays its config's ``torch_threads``.
+        deterministic: ``torch.use_deterministic_algorithms`` for every stage.
+        requires: CPU flags (``/proc/cpuinfo`` names) without which the profile cannot run.
+    """
+
+    name: str
+    description: str
+    env: dict[str, str] = field(default_factory=dict)
+    threads: int = 1
+    deterministic: bool = True
+    requires: tuple[str, ...] = ()
+
+    def key_payload(self) -> dict[str, Any]:
+        """What of the profile enters a cache key: everything that changes the numbers."""
+        return {"name": self.name, "env": dict(sorted(self.env.items())), "threads": self.threads,
+                "deterministic": self.deterministic}
+
+    def environment(self) -> dict[str, str | None]:
+        """Every variable :func:`apply` sets (None: removed), thread counts included."""
+        out: dict[str, str | None] = {k: (v or None) for k, v in self.env.items()}
+        out.update({var: str(self.threads) for var in _THREAD_VARS})
+        return out
+
+
+PROFILES: dict[str, NumericsProfile] = {p.name: p for p in (
+    NumericsProfile(
+        "avx2",
+        "AVX2 code paths everywhere (ATen avx2, oneDNN AVX2, MKL CNR AVX2 strict, OpenBLAS Haswell), one thread",
+        {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_CBWR": "AVX2,STRICT",
+         "OPENBLAS_CORETYPE": "Haswell"},
+        requires=("avx2", "fma"),
+    ),
+    NumericsProfile(
+        "baseline",
+        "pre-AVX code paths (ATen default, oneDNN SSE4.1, MKL CNR compatible, OpenBLAS Nehalem), one thread",
+        {"ATEN_CPU_CAPABILITY": "default", "ONEDNN_MAX_CPU_ISA": "SSE41", "MKL_CBWR": "COMPATIBLE",
+         "OPENBLAS_CORETYPE": "Nehalem"},
+        requires=("sse4_1",),
+    ),
+    NumericsProfile(
+        "native",
+        "each library's own choice for this CPU (fastest; the same bytes only on the same kind of CPU), one thread",
+        {"ATEN_CPU_CAPABILITY": "", "ONEDNN_MAX_CPU_ISA": "", "MKL_CBWR": "", "OPENBLAS_CORETYPE": ""},
+    ),
+)}
+
+
+def get_profile(name: str | None = None) -> NumericsProfile:
+    """The profile called ``name`` (default: ``$SYNTH_NUMERICS``, else :data:`DEFAULT_PROFILE`).
+
+    Raises:
+        ConfigError: for an unknown name, with the valid ones.
+    """
+    from synth.errors import did_you_mean
+
+    name = name or os.environ.get(PROFILE_VAR) or DEFAULT_PROFILE
+    if name not in PROFILES:
+        raise ConfigError(f"unknown numerics profile `{name}`.{did_you_mean(name, PROFILES)} "
+                          f"Profiles: {', '.join(PROFILES)}")
+    return PROFILES[name]
+
+
+def cpu_flags() -> set[str]:
+    """The CPU's feature flags as ``/proc/cpuinfo`` names them (empty where it cannot be read)."""
+    try:
+        with open("/proc/cpuinfo") as handle:
+            for line in handle:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def apply(name: str | None = None) -> NumericsProfile:
+    """Put this process (and every process it starts) under a profile.
+
+    Sets the profile's variables in ``os.environ`` (children inherit them) and ``$SYNTH_NUMERICS``.
+    Call it before numpy and torch are imported: OpenBLAS reads its core type when it loads.
+
+    Raises:
+        ConfigError: the profile is unknown, or this CPU lacks what it needs.
+    """
+    profile = get_profile(name)
+    missing = [flag for flag in profile.requires if flag not in cpu_flags()]
+    if missing and cpu_flags():
+        raise ConfigError(f"numerics profile {profile.name} needs CPU flags {', '.join(missing)}, which this CPU "
+                          f"lacks; use --numerics baseline (the same bytes on any x86-64 CPU)")
+    for var, value in profile.environment().items():
+        if value is None:
+            os.environ.pop(var, None)
+        else:
+            os.environ[var] = value
+    os.environ[PROFILE_VAR] = profile.name
+    return profile
+
+
+def _openblas_info() -> dict[str, Any]:
+    """OpenBLAS's core type and threads as numpy's copy reports them (threadpoolctl), if loaded."""
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:
+        return {}
+    for pool in threadpool_info():
+        if pool.get("internal_api") == "openblas":
+            return {"openblas_coretype": pool.get("architecture"), "openblas_threads": pool.get("num_threads"),
+                    "openblas_version": pool.get("version")}
+    return {}
+
+
+def observed() -> dict[str, Any]:
+    """What this process runs with: ATen's dispatch level, torch threads and determinism, the
+    variables that select oneDNN's and MKL's paths, and OpenBLAS's core type."""
+    out: dict[str, Any] = {}
+    if "torch" in sys.modules:
+        import torch
+
+        out.update(aten_capability=torch.backends.cpu.get_cpu_capability(), torch_threads=torch.get_num_threads(),
+                   deterministic=torch.are_deterministic_algorithms_enabled())
+    out.update({var: os.environ.get(var) for var in ("ONEDNN_MAX_CPU_ISA", "MKL_CBWR", *_THREAD_VARS)})
+    if "numpy" in sys.modules:
+        out.update(_openblas_info())
+    return out
+
+
+def check(profile: NumericsProfile) -> dict[str, Any]:
+    """Verify that this process computes under ``profile`` and switch on its determinism; return :func:`observed`.
+
+    Raises:
+        ConfigError: a library already chose another code path (torch or numpy was loaded before
+            :func:`apply`, e.g. by a script that imported them first), naming the mismatch.
+    """
+    import torch
+
+    wrong = [f"{var}={os.environ.get(var)!r} (profile: {value!r})"
+             for var, value in profile.environment().items() if os.environ.get(var) != value]
+    want = profile.env.get("ATEN_CPU_CAPABILITY")
+    have = torch.backends.cpu.get_cpu_capability()
+    if want and have.lower() != {"default": "default", "avx2": "avx2", "avx512": "avx512"}[want]:
+        wrong.append(f"torch dispatches {have} kernels (profile: {want})")
+    coretype = profile.env.get("OPENBLAS_CORETYPE")
+    seen = _openblas_info().get("openblas_coretype")
+    if coretype and seen and seen.lower() != coretype.lower():
+        wrong.append(f"OpenBLAS runs {seen} kernels (profile: {coretype})")
+    if wrong:
+        raise ConfigError(f"this process is not under numerics profile {profile.name}: {'; '.join(wrong)}; start it "
+                          "through `synth`, or call synth.numerics.apply() before importing numpy and torch")
+    torch.use_deterministic_algorithms(profile.deterministic)
+    return observed()
+
+
+def _torch_builds() -> dict[str, str]:
+    """torch's version and the MKL and oneDNN builds compiled into it (from ``torch.__config__.show()``)."""
+    import torch
+
+    out = {"torch": torch.__version__}
+    for line in torch.__config__.show().splitlines():
+        line = line.strip(" -")
+        if "Math Kernel Library Version" in line:
+            out["mkl"] = line.split("Version", 1)[1].strip()
+        elif line.startswith("Intel(R) MKL-DNN"):
+            out["onednn"] = line.removeprefix("Intel(R) MKL-DNN").strip()
+    return out
+
+
+def machine_info() -> dict[str, Any]:
+    """The CPU model, its vector ISA flags and the numeric libraries' builds, for the manifest."""
+    model = ""
+    try:
+        with open("/proc/cpuinfo") as handle:
+            model = next((line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")), "")
+    except OSError:
+        pass
+    isa = sorted(f for f in cpu_flags() if f.startswith(("avx", "sse", "fma", "amx")))
+    return {"cpu_model": model, "isa": isa, "builds": {**_torch_builds(), **{
+        k: v for k, v in _openblas_info().items() if k == "openblas_version"}}}
+
+
+def manifest_record(profile: NumericsProfile, seen: dict[str, Any]) -> dict[str, Any]:
+    """The manifest's ``numerics`` entry: the profile, what the process ran with, the machine."""
+    return {"profile": profile.name, "description": profile.description, "settings": profile.key_payload(),
+            "observed": seen, **machine_info()}

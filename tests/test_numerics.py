@@ -1,0 +1,73 @@
+"""Numerics profiles: keyed, applied, checked and recorded (synth/numerics.py)."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from synth import numerics
+from synth.errors import ConfigError
+from synth.pipeline.runner import load_pipeline
+from synth.pipeline.store import compute_key
+
+from tests.conftest import TINY
+
+
+def test_the_profile_is_part_of_the_key(tmp_path):
+    avx2 = load_pipeline(str(TINY), root=str(tmp_path))
+    baseline = load_pipeline(str(TINY), root=str(tmp_path), numerics="baseline")
+    assert avx2.numerics.name == "avx2" and baseline.numerics.name == "baseline"
+    assert avx2.key("teacher") != baseline.key("teacher")
+    assert avx2.key("teacher") == load_pipeline(str(TINY), root=str(tmp_path), numerics="avx2").key("teacher")
+    # the profile's settings, not only its name, make the key
+    payload = numerics.PROFILES["avx2"].key_payload()
+    other = {**payload, "threads": 2}
+    assert compute_key("s", "1", {}, {}, numerics=payload) != compute_key("s", "1", {}, {}, numerics=other)
+
+
+def test_an_unknown_profile_is_one_line_with_the_choices():
+    with pytest.raises(ConfigError, match=r"unknown numerics profile `avx3`\. Did you mean: `avx2`\?.*Profiles: avx2, baseline, native"):
+        numerics.get_profile("avx3")
+
+
+def test_apply_sets_every_variable_and_the_check_sees_a_changed_one(monkeypatch):
+    profile = numerics.get_profile("avx2")
+    for var, value in profile.environment().items():
+        assert os.environ.get(var) == value  # the suite runs under the default profile (tests/conftest.py)
+    seen = numerics.check(profile)
+    assert seen["aten_capability"] == "AVX2" and seen["openblas_coretype"] == "Haswell"
+    assert seen["MKL_CBWR"] == "AVX2,STRICT" and seen["OMP_NUM_THREADS"] == "1" and seen["deterministic"] is True
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE")
+    with pytest.raises(ConfigError, match=r"not under numerics profile avx2: ONEDNN_MAX_CPU_ISA='AVX512_CORE' \(profile: 'AVX2'\)"):
+        numerics.check(profile)
+
+
+def test_a_process_that_loaded_torch_under_another_path_is_refused():
+    """torch imported (and a kernel run) before the profile: the stage would compute on the wrong path."""
+    script = ("import os; os.environ['ATEN_CPU_CAPABILITY'] = 'default'\n"
+              "import torch; torch.ones(8).exp()\n"
+              "from synth import numerics; p = numerics.apply('avx2')\n"
+              "try:\n    numerics.check(p)\nexcept Exception as exc:\n    print(exc)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
+                         env={k: v for k, v in os.environ.items() if k != "ATEN_CPU_CAPABILITY"})
+    assert "torch dispatches DEFAULT kernels (profile: avx2)" in out.stdout, out.stdout + out.stderr
+
+
+def test_the_manifest_records_the_profile_and_the_machine(tiny_runs):
+    _, runs = tiny_runs
+    record = runs["teacher"].manifest["numerics"]
+    assert record["profile"] == "avx2"
+    assert record["settings"] == numerics.PROFILES["avx2"].key_payload()
+    assert record["observed"]["aten_capability"] == "AVX2"
+    assert record["observed"]["torch_threads"] == 1
+    assert "avx2" in record["isa"] and record["cpu_model"]
+    assert record["builds"]["torch"].startswith("2.") and record["builds"]["onednn"].startswith("v")
+
+
+def test_the_cli_refuses_an_unknown_profile_in_one_line(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "synth.cli", "--numerics", "fast", "status", "-p", str(TINY),
+                          "--root", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "synth: error: unknown numerics profile `fast`. Profiles: avx2, baseline, native"]
