@@ -222,3 +222,49 @@ def test_soft_moe_loss_is_ppo_on_the_mixture(top_k):
     assert stats["unit0/policy_loss"] == pytest.approx(policy, rel=1e-5, abs=1e-6)
     assert stats["unit0/value_loss"] == pytest.approx(value, rel=1e-5)
     assert stats["unit0/entropy"] == pytest.approx(entropy, rel=1e-5)
+
+
+class _Bar:
+    def update(self, n):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_route_two_trains_the_router_on_call_rewards_less_the_switching_penalty(tmp_path):
+    """The `route` stage's loop with ``switch_penalty`` set: the calls each update trains on carry the
+    reward they collected minus the penalty wherever the router switched unit from its previous call in
+    the same episode (the previous call possibly in the rollout before)."""
+    from types import SimpleNamespace
+
+    from synth.routing.stage import _train
+
+    tr, cfg = route_trainer(k=3, switch_penalty=0.25, eval_episodes=0, total_timesteps=48, checkpoint_every=5)
+    collected, trained = [], []
+    collect, update = tr.collect, tr.update
+
+    def spy_collect():
+        buf = collect()
+        collected.append([(c.env, c.choice, c.episode_end, c.reward) for c in buf["calls"]])
+        return buf
+
+    def spy_update(buf):
+        trained.append([c.reward for c in buf["calls"]])
+        return update(buf)
+
+    tr.collect, tr.update = spy_collect, spy_update
+    ctx = SimpleNamespace(config=cfg, progress=lambda **kw: _Bar(), out=tmp_path)
+    counter = SimpleNamespace(rows={"expert": 0, "router": 0}, active=False)
+    _train(ctx, tr, None, counter, {"rows": {}, "last": {}, "wall_s": 0.0}, tmp_path / "state.pt")
+    assert len(trained) == 2
+    previous, switches = {}, 0
+    for calls, rewards in zip(collected, trained):
+        expected = []
+        for env, choice, episode_end, reward in calls:
+            switched = previous.get(env, -1) >= 0 and previous[env] != choice
+            switches += switched
+            expected.append(reward - 0.25 * switched)
+            previous[env] = -1 if episode_end else choice
+        assert rewards == pytest.approx(expected)
+    assert switches >= 3
