@@ -98,6 +98,7 @@ class StageContext:
         node: Name of the pipeline node being run.
         key: The run's cache key.
         quiet: True when progress bars are off (``--quiet``).
+        resumed: True when this run continues an interrupted one's work folder (a resumable stage).
     """
 
     config: Any
@@ -106,7 +107,15 @@ class StageContext:
     node: str
     key: str
     quiet: bool = False
+    resumed: bool = False
     log: logging.Logger = field(default_factory=lambda: logging.getLogger("synth"))
+    inexact: list[str] = field(default_factory=list)
+
+    def inexact_resume(self, why: str) -> None:
+        """Say that this resumed run cannot equal an uninterrupted one (an env whose state no checkpoint
+        holds: Chromium, ViZDoom): the manifest then records its ``resumes`` and the report marks its rows."""
+        if self.resumed and why not in self.inexact:
+            self.inexact.append(why)
 
     @property
     def seed(self) -> int | None:

@@ -434,7 +434,7 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
         verb = "resuming" if writer.resumed else "running"
         log.info("%s: %s %s (%s)", n.name, verb, key[:12], reason)
         ctx = StageContext(config=n.config, inputs=inputs, out=writer.work, node=n.name,
-                           key=key, quiet=quiet)
+                           key=key, quiet=quiet, resumed=writer.resumed)
         seen = num.check(pipeline.numerics)
         t0 = time.time()
         metrics = n.spec.fn(ctx) or {}
@@ -456,8 +456,9 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
             "headline": n.spec.headline,
             "reason": reason,
             "numerics": num.manifest_record(pipeline.numerics, seen),
+            **({"inexact_resume": ctx.inexact} if ctx.inexact else {}),
         }
-        run = writer.commit(manifest)
+        run = writer.commit(manifest, exact_resume=not ctx.inexact)
         log.info("%s: done in %.1fs -> %s", n.name, time.time() - t0, run.path)
         return run
 

@@ -317,16 +317,33 @@ class RunWriter:
         self.resumed = self.work.exists()
         self.work.mkdir(parents=True, exist_ok=True)
         self._started = time.time()
+        if self.resumed:  # counted in the checkpoint folder, so every resume of the run is in its manifest
+            save_json(self._resumes_path, {"resumes": self.resume_count() + 1})
         return self
 
-    def commit(self, manifest: dict[str, Any]) -> Run:
-        """Write the manifest (with the file table) and rename the work folder into place."""
+    @property
+    def _resumes_path(self) -> Path:
+        return self.work / ".ckpt" / "resumes.json"
+
+    def resume_count(self) -> int:
+        """How many times this run was resumed from an interrupted run's work folder so far."""
+        return int(load_json(self._resumes_path)["resumes"]) if self._resumes_path.is_file() else 0
+
+    def commit(self, manifest: dict[str, Any], exact_resume: bool = True) -> Run:
+        """Write the manifest (with the file table) and rename the work folder into place.
+
+        A resumed run records ``resumed`` (how many times); one whose resumes could not be exact
+        (``exact_resume=False``) records them as ``resumes`` too, which the report marks.
+        """
         finished = time.time()
+        resumed = self.resume_count()
         ckpt = self.work / ".ckpt"
         if ckpt.exists():
             shutil.rmtree(ckpt)
         manifest = {
             **manifest,
+            **({"resumed": resumed} if resumed else {}),
+            **({"resumes": resumed} if resumed and not exact_resume else {}),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(self._started)),
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(finished)),
             "duration_s": round(finished - self._started, 3),

@@ -40,3 +40,26 @@ def test_node_runs_and_partials(toy_pipeline, tmp_path):
         assert partial.running and partial.key_prefix == "f" * 16
     (partial,) = store.partials()
     assert not partial.running and partial.path == writer.work
+
+
+def _interrupted_then_committed(tmp_path, exact: bool, kills: int):
+    """A resumable run whose writer is left ``kills`` times (an interrupted process), then committed."""
+    store = Store(tmp_path)
+    for _ in range(kills):
+        with RunWriter(store, "toy", "k" * 16, resumable=True) as writer:
+            (writer.work / "partial.txt").write_text("half")
+    with RunWriter(store, "toy", "k" * 16, resumable=True) as writer:
+        assert writer.resumed is (kills > 0)
+        (writer.work / "out.txt").write_text("done")
+        return writer.commit({"stage": "toy", "key": "k" * 16}, exact_resume=exact)
+
+
+def test_every_resume_is_counted_and_an_inexact_one_is_recorded_as_such(tmp_path):
+    exact = _interrupted_then_committed(tmp_path / "a", exact=True, kills=2)
+    assert exact.manifest["resumed"] == 2 and "resumes" not in exact.manifest
+    inexact = _interrupted_then_committed(tmp_path / "b", exact=False, kills=1)
+    assert inexact.manifest["resumed"] == 1 and inexact.manifest["resumes"] == 1
+    never = _interrupted_then_committed(tmp_path / "c", exact=False, kills=0)
+    assert "resumed" not in never.manifest and "resumes" not in never.manifest
+    # the counter lives in the checkpoint folder, never in the run's file table
+    assert [f["path"] for f in inexact.manifest["files"]] == ["out.txt", "partial.txt"]
