@@ -108,3 +108,68 @@ def test_fit_steps_on_the_loss_it_is_given():
     assert losses[0] == pytest.approx(9.0)
     assert losses[1] == pytest.approx((3.0 - 0.1) ** 2, rel=1e-4)
     assert losses == sorted(losses, reverse=True) and net.weight.item() > 0.25
+
+
+def stage_inputs(tmp_path, labels, k):
+    """The `distill` / `monolithic` stages' inputs as runs would hand them over: rollouts, regime labels,
+    a teacher's manifest and metrics (no network: the trainers below are replaced)."""
+    from types import SimpleNamespace
+
+    from synth.artifacts import save_npz
+
+    n = len(labels)
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, 6, size=(n, *OBS), dtype=np.uint8)
+    probs = rng.dirichlet(np.ones(7), size=n).astype(np.float32)
+    save_npz(tmp_path / "rollouts.npz", obs=obs, probs=probs, episode_index=np.arange(n) // 4)
+    save_npz(tmp_path / "labels.npz", labels=np.asarray(labels))
+    run = lambda **kw: SimpleNamespace(file=lambda name: tmp_path / name, **kw)  # noqa: E731
+    teacher = run(manifest={"config": {"architecture": "cnn"}},
+                  metrics={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 30, "reference_mode": "sampled"})
+    return {"teacher": teacher, "rollouts": run(), "regimes": run(metrics={"k": k})}, obs, probs
+
+
+def test_each_specialist_is_distilled_on_its_regimes_frames_and_the_router_on_all(tmp_path, monkeypatch):
+    """``D_k = {(o_t, a_t) in D : z_t = k}``: specialist ``k`` sees exactly the (training) frames labelled ``k``,
+    with the teacher's probabilities of those frames; the router all training frames and their labels."""
+    from synth.distill import stage as distill_stage
+    from synth.distill.config import DistillConfig
+    from synth.pipeline.registry import StageContext
+
+    labels = np.array([0, 2, 2, 1, 0, 0, 2, 1, 1, 0, 2, 2])
+    inputs, obs, probs = stage_inputs(tmp_path, labels, 3)
+    calls = {"spec": [], "router": []}
+    monkeypatch.setattr(distill_stage, "distill_policy",
+                        lambda net, o, p, *a, **kw: calls["spec"].append((o.copy(), p.copy())) or [])
+    monkeypatch.setattr(distill_stage, "train_router",
+                        lambda net, o, y, k, *a, **kw: calls["router"].append((o.copy(), y.copy(), k)) or [])
+    ctx = StageContext(config=DistillConfig(validation_share=0.0, specialist_steps=1, router_steps=1), inputs=inputs,
+                       out=tmp_path / "out", node="distill", key="k", quiet=True)
+    distill_stage.distill(ctx)
+    assert len(calls["spec"]) == 3
+    for k, (o, p) in enumerate(calls["spec"]):
+        np.testing.assert_array_equal(o, obs[labels == k])
+        np.testing.assert_array_equal(p, probs[labels == k])
+    (o, y, k), = calls["router"]
+    np.testing.assert_array_equal(o, obs)
+    np.testing.assert_array_equal(y, labels)
+    assert k == 3
+
+
+def test_the_monolithic_student_is_distilled_on_every_frame(tmp_path, monkeypatch):
+    """The monolithic student is "distilled from the teacher on the full dataset": all of D, whatever its labels."""
+    from synth.distill import stage as distill_stage
+    from synth.distill.config import MonolithicConfig
+    from synth.pipeline.registry import StageContext
+
+    inputs, obs, probs = stage_inputs(tmp_path, np.array([0, 1, 1, 0, 1, 0, 0, 1]), 2)
+    calls = []
+    monkeypatch.setattr(distill_stage, "matched_width", lambda *a: 1.0)  # its bisection builds nets of width 32
+    monkeypatch.setattr(distill_stage, "distill_policy",
+                        lambda net, o, p, *a, **kw: calls.append((o.copy(), p.copy())) or [])
+    ctx = StageContext(config=MonolithicConfig(validation_share=0.0, steps=1), inputs=inputs,
+                       out=tmp_path / "out", node="monolithic", key="k", quiet=True)
+    distill_stage.monolithic(ctx)
+    (o, p), = calls
+    np.testing.assert_array_equal(o, obs)
+    np.testing.assert_array_equal(p, probs)
