@@ -194,23 +194,38 @@ def _call_trace_strip(ctx, graph, meta, base, cfg, episodes) -> None:
     ep = Executor(graph, record_buffers=False).run_episode(env, seed=base + pick,
                                                            keep_frames=True)
     env.close()
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from synth.report.style import BODY_PT, UNIT_COLOURS, regime_name, unit_colour
+
     k = meta["k"]
     at = np.linspace(0, max(ep.length - 1, 0), num=min(cfg.strip_frames, ep.length or 1)).astype(int)
-    colors = plt.get_cmap("tab10")
-    fig = plt.figure(figsize=(1.4 * len(at), 2.8))
+    # drawn 10 in wide at 100 dpi, the width REPORT.html shows it at, so its text is the page's body size
+    per_row = min(len(at), 6)
+    rows = -(-len(at) // per_row)
+    frame_h = 10 / per_row * ep.frames[0].shape[0] / ep.frames[0].shape[1]
+    height = rows * (frame_h + 0.35) + 1.5
+    fig = plt.figure(figsize=(10, height))
     for j, t in enumerate(at):
-        ax = fig.add_axes([j / len(at), 0.36, 1 / len(at) - 0.005, 0.58])
+        row, col = divmod(j, per_row)
+        top = 1 - (row * (frame_h + 0.35) + 0.3) / height
+        ax = fig.add_axes([col / per_row + 0.003, top - frame_h / height, 1 / per_row - 0.006, frame_h / height])
         ax.imshow(ep.frames[t])
         unit = ep.acting[t] if t < len(ep.acting) else ep.acting[-1]
-        ax.set_title(f"t={t} {unit}", fontsize=7, color=colors(int(unit[1:]) % 10))
+        ax.set_title(f"t={t}: {unit}", fontsize=BODY_PT, color=unit_colour(unit), pad=2)
         ax.axis("off")
-    ax = fig.add_axes([0.02, 0.2, 0.96, 0.1])
-    ax.imshow(np.array([[int(u[1:]) for u in ep.acting]]), aspect="auto", cmap="tab10", vmin=0, vmax=9,
-              interpolation="nearest")
+    ax = fig.add_axes([0.03, 0.75 / height, 0.94, 0.3 / height])
+    ax.imshow(np.array([[int(u[1:]) for u in ep.acting]]), aspect="auto", cmap=ListedColormap(UNIT_COLOURS),
+              vmin=-0.5, vmax=len(UNIT_COLOURS) - 0.5, interpolation="nearest")
+    ax.plot(at, np.full(len(at), -0.5), "kv", ms=5, clip_on=False)  # the frames shown above
     ax.set_yticks([])
-    ax.set_xlabel(f"active specialist over {ep.length} steps (K={k}, H={meta['horizon']}, "
-                  f"{'success' if ep.success else 'failure'})", fontsize=8)
-    fig.savefig(ctx.out / "call_trace.png", dpi=110)
+    ax.tick_params(labelsize=BODY_PT - 1)
+    ax.set_xlabel(f"step; colour: the acting unit over {ep.length} steps (K={k}, H={meta['horizon']}, "
+                  f"{'success' if ep.success else 'failure'}; triangles: the frames above)", fontsize=BODY_PT)
+    ax.legend(handles=[Patch(color=unit_colour(i), label=f"s{i} = {regime_name(i).split(' (')[0]}") for i in range(k)],
+              loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(k, 6), fontsize=BODY_PT - 1, frameon=False)
+    fig.savefig(ctx.out / "call_trace.png", dpi=100)
     plt.close(fig)
     (ctx.out / "call_trace.txt").write_text(format_trace(ep.trace) + "\n")
 

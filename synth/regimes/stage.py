@@ -179,21 +179,9 @@ def paper_regimes(env_id: str | None) -> str:
 
 @report_section("regimes")
 def report(ctx: ReportContext) -> list[str]:
-    """Each regimes node: the Table 5.3 analogue, segment statistics, PCA and timeline figures."""
-    md: list[str] = []
-    for name in ctx.nodes("regimes"):
-        run, m = ctx.runs[name], ctx.runs[name].metrics
-        sil = "n/a" if m["silhouette"] is None else format(m["silhouette"], ".3f")  # undefined for random labels
-        md += [f"## Regimes `{name}` (Table 5.3 analogue)", "",
-               f"feature **{m['feature']}**, method **{m['method']}**, smoothing {'on' if m.get('smoothing', True) else 'off'}, "
-               f"K={m['k']} (silhouette-selected: {m['selected_k']}), silhouette {sil}, {m['frames']} frames, "
-               f"key `{short_key(run)}`. Mean segment length raw {m['mean_segment_raw']:.2f} -> smoothed "
-               f"{m['mean_segment_smoothed']:.2f}; switches per 100 steps {m['switches_per_100_raw']:.1f} -> "
-               f"{m['switches_per_100_smoothed']:.1f}. {paper_regimes(ctx.env_of(run))}".rstrip(), "",
-               markdown_table(pd.read_csv(run.file("regimes.csv"))), ""]
-        for fig_name, title in (("pca.png", "Fig. 5.10 analogue"), ("timelines.png", "Fig. 5.11 analogue")):
-            fig = ctx.figure(run, fig_name, name)
-            if fig:
-                md += [f"![{title}]({fig})", ""]
-        ctx.data.setdefault("regimes", {})[name] = m
-    return md
+    """Each regimes node: the Table 5.3 analogue, segment statistics, PCA and timeline figures
+    (:func:`synth.regimes.report.regimes_section`)."""
+    # imported here: the module's import lines enter its runs' keys, this function does not (synth/pipeline/code.py)
+    from synth.regimes.report import regimes_section
+
+    return regimes_section(ctx, paper_regimes)

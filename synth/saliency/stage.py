@@ -140,8 +140,12 @@ def describe(run: Run) -> str:
 
 @report_section("saliency")
 def report(ctx: ReportContext) -> list[str]:
-    """Each saliency node's figure: observations beside their saliency across episode phases."""
-    return ctx.figure_sections("saliency", "saliency_phases.png", "Saliency `{node}` (Fig. 5.9 analogue)", "saliency")
+    """Each saliency node's figure: observations beside their saliency across episode phases, redrawn from
+    its maps with colourbars (:func:`synth.saliency.report.saliency_section`)."""
+    # imported here: the module's import lines enter its runs' keys, this function does not (synth/pipeline/code.py)
+    from synth.saliency.report import saliency_section
+
+    return saliency_section(ctx)
 
 
 def masking_actor(policy, condition: str, cfg: MaskingConfig, norm: str, mode: str,
