@@ -13,8 +13,8 @@ catch the mutant; with ``--old`` the room's other tests also run alone (what cau
 Usage::
 
     .venv/bin/python scripts/mutation_drill.py                 # every mutant, a table on stdout
-    .venv/bin/python scripts/mutation_drill.py --old --out reports/mutation/drill.md
-    .venv/bin/python scripts/mutation_drill.py --only clip2x-unit minmax-unit --old
+    .venv/bin/python scripts/mutation_drill.py --old issue --out reports/mutation/drill.md
+    .venv/bin/python scripts/mutation_drill.py --only clip2x-unit minmax-unit --old all
 
 A mutant whose original line is not found (exactly once, or at its ``occurrence``) is reported as
 ``not applied`` rather than silently skipped: the list must follow the code.
@@ -26,6 +26,7 @@ import argparse
 import os
 import re
 import shlex
+import signal
 import subprocess
 import sys
 import tempfile
@@ -162,6 +163,12 @@ MUTANTS = [
       "return np.where(counts > 0, counts / len(labels), 0.0)", None, "class weights = frequency, not its inverse"),
     M("kl-weights-ignored", "own", "distill", "synth/distill/core.py",
       "return (kl * weights).sum() / weights.sum()", "return kl.mean()", None, "weighted KL ignores its weights"),
+    M("switch-not-applied", "own", "routing", "synth/routing/stage.py",
+      'if cfg.method == "hard" and cfg.switch_penalty > 0:', 'if cfg.method == "hard" and cfg.switch_penalty < 0:',
+      None, "route 2's loop never applies the switching penalty"),
+    M("specialists-on-all-frames", "own", "distill", "synth/distill/stage.py",
+      "m_tr, m_val = train & (labels == r), val & (labels == r)", "m_tr, m_val = train, val", None,
+      "every specialist distilled on all of D, not on its D_k"),
     M("teacher-entropy-sign", "own", "teacher", "synth/teacher/training.py",
       "loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss",
       "loss = policy_loss - self.ent_coef * entropy_loss + self.vf_coef * value_loss", None,
@@ -231,12 +238,15 @@ def check_import(root: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", nargs="*", help="mutant ids to run (default: all)")
-    ap.add_argument("--old", action="store_true", help="also run the room's tests from before issue 25 alone")
+    ap.add_argument("--old", choices=["issue", "all"],
+                    help="also run the room's tests from before issue 25 alone: for the issue's mutants, or all")
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per pytest run (default 300)")
     ap.add_argument("--out", help="also write the report (markdown) to this file")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--check", action="store_true", help="apply each mutant to a copy, run nothing, and exit")
     args = ap.parse_args(argv)
+    # a kill (SIGTERM) unwinds like Ctrl-C: the pytest child is killed, the file restored, the copy removed
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     mutants = [m for m in MUTANTS if not args.only or m.id in args.only]
     if args.only and len(mutants) != len(set(args.only)):
         raise SystemExit(f"unknown mutant ids: {sorted(set(args.only) - {m.id for m in MUTANTS})}")
@@ -279,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 path.write_text(mutated)
                 verdict, why, wall = run_tests(root, ROOMS[m.room], args.timeout)
-                old = run_tests(root, OLD[m.room], args.timeout) if args.old else ("", "", 0.0)
+                wanted = args.old == "all" or (args.old == "issue" and m.origin == "issue")
+                old = run_tests(root, OLD[m.room], args.timeout) if wanted else ("", "", 0.0)
             finally:
                 path.write_text(pristine)
             rows.append((m, line, verdict, why, wall, *old))
@@ -302,7 +313,8 @@ def render(rows, commit: str, argv: list[str], old: bool, baselines: dict[str, f
             "the room's fast tests run with `pytest -x -q -m 'not slow'`, the file restored.", "",
             f"{caught} of {len(rows)} mutants caught by their room's fast tests, {by_new} of them by issue 25's "
             "value tests (which run first: the first failing test is one of theirs)"
-            + (f"; {sum(r[5] == 'survived' for r in rows)} survive the room's tests from before issue 25." if old else "."),
+            + (f"; of the {sum(bool(r[5]) for r in rows)} also run against the room's tests from before issue 25 "
+               f"alone, {sum(r[5] == 'survived' for r in rows)} survive those." if old else "."),
             "",
             "Rooms' fast tests (unmutated: the wall time of one run, pytest's start included, on this machine "
             "as loaded then): " + "; ".join(f"{room}: {', '.join(Path(f).name for f in ROOMS[room])} ({wall:.0f} s)"
