@@ -153,7 +153,7 @@ def _train(ctx: StageContext, trainer: GraphPPO, policy: RoutedPolicy, counter, 
     bar = ctx.progress(total=cfg.updates * per, desc=f"route {cfg.method}", unit="step")
     bar.update(trainer.state.steps)
     recent: list[tuple[float, bool]] = []
-    writer = SummaryWriter(log_dir=str(ctx.out / TENSORBOARD_DIR))
+    writer = SummaryWriter(log_dir=str(ctx.out / TENSORBOARD_DIR / ctx.node))  # tb/<node>: TensorBoard names it
     try:
         while trainer.state.update < cfg.updates:
             start = time.perf_counter()

@@ -74,7 +74,7 @@ def _teacher(ctx: StageContext, cfg: TeacherConfig) -> dict:
                        total_timesteps=int(model.num_timesteps))
     else:
         trainer = TeacherTrainer(cfg, ctx.out / ".ckpt", progress=ctx.progress,
-                                 tensorboard_log=str(ctx.out / TENSORBOARD_DIR))
+                                 tensorboard_log=str(ctx.out / TENSORBOARD_DIR / ctx.node))  # tb/<node>: TensorBoard names it
         t0 = time.time()
         final = trainer.train()
         state = trainer.state

@@ -65,13 +65,13 @@ def test_tensorboard_logs_for_teacher_and_finetune(tiny_runs):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     _, runs = tiny_runs
-    ft = EventAccumulator(str(runs["finetune"].path / "tb"))
+    ft = EventAccumulator(str(runs["finetune"].path / "tb" / "finetune"))  # tb/<node>
     ft.Reload()
     scalars = ft.Tags()["scalars"]
     assert {"router/approx_kl", "unit0/explained_variance", "train/train_success"} <= set(scalars)
     updates = runs["finetune"].metrics["updates"]
     assert len(ft.Scalars("router/approx_kl")) == updates  # one point per update
-    (teacher_dir,) = (runs["teacher"].path / "tb").iterdir()
+    (teacher_dir,) = (runs["teacher"].path / "tb" / "teacher").iterdir()
     te = EventAccumulator(str(teacher_dir))
     te.Reload()
     assert "validation/success" in te.Tags()["scalars"] and "train/approx_kl" in te.Tags()["scalars"]
