@@ -30,6 +30,6 @@ TARGETS=(
 )
 case "${1:-}" in
   run) shift; exec .venv/bin/synth run "${@:-${TARGETS[@]}}" -p replication --root "$ROOT" "${SETS[@]}" --quiet ;;
-  report) exec .venv/bin/synth report -p replication --root "$ROOT" "${SETS[@]}" ;;
+  report) exec .venv/bin/synth report -p replication --root "$ROOT" "${SETS[@]}" --out reports ;;
   *) echo "usage: $0 run [NODE...] | report" >&2; exit 2 ;;
 esac

@@ -32,7 +32,7 @@ from synth.pipeline.store import PROVENANCE_SUFFIX
 from synth.report.context import ReportContext, short_key
 from synth.report.html import write_html
 from synth.report.compare import NUMBERS_FILE, table_numbers
-from synth.report.summary import summary_section
+from synth.report.summary import resumes, summary_section
 
 #: Folder under the runs root that reports go to by default.
 REPORTS_DIR = "reports"
@@ -180,8 +180,19 @@ def _benchmarks(dest: Path) -> list[str]:
 
 
 def _provenance(ctx: ReportContext) -> list[str]:
-    md = ["## Provenance", "", "| stage | stage type | key | finished | duration (s) |", "|---|---|---|---|---|"]
+    """Each run: its key, numerics profile and machine, resumes the manifest records, when it finished."""
+    md = ["## Provenance", "", "| stage | stage type | key | numerics | CPU | resumes | finished | duration (s) |",
+          "|---|---|---|---|---|---|---|---|"]
+    described: dict[str, str] = {}
     for name, run in ctx.runs.items():
         m = run.manifest
-        md.append(f"| {name} | {run.stage} | `{short_key(run)}` | {m.get('finished', '')} | {m.get('duration_s', 0):.1f} |")
+        numerics = m.get("numerics") if isinstance(m.get("numerics"), dict) else {}
+        if numerics.get("profile"):
+            described.setdefault(str(numerics["profile"]), str(numerics.get("description", "")))
+        md.append(f"| {name} | {run.stage} | `{short_key(run)}` | {numerics.get('profile', '—')} | "
+                  f"{numerics.get('cpu_model') or '—'} | {resumes(run) or '—'} | {m.get('finished', '')} | "
+                  f"{m.get('duration_s', 0):.1f} |")
+    md.append("")
+    md += [f"Numerics profile `{name}`: {text} (`synth inspect KEY` prints what each run ran with)." for name, text in
+           described.items()]
     return md + [""]

@@ -3,7 +3,7 @@
 Everything here is read from the runs the report found (``ctx.runs``) and phrased by fixed rules,
 so the sentence changes when the numbers do and nobody types it:
 
-* **Headline rows** are the pipeline's evaluation rows (``evaluate`` nodes; ``x_s0, x_s1, ..`` are
+* **Headline rows** are the pipeline's evaluation rows (``evaluate``, then ``route_evaluate`` nodes; ``x_s0, x_s1, ..`` are
   the seeds of row ``x``), test split only, in the order of the report's tables, with the teacher on
   top. A row's success is the mean over its seeds with the 95% t-interval of the mean (n >= 2
   seeds), or one seed's success with the 95% Wilson interval over its episodes.
@@ -114,7 +114,8 @@ def headline_rows(ctx: ReportContext) -> list[Headline]:
         rows.append(Headline(label, Row(node, [100 * m[f"success_{mode}"]], [int(m.get("eval_episodes", 0))], [node]),
                              [node], teacher=True))
     groups = seed_groups(ctx.nodes("evaluate"))
-    ordered = [r for spec in table_specs(ctx, groups) for r in spec.rows if r in groups]
+    ordered = [r for spec in table_specs(ctx, groups) for r in spec.rows if r in groups] if groups else []
+    groups.update({row: nodes for row, nodes in seed_groups(ctx.nodes("route_evaluate")).items() if row not in groups})
     ordered = list(dict.fromkeys(ordered + list(groups)))
     for name in ordered:
         nodes = groups[name]
@@ -200,7 +201,7 @@ def _what_ran(ctx: ReportContext) -> list[str]:
             profiles.setdefault(profile_name(r), (record.get("description", ""), set()))[1].add(record.get("cpu_model") or "?")
     if profiles:
         lines.append("- **Numerics**: " + "; ".join(
-            f"profile `{name}` ({desc})" + (f" on {', '.join(sorted(cpus))}" if cpus else "")
+            f"profile `{name}`" + (f" on {', '.join(sorted(cpus))}" if cpus else "") + (f": {desc}" if desc else "")
             for name, (desc, cpus) in profiles.items()) + ".")
     return lines
 

@@ -79,7 +79,7 @@ def test_summary_table_sentence_and_no_warning_above_the_level():
             "Graph, fine-tuned (32.0%) is below it") in md
     assert "the teacher (90.0%) is level with it" in md
     assert "Warnings" not in md and "uninformative" not in md
-    assert "profile `avx2` (AVX2 code paths, one thread) on AMD EPYC" in md
+    assert "- **Numerics**: profile `avx2` on AMD EPYC: AVX2 code paths, one thread." in md
 
 
 def test_a_teacher_below_the_level_makes_every_row_below_it_uninformative():
@@ -148,3 +148,13 @@ def test_summary_of_a_three_seed_row(tiny_runs, tmp_path):
     row = next(line for line in text.splitlines() if line.startswith("| evaluate |"))
     assert f"| evaluate | {sum(values) / 3:.1f} ± " in row and "| 3 seeds |" in row
     shutil.rmtree(tmp_path / "tiny_seeds")
+
+
+def test_provenance_gives_each_runs_profile_cpu_and_resumes():
+    from synth.report.core import _provenance
+
+    ctx = _context(numerics={"finetune_s2": NATIVE}, resumes=2)
+    lines = _provenance(ctx)
+    assert next(x for x in lines if x.startswith("| finetune_s1 |")).split(" | ")[3:6] == ["avx2", "AMD EPYC", "2"]
+    assert next(x for x in lines if x.startswith("| finetune_s2 |")).split(" | ")[3:6] == ["native", "AMD EPYC", "—"]
+    assert "Numerics profile `native`: the CPU's own code paths (`synth inspect KEY` prints what each run ran with)." in lines
