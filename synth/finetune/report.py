@@ -191,6 +191,7 @@ def sweep_figure(ctx: ReportContext, rows: list[str], groups: dict[str, list[str
             std = [np.std([m[key] for m in ms[r]], ddof=1) if len(ms[r]) > 1 else 0.0 for r in order]
             ax.errorbar(x, mean, yerr=std, marker="o", capsize=3, label=label)
         ax.set_xlabel("number of specialists K" if axis == "k" else "commitment horizon H")
+        ax.set_ylabel("success rate / return (mean ± std over seeds)", fontsize=8)
         ax.set_xticks(x)
         ax.legend(fontsize=8)
         fig.tight_layout()

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from synth.artifacts import load_json
 from synth.report.context import ReportContext
-from synth.report.style import UNIT_COLOURS
+from synth.report.style import ROUTER_COLOUR, UNIT_COLOURS
 
 #: Stages whose runs carry ``traces.json`` the viewer shows.
 TRACE_STAGES = ("evaluate", "demo")
@@ -49,7 +49,7 @@ def write_html(ctx: ReportContext, md_lines: list[str]) -> Path:
     data = json.dumps(viewer_data(ctx)).replace("</", "<\\/")
     title = html.escape(f"synth report {ctx.dest.name}")
     page = (_PAGE.replace("@TITLE@", title).replace("@BODY@", body).replace("@DATA@", data)
-            .replace("@STYLE@", _STYLE).replace("@SCRIPT@", _SCRIPT.replace("@PALETTE@", json.dumps(list(UNIT_COLOURS)))))
+            .replace("@STYLE@", _STYLE).replace("@SCRIPT@", _SCRIPT.replace("@PALETTE@", json.dumps(list(UNIT_COLOURS))).replace("@ROUTER@", ROUTER_COLOUR)))
     path = ctx.dest / "REPORT.html"
     path.write_text(page)
     return path
@@ -115,15 +115,15 @@ document.querySelectorAll("table").forEach(function (table) {
 });
 // episode viewer
 const DATA = JSON.parse(document.getElementById("trace-data").textContent);
-// unit s<i> has colour PALETTE[i], as in every figure of the report (synth/report/style.py); units with
-// other names (a demo's scripted units) take the colours in the order they first act
-const PALETTE = @PALETTE@;
+// unit s<i> has colour PALETTE[i], as in every figure of the report (synth/report/style.py); the router
+// is grey; units with other names (a demo's scripted units) take the colours in the order they first act
+const PALETTE = @PALETTE@, ROUTER = "@ROUTER@";
 const colours = {};
 let named = 0;
 function colour(unit) {
   if (!(unit in colours)) {
     const m = /^s(\d+)$/.exec(unit);
-    colours[unit] = PALETTE[(m ? +m[1] : named++) % PALETTE.length];
+    colours[unit] = unit === "router" ? ROUTER : PALETTE[(m ? +m[1] : named++) % PALETTE.length];
   }
   return colours[unit];
 }

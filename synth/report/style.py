@@ -13,6 +13,8 @@ import re
 #: matplotlib's ``tab10``, as hex: unit ``s<i>`` (and regime ``i + 1``) is ``UNIT_COLOURS[i % 10]``.
 UNIT_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
                 "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+#: The router's colour where a figure or the viewer shows it beside its units (the call stack's depth 0).
+ROUTER_COLOUR = "#b8b8b8"
 #: Font size (points) of captions, titles, axis labels and legends in report figures: the page's body
 #: text at the width a figure is shown (REPORT.html shows figures at most 1000 px wide).
 BODY_PT = 10

@@ -217,7 +217,7 @@ def _warnings(ctx: ReportContext, rows: list[Headline]) -> list[str]:
             continue
         below = [h for h in students if any(run.key == a.key for n in h.nodes for a in ancestors(ctx, ctx.runs[n]))]
         for h in below:
-            h.marks.append(f"teacher under {level:.0%}")
+            h.marks.append(f"⚠ teacher under {level:.0%}")
         names = ", ".join(h.label for h in below) or "none has run yet"
         out.append(f"**The teacher `{node}` reaches {sampled:.1%} sampled success "
                    f"({run.metrics.get('eval_episodes', '?')} episodes), below the stated level of {level:.0%}: "
@@ -271,7 +271,7 @@ def summary_section(ctx: ReportContext) -> list[str]:
                "of the mean; one seed: the 95% Wilson interval over its episodes.", ""]
     md += [f"**What it shows**: {sentence(rows)}", ""]
     if warnings:
-        md += ["**Warnings**:", "", *[f"- {w}" for w in warnings], ""]
+        md += ["**Warnings**:", "", *[f"- ⚠ {w}" for w in warnings], ""]
     ctx.data["summary"] = {
         "rows": [{"label": h.label, "nodes": h.nodes, "values": h.row.values, "episodes": h.row.episodes,
                   "interval": list(h.row.interval()), "marks": h.marks} for h in rows],

@@ -84,9 +84,9 @@ def test_summary_table_sentence_and_no_warning_above_the_level():
 
 def test_a_teacher_below_the_level_makes_every_row_below_it_uninformative():
     md = "\n".join(summary_section(_context(teacher_sampled=0.44)))
-    assert ("**The teacher `teacher` reaches 44.0% sampled success (50 episodes), below the stated level of 80%: "
+    assert ("- ⚠ **The teacher `teacher` reaches 44.0% sampled success (50 episodes), below the stated level of 80%: "
             "every row below it is uninformative** (Graph, fine-tuned, Monolithic)") in md
-    assert "| Graph, fine-tuned | 32.0 ± 2.0 | [27.0, 37.0] | 3 seeds | teacher under 80% |" in md
+    assert "| Graph, fine-tuned | 32.0 ± 2.0 | [27.0, 37.0] | 3 seeds | ⚠ teacher under 80% |" in md
     strict = "\n".join(summary_section(_context(teacher_sampled=0.9, settings={"teacher_level": 0.95})))
     assert "below the stated level of 95%: every row below it is uninformative" in strict
 
