@@ -6,17 +6,25 @@ actions of a group of envs (``send``), and reads the outcome back (``recv``). :c
 at ``send``; :class:`ForkedStepper` steps in a child process, so that while the child steps one
 group of envs the trainer forwards the nets of the other group on the second core. The child
 steps the groups in the order they were sent, so both give the same arrays, seeds and resets.
+
+For a checkpoint both give each env's episode in progress as its seed and actions
+(:meth:`Stepper.episode_states`, MiniGrid envs: :class:`~synth.teacher.vec_env.EpisodeReplay`) and
+rebuild it on resume (:meth:`Stepper.restore_episodes`), the forked one in its child, which holds
+the envs. The child is started and stopped with :mod:`synth.pipeline.children`'s helpers: it closes
+the run locks and the parent's pipe end it inherited, so a SIGKILLed trainer leaves no child behind.
 """
 
 from __future__ import annotations
 
 import mmap
-import os
 import multiprocessing as mp
 import traceback
 from collections.abc import Callable
 
 import numpy as np
+
+from synth.pipeline.children import become_child, stop_child
+from synth.teacher.vec_env import EpisodeReplay, replayable
 
 
 class _Arrays:
@@ -38,7 +46,7 @@ class Stepper:
     """Steps the envs in this process, when the actions are sent."""
 
     def __init__(self, env_fn: Callable[[int], object], n_envs: int, episode_seed: int):
-        self.envs = [env_fn(i) for i in range(n_envs)]
+        self.envs = [_recorded(env_fn(i)) for i in range(n_envs)]
         space = self.envs[0].observation_space
         self.arrays = _Arrays(n_envs, space.shape, space.dtype)
         self.episode_seed = episode_seed
@@ -73,41 +81,53 @@ class Stepper:
     def set_episode_seed(self, seed: int) -> None:
         self.episode_seed = seed
 
+    def episode_states(self) -> list[dict] | None:
+        """Each env's episode in progress as plain values (:meth:`EpisodeReplay.episode_state`), or None
+        unless every env can be replayed (a resumed run then starts new episodes)."""
+        states = [env.episode_state() if isinstance(env, EpisodeReplay) else None for env in self.envs]
+        return None if any(s is None for s in states) else states
+
+    def restore_episodes(self, states: list[dict]) -> np.ndarray:
+        """Rebuild each env's episode from ``states`` (:meth:`episode_states`); their observations."""
+        if len(states) != len(self.envs):
+            raise RuntimeError(f"checkpoint holds {len(states)} env states for {len(self.envs)} envs")
+        for i, (env, state) in enumerate(zip(self.envs, states)):
+            self.arrays.reset_obs[i] = env.restore_episode(state)
+        return self.arrays.reset_obs.copy()
+
     def close(self) -> None:
         for env in self.envs:
             env.close()
 
 
-def _close_run_locks() -> None:
-    """Close the run-store lock files the fork inherited: a child holding its parent's ``flock``
-    would make a killed run look running until the child is gone."""
-    from synth.pipeline.store import LOCK_PREFIX
-
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            if os.path.basename(os.readlink(f"/proc/self/fd/{fd}")).startswith(LOCK_PREFIX):
-                os.close(int(fd))
-        except OSError:
-            pass
+def _recorded(env):
+    """``env`` wrapped in :class:`EpisodeReplay` where a replay rebuilds it exactly (MiniGrid)."""
+    return EpisodeReplay(env) if replayable(env) else env
 
 
-def _child(stepper: Stepper, conn) -> None:
+def _child(stepper: ForkedStepper, conn) -> None:
     """The child's loop: the in-process :class:`Stepper`'s methods on the inherited envs."""
-    _close_run_locks()
+    become_child()
+    stepper._conn.close()  # the parent's end, inherited: held here, a dead parent would never read as EOF
     try:
         while True:
             msg = conn.recv()
             if msg is None:
                 break
             kind, *args = msg
+            value = None
             if kind == "step":
                 Stepper._step(stepper, *args)
             elif kind == "reset":
                 Stepper.reset_all(stepper)
             elif kind == "seed":
                 stepper.episode_seed = args[0]
-            conn.send(("ok", stepper.episode_seed))
-    except EOFError:  # the trainer is gone
+            elif kind == "states":
+                value = Stepper.episode_states(stepper)
+            elif kind == "restore":
+                Stepper.restore_episodes(stepper, args[0])
+            conn.send(("ok", (stepper.episode_seed, value)))
+    except (EOFError, BrokenPipeError):  # the trainer is gone
         pass
     except BaseException as exc:  # noqa: BLE001 - reported to the trainer, which raises it
         conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
@@ -155,32 +175,38 @@ class ForkedStepper(Stepper):
         self._wait_one()
         return self.arrays
 
-    def _wait_one(self) -> None:
+    def _wait_one(self):
+        """Read the oldest answer; its value (None for most requests)."""
         try:
             status, value = self._conn.recv()
-        except EOFError:
+        except (EOFError, ConnectionResetError):
             raise RuntimeError("the env stepper process died (see its output above)") from None
         self._sent -= 1
         if status == "error":
             raise RuntimeError(f"env stepper: {value}")
-        self.episode_seed = value
+        self.episode_seed, value = value
+        return value
+
+    def _request(self, *msg):
+        """Send one request once every earlier one is answered; its answer's value."""
+        self._wait()
+        self._ask(*msg)
+        return self._wait_one()
 
     def set_episode_seed(self, seed: int) -> None:
-        self._wait()
-        self._ask("seed", seed)
-        self._wait()
+        self._request("seed", seed)
+
+    def episode_states(self) -> list[dict] | None:
+        return self._request("states")
+
+    def restore_episodes(self, states: list[dict]) -> np.ndarray:
+        if len(states) != len(self.envs):
+            raise RuntimeError(f"checkpoint holds {len(states)} env states for {len(self.envs)} envs")
+        self._request("restore", states)
+        return self.arrays.reset_obs.copy()
 
     def close(self) -> None:
-        if self._proc.is_alive():
-            try:
-                self._conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-            self._proc.join(timeout=5)
-            if self._proc.is_alive():
-                self._proc.kill()
-                self._proc.join()
-        self._conn.close()
+        stop_child(self._proc, self._conn)
         for env in self.envs:
             env.close()
 

@@ -106,6 +106,8 @@ class TrainState:
     curve: list[dict] = field(default_factory=list)
     forced_returns: int = 0
     chosen_returns: int = 0
+    recent: list[tuple[float, bool]] = field(default_factory=list)
+    """(return, success) of the last 100 training episodes, the curve's ``train_*`` columns."""
 
 
 class GraphPPO:
@@ -630,6 +632,12 @@ class GraphPPO:
 
     # -- checkpoints --------------------------------------------------------------------------
     def state_dict(self) -> dict:
+        """Everything the next update depends on, between two updates: networks, optimisers, counters,
+        the curve, RNG states, and the episodes in flight (each env's seed and actions, the last
+        observations, each env's executor session with its open calls, and the router's open calls)
+        where the envs can be replayed (:meth:`~synth.finetune.stepper.Stepper.episode_states`; else
+        a resumed run starts new episodes). Loads with ``weights_only=True``."""
+        episodes = self.stepper.episode_states()
         return {
             "modules": [m.state_dict() for m in self.modules],
             **({"return_heads": self.return_heads.state_dict()} if self.return_heads is not None else {}),
@@ -638,6 +646,12 @@ class GraphPPO:
             "returns": [self.state.forced_returns, self.state.chosen_returns],
             "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
             "episode_seed": self._episode_seed, "forwards": dict(self.forwards),
+            "recent": [list(e) for e in self.state.recent],
+            "episodes": None if episodes is None else {
+                "envs": episodes, "obs": torch.from_numpy(self._obs.copy()),
+                "sessions": [s.state_dict() for s in self.sessions], "seen_calls": list(self._seen_calls),
+                "open_calls": [[{"obs": torch.from_numpy(c.obs.copy()), "choice": c.choice} for c in calls]
+                               for calls in self.open_calls]},
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -649,12 +663,25 @@ class GraphPPO:
             o.load_state_dict(s)
         forced, chosen = state.get("returns", [0, 0])
         self.state = TrainState(update=state["update"], steps=state["steps"], curve=list(state["curve"]),
-                                forced_returns=forced, chosen_returns=chosen)
+                                forced_returns=forced, chosen_returns=chosen,
+                                recent=[(float(r), bool(s)) for r, s in state.get("recent", [])])
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
         self.stepper.set_episode_seed(state["episode_seed"])
         self.forwards = dict(state.get("forwards", self.forwards))
-        self._start_episodes()  # episodes in flight at the kill are lost; new ones start
+        episodes = state.get("episodes")
+        if episodes is None:  # envs that cannot be replayed: the episodes in flight at the kill are lost
+            self._start_episodes()
+            return
+        obs = self.stepper.restore_episodes(episodes["envs"])
+        if not np.array_equal(obs, episodes["obs"].numpy()):
+            raise RuntimeError("the envs replayed their episodes to other observations than the checkpoint's: "
+                               "this run cannot be resumed exactly")
+        self._obs = obs
+        self.sessions = [self.executor.restore(s) for s in episodes["sessions"]]
+        self._seen_calls = list(episodes["seen_calls"])
+        self.open_calls = [[Call(i, c["obs"].numpy(), int(c["choice"])) for c in calls]
+                           for i, calls in enumerate(episodes["open_calls"])]
 
     def close(self) -> None:
         self.stepper.close()

@@ -14,7 +14,7 @@ callees' steps included. The root is never returned from and has no ``k_max``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 import numpy as np
@@ -127,6 +127,29 @@ class Session:
                            k_min=frame.k_min, k_max=frame.k_max, origin_obs=frame.obs_at_call,
                            memory=frame.memory, effect_achieved=frame.effect_achieved,
                            last_callee=frame.last_callee, return_refused=refused)
+
+    # -- checkpoints ----------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """The session between two steps as plain values and tensors (it loads with torch's
+        ``weights_only=True``): its time, the call stack (each open call's unit, bounds, steps into
+        it, rewards so far, observation at the call and memory), the trace, the acting units, the
+        call-level transitions and the unit buffers. :meth:`Executor.restore` rebuilds it; a
+        resumed episode then goes on exactly as this one would. The units' own state, if any, is
+        theirs to save.
+
+        Raises:
+            GraphError: between :meth:`act` and :meth:`observe` (an action is pending).
+        """
+        if self._pending_action is not None:
+            raise GraphError("state_dict() between act() and observe(): checkpoint a session between steps")
+        record = {id(r): i for i, r in enumerate(self.trace)}
+        return {
+            "t": self.t, "done": self.done, "obs": _pack(self._obs), "acting": list(self.acting),
+            "trace": [r.to_dict() for r in self.trace],
+            "stack": [{**_pack_fields(frame, skip="record"), "record": record[id(frame.record)]} for frame in self.stack],
+            "call_buffers": {u: [_pack_fields(tr) for tr in trs] for u, trs in self.call_buffers.items()},
+            "buffers": {u: _pack_fields(buf) for u, buf in self.buffers.items()},
+        }
 
     # -- stepping -------------------------------------------------------------------------
     @property
@@ -255,6 +278,22 @@ class Executor:
         """Begin an episode at observation ``obs``."""
         return Session(self, obs)
 
+    def restore(self, state: dict) -> Session:
+        """The session :meth:`Session.state_dict` saved, on this executor's graph (no unit is reset or
+        called: the session goes on where it stood)."""
+        session = Session.__new__(Session)
+        session.ex, session.graph = self, self.graph
+        session.t, session.done, session._obs = state["t"], state["done"], _unpack(state["obs"])
+        session._pending_action = None
+        session.acting = list(state["acting"])
+        session.trace = [CallRecord(**r) for r in state["trace"]]
+        session.stack = [_Frame(**{k: _unpack(v) for k, v in f.items() if k != "record"}, record=session.trace[f["record"]])
+                         for f in state["stack"]]
+        session.call_buffers = {u: [CallTransition(**{k: _unpack(v) for k, v in tr.items()}) for tr in trs]
+                                for u, trs in state["call_buffers"].items()}
+        session.buffers = {u: UnitBuffer(**{k: _unpack(v) for k, v in buf.items()}) for u, buf in state["buffers"].items()}
+        return session
+
     def run_episode(self, env, seed: int | None = None, max_steps: int | None = None,
                     options: dict | None = None,
                     on_step: Callable[[Session, Any, dict], None] | None = None,
@@ -288,3 +327,36 @@ class Executor:
                              truncated=bool(truncated), success=success, trace=session.trace,
                              acting=session.acting, buffers=session.buffers,
                              call_buffers=session.call_buffers, frames=frames)
+
+
+def _pack(value: Any) -> Any:
+    """``value`` with numpy arrays as tensors (``{"__ndarray__": tensor}``), for a ``weights_only`` load."""
+    if isinstance(value, np.ndarray):
+        import torch
+
+        return {"__ndarray__": torch.from_numpy(np.ascontiguousarray(value).copy())}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _pack(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_pack(v) for v in value]
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise GraphError(f"cannot checkpoint a session holding a {type(value).__name__} (arrays, numbers, strings, "
+                     "lists and dicts only)")
+
+
+def _unpack(value: Any) -> Any:
+    if isinstance(value, dict):
+        if set(value) == {"__ndarray__"}:
+            return value["__ndarray__"].numpy()
+        return {k: _unpack(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_unpack(v) for v in value]
+    return value
+
+
+def _pack_fields(obj: Any, skip: str | None = None) -> dict:
+    """A dataclass's fields, packed (:func:`_pack`)."""
+    return {f.name: _pack(getattr(obj, f.name)) for f in fields(obj) if f.name != skip}

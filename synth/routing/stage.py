@@ -152,7 +152,6 @@ def _train(ctx: StageContext, trainer: GraphPPO, policy: RoutedPolicy, counter, 
     per = cfg.n_envs * cfg.n_steps
     bar = ctx.progress(total=cfg.updates * per, desc=f"route {cfg.method}", unit="step")
     bar.update(trainer.state.steps)
-    recent: list[tuple[float, bool]] = []
     writer = SummaryWriter(log_dir=str(ctx.out / TENSORBOARD_DIR / ctx.node))  # tb/<node>: TensorBoard names it
     try:
         while trainer.state.update < cfg.updates:
@@ -167,7 +166,7 @@ def _train(ctx: StageContext, trainer: GraphPPO, policy: RoutedPolicy, counter, 
             trainer.state.update += 1
             trainer.state.steps += per
             bar.update(per)
-            recent = (recent + buf["episodes"])[-100:]
+            trainer.state.recent = recent = (trainer.state.recent + buf["episodes"])[-100:]
             stats = {"train_success": float(np.mean([s for _, s in recent])) if recent else 0.0,
                      "train_return": float(np.mean([r for r, _ in recent])) if recent else 0.0,
                      "expert_fp_per_step": counter.rows["expert"] / trainer.state.steps,

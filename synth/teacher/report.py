@@ -55,6 +55,9 @@ def teacher_runs(ctx: ReportContext) -> list[dict]:
             config, metrics = nr.run.manifest.get("config", {}), nr.run.metrics
             listed = {f["path"] for f in nr.run.manifest.get("files", [])}
             curve = pd.read_csv(nr.run.file("curve.csv")) if "curve.csv" in listed else None
+            walls = metrics.get("validation_wall_s")  # the wall clock is a metric, not part of curve.csv
+            if curve is not None and "wall_s" not in curve and walls is not None and len(walls) == len(curve):
+                curve["wall_s"] = walls
         else:
             state_path = nr.partial.checkpoint("state.json")
             if not state_path.is_file():

@@ -4,7 +4,8 @@ out, is :mod:`synth.teacher.rollouts`).
 teacher writes ``teacher.zip`` (the frozen best checkpoint, SB3 format), ``evaluation.json``
 (200 episodes greedy and sampled), ``curve.csv`` and ``learning_curve.png``. While it trains,
 ``.ckpt/`` in the work folder holds the last and best checkpoints and the curve so far; a
-killed run restarted with the same key resumes from the last one.
+killed run restarted with the same key resumes from the last one and ends with the same bytes
+(:mod:`synth.teacher.training`).
 
 rollouts writes ``rollouts.npz`` (the dataset D) and ``episodes.csv``. See docs/ARTIFACTS.md.
 """
@@ -78,15 +79,19 @@ def _teacher(ctx: StageContext, cfg: TeacherConfig) -> dict:
         t0 = time.time()
         final = trainer.train()
         state = trainer.state
-        os.replace(trainer.ckpt / "best.zip", ctx.out / TEACHER_FILE)
+        os.replace(trainer.best_path, ctx.out / TEACHER_FILE)
         curve = pd.DataFrame(state["curve"], columns=CURVE_COLUMNS)
         curve.to_csv(ctx.out / "curve.csv", index=False)
         _plot_curve(curve, ctx.out / "learning_curve.png", cfg)
-        metrics.update(total_timesteps=int(final.num_timesteps), best_timesteps=state["best"]["timesteps"],
+        # a stopped run counts the steps it trained to its last checkpoint (the vector step after it that
+        # sees the stop is not training, and a run resumed after the stop never takes it)
+        steps = (state.get("stopped") or {}).get("timesteps", int(final.num_timesteps))
+        metrics.update(total_timesteps=steps, best_timesteps=state["best"]["timesteps"],
+                       validation_wall_s=[row["wall_s"] for row in state["curve"]],
                        best_val_success=state["best"]["score"][0], resumes=state["resumes"],
                        stopped_at=(state.get("stopped") or {}).get("timesteps"),
                        train_seconds=round(state["train_seconds"], 1),
-                       fps=round(final.num_timesteps / max(state["train_seconds"], 1e-9), 1),
+                       fps=round(steps / max(state["train_seconds"], 1e-9), 1),
                        this_session_seconds=round(time.time() - t0, 1), env_workers=cfg.workers())
         model = load_policy(ctx.out / TEACHER_FILE)
     evaluation = {}

@@ -1,5 +1,12 @@
 """Training a teacher: PPO through its curriculum, with periodic validation, best-checkpoint
-selection and checkpoints a killed run resumes from.
+selection and checkpoints a killed run resumes from, to the same bytes as a run never killed.
+
+A checkpoint (written at each validation, at the start of a rollout) is ``.ckpt/last-<t>.zip`` (the
+model), ``.ckpt/resume-<t>.pt`` (what the next rollout depends on besides the model: the RNG states
+of torch, numpy and Python, every sub-env's episode in progress as its seed and actions
+(:class:`~synth.teacher.vec_env.EpisodeReplay`), SB3's last observations, episode-start flags and
+episode-info buffer) and ``.ckpt/best-<t>.zip``, all named by ``state.json``, which is written last:
+a kill at any point leaves the previous checkpoint whole.
 
 The stage (:mod:`synth.teacher.stage`) only builds a :class:`TeacherTrainer` over its work
 folder and writes what it returns.
@@ -7,9 +14,13 @@ folder and writes what it returns.
 
 from __future__ import annotations
 
+import io
 import logging
 import os
+import random
 import time
+import zipfile
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,15 +35,21 @@ from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from synth.artifacts import load_json, save_json
+from synth.artifacts import load_json, load_state_dict, save_json, save_state_dict
 from synth.envs.minigrid import make_teacher_env, resolve_env_id
 from synth.teacher.config import TeacherConfig
 from synth.teacher.core import VALIDATION_SEED, PaperCNN, evaluate, policy_kwargs
-from synth.teacher.vec_env import ForkedVecEnv, step_one
+from synth.teacher.vec_env import EpisodeReplay, ForkedVecEnv, episode_states, restore_episodes, step_one
 
 log = logging.getLogger(__name__)
 
-CURVE_COLUMNS = ["timesteps", "phase_env", "val_success", "val_return", "train_return", "wall_s"]
+#: Columns of ``curve.csv``. The checkpoint state's rows also hold ``wall_s`` (training seconds so far):
+#: a wall clock is not the key's content, so it goes to the manifest's metrics, not to an artifact.
+CURVE_COLUMNS = ["timesteps", "phase_env", "val_success", "val_return", "train_return"]
+#: Attributes SB3 would save that belong to the session, not the model: the wall clock at ``learn``,
+#: the run folder's path, and episode infos with wall-clock times. Left out, the same model saves to
+#: the same bytes.
+SESSION_ATTRIBUTES = ["start_time", "tensorboard_log", "ep_info_buffer", "ep_success_buffer"]
 
 
 def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
@@ -43,7 +60,7 @@ def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
 
     cls = SubprocVecEnv if cfg.vec_env == "subproc" else ForkedVecEnv if cfg.workers() else DummyVecEnv
     return make_vec_env(make_teacher_env, n_envs=cfg.n_envs, seed=seed, vec_env_cls=cls,
-                        env_kwargs={"env_id": env_id, "t_max": cfg.t_max})
+                        env_kwargs={"env_id": env_id, "t_max": cfg.t_max}, wrapper_class=EpisodeReplay)
 
 
 class ChannelsFirstRolloutBuffer(RolloutBuffer):
@@ -290,10 +307,71 @@ def new_model(cfg: TeacherConfig, env, tensorboard_log: str | None = None):
 
 
 def save_atomic(model, path: Path) -> None:
-    """``model.save`` to a temporary name, then renamed: a kill never leaves half a zip."""
+    """``model.save`` in SB3's format, byte for byte the same for the same model, to a temporary name
+    then renamed (a kill never leaves half a zip). Without :data:`SESSION_ATTRIBUTES`, the zip's
+    entries dated 1980 (SB3 dates some with the clock), without SB3's ``system_info.txt`` (the
+    kernel build, which SB3's loading does not read; the manifest records the system), and each
+    pickled value of ``data`` without the readable description SB3 writes beside it (``repr`` of
+    functions, with this process's memory addresses; loading reads only ``:serialized:``)."""
+    raw = io.BytesIO()
+    model.save(raw, exclude=SESSION_ATTRIBUTES)
+    raw.seek(0)
     tmp = path.with_name(path.stem + ".tmp.zip")
-    model.save(tmp)
+    with zipfile.ZipFile(raw) as src, zipfile.ZipFile(tmp, "w") as dst:
+        for info in src.infolist():
+            if info.filename == "system_info.txt":
+                continue
+            entry = zipfile.ZipInfo(info.filename, date_time=(1980, 1, 1, 0, 0, 0))
+            entry.compress_type, entry.external_attr = info.compress_type, info.external_attr
+            content = src.read(info)
+            if info.filename == "data":
+                content = _without_descriptions(content)
+            dst.writestr(entry, content)
     os.replace(tmp, path)
+
+
+def _without_descriptions(data: bytes) -> bytes:
+    """SB3's ``data`` JSON with every pickled value reduced to its ``:type:`` and ``:serialized:``."""
+    import json
+
+    values = json.loads(data)
+    for name, value in values.items():
+        if isinstance(value, dict) and ":serialized:" in value:
+            values[name] = {key: value[key] for key in (":type:", ":serialized:") if key in value}
+    return json.dumps(values, indent=4).encode()
+
+
+def resume_state(model) -> dict:
+    """What the next rollout depends on besides the model's own save (see the module docstring), as a
+    state dict that loads with ``weights_only=True``. ``envs`` is None where the sub-envs cannot be
+    replayed (a resumed run then starts new episodes, as before exact resumes)."""
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    obs = model._last_obs
+    envs = episode_states(model.env) if isinstance(obs, np.ndarray) else None
+    return {
+        "timesteps": int(model.num_timesteps), "envs": envs,
+        "last_obs": torch.from_numpy(obs.copy()) if envs is not None else None,
+        "episode_starts": torch.from_numpy(np.asarray(model._last_episode_starts, bool).copy()) if envs is not None else None,
+        "ep_info_buffer": list(model.ep_info_buffer or ()), "ep_success_buffer": list(model.ep_success_buffer or ()),
+        "torch_rng": torch.get_rng_state(), "numpy_rng": [kind, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, gauss],
+        "python_rng": random.getstate(),
+    }
+
+
+def restore_resume_state(model, state: dict) -> None:
+    """Put ``state`` (from :func:`resume_state`) back into ``model`` and its env: the episodes rebuilt in
+    the process holding each sub-env, then the RNG states (last: loading the model reseeds them)."""
+    if state["envs"] is not None:
+        last_obs = state["last_obs"].numpy()
+        restore_episodes(model.env, state["envs"], last_obs)
+        model._last_obs, model._last_episode_starts = last_obs, state["episode_starts"].numpy()
+    model.ep_info_buffer = deque(state["ep_info_buffer"], maxlen=model._stats_window_size)
+    model.ep_success_buffer = deque(state["ep_success_buffer"], maxlen=model._stats_window_size)
+    torch.set_rng_state(state["torch_rng"])
+    kind, keys, pos, has_gauss, gauss = state["numpy_rng"]
+    np.random.set_state((kind, keys.numpy().astype(np.uint32), pos, has_gauss, gauss))
+    version, internal, gauss_next = state["python_rng"]
+    random.setstate((version, tuple(internal), gauss_next))
 
 
 class ValidationCallback(BaseCallback):
@@ -324,8 +402,8 @@ class TeacherTrainer:
 
     Args:
         cfg: The teacher config.
-        ckpt: Checkpoint folder (``last.zip``, ``best.zip``, ``state.json``); a run that finds
-            ``last.zip`` there resumes from it.
+        ckpt: Checkpoint folder (``state.json`` naming ``last-<t>.zip``, ``resume-<t>.pt`` and
+            ``best-<t>.zip``); a run that finds a checkpoint there resumes from it.
         progress: ``progress(total=, desc=, unit=)`` returning a tqdm-like bar, or None.
         tensorboard_log: Folder for SB3's TensorBoard event files, or None.
     """
@@ -337,7 +415,7 @@ class TeacherTrainer:
         state_path = self.ckpt / "state.json"
         self.state = load_json(state_path) if state_path.is_file() else {
             "next_validation": 0, "best": None, "curve": [], "train_seconds": 0.0,
-            "resumes": 0,
+            "resumes": 0, "last": None,
         }
         self.recent_returns: list[float] = []
         self.bar = None
@@ -350,7 +428,16 @@ class TeacherTrainer:
 
     @property
     def resuming(self) -> bool:
-        return (self.ckpt / "last.zip").is_file()
+        return self.state.get("last") is not None
+
+    @property
+    def best_path(self) -> Path:
+        """The best checkpoint so far (the frozen teacher once training ends)."""
+        return self.ckpt / f"best-{self.state['best']['timesteps']}.zip"
+
+    def _last_paths(self) -> tuple[Path, Path]:
+        t = self.state["last"]
+        return self.ckpt / f"last-{t}.zip", self.ckpt / f"resume-{t}.pt"
 
     def validate_and_checkpoint(self, model, phase: str) -> None:
         """Evaluate on the target env, keep the best checkpoint, write the last one and the state."""
@@ -374,28 +461,33 @@ class TeacherTrainer:
                 and val.success_rate >= cfg.stop_at_success):
             self.state["stopped"] = {"timesteps": t, "val_success": val.success_rate}
             self.state["best"] = {"score": score, "timesteps": t}  # the stopping rule freezes this checkpoint
-            save_atomic(model, self.ckpt / "best.zip")
+            save_atomic(model, self.best_path)
         elif self.state["best"] is None or score > self.state["best"]["score"]:
             self.state["best"] = {"score": score, "timesteps": t}
-            save_atomic(model, self.ckpt / "best.zip")
-        save_atomic(model, self.ckpt / "last.zip")
+            save_atomic(model, self.best_path)
+        # every file of this checkpoint first, under its own names; state.json, which names them, last
+        save_atomic(model, self.ckpt / f"last-{t}.zip")
+        save_state_dict(self.ckpt / f"resume-{t}.pt", resume_state(model))
+        self.state["last"] = t
         self.state["next_validation"] = t + cfg.validate_every
         self.state["train_seconds"] = elapsed
         self._t0 = time.time()
         save_json(self.ckpt / "state.json.tmp", self.state)
         os.replace(self.ckpt / "state.json.tmp", self.ckpt / "state.json")
+        keep = {self.best_path.name, *(p.name for p in self._last_paths()), "state.json"}
+        for path in self.ckpt.iterdir():
+            if path.name not in keep:
+                path.unlink(missing_ok=True)
         log.info("teacher: %d steps (%s) validation success %.2f return %.3f", t, phase,
                  val.success_rate, row["val_return"])
 
-    def _model_for_phase(self, model, env, end: int):
-        """The model to train in a phase: loaded from ``last.zip`` on resume, fresh, or reused."""
-        if model is not None:
-            model.set_env(env)
-            return model
-        if not self.resuming:
-            return new_model(self.cfg, env, self.tensorboard_log)
-        model = TeacherPPO.load(self.ckpt / "last.zip", env=env, device="cpu",
-                         tensorboard_log=self.tensorboard_log)
+    def _resumed_model(self, env):
+        """The model of the last checkpoint with the state its next rollout depends on (``env``: the
+        vector env of the checkpoint's phase, its episodes rebuilt; None: the model alone)."""
+        last, resume = self._last_paths()
+        model = TeacherPPO.load(last, env=env, device="cpu", tensorboard_log=self.tensorboard_log)
+        if env is not None:
+            restore_resume_state(model, load_state_dict(resume))
         if self.bar is not None:
             self.bar.update(int(model.num_timesteps))
         return model
@@ -403,26 +495,40 @@ class TeacherTrainer:
     def train(self):
         """Train through every curriculum phase (resuming if a checkpoint exists); return the last model."""
         cfg = self.cfg
-        model = None
-        if self.resuming:
+        model = env = None
+        resumed_at = self.state["last"] if self.resuming else None
+        if resumed_at is not None:
             self.state["resumes"] += 1
-            log.info("teacher: resuming from checkpoint at %d steps", self.state["curve"][-1]["timesteps"])
+            log.info("teacher: resuming from checkpoint at %d steps", resumed_at)
         if self.progress is not None:
             self.bar = self.progress(total=cfg.total_timesteps, desc="teacher", unit="step")
         for index, (phase, end) in enumerate(zip(cfg.curriculum, cfg.phase_ends)):
             if self.stopped:
                 break
-            if model is not None and model.num_timesteps >= end:
+            # a phase ends once a rollout reaches its end; the checkpoint lies in the first phase it does not
+            done_at = model.num_timesteps if model is not None else resumed_at
+            if done_at is not None and done_at >= end:
                 continue
-            # A resumed run reseeds its envs (the episodes in flight at the kill are lost).
-            env = vec_env(cfg, phase.env_id, cfg.seed + 1000 * index + 100_000 * self.state["resumes"])
-            model = self._model_for_phase(model, env, end)
+            if env is not None:
+                env.close()
+            env = vec_env(cfg, phase.env_id, cfg.seed + 1000 * index)
+            if model is not None:
+                model.set_env(env)
+            elif resumed_at is None:
+                model = new_model(cfg, env, self.tensorboard_log)
+            else:
+                model = self._resumed_model(env)
+                if model._last_obs is None:  # envs that cannot be replayed: new episodes, other seeds
+                    env.seed(cfg.seed + 1000 * index + 100_000 * self.state["resumes"])
             if model.num_timesteps < end:
                 model.learn(end - model.num_timesteps, callback=ValidationCallback(self, resolve_env_id(phase.env_id)),
                             reset_num_timesteps=False, tb_log_name="teacher")
-            env.close()
+        if model is None:  # the checkpoint was the last one (the stopping rule's, or the final validation)
+            model = self._resumed_model(None)
         if not self.stopped and (not self.state["curve"] or self.state["curve"][-1]["timesteps"] < model.num_timesteps):
             self.validate_and_checkpoint(model, resolve_env_id(cfg.curriculum[-1].env_id))
+        if env is not None:  # closed after the last checkpoint, which reads its episodes
+            env.close()
         if self.bar is not None:
             self.bar.close()
         return model

@@ -254,7 +254,7 @@ def test_route_two_trains_the_router_on_call_rewards_less_the_switching_penalty(
         return update(buf)
 
     tr.collect, tr.update = spy_collect, spy_update
-    ctx = SimpleNamespace(config=cfg, progress=lambda **kw: _Bar(), out=tmp_path)
+    ctx = SimpleNamespace(config=cfg, progress=lambda **kw: _Bar(), out=tmp_path, node="route")
     counter = SimpleNamespace(rows={"expert": 0, "router": 0}, active=False)
     _train(ctx, tr, None, counter, {"rows": {}, "last": {}, "wall_s": 0.0}, tmp_path / "state.pt")
     assert len(trained) == 2
