@@ -218,6 +218,9 @@ def _warnings(ctx: ReportContext, rows: list[Headline]) -> list[str]:
         below = [h for h in students if any(run.key == a.key for n in h.nodes for a in ancestors(ctx, ctx.runs[n]))]
         for h in below:
             h.marks.append(f"⚠ teacher under {level:.0%}")
+        for h in rows:
+            if h.teacher and h.nodes == [node]:
+                h.marks.append(f"⚠ under the stated {level:.0%}")
         names = ", ".join(h.label for h in below) or "none has run yet"
         out.append(f"**The teacher `{node}` reaches {sampled:.1%} sampled success "
                    f"({run.metrics.get('eval_episodes', '?')} episodes), below the stated level of {level:.0%}: "
@@ -255,6 +258,20 @@ def resumed_rows(ctx: ReportContext, nodes: list[str]) -> bool:
     return any(resumes(a) for n in nodes for a in ancestors(ctx, ctx.runs[n]))
 
 
+def shows(ctx: ReportContext, rows: list[Headline]) -> str:
+    """The sentence, led by the caveat that voids it when a teacher under the stated level is behind the rows."""
+    text = sentence(rows)
+    level = teacher_level(ctx)
+    weak = [h for h in rows if h.teacher and h.row.ref in ctx.runs
+            and ctx.runs[h.row.ref].metrics.get("success_sampled", 1.0) < level]
+    if not weak or not any(not h.teacher for h in rows):
+        return text
+    if text.startswith("No "):
+        text = text[0].lower() + text[1:]
+    return (f"nothing about the method, since the teacher is under the stated {level:.0%} sampled success (see the "
+            f"warning); as measured, {text}")
+
+
 def summary_section(ctx: ReportContext) -> list[str]:
     """``## Summary``: what ran, the headline table with intervals, one sentence, the warnings."""
     rows = headline_rows(ctx)
@@ -269,13 +286,13 @@ def summary_section(ctx: ReportContext) -> list[str]:
             md.append(f"| {h.label} | {mean:.1f}{spread} | [{lo:.1f}, {hi:.1f}] | {n} | {'; '.join(h.marks) or '—'} |")
         md += ["", "Success in each row's reference mode. Several seeds: mean ± sample std and the 95% t-interval "
                "of the mean; one seed: the 95% Wilson interval over its episodes.", ""]
-    md += [f"**What it shows**: {sentence(rows)}", ""]
+    md += [f"**What it shows**: {shows(ctx, rows)}", ""]
     if warnings:
         md += ["**Warnings**:", "", *[f"- ⚠ {w}" for w in warnings], ""]
     ctx.data["summary"] = {
         "rows": [{"label": h.label, "nodes": h.nodes, "values": h.row.values, "episodes": h.row.episodes,
                   "interval": list(h.row.interval()), "marks": h.marks} for h in rows],
-        "sentence": sentence(rows), "warnings": warnings, "teacher_level": teacher_level(ctx),
+        "sentence": shows(ctx, rows), "warnings": warnings, "teacher_level": teacher_level(ctx),
         "numerics": sorted({profile_name(r) for r in ctx.runs.values()}),
     }
     return md

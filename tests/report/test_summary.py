@@ -87,6 +87,9 @@ def test_a_teacher_below_the_level_makes_every_row_below_it_uninformative():
     assert ("- ⚠ **The teacher `teacher` reaches 44.0% sampled success (50 episodes), below the stated level of 80%: "
             "every row below it is uninformative** (Graph, fine-tuned, Monolithic)") in md
     assert "| Graph, fine-tuned | 32.0 ± 2.0 | [27.0, 37.0] | 3 seeds | ⚠ teacher under 80% |" in md
+    assert "| Teacher (reference) | 44.0 | [31.2, 57.7] | 1 seed, 50 episodes | ⚠ under the stated 80% |" in md
+    assert ("**What it shows**: nothing about the method, since the teacher is under the stated 80% sampled success "
+            "(see the warning); as measured, Monolithic has the highest success") in md
     strict = "\n".join(summary_section(_context(teacher_sampled=0.9, settings={"teacher_level": 0.95})))
     assert "below the stated level of 95%: every row below it is uninformative" in strict
 
