@@ -45,10 +45,13 @@ def _to_jsonable(obj: Any) -> Any:
 
 
 def save_json(path: str | os.PathLike, obj: Any) -> Path:
-    """Write ``obj`` as indented, key-sorted JSON (numpy values converted)."""
+    """Write ``obj`` as indented, key-sorted JSON (numpy values converted), atomically: to a temporary
+    file beside it, then renamed, so another process reading it never sees half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_to_jsonable(obj), indent=2, sort_keys=True) + "\n")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(_to_jsonable(obj), indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
     return path
 
 

@@ -366,7 +366,11 @@ def cached_run(pipeline: Pipeline, node: str, verify: bool = True) -> Run | None
     """The finished, intact run of a node, None if absent; ArtifactError if corrupted."""
     n = pipeline.nodes[node]
     key = pipeline.key(node)
-    run = pipeline.store.get(n.spec.name, key)
+    try:
+        run = pipeline.store.get(n.spec.name, key)
+    except ArtifactError as exc:  # an unreadable manifest: the run cannot vouch for itself
+        raise ArtifactError(f"{node} run {key[:12]}: {exc}; rerun it with `synth run {node} -p {pipeline.name} "
+                            "--force`") from None
     if run is not None and verify:
         problems = run.verify()
         if problems:
@@ -481,10 +485,15 @@ def pipeline_status(pipeline: Pipeline, verify: bool = True) -> list[StatusRow]:
     rows = []
     for name, n in pipeline.nodes.items():
         key = pipeline.key(name)
-        run = pipeline.store.get(n.spec.name, key)
         age = None
         headline = ""
         detail = ""
+        try:
+            run = pipeline.store.get(n.spec.name, key)
+        except ArtifactError as exc:  # one unreadable manifest is that node's state, not the whole table's
+            rows.append(StatusRow(name, n.spec.name, "corrupted", key[:12], None, "",
+                                  f"{exc}; rerun it with `synth run {name} -p {pipeline.name} --force`"))
+            continue
         if run is not None:
             problems = run.verify() if verify else []
             state = "corrupted" if problems else "cached"

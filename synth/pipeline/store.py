@@ -141,6 +141,17 @@ def provenance(command: list[str] | None = None) -> dict[str, Any]:
             "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "packages": package_versions(), "system": system}
 
 
+#: The manifest fields its ``seal`` covers: what says which run a folder holds, and what it holds.
+SEALED = ("stage", "node", "pipeline", "key", "config", "inputs", "files")
+
+
+def manifest_seal(manifest: dict[str, Any]) -> str:
+    """sha256 of the canonical JSON of a manifest's :data:`SEALED` fields: the manifest vouches for itself
+    with it, so an edited file table, key or node is caught on every read, not trusted."""
+    payload = {k: manifest.get(k) for k in SEALED}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
 def file_table(folder: Path) -> list[dict[str, Any]]:
     """Every file under ``folder`` (but the manifest) with size and sha256, sorted by path."""
     rows = []
@@ -191,8 +202,18 @@ class Run:
         return self.manifest.get("metrics", {})
 
     def verify(self) -> list[str]:
-        """Problems found checking every listed file's size and sha256 (empty when intact)."""
+        """Problems found checking the manifest's seal, the folder it sits in and every listed file's
+        size and sha256 (empty when intact)."""
         problems = []
+        seal = self.manifest.get("seal")
+        if seal is None:
+            problems.append("the manifest has no seal (written before manifests vouched for themselves)")
+        elif seal != manifest_seal(self.manifest):
+            problems.append("the manifest's seal does not match its key, node, config, inputs or file table "
+                            "(the manifest was edited)")
+        if self.path.name != self.key[:KEY_DIR_LEN] or self.path.parent.name != self.stage:
+            problems.append(f"the folder {self.path.parent.name}/{self.path.name} holds the manifest of "
+                            f"{self.stage} run {self.key[:12]} ({self.manifest.get('node')})")
         for entry in self.manifest.get("files", []):
             path = self.path / entry["path"]
             if not path.is_file():
@@ -351,6 +372,7 @@ class RunWriter:
             "packages": package_versions(),
             "system": system_info(),
         }
+        manifest["seal"] = manifest_seal(manifest)
         save_json(self.work / MANIFEST, manifest)
         final = self.store.run_dir(self.stage, self.key)
         if final.exists():  # a corrupted run being replaced
