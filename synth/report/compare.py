@@ -22,7 +22,7 @@ from synth.errors import ConfigError
 
 NUMBERS_FILE = "numbers.json"
 #: Column headers whose cells are not results: they differ between two runs of one key.
-VOLATILE_COLUMN = re.compile(r"^(keys?|finished|started|duration.*|steps/s|fps|seconds|wall.*)$", re.I)
+VOLATILE_COLUMN = re.compile(r"^keys?$|finished|started|duration|steps/s|\bfps\b|seconds|wall|minutes|\(s\)$", re.I)
 #: Sections left out whole (timings and keys only).
 VOLATILE_SECTIONS = ("Provenance",)
 #: Wall-clock parts of a cell ("40,960 / 3.1 min" keeps "40,960").
@@ -38,7 +38,8 @@ def _cells(line: str) -> list[str]:
 def table_numbers(md_lines: list[str]) -> dict[str, str]:
     """Every number cell of the Markdown tables in ``md_lines``, keyed ``section | row | column``.
 
-    >>> table_numbers(["## Eval", "", "| row | SR | key |", "|---|---|---|", "| a | 3.0 | `k1` |", "| b | - | `k2` |"])
+    >>> table_numbers(["## Eval", "", "| row | SR | key | train steps/s |", "|---|---|---|---|",
+    ...                "| a | 3.0 | `k1` | 812 |", "| b | - | `k2` | 790 |"])
     {'Eval | a | SR': '3.0'}
     """
     out: dict[str, str] = {}
@@ -67,7 +68,7 @@ def table_numbers(md_lines: list[str]) -> dict[str, str]:
             row = f"{row} #{seen_rows[row]}"
         for column, cell in zip(header[1:], cells[1:]):
             cell = WALL_CLOCK.sub("", cell)
-            if VOLATILE_COLUMN.match(column) or not re.search(r"\d", cell):
+            if VOLATILE_COLUMN.search(column) or not re.search(r"\d", cell):
                 continue
             out[f"{section} | {row} | {column}"] = cell
     return out
