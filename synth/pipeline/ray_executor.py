@@ -70,6 +70,8 @@ class RayExecutor:
 
     def __init__(self, pipe=None, address: str | None = None, num_cpus: int | None = None,
                  max_retries: int = MAX_RETRIES):
+        if address is not None:
+            _check_reachable(address)  # before importing Ray, which alone takes seconds
         ray = self.ray = _ray()
         self._started = False
         if not ray.is_initialized():
@@ -122,6 +124,27 @@ class RayExecutor:
         self._pending.clear()
         if self._started:
             self.ray.shutdown()
+
+
+#: Seconds to wait for a Ray client address to accept a connection before saying it does not.
+CONNECT_TIMEOUT_S = 5.0
+
+
+def _check_reachable(address: str) -> None:
+    """Fail in one line, within seconds, when a ``ray://HOST:PORT`` address has nothing listening
+    (``ray.init`` retries for about 40 s and ends in a long traceback)."""
+    import socket
+
+    if not address.startswith("ray://"):
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not port.isdigit():
+        raise ConfigError(f"--address {address}: expected ray://HOST:PORT (the Ray client port, usually 10001)")
+    try:
+        socket.create_connection((host or "127.0.0.1", int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise ConfigError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc}); start one "
+                          "(`ray start --head`) or leave --address out for a local instance") from None
 
 
 def _numerics_env() -> dict:
