@@ -353,13 +353,13 @@ def test_router_loss_and_its_gradient_are_the_sum_of_its_terms():
     """The router's loss on one minibatch of calls: ``-L^CLIP(normalised A) + vf (V - R)^2 - ent H[pi] +
     balance_coef * K sum_i f_i P_i + router_loss(P, choices)`` ([Switch] eq. (4) for the balance; the hook
     here a stand-in for route 2's penalty, ``2 mean(P_0^2)``), with stored log-probs moved off the router's
-    so that the clip shows. The gradient left on the router's parameters is that of this sum (clipped to
-    ``max_grad_norm``): every term is back-propagated, none detached."""
+    so that the clip shows. The gradient left on the router's parameters is that of this sum, clipped to
+    ``max_grad_norm`` (set small enough to bind): every term is back-propagated, none detached."""
     import copy
 
     from synth.finetune.trainer import _Stats
 
-    tr = make_trainer(k=2, horizon=2, balance_coef=0.3, imitation_coef=0.0)
+    tr = make_trainer(k=2, horizon=2, balance_coef=0.3, imitation_coef=0.0, max_grad_norm=0.01)  # a clip that binds
     tr.router_loss = lambda probs, choices: 2.0 * (probs[:, 0] ** 2).mean()
     buf = tr.collect()
     route = tr._router_targets(buf["calls"])
@@ -383,7 +383,7 @@ def test_router_loss_and_its_gradient_are_the_sum_of_its_terms():
     loss = (terms["policy_loss"] + cfg.vf_coef * terms["value_loss"] - cfg.ent_coef * terms["entropy"]
             + cfg.balance_coef * terms["balance"] + terms["router_extra_loss"])
     loss.backward()
-    torch.nn.utils.clip_grad_norm_(reference.parameters(), cfg.max_grad_norm)
+    assert torch.nn.utils.clip_grad_norm_(reference.parameters(), cfg.max_grad_norm) > 2 * cfg.max_grad_norm
     seen = capture_losses(tr)
     stats = _Stats()
     tr._router_epoch(route, stats)

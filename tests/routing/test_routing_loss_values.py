@@ -21,7 +21,7 @@ from synth.distill.nets import PolicyNet, RouterNet
 from synth.finetune.config import FinetuneConfig
 from synth.finetune.trainer import Call, GraphPPO, _Stats
 from synth.routing.config import RouteConfig
-from synth.routing.core import MixturePolicy, usage_penalty
+from synth.routing.core import MixturePolicy, fit_router, usage_penalty
 from synth.routing.rollout import RoutedPolicy, make_route_env
 from synth.routing.stage import _trainer, apply_switch_penalty
 
@@ -268,3 +268,25 @@ def test_route_two_trains_the_router_on_call_rewards_less_the_switching_penalty(
             previous[env] = -1 if episode_end else choice
         assert rewards == pytest.approx(expected)
     assert switches >= 3
+
+
+def test_route_distill_fits_the_router_by_cross_entropy_to_its_targets(monkeypatch):
+    """`route_distill` fits the hard router to the soft MoE's dominant units by cross-entropy ``-mean_i log
+    softmax(z_i)[y_i]``, whose gradient in the logits is ``softmax(z) - onehot(y)`` per row. With plain SGD
+    in place of Adam, one step on one minibatch moves a bias-only router's logits by ``-lr`` times the
+    mean of it: from uniform logits and targets [0, 0, 1, 2], by ``-(1/3 - [1/2, 1/4, 1/4])``."""
+
+    class BiasRouter(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.bias = nn.Parameter(torch.zeros(3))
+
+        def forward(self, obs):
+            return self.bias.expand(len(obs), 3)
+
+    monkeypatch.setattr(torch.optim, "Adam", lambda params, lr, eps: torch.optim.SGD(params, lr=lr))
+    router = BiasRouter()
+    accuracy = fit_router(router, torch.zeros(4, 1), torch.tensor([0, 0, 1, 2]), epochs=1, batch_size=4,
+                          learning_rate=1.0, seed=0)
+    np.testing.assert_allclose(router.bias.detach().numpy(), [1 / 6, -1 / 12, -1 / 12], atol=1e-6)
+    assert accuracy == 0.5  # unit 0 everywhere now, the target of two rows in four

@@ -26,7 +26,7 @@ from synth.teacher.training import new_model
 
 ENV = "MiniGrid-KeyCorridorS3R1-v0"
 CFG = dict(env_id=ENV, n_envs=2, n_steps=8, batch_size=16, n_epochs=1, clip_range=0.2, ent_coef=0.05, vf_coef=0.5,
-           max_grad_norm=0.5, learning_rate=1e-3, gamma=0.9, gae_lambda=0.8, t_max=24)
+           max_grad_norm=0.01, learning_rate=1e-3, gamma=0.9, gae_lambda=0.8, t_max=24)
 
 
 def collected(**overrides):
@@ -48,7 +48,7 @@ def flat(buffer, name):
 
 def test_new_model_takes_the_configs_hyperparameters():
     model, cfg = collected()
-    assert (model.clip_range(1.0), model.ent_coef, model.vf_coef, model.max_grad_norm) == (0.2, 0.05, 0.5, 0.5)
+    assert (model.clip_range(1.0), model.ent_coef, model.vf_coef, model.max_grad_norm) == (0.2, 0.05, 0.5, 0.01)
     assert (model.gamma, model.gae_lambda, model.n_epochs, model.batch_size, model.n_steps) == (0.9, 0.8, 1, 16, 8)
     assert model.learning_rate == 1e-3 and model.normalize_advantage and model.clip_range_vf is None
     model.get_env().close()
@@ -72,7 +72,7 @@ def test_stored_log_probs_equal_the_updates_before_any_step():
 def test_teacher_update_loss_is_the_sum_of_its_terms():
     """One minibatch (the whole 16-row rollout), stored log-probs moved by hand-picked offsets (ratios
     0.61, 1.65, 1.11, 0.74, 1.05): the logged terms and the loss equal the formulas, and the gradient
-    left on the policy's parameters is that of the formula's loss (clipped to ``max_grad_norm``)."""
+    left on the policy's parameters is that of the formula's loss, clipped to ``max_grad_norm`` (0.01: it binds)."""
     model, cfg = collected()
     buf = model.rollout_buffer
     buf.log_probs = (buf.log_probs - np.resize([-0.5, 0.5, 0.1, -0.3, 0.05], buf.log_probs.shape)).astype(np.float32)
@@ -88,7 +88,7 @@ def test_teacher_update_loss_is_the_sum_of_its_terms():
     entropy_loss = -entropy.mean()
     loss = policy_loss + cfg.ent_coef * entropy_loss + cfg.vf_coef * value_loss
     loss.backward()
-    torch.nn.utils.clip_grad_norm_(reference.parameters(), cfg.max_grad_norm)
+    assert torch.nn.utils.clip_grad_norm_(reference.parameters(), cfg.max_grad_norm) > 2 * cfg.max_grad_norm
     with torch.no_grad():
         expected_kl = ((r - 1) - (logp - old)).mean().item()
         expected_clip = ((r - 1).abs() > eps).float().mean().item()
