@@ -21,6 +21,7 @@ References quoted below:
   training."
 """
 
+import copy
 import math
 
 import numpy as np
@@ -195,30 +196,48 @@ def capture_losses(tr):
 
 def expected_unit_loss(cfg, logits, values, actions, old_logp, adv, returns, teacher, ret_logit=None,
                        is_action=None, decided=None):
-    """The unit's loss on one minibatch, from the formulas, in float64:
+    """The unit's loss on one minibatch, from the formulas, in float64 (differentiable in the nets' outputs):
     ``-L^CLIP(normalised A) + vf * (V - R)^2 - ent * H + imitation * KL(pi_T || pi)``, with the return
     head's ``log beta`` / ``log(1 - beta)`` joined to the row's log-prob (``ret_logit`` given)."""
-    logits, values = logits.double().numpy(), values.double().numpy()
-    logp_all = logits - np.log(np.exp(logits).sum(-1, keepdims=True))
+    logits, values = logits.double(), values.double()
     n = len(logits)
-    is_action = np.ones(n, bool) if is_action is None else is_action
-    decided = np.zeros(n, bool) if decided is None else decided
-    logp = is_action * logp_all[np.arange(n), actions]
-    h = is_action * -(np.exp(logp_all) * logp_all).sum(-1)
+    actions = torch.as_tensor(np.asarray(actions), dtype=torch.long)
+    old, adv, returns = (torch.as_tensor(np.asarray(x, np.float64)) for x in (old_logp, adv, returns))
+    is_action = torch.ones(n, dtype=torch.bool) if is_action is None else torch.as_tensor(is_action)
+    decided = torch.zeros(n, dtype=torch.bool) if decided is None else torch.as_tensor(decided)
+    act, dec = is_action.double(), decided.double()
+    logp_all = logits - logits.logsumexp(-1, keepdim=True)
+    logp = act * logp_all.gather(1, actions[:, None]).squeeze(1)
+    h = act * -(logp_all.exp() * logp_all).sum(-1)
     if ret_logit is not None:
-        beta = 1 / (1 + np.exp(-ret_logit.double().numpy()))
-        logp = logp + decided * np.where(is_action, np.log(1 - beta), np.log(beta))
-        h = h + decided * -(beta * np.log(beta) + (1 - beta) * np.log(1 - beta))
-    a = (adv - adv.mean()) / (adv.std(ddof=1) + 1e-8)
-    r = np.exp(logp - old_logp)
+        beta = torch.sigmoid(ret_logit.double())
+        logp = logp + dec * torch.where(is_action, torch.log(1 - beta), torch.log(beta))
+        h = h + dec * -(beta * torch.log(beta) + (1 - beta) * torch.log(1 - beta))
+    a = (adv - adv.mean()) / (adv.std() + 1e-8)  # the unbiased std
+    r = torch.exp(logp - old)
     eps = cfg.clip_range
-    terms = {"policy_loss": -np.mean(np.minimum(r * a, np.clip(r, 1 - eps, 1 + eps) * a)),
-             "value_loss": np.mean(((values - returns) ** 2)[is_action]), "entropy": np.mean(h)}
-    p_t = teacher.astype(np.float64)
-    terms["imitation_kl"] = np.mean((p_t * (np.log(p_t) - logp_all)).sum(-1)[is_action])
+    terms = {"policy_loss": -torch.min(r * a, r.clamp(1 - eps, 1 + eps) * a).mean(),
+             "value_loss": ((values - returns) ** 2)[is_action].mean(), "entropy": h.mean()}
+    p_t = torch.as_tensor(teacher, dtype=torch.float64)
+    terms["imitation_kl"] = (p_t * (p_t.log() - logp_all)).sum(-1)[is_action].mean()
     terms["loss"] = (terms["policy_loss"] + cfg.vf_coef * terms["value_loss"] - cfg.ent_coef * terms["entropy"]
                      + cfg.imitation_coef * terms["imitation_kl"])
     return terms
+
+
+def reference_gradients(terms, modules, max_grad_norm):
+    """Back-propagate the formula's loss into copies of the modules, clipped as one (as ``_step`` does)."""
+    terms["loss"].backward()
+    params = [p for m in modules for p in m.parameters()]
+    assert torch.nn.utils.clip_grad_norm_(params, max_grad_norm) > 2 * max_grad_norm  # the clip binds
+    return [p.grad.clone() for p in params]
+
+
+def assert_gradients(modules, expected):
+    got = [p.grad for m in modules for p in m.parameters()]
+    assert len(got) == len(expected)
+    for g, e in zip(got, expected):
+        np.testing.assert_allclose(g.numpy(), e.numpy(), rtol=1e-4, atol=1e-7)
 
 
 # log-prob offsets subtracted from the stored log-probs, so that ratios exp(offset) fall inside and
@@ -229,35 +248,40 @@ OFFSETS = np.array([-0.5, 0.5, 0.1, -0.3, 0.05])
 
 @pytest.mark.parametrize("k", [2, 1])  # a graph of two units, and the monolithic student (no router)
 def test_unit_loss_is_the_sum_of_its_terms(k):
-    tr = make_trainer(k=k, imitation_coef=0.5)
+    """Each unit's loss on its one minibatch, term by term, and the gradient it leaves on the unit's
+    parameters (clipped to ``max_grad_norm``, set small enough to bind)."""
+    tr = make_trainer(k=k, imitation_coef=0.5, max_grad_norm=0.01)
     buf = tr.collect()
     adv, returns = (a.reshape(-1) for a in tr._unit_targets(buf))  # unit-local GAE, pinned in test_finetune_core
     buf["logp"] = (buf["logp"] - np.resize(OFFSETS, buf["logp"].shape)).astype(np.float32)
     obs, units = buf["obs"].reshape(-1, *SHAPE), buf["units"].reshape(-1)
     actions, old = buf["actions"].reshape(-1), buf["logp"].reshape(-1).astype(np.float64)
-    expected = []
-    with torch.no_grad():
-        for unit, net in enumerate(tr.specialists):
-            rows = np.flatnonzero(units == unit)
-            assert len(rows) >= 4
-            logits, values = net.logits_and_value(torch.as_tensor(obs[rows]))
-            expected.append(expected_unit_loss(tr.cfg, logits, values, actions[rows], old[rows], adv[rows],
-                                               returns[rows], teacher_probs(obs[rows])))
+    expected, grads = [], []
+    for unit, net in enumerate(tr.specialists):
+        rows = np.flatnonzero(units == unit)
+        assert len(rows) >= 4
+        ref = copy.deepcopy(net)
+        logits, values = ref.logits_and_value(torch.as_tensor(obs[rows]))
+        expected.append(expected_unit_loss(tr.cfg, logits, values, actions[rows], old[rows], adv[rows],
+                                           returns[rows], teacher_probs(obs[rows])))
+        grads.append(reference_gradients(expected[-1], [ref], tr.cfg.max_grad_norm))
     seen = capture_losses(tr)
     stats = tr.update(buf)
     assert [m for _, m in seen[:k]] == [[net] for net in tr.specialists]
     for unit, terms in enumerate(expected):
-        assert seen[unit][0] == pytest.approx(terms["loss"], rel=1e-5, abs=1e-6)
+        assert seen[unit][0] == pytest.approx(terms["loss"].item(), rel=1e-5, abs=1e-6)
         for name in ("policy_loss", "value_loss", "entropy", "imitation_kl"):
-            assert stats[f"unit{unit}/{name}"] == pytest.approx(terms[name], rel=1e-5, abs=1e-6), name
+            assert stats[f"unit{unit}/{name}"] == pytest.approx(terms[name].item(), rel=1e-5, abs=1e-6), name
+        assert_gradients([tr.specialists[unit]], grads[unit])
     assert len(seen) == k + (k > 1)  # one minibatch per unit, and one of the router
 
 
 def test_unit_loss_with_return_heads_is_the_sum_of_its_terms():
     """Learned returns (k_min < k_max): a unit's minibatch holds its acting rows (log-prob of the action
     plus ``log(1 - beta)`` where its head decided to go on) and its return rows (``log beta``), whose
-    advantage is the termination advantage ``V_router(s) - V_unit(s)`` (:func:`test_termination_advantage_by_hand`)."""
-    tr = make_trainer(k=2, horizon=4, k_min=2, imitation_coef=0.5)
+    advantage is the termination advantage ``V_router(s) - V_unit(s)`` (:func:`test_termination_advantage_by_hand`).
+    The gradient reaches the unit and its head, clipped as one module."""
+    tr = make_trainer(k=2, horizon=4, k_min=2, imitation_coef=0.5, max_grad_norm=0.01)
     buf = tr.collect()
     assert len(buf["return_rows"]) >= 2 and buf["decided"].any()
     adv, returns = (a.reshape(-1) for a in tr._unit_targets(buf))
@@ -266,29 +290,33 @@ def test_unit_loss_with_return_heads_is_the_sum_of_its_terms():
         row["logp"] -= float(OFFSETS[j % len(OFFSETS)])
     obs, units = buf["obs"].reshape(-1, *SHAPE), buf["units"].reshape(-1)
     actions, old, decided = buf["actions"].reshape(-1), buf["logp"].reshape(-1), buf["decided"].reshape(-1)
-    expected = []
-    with torch.no_grad():
-        for unit in range(2):
-            rows = np.flatnonzero(units == unit)
-            back = [r for r in buf["return_rows"] if r["unit"] == unit]
-            r_obs = np.stack([r["obs"] for r in back]) if back else obs[:0]
+    expected, grads = [], []
+    for unit in range(2):
+        rows = np.flatnonzero(units == unit)
+        back = [r for r in buf["return_rows"] if r["unit"] == unit]
+        r_obs = np.stack([r["obs"] for r in back]) if back else obs[:0]
+        with torch.no_grad():
             v_router = tr.router.logits_and_value(torch.as_tensor(r_obs))[1].double().numpy() if back else np.zeros(0)
-            all_obs = np.concatenate([obs[rows], r_obs])
-            logits, values, ret = tr._unit_heads(unit, torch.as_tensor(all_obs))
-            n_act = len(rows)
-            expected.append(expected_unit_loss(
-                tr.cfg, logits, values, np.concatenate([actions[rows], np.zeros(len(back), np.int64)]),
-                np.concatenate([old[rows], [r["logp"] for r in back]]).astype(np.float64),
-                np.concatenate([adv[rows], v_router - np.array([r["value"] for r in back])]),
-                np.concatenate([returns[rows], np.zeros(len(back))]), teacher_probs(all_obs), ret,
-                is_action=np.arange(len(all_obs)) < n_act, decided=np.concatenate([decided[rows], np.ones(len(back), bool)])))
+        all_obs = np.concatenate([obs[rows], r_obs])
+        net, head = copy.deepcopy(tr.specialists[unit]), copy.deepcopy(tr.return_heads[unit])
+        h = net.encoder(torch.as_tensor(all_obs))
+        logits, values, ret = net.pi(h), net.v(h).squeeze(-1), head(h).squeeze(-1)
+        n_act = len(rows)
+        expected.append(expected_unit_loss(
+            tr.cfg, logits, values, np.concatenate([actions[rows], np.zeros(len(back), np.int64)]),
+            np.concatenate([old[rows], [r["logp"] for r in back]]).astype(np.float64),
+            np.concatenate([adv[rows], v_router - np.array([r["value"] for r in back])]),
+            np.concatenate([returns[rows], np.zeros(len(back))]), teacher_probs(all_obs), ret,
+            is_action=np.arange(len(all_obs)) < n_act, decided=np.concatenate([decided[rows], np.ones(len(back), bool)])))
+        grads.append(reference_gradients(expected[-1], [net, head], tr.cfg.max_grad_norm))
     seen = capture_losses(tr)
     stats = tr.update(buf)
     for unit, terms in enumerate(expected):
         assert seen[unit][1] == [tr.specialists[unit], tr.return_heads[unit]]
-        assert seen[unit][0] == pytest.approx(terms["loss"], rel=1e-5, abs=1e-6)
+        assert seen[unit][0] == pytest.approx(terms["loss"].item(), rel=1e-5, abs=1e-6)
         for name in ("policy_loss", "value_loss", "entropy", "imitation_kl"):
-            assert stats[f"unit{unit}/{name}"] == pytest.approx(terms[name], rel=1e-5, abs=1e-6), name
+            assert stats[f"unit{unit}/{name}"] == pytest.approx(terms[name].item(), rel=1e-5, abs=1e-6), name
+        assert_gradients([tr.specialists[unit], tr.return_heads[unit]], grads[unit])
 
 
 def test_termination_advantage_by_hand():
@@ -355,8 +383,6 @@ def test_router_loss_and_its_gradient_are_the_sum_of_its_terms():
     here a stand-in for route 2's penalty, ``2 mean(P_0^2)``), with stored log-probs moved off the router's
     so that the clip shows. The gradient left on the router's parameters is that of this sum, clipped to
     ``max_grad_norm`` (set small enough to bind): every term is back-propagated, none detached."""
-    import copy
-
     from synth.finetune.trainer import _Stats
 
     tr = make_trainer(k=2, horizon=2, balance_coef=0.3, imitation_coef=0.0, max_grad_norm=0.01)  # a clip that binds
