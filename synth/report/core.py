@@ -20,6 +20,7 @@ reference's.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -28,7 +29,7 @@ from synth import __version__
 from synth.artifacts import load_json, save_json
 from synth.errors import ConfigError
 from synth.pipeline.runner import Pipeline, cached_run
-from synth.pipeline.store import PROVENANCE_SUFFIX
+from synth.pipeline.store import PROVENANCE_SUFFIX, TENSORBOARD_DIR
 from synth.report.context import ReportContext, short_key
 from synth.report.html import write_html
 from synth.report.compare import NUMBERS_FILE, table_numbers
@@ -36,6 +37,8 @@ from synth.report.summary import resumes, summary_section
 
 #: Folder under the runs root that reports go to by default.
 REPORTS_DIR = "reports"
+#: Folder beside a report under the runs root: one link per training node to its run's TensorBoard logs.
+TENSORBOARD_LINKS = "tb"
 
 
 def default_out(pipes: Pipeline | Sequence[Pipeline]) -> Path:
@@ -78,6 +81,7 @@ def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path | Non
         md += section(ctx)
     md += _benchmarks(ctx.dest)
     if not across:
+        md += _tensorboard(ctx)
         md += _provenance(ctx)
     ctx.data["files"] = sorted(ctx.files)
     (ctx.dest / "REPORT.md").write_text("\n".join(md))
@@ -111,6 +115,41 @@ def _clear(dest: Path) -> None:
         p for p in dest.glob("*.png") if not p.with_name(p.name + PROVENANCE_SUFFIX).is_file()]
     for path in [*figures, dest / "REPORT.md", dest / "REPORT.html", dest / NUMBERS_FILE, previous]:
         path.unlink(missing_ok=True)
+    if (dest / TENSORBOARD_LINKS).is_dir():
+        for link in (dest / TENSORBOARD_LINKS).iterdir():
+            if link.is_symlink():
+                link.unlink()
+
+
+def _tensorboard(ctx: ReportContext) -> list[str]:
+    """Links ``tb/<node>`` beside a report under the runs root to each current run's TensorBoard folder.
+
+    ``tensorboard --logdir <report>/tb`` then shows the pipeline's current runs named by their
+    nodes alone (``finetune_mono``, not ``finetune/<key>/tb/finetune_mono``). A report written
+    elsewhere (``--out reports``: committed) gets no links, which would dangle in another clone.
+    """
+    root = Path(ctx.pipe.store.root).resolve()
+    dest = ctx.dest.resolve()
+    if root not in dest.parents:
+        return []
+    linked = []
+    for node, run in ctx.runs.items():
+        logs = run.path / TENSORBOARD_DIR
+        target = logs / node if (logs / node).is_dir() else logs  # runs made before tb/<node>: tb/ itself
+        if not target.is_dir() or not any(target.iterdir()):
+            continue
+        inner = list(target.iterdir())
+        if len(inner) == 1 and inner[0].is_dir():  # SB3's own run folder (the teacher's tb/<node>/teacher_0)
+            target = inner[0]
+        (dest / TENSORBOARD_LINKS).mkdir(exist_ok=True)
+        link = dest / TENSORBOARD_LINKS / node
+        link.symlink_to(os.path.relpath(target.resolve(), link.parent))
+        linked.append(node)
+    if not linked:
+        return []
+    return ["## TensorBoard", "", f"`tensorboard --logdir {ctx.dest / TENSORBOARD_LINKS}` shows this report's "
+            f"training runs by node ({', '.join(f'`{n}`' for n in linked)}): `{TENSORBOARD_LINKS}/<node>` beside "
+            "the report links each to its run's event files.", ""]
 
 
 def _header(ctx: ReportContext) -> list[str]:

@@ -39,7 +39,7 @@ def test_html_holds_the_markdown_tables_and_the_traces(demo_report):
     assert not re.search(r'(src|href)="https?:', page)  # nothing to fetch
     from synth.report.style import UNIT_COLOURS
 
-    assert f"const PALETTE = {json.dumps(list(UNIT_COLOURS))};" in page  # unit s<i>: the figures' colour i
+    assert f"const PALETTE = {json.dumps(list(UNIT_COLOURS))}, ROUTER = " in page  # unit s<i>: the figures' colour i
 
 
 @pytest.mark.browser
