@@ -122,6 +122,18 @@ def test_route_two_attaches_the_usage_penalty_to_the_router_loss():
     assert soft.router is None and soft.router_loss is None and soft.k == 1
 
 
+def test_route_two_trains_with_the_chapters_ppo_hyperparameters_of_its_config():
+    """Section 5.7's "Training Methodology": Adam 3e-4, gradient clipping 0.5, gamma 0.99, GAE 0.95, clip range
+    0.2, value coefficient 0.5, entropy coefficient 0.01, 4 epochs, minibatch 32: the route config's values
+    (here all moved off the defaults) reach the trainer that computes the losses."""
+    values = dict(learning_rate=1e-4, max_grad_norm=0.3, gamma=0.9, gae_lambda=0.8, clip_range=0.15, vf_coef=0.4,
+                  ent_coef=0.02, n_epochs=3, batch_size=16)
+    tr, _ = route_trainer(k=2, **values)
+    assert {name: getattr(tr.cfg, name) for name in values} == values
+    assert (tr.cfg.imitation_coef, tr.cfg.balance_coef, tr.horizon) == (0.0, 0.0, 2)
+    assert RouteConfig().trainer_config().clip_range == 0.2 and RouteConfig().trainer_config().batch_size == 32
+
+
 def router_terms(tr, route, penalty):
     """The router's minibatch loss from the formulas, in float64: ``-L^CLIP(normalised A) + vf (V - R)^2
     - ent H[pi] + balance_coef * K sum_i f_i P_i + penalty(P)``."""
