@@ -150,3 +150,52 @@ def teacher_section_across(ctx: ReportContext) -> list[str]:
                "Validation: each run's `validate_episodes` episodes on its env every `validate_every` steps "
                "(its config); the curve of a run still training is read from its checkpoint state.", ""]
     return md + threshold_table(teachers)
+
+
+def plot_teacher_curve(curve: pd.DataFrame, metrics: dict, config: dict, level: float, path) -> None:
+    """Validation success against env steps, the frozen best checkpoint's evaluation at the end, and the
+    stated level every row below the teacher needs (:func:`synth.report.summary.teacher_level`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from synth.report.style import BODY_PT
+
+    mode = metrics.get("reference_mode", config.get("reference_mode", "sampled"))
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    ax.plot(curve["timesteps"], curve["val_success"], marker="o", ms=3,
+            label=f"validation success ({mode}, {config.get('validate_episodes', '?')} episodes)")
+    ends = [sum(p["steps"] for p in config.get("curriculum", [])[: i + 1]) for i in range(len(config.get("curriculum", [])))]
+    for end in ends[:-1]:
+        ax.axvline(end, color="grey", ls=":", lw=1)
+    ax.axhline(level, color="#d62728", ls="--", lw=1, label=f"stated level {level:.0%} sampled (rows below need it)")
+    x = metrics.get("best_timesteps")  # the frozen checkpoint's place on the curve
+    x = float(curve["timesteps"].iloc[-1]) if x is None else float(x)
+    for m, marker in (("sampled", "D"), ("greedy", "s")):
+        if f"success_{m}" in metrics:
+            ax.plot([x], [metrics[f"success_{m}"]], marker=marker, ls="none", ms=7,
+                    label=f"best checkpoint, {m}: {metrics[f'success_{m}']:.0%} ({metrics.get('eval_episodes', '?')} episodes)")
+    ax.set_xlabel("env steps" + (" (dotted: curriculum phase ends)" if len(ends) > 1 else ""), fontsize=BODY_PT)
+    ax.set_ylabel(f"success on {metrics.get('env_id', '').removeprefix('MiniGrid-')}", fontsize=BODY_PT)
+    ax.set_ylim(-0.02, 1.02)
+    ax.tick_params(labelsize=BODY_PT - 1)
+    ax.legend(loc="best", fontsize=BODY_PT - 2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def teacher_figure(ctx: ReportContext, node: str, run) -> str | None:
+    """A teacher node's learning curve with its final evaluation and the stated level, drawn from its
+    ``curve.csv``; the run's own PNG where it has no curve (a loaded teacher)."""
+    from synth.report.summary import teacher_level
+
+    listed = {f["path"] for f in run.manifest.get("files", [])}
+    if "curve.csv" not in listed:
+        return ctx.figure(run, "learning_curve.png", node)
+    curve = pd.read_csv(run.file("curve.csv"))
+    if curve.empty:
+        return ctx.figure(run, "learning_curve.png", node)
+    return ctx.save_figure(f"{node}_learning_curve.png", lambda path: plot_teacher_curve(
+        curve, run.metrics, run.manifest.get("config", {}), teacher_level(ctx), path))

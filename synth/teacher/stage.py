@@ -164,7 +164,9 @@ def report(ctx: ReportContext) -> list[str]:
                       f"{m.get('eval_episodes', '-')} | `{short_key(run)}` |")
         md += ["", f"Later stages roll the teacher out **{m.get('reference_mode')}** (its reference mode).", ""]
         md += paper_teacher_line(m.get("env_id"))
-        fig = ctx.figure(run, "learning_curve.png", name)
+        from synth.teacher.report import teacher_figure  # read-only: enters no key (synth/pipeline/code.py)
+
+        fig = teacher_figure(ctx, name, run)
         if fig:
             md += [f"![teacher learning curve]({fig})", ""]
         ctx.data.setdefault("teacher", {})[name] = m
