@@ -237,7 +237,8 @@ def _warnings(ctx: ReportContext, rows: list[Headline]) -> list[str]:
             if profile == common:
                 continue
             name = profile_name(ctx.runs[nodes[0]])
-            out.append(f"**Numerics profile differs**: {', '.join(f'`{n}`' for n in nodes)} ran under `{name}`, "
+            how = "recorded no numerics profile (made before profiles)" if profile is None else f"ran under `{name}`"
+            out.append(f"**Numerics profile differs**: {', '.join(f'`{n}`' for n in nodes)} {how}, "
                        f"the other {len(by_profile[common])} runs under `{common_name}`; the same key under "
                        "another profile is another result, so these numbers are not comparable bit for bit.")
             for h in rows:

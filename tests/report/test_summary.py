@@ -102,6 +102,8 @@ def test_a_differing_numerics_profile_and_resumes_are_flagged():
     assert "† **Graph, fine-tuned** depends on runs resumed on an env that cannot be checkpointed (`finetune_s1` (1) resumes)" in md
     row = next(line for line in md.splitlines() if line.startswith("| Graph, fine-tuned |"))
     assert "† resumed" in row and "numerics `native`" not in row  # the evaluate row itself ran under avx2
+    old = "\n".join(summary_section(_context(numerics={"teacher": None})))
+    assert "**Numerics profile differs**: `teacher` recorded no numerics profile (made before profiles), the other" in old
     exact = _context(resumes=[{"update": 6, "exact": True}])
     assert "resumed" not in "\n".join(summary_section(exact))
 
