@@ -182,10 +182,10 @@ def _what_ran(ctx: ReportContext) -> list[str]:
         m = runs[node].metrics
         how = f"loaded from {m['loaded_from']}" if "loaded_from" in m else f"{int(m.get('total_timesteps', 0)):,} env steps"
         budgets.append(f"teacher `{node}` {how}")
-    for stage, field_, unit in (("finetune", "steps", "env steps"), ("route", "steps", "env steps")):
-        values = sorted({int(runs[n].metrics[field_]) for n in ctx.nodes(stage) if field_ in runs[n].metrics})
+    for stage, what in (("finetune", "fine-tuning"), ("route", "routing")):
+        values = sorted({int(runs[n].metrics["steps"]) for n in ctx.nodes(stage) if "steps" in runs[n].metrics})
         if values:
-            budgets.append(f"{stage} {' / '.join(f'{v:,}' for v in values)} {unit} per run")
+            budgets.append(f"{what} {' / '.join(f'{v:,}' for v in values)} env steps per run")
     episodes = sorted({int(runs[n].metrics["episodes"]) for n in ctx.nodes("evaluate") if "episodes" in runs[n].metrics})
     if episodes:
         budgets.append(f"evaluation {' / '.join(map(str, episodes))} episodes per seed")

@@ -42,7 +42,8 @@ def plot_phases(d: dict[str, np.ndarray], maps: np.ndarray, rows: list[int], nor
     channels = [[maps[i][:, :, c].T for c in range(len(CHANNELS))] for i in rows]
     vmax_sum = max(float(np.max(s)) for s in sums) or 1.0
     vmax_channel = max(float(np.max(c)) for row in channels for c in row) or 1.0
-    fig, axes = plt.subplots(len(rows), cols, figsize=(1.75 * cols + 0.9, 1.75 * len(rows) + 0.9), squeeze=False)
+    height = 1.75 * len(rows) + 1.2
+    fig, axes = plt.subplots(len(rows), cols, figsize=(1.75 * cols + 0.9, height), squeeze=False)
     for r, i in enumerate(rows):
         axes[r, 0].imshow(_observation_image(d["obs"][i]))
         carrying = "carrying" if d["carrying"][i] else "empty-handed"
@@ -57,12 +58,12 @@ def plot_phases(d: dict[str, np.ndarray], maps: np.ndarray, rows: list[int], nor
     for c, title in enumerate(["observation", "saliency (sum)", *CHANNELS]):
         axes[0, c].set_title(title, fontsize=BODY_PT)
     fig.suptitle("teacher saliency |d pi(a_t|o_t) / d o_t| across episode phases", fontsize=BODY_PT)
-    fig.tight_layout(rect=(0, 0.09, 1, 1))
+    fig.tight_layout(rect=(0, 0.8 / height, 1, 1 - 0.3 / height))  # room for the colourbars and the title
     how = NORMS.get(norm, norm)
-    bar_sum = fig.add_axes([0.24, 0.045, 0.18, 0.015])
+    bar_sum = fig.add_axes([0.24, 0.4 / height, 0.18, 0.12 / height])
     fig.colorbar(im_sum, cax=bar_sum, orientation="horizontal").set_label(
         f"sum over channels ({how})", fontsize=BODY_PT - 2)
-    bar_channel = fig.add_axes([0.52, 0.045, 0.42, 0.015])
+    bar_channel = fig.add_axes([0.52, 0.4 / height, 0.42, 0.12 / height])
     fig.colorbar(im_channel, cax=bar_channel, orientation="horizontal").set_label(
         f"per channel, one scale for all ({how})", fontsize=BODY_PT - 2)
     for bar in (bar_sum, bar_channel):
