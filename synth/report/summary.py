@@ -60,7 +60,8 @@ def resumes(run: Run) -> int:
     """Resumes the run's manifest records under ``resumes`` (a count, or a list of records); 0 without.
 
     Only resumes the store could not make exact are recorded there (an env with no checkpoint:
-    Chromium, ViZDoom); a record marked ``"exact": true`` does not count.
+    Chromium, ViZDoom; the manifest's ``inexact_resume`` says why); a record marked ``"exact": true``
+    does not count.
     """
     value = run.manifest.get("resumes")
     if isinstance(value, bool) or value is None:
@@ -245,12 +246,13 @@ def _warnings(ctx: ReportContext, rows: list[Headline]) -> list[str]:
                 if set(h.nodes) & set(nodes):
                     h.marks.append(f"numerics `{name}`")
     for h in rows:
-        resumed = sorted({f"`{a.manifest.get('node', a.stage)}` ({resumes(a)})" for n in h.nodes
-                          for a in ancestors(ctx, ctx.runs[n]) if resumes(a)})
+        resumed = sorted({f"`{a.manifest.get('node', a.stage)}` {resumes(a)}x"
+                          + (f" ({a.manifest['inexact_resume']})" if a.manifest.get("inexact_resume") else "")
+                          for n in h.nodes for a in ancestors(ctx, ctx.runs[n]) if resumes(a)})
         if resumed:
             h.marks.append(f"{RESUMED_MARK} resumed")
-            out.append(f"{RESUMED_MARK} **{h.label}** depends on runs resumed on an env that cannot be checkpointed "
-                       f"({', '.join(resumed)} resumes): not bit-identical to an uninterrupted run of the same key.")
+            out.append(f"{RESUMED_MARK} **{h.label}** depends on runs resumed on an env that cannot be checkpointed, "
+                       f"{', '.join(resumed)}: not bit-identical to an uninterrupted run of the same key.")
     return out
 
 

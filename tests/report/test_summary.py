@@ -43,7 +43,7 @@ def _context(teacher_sampled=0.9, numerics=None, resumes=None, settings=None):
     for seed, sr in enumerate((30.0, 34.0, 32.0)):
         ft = _run(f"finetune_s{seed}", "finetune", {"steps": 16384}, [("student", "distill", "distill")],
                   numerics=numerics.get(f"finetune_s{seed}", AVX2),
-                  **({"resumes": resumes} if resumes and seed == 1 else {}))
+                  **({"resumes": resumes, "inexact_resume": "Chromium holds no checkpoint"} if resumes and seed == 1 else {}))
         ev = _run(f"evaluate_graph_s{seed}", "evaluate", {"success_pct": sr, "episodes": 50, "split": "test", "kind": "graph"},
                   [("student", "finetune", f"finetune_s{seed}"), ("teacher", "teacher", "teacher")], numerics=AVX2)
         runs += [ft, ev]
@@ -99,7 +99,8 @@ def test_a_differing_numerics_profile_and_resumes_are_flagged():
     md = "\n".join(summary_section(ctx))
     assert "**Numerics profile differs**: `finetune_s2` ran under `native`, the other" in md
     assert "runs under `avx2`" in md
-    assert "† **Graph, fine-tuned** depends on runs resumed on an env that cannot be checkpointed (`finetune_s1` (1) resumes)" in md
+    assert ("† **Graph, fine-tuned** depends on runs resumed on an env that cannot be checkpointed, "
+            "`finetune_s1` 1x (Chromium holds no checkpoint): not bit-identical") in md
     row = next(line for line in md.splitlines() if line.startswith("| Graph, fine-tuned |"))
     assert "† resumed" in row and "numerics `native`" not in row  # the evaluate row itself ran under avx2
     old = "\n".join(summary_section(_context(numerics={"teacher": None})))
