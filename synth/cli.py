@@ -243,17 +243,24 @@ def cmd_clean(args) -> int:
     doomed: list[Path] = []
     for stage in dict.fromkeys(n.spec.name for n in pipe.nodes.values()):
         doomed += [p.path for p in pipe.store.partials(stage) if not p.running]
+        doomed += pipe.store.strays(stage)
     for name, n in pipe.nodes.items():
         current = pipe.key(name)
         doomed += [r.path for r in pipe.store.node_runs(n.spec.name, pipe.name, name)
                    if args.all or r.key != current]
+    failed = []
     for path in dict.fromkeys(doomed):
         print(("would remove " if args.dry_run else "removing ") + str(path))
         if not args.dry_run:
-            shutil.rmtree(path)
+            try:
+                shutil.rmtree(path)
+            except OSError as exc:
+                failed.append(f"cannot remove {path}: {exc.strerror or exc} ({exc.filename or path})")
     if not doomed:
         print("nothing to clean")
-    return 0
+    for line in failed:
+        print(f"synth: error: {line}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def cmd_stages(args) -> int:

@@ -65,7 +65,9 @@ def finetune(ctx: StageContext) -> dict:
                        teacher_probs=_teacher_probs_fn(ctx) if cfg.imitation_coef > 0 else None)
     ckpt = ctx.out / ".ckpt" / "state.pt"
     if ckpt.is_file():
-        trainer.load_state_dict(load_state_dict(ckpt))
+        if not trainer.load_state_dict(load_state_dict(ckpt)):
+            ctx.inexact_resume("its envs cannot be checkpointed (not MiniGrid): the episodes in flight were "
+                               "lost and new ones started")
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
     _train(ctx, trainer, ckpt)
     trainer.close()

@@ -654,7 +654,9 @@ class GraphPPO:
                                for calls in self.open_calls]},
         }
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict) -> bool:
+        """Restore :meth:`state_dict`; True where the episodes in flight were rebuilt (the run goes on
+        exactly), False where they could not be (new episodes start: a resume unlike no resume)."""
         for m, s in zip(self.modules, state["modules"]):
             m.load_state_dict(s)
         if self.return_heads is not None:
@@ -672,7 +674,7 @@ class GraphPPO:
         episodes = state.get("episodes")
         if episodes is None:  # envs that cannot be replayed: the episodes in flight at the kill are lost
             self._start_episodes()
-            return
+            return False
         obs = self.stepper.restore_episodes(episodes["envs"])
         if not np.array_equal(obs, episodes["obs"].numpy()):
             raise RuntimeError("the envs replayed their episodes to other observations than the checkpoint's: "
@@ -682,6 +684,7 @@ class GraphPPO:
         self._seen_calls = list(episodes["seen_calls"])
         self.open_calls = [[Call(i, c["obs"].numpy(), int(c["choice"])) for c in calls]
                            for i, calls in enumerate(episodes["open_calls"])]
+        return True
 
     def close(self) -> None:
         self.stepper.close()

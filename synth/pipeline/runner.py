@@ -191,6 +191,10 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None,
     stages = raw.get("stages") or {}
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(f"{path}: `stages` must be a non-empty mapping of node name to config")
+    for node_name, entry in stages.items():
+        if entry is not None and not isinstance(entry, dict):
+            raise ConfigError(f"{path}: stage `{node_name}` expects a mapping of config values (or {{}}), "
+                              f"got {entry!r}")
     stages = {str(k): dict(v or {}) for k, v in stages.items()}
     stages, axes, matrices = expand(path, stages, _fields_of)
     _apply_overrides(stages, overrides, path.stem, matrices)
@@ -209,9 +213,13 @@ def _fields_of(stage_name: str) -> tuple[set[str], tuple[str, ...]]:
 
 def _read_pipeline_file(path: Path) -> dict:
     try:
-        raw = yaml.safe_load(path.read_text()) or {}
+        raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     except yaml.YAMLError as exc:
         raise ConfigError(f"cannot parse {path}: {exc}".replace("\n", " ")) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"cannot read {path}: not UTF-8 text (byte {exc.start}); a pipeline is a YAML file") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from None
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: expected a mapping with a `stages` key")
     unknown = set(raw) - set(TOP_LEVEL)
@@ -509,6 +517,10 @@ def pipeline_status(pipeline: Pipeline, verify: bool = True) -> list[StatusRow]:
         elif pipeline.store.has_partial(n.spec.name, key):
             state = "interrupted"
             detail = "resumes on next run" if n.spec.resumable else "restarts on next run"
+        elif pipeline.store.run_dir(n.spec.name, key).is_dir():
+            state = "corrupted"
+            detail = (f"its folder {pipeline.store.run_dir(n.spec.name, key)} has no manifest; the next run replaces it, "
+                      "`synth clean` removes it")
         else:
             reason = why_rerun(pipeline, name)
             state = "missing" if reason == "no previous run" else "stale"

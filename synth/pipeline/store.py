@@ -10,6 +10,7 @@ run stops two processes from writing the same key and tells ``status`` a run is 
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -230,6 +231,9 @@ class Store:
 
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root)
+        if self.root.exists() and not self.root.is_dir():
+            raise ArtifactError(f"the runs root {self.root} is a file, not a folder; name a folder with --root "
+                                "or $SYNTH_RUNS")
 
     def run_dir(self, stage: str, key: str) -> Path:
         return self.root / stage / key[:KEY_DIR_LEN]
@@ -286,6 +290,15 @@ class Store:
                 found.append(Partial(name, prefix, path, self.is_running(name, prefix)))
         return found
 
+    def strays(self, stage: str) -> list[Path]:
+        """Folders under a stage that are neither a run (no manifest) nor a run's work folder: what a
+        hand-deleted manifest or a copy leaves; never reused, removed by ``synth clean``."""
+        folder = self.root / stage
+        if not folder.is_dir():
+            return []
+        return sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith((WORK_PREFIX, LOCK_PREFIX))
+                      and not (p / MANIFEST).is_file())
+
     def find(self, key_prefix: str) -> list[Run]:
         """Finished runs whose key starts with ``key_prefix``."""
         return [r for r in self.runs() if r.key.startswith(key_prefix)]
@@ -322,17 +335,32 @@ class RunWriter:
         self._started = 0.0
 
     def __enter__(self) -> RunWriter:
+        try:
+            return self._enter()
+        except OSError as exc:  # an unwritable stage folder, a full disk: one line, not a traceback
+            self.__exit__(None, None, None)
+            raise ArtifactError(f"cannot write {self.stage} run {self.key[:12]} under {self.store.root / self.stage}: "
+                                f"{exc.strerror or exc} ({exc.filename or self.work})") from None
+
+    def _enter(self) -> RunWriter:
         lock_path = self.store.lock_path(self.stage, self.key)
         lock_path.parent.mkdir(parents=True, exist_ok=True)
-        self._lock = open(lock_path, "a")
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+        while True:
+            self._lock = open(lock_path, "a")
+            try:
+                fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                self._lock.close()
+                self._lock = None
+                raise ArtifactError(
+                    f"another process is already running {self.stage} {self.key[:12]}; wait for it "
+                    "or stop it"
+                ) from None
+            # the lock file is removed when a run ends: holding a lock on a file no longer at the path
+            # (removed between our open and our flock) holds nothing, so take the new one
+            if lock_path.exists() and os.stat(lock_path).st_ino == os.fstat(self._lock.fileno()).st_ino:
+                break
             self._lock.close()
-            raise ArtifactError(
-                f"another process is already running {self.stage} {self.key[:12]}; wait for it "
-                "or stop it"
-            ) from None
         if self.work.exists() and not self.resumable:
             shutil.rmtree(self.work)
         self.resumed = self.work.exists()
@@ -375,14 +403,26 @@ class RunWriter:
         manifest["seal"] = manifest_seal(manifest)
         save_json(self.work / MANIFEST, manifest)
         final = self.store.run_dir(self.stage, self.key)
-        if final.exists():  # a corrupted run being replaced
-            shutil.rmtree(final)
-        os.replace(self.work, final)
+        old = final.with_name(f"{WORK_PREFIX}old-{final.name}")
+        try:
+            if final.exists():  # a corrupted (or --force'd) run being replaced: moved aside whole first
+                os.replace(final, old)
+            os.replace(self.work, final)
+        except OSError as exc:
+            raise ArtifactError(f"cannot replace {final}: {exc.strerror or exc}; the run there is left as it was"
+                                ) from None
+        shutil.rmtree(old, ignore_errors=True)  # what cannot be removed is left for `synth clean`
         return Run(stage=self.stage, key=self.key, path=final, manifest=load_json(final / MANIFEST))
 
     def __exit__(self, *exc) -> None:
+        # a failed run leaves its checkpoint (resumable stages) and nothing else: no empty work folder
+        # (a config the stage rejected before writing anything), no lock file
+        if exc[0] is not None and self.work.exists() and (
+                not self.resumable or not any(p.is_file() for p in self.work.rglob("*"))):
+            shutil.rmtree(self.work, ignore_errors=True)
         if self._lock is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.store.lock_path(self.stage, self.key))  # while still held: see _enter
             fcntl.flock(self._lock, fcntl.LOCK_UN)
             self._lock.close()
-        if exc[0] is not None and not self.resumable and self.work.exists():
-            shutil.rmtree(self.work, ignore_errors=True)
+            self._lock = None

@@ -109,7 +109,9 @@ def route(ctx: StageContext) -> dict:
     ckpt = ctx.out / ".ckpt" / "state.pt"
     if ckpt.is_file():
         state = load_state_dict(ckpt)
-        trainer.load_state_dict(state["trainer"])
+        if not trainer.load_state_dict(state["trainer"]):
+            ctx.inexact_resume("its envs cannot be checkpointed (not MiniGrid): the episodes in flight were "
+                               "lost and new ones started")
         extra = state["extra"]
         counter.rows = dict(extra["rows"])
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)

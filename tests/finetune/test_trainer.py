@@ -261,3 +261,35 @@ def test_env_workers_auto_takes_the_stepper_only_where_a_second_core_is_usable(m
     assert FinetuneConfig(env_workers=0).workers() == 0 and FinetuneConfig(env_workers=1).workers() == 1
     with pytest.raises(ConfigError, match="env_workers: expected 0, 1 or auto, got 2"):
         FinetuneConfig(env_workers=2)
+
+
+def test_a_checkpoint_rebuilds_the_episodes_and_calls_in_flight():
+    """state_dict between updates, loaded into a fresh trainer: the next rollout is the same, step for
+    step (envs replayed, executor sessions with their open calls, RNG states)."""
+    a = trainer(k=3, horizon=4, n_steps=25)
+    for _ in range(2):  # 25-step rollouts: episodes (t_max 30) and calls (H 4) are open at the boundary
+        a.update(a.collect())
+        a.state.update += 1
+    state = a.state_dict()
+    assert state["episodes"] is not None and any(s["stack"][1:] for s in state["episodes"]["sessions"])
+    b = trainer(k=3, horizon=4, n_steps=25)
+    assert b.load_state_dict(state) is True
+    buf_a, buf_b = a.collect(), b.collect()
+    for name in ("obs", "actions", "logp", "values", "rewards", "dones", "units"):
+        np.testing.assert_array_equal(buf_a[name], buf_b[name])
+    calls = lambda buf: [(c.env, c.choice, c.dt, c.reward, c.ended) for c in buf["calls"]]  # noqa: E731
+    assert calls(buf_a) == calls(buf_b) and buf_a["episodes"] == buf_b["episodes"]
+
+
+def test_envs_that_cannot_be_replayed_resume_with_new_episodes(monkeypatch):
+    """Where no checkpoint can hold the envs (Chromium, ViZDoom), a resume starts new episodes, as it says."""
+    import synth.finetune.stepper as stepper
+
+    monkeypatch.setattr(stepper, "replayable", lambda env: False)
+    a = trainer(n_steps=10)
+    a.update(a.collect())
+    state = a.state_dict()
+    assert state["episodes"] is None
+    b = trainer(n_steps=10)
+    assert b.load_state_dict(state) is False
+    assert all(len(s.stack) == 1 and s.t == 0 for s in b.sessions)  # fresh episodes at the root
