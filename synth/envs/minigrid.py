@@ -42,6 +42,7 @@ import numpy as np
 from gymnasium import spaces
 from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
 
+from synth.envs.minigrid_view import use_numpy_view
 from synth.errors import ConfigError, did_you_mean
 
 
@@ -85,11 +86,17 @@ class EgocentricImage(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
     Unlike minigrid's ``ImgObsWrapper`` (bounds 0..255) the space is not an SB3 "image
     space", so SB3 feeds the codes to the network unchanged, in the ``(7, 7, 3)`` layout.
+
+    With ``numpy_view`` (the default) the MiniGrid env builds its view with
+    :class:`synth.envs.minigrid_view.NumpyView`: the same bytes as MiniGrid's ``gen_obs``, an env step
+    about three times faster (``bench/bench_minigrid_view.py``); False keeps MiniGrid's own.
     """
 
-    def __init__(self, env: gym.Env):
-        gym.utils.RecordConstructorArgs.__init__(self)
+    def __init__(self, env: gym.Env, numpy_view: bool = True):
+        gym.utils.RecordConstructorArgs.__init__(self, numpy_view=numpy_view)
         gym.ObservationWrapper.__init__(self, env)
+        if numpy_view:
+            use_numpy_view(env)
         shape = env.observation_space["image"].shape
         high = np.broadcast_to(np.array(CHANNEL_MAX, dtype=np.uint8), shape).copy()
         self.observation_space = spaces.Box(low=0, high=high, shape=shape, dtype=np.uint8)
