@@ -69,8 +69,10 @@ def finetune(ctx: StageContext) -> dict:
             ctx.inexact_resume("its envs cannot be checkpointed (not MiniGrid): the episodes in flight were "
                                "lost and new ones started")
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
-    _train(ctx, trainer, ckpt)
-    trainer.close()
+    try:
+        _train(ctx, trainer, ckpt)
+    finally:  # interrupted too: the env stepper child is stopped, not left to its owner's exit
+        trainer.close()
     meta = {**meta, "horizon": horizon, "finetuned_steps": trainer.state.steps, "k_min": trainer.k_min}
     save_student(ctx.out, router, specialists, meta)
     if trainer.return_heads is not None:
@@ -82,7 +84,7 @@ def finetune(ctx: StageContext) -> dict:
     forced, chosen = trainer.state.forced_returns, trainer.state.chosen_returns
     return {"steps": trainer.state.steps, "updates": trainer.state.update, "horizon": horizon, "k_min": trainer.k_min,
             "success_rate_last": last.get("train_success", 0.0), "return_last": last.get("train_return", 0.0),
-            "forced_returns": forced, "chosen_returns": chosen, "env_workers": cfg.workers(),
+            "forced_returns": forced, "chosen_returns": chosen, "env_workers": trainer.env_workers,
             "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
 
 

@@ -10,8 +10,9 @@ steps the groups in the order they were sent, so both give the same arrays, seed
 For a checkpoint both give each env's episode in progress as its seed and actions
 (:meth:`Stepper.episode_states`, MiniGrid envs: :class:`~synth.teacher.vec_env.EpisodeReplay`) and
 rebuild it on resume (:meth:`Stepper.restore_episodes`), the forked one in its child, which holds
-the envs. The child is started and stopped with :mod:`synth.pipeline.children`'s helpers: it closes
-the run locks and the parent's pipe end it inherited, so a SIGKILLed trainer leaves no child behind.
+the envs. The child is started and stopped with :mod:`synth.pipeline.children`'s helpers: it dies
+with the trainer (even mid-step) and closes the run locks and the parent's pipe end it inherited, so
+a SIGKILLed trainer leaves no child behind.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from synth.pipeline.children import become_child, stop_child
+from synth.pipeline.children import start_child, stop_child
 from synth.teacher.vec_env import EpisodeReplay, replayable
 
 
@@ -106,8 +107,8 @@ def _recorded(env):
 
 
 def _child(stepper: ForkedStepper, conn) -> None:
-    """The child's loop: the in-process :class:`Stepper`'s methods on the inherited envs."""
-    become_child()
+    """The child's loop (started by :func:`~synth.pipeline.children.start_child`, so it dies with the
+    trainer): the in-process :class:`Stepper`'s methods on the inherited envs."""
     stepper._conn.close()  # the parent's end, inherited: held here, a dead parent would never read as EOF
     try:
         while True:
@@ -146,9 +147,7 @@ class ForkedStepper(Stepper):
         super().__init__(env_fn, n_envs, episode_seed)
         ctx = mp.get_context("fork")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_child, args=(self, child), name="synth-env-stepper",
-                                 daemon=not mp.current_process().daemon)
-        self._proc.start()
+        self._proc = start_child(ctx, _child, (self, child), "synth-env-stepper")
         child.close()
         self._sent = 0
 

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from synth.errors import SynthError
+from synth.pipeline.cores import SHARE_ENV, scheduler_share
+from synth.pipeline.children import process_tree, wait_gone
 
 log = logging.getLogger("synth")
 
@@ -51,8 +53,10 @@ _in_stage = False
 _stopping = False
 
 
-def _worker_init(modules: tuple[str, ...]) -> None:
-    """A worker unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned).
+def _worker_init(modules: tuple[str, ...], cpu_share: int | None = None) -> None:
+    """A worker unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned), and
+    knows its share of the cores (``cpu_share``, in :data:`synth.pipeline.cores.SHARE_ENV`: what its
+    stages' ``env_workers: auto`` may use).
 
     Ctrl-C reaches the worker through the scheduler (which sends SIGTERM to each worker), not
     straight from the terminal; an idle worker just exits, and a busy one exits before it would start
@@ -66,6 +70,8 @@ def _worker_init(modules: tuple[str, ...]) -> None:
             raise KeyboardInterrupt
         os._exit(128 + signum)
 
+    if cpu_share is not None:
+        os.environ[SHARE_ENV] = str(cpu_share)
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.basicConfig(level=logging.WARNING, format="synth: %(message)s", stream=sys.stderr)
@@ -103,7 +109,7 @@ class LocalExecutor:
     def __init__(self, jobs: int, modules: tuple[str, ...]):
         ctx = multiprocessing.get_context("spawn")
         self.pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                           initargs=(modules,))
+                                           initargs=(modules, scheduler_share(jobs)))
 
     def submit(self, job: NodeJob, num_cpus: int):
         return self.pool.submit(run_node, job)
@@ -116,11 +122,43 @@ class LocalExecutor:
         return handle.result()
 
     def shutdown(self, cancel: bool) -> None:
-        if cancel:
-            for proc in list(getattr(self.pool, "_processes", {}).values()):
-                if proc.is_alive():
-                    os.kill(proc.pid, signal.SIGTERM)
-        self.pool.shutdown(wait=True, cancel_futures=cancel)
+        """Wait for the workers to finish (``cancel`` False), or stop them: SIGTERM (each stage unwinds
+        and keeps its checkpoint), :data:`STOP_GRACE_S` to do so, then SIGKILL to whatever is left of
+        each worker and of what it started. Never an unbounded wait: a worker stuck in a stage, or a
+        child of one holding the pool's pipes open, would otherwise hang the pool's own shutdown."""
+        if not cancel:
+            self.pool.shutdown(wait=True)
+            return
+        procs = [p for p in list(getattr(self.pool, "_processes", {}).values()) if p.is_alive()]
+        trees = {}
+        for proc in procs:
+            trees.update(process_tree(proc.pid))
+            try:
+                os.kill(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        end = time.monotonic() + STOP_GRACE_S
+        for proc in procs:
+            proc.join(timeout=max(0.0, end - time.monotonic()))
+        for proc in procs:
+            if proc.is_alive():
+                trees.update(process_tree(proc.pid))  # with the children started since the first look
+                proc.kill()
+        # A worker's children die with it (synth.pipeline.children); its watchdogs sweep up their
+        # instance first. Anything still running after that is killed.
+        for pid in wait_gone(trees, STOP_GRACE_S):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        manager = getattr(self.pool, "_executor_manager_thread", None)
+        if manager is not None:
+            manager.join(timeout=STOP_GRACE_S)
+
+
+#: Seconds a SIGTERMed worker has to unwind its stage before it and its children are SIGKILLed.
+STOP_GRACE_S = 5.0
 
 
 @dataclass

@@ -115,9 +115,11 @@ def route(ctx: StageContext) -> dict:
         extra = state["extra"]
         counter.rows = dict(extra["rows"])
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
-    _train(ctx, trainer, policy, counter, extra, ckpt)
-    trainer.close()
-    counter.close()
+    try:
+        _train(ctx, trainer, policy, counter, extra, ckpt)
+    finally:  # interrupted too: the env stepper child is stopped, not left to its owner's exit
+        trainer.close()
+        counter.close()
     save_student(ctx.out, router, units, {**meta, "trained_steps": trainer.state.steps, "k_min": trainer.k_min})
     if trainer.return_heads is not None:  # learned returns: route_evaluate runs the heads through the executor
         save_state_dict(ctx.out / RETURN_HEADS_FILE, trainer.return_heads.state_dict())

@@ -25,7 +25,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from synth.pipeline.children import become_child, stop_child
+from synth.pipeline.children import start_child, stop_child
 
 
 class EpisodeReplay(gym.Wrapper):
@@ -132,13 +132,14 @@ def reset_one(venv: DummyVecEnv, i: int, seed, options) -> None:
 
 
 def _serve(venv: ForkedVecEnv, conn) -> None:
-    """The worker's loop: steps, resets and routed calls on sub-envs ``split:`` of its copy of ``venv``."""
-    become_child()
+    """The worker's loop (started by :func:`~synth.pipeline.children.start_child`, so it dies with the
+    training process): steps, resets and routed calls on sub-envs ``split:`` of its copy of ``venv``."""
     venv._conn.close()  # the parent's end, inherited: held here, a dead parent would never read as EOF
     mine = range(venv.split, venv.num_envs)
+    wait = _Waiter()
     try:
         while True:
-            _await(conn)
+            wait(conn)
             msg = conn.recv()
             if msg is None:
                 break
@@ -173,15 +174,47 @@ _DIED = "the teacher's env worker process died (see its output above)"
 #: Seconds a process polls its pipe before it blocks on it: a blocked process takes ~0.1-0.3 ms to be
 #: woken on this kind of VM, a third of a vector step, so both sides poll while steps come quickly.
 SPIN_S = 0.002
+#: Waits between two looks at whether polling has its core to itself (:class:`_Waiter`).
+PROBE_WAITS = 256
+#: Least CPU share of the polling time that counts as a core to itself: below it, another process
+#: was waiting for the core the poll held, and the poll is switched off.
+OWN_CORE = 0.9
 
 
-def _await(conn) -> None:
-    """Return once ``conn`` has a message (or is closed): polled for :data:`SPIN_S`, then blocking."""
-    deadline = time.perf_counter() + SPIN_S
-    while not conn.poll(0):
-        if time.perf_counter() > deadline:
-            conn.poll(None)
-            return
+class _Waiter:
+    """Waits for a pipe: a bounded poll (:data:`SPIN_S`), then a blocking wait, with the poll switched
+    off while it would burn a core another process needs.
+
+    Polling pays only on a core with nothing else to run: there it saves the wake-up of a blocked
+    process. Where another process wants the core, the poll takes its time and the poller is
+    descheduled anyway. So the waiter counts the CPU time its polls got against their wall time:
+    over :data:`PROBE_WAITS` waits below :data:`OWN_CORE` and it blocks at once for the next
+    ``8 * PROBE_WAITS`` waits, then polls again for :data:`PROBE_WAITS` to see if the core is free.
+    """
+
+    def __init__(self):
+        self.spin_s = SPIN_S
+        self.waits = 0
+        self.wall = self.cpu = 0.0
+
+    def __call__(self, conn) -> None:
+        """Return once ``conn`` has a message (or is closed)."""
+        if self.spin_s and not conn.poll(0):
+            t0, c0 = time.perf_counter(), time.thread_time()
+            deadline = t0 + self.spin_s
+            while not conn.poll(0):
+                if time.perf_counter() > deadline:
+                    break
+            self.wall += time.perf_counter() - t0
+            self.cpu += time.thread_time() - c0
+        conn.poll(None)
+        self.waits += 1
+        if self.spin_s and self.waits >= PROBE_WAITS:
+            if self.wall > 1e-3 and self.cpu < OWN_CORE * self.wall:
+                self.spin_s = 0.0  # another process needed the core
+            self.waits, self.wall, self.cpu = 0, 0.0, 0.0
+        elif not self.spin_s and self.waits >= 8 * PROBE_WAITS:
+            self.spin_s, self.waits = SPIN_S, 0  # look again
 
 
 def _obs_of(venv: DummyVecEnv, i: int):
@@ -210,9 +243,8 @@ class ForkedVecEnv(DummyVecEnv):
         self.split = self.num_envs // 2
         ctx = mp.get_context("fork")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(self, child), name="synth-teacher-envs",
-                                 daemon=not mp.current_process().daemon)
-        self._proc.start()
+        self._waiter = _Waiter()
+        self._proc = start_child(ctx, _serve, (self, child), "synth-teacher-envs")
         child.close()
         self._closed = False
 
@@ -229,7 +261,7 @@ class ForkedVecEnv(DummyVecEnv):
 
     def _answer(self) -> Any:
         try:
-            _await(self._conn)
+            self._waiter(self._conn)
             status, value = self._conn.recv()
         except (EOFError, ConnectionResetError):
             raise RuntimeError(_DIED) from None
