@@ -224,14 +224,19 @@ def _torch_builds() -> dict[str, str]:
 
 def machine_info() -> dict[str, Any]:
     """The CPU model, its vector ISA flags and the numeric libraries' builds, for the manifest."""
-    model = ""
+    fields = {}
     try:
         with open("/proc/cpuinfo") as handle:
-            model = next((line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")), "")
+            for line in handle:
+                name, _, value = line.partition(":")
+                fields.setdefault(name.strip(), value.strip())
     except OSError:
         pass
     isa = sorted(f for f in cpu_flags() if f.startswith(("avx", "sse", "fma", "amx")))
-    return {"cpu_model": model, "isa": isa, "builds": {**_torch_builds(), **{
+    # the vendor matters on its own: MKL's reproducible (CNR) AVX2 branch is Intel's; on other vendors
+    # MKL falls back to its AUTO branch, so a GEMM may round otherwise there (see README, Numerics)
+    return {"cpu_model": fields.get("model name", ""), "cpu_vendor": fields.get("vendor_id", ""), "isa": isa,
+            "builds": {**_torch_builds(), **{
         k: v for k, v in _openblas_info().items() if k == "openblas_version"}}}
 
 

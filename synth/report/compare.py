@@ -83,6 +83,8 @@ class Comparison:
     keys_total: int
     keys_differing: int
     reference: str
+    machines: tuple[list[str], list[str]] = ([], [])
+    """The CPUs (``vendor: model``) the runs of this report and of the reference were made on."""
 
     @property
     def reproduced(self) -> bool:
@@ -100,7 +102,16 @@ class Comparison:
                           for key, mine, theirs in self.differing[:SHOWN])
         more = f"; and {len(self.differing) - SHOWN} more" if len(self.differing) > SHOWN else ""
         return (f"differs: {len(self.differing)} of {self.total} numbers differ from the committed reference "
-                f"({self.reference}): {shown}{more}; {keys}")
+                f"({self.reference}): {shown}{more}; {keys}{self._vendors()}")
+
+    def _vendors(self) -> str:
+        """Where the two reports' runs were made on CPUs of other vendors: the known cause, named."""
+        mine, theirs = ({m.split(":", 1)[0] for m in side} for side in self.machines)
+        if not mine or not theirs or mine == theirs:
+            return ""
+        return (f"; the reference ran on {', '.join(self.machines[1])} and this report on {', '.join(self.machines[0])}: "
+                "MKL's reproducible AVX2 branch (MKL_CBWR) is Intel's, other vendors' CPUs take MKL's own dispatch, "
+                "so matrix products may round otherwise there (README, Numerics)")
 
 
 def read_numbers(folder: str | Path) -> dict:
@@ -133,4 +144,15 @@ def compare(mine: dict, theirs: dict, reference: str) -> Comparison:
     my_keys, ref_keys = mine.get("keys", {}), theirs.get("keys", {})
     nodes = set(my_keys) | set(ref_keys)
     return Comparison(total=len(names), differing=differing, keys_total=len(nodes),
-                      keys_differing=sum(my_keys.get(n) != ref_keys.get(n) for n in nodes), reference=reference)
+                      keys_differing=sum(my_keys.get(n) != ref_keys.get(n) for n in nodes), reference=reference,
+                      machines=(mine.get("machines", []), theirs.get("machines", [])))
+
+
+def machines(runs) -> list[str]:
+    """The CPUs the runs were made on, ``vendor: model``, from their manifests' numerics records."""
+    found = set()
+    for run in runs:
+        record = run.manifest.get("numerics") or {}
+        if record.get("cpu_vendor") or record.get("cpu_model"):
+            found.add(f"{record.get('cpu_vendor', '?')}: {record.get('cpu_model', '?')}")
+    return sorted(found)

@@ -32,7 +32,7 @@ from synth.pipeline.runner import Pipeline, cached_run
 from synth.pipeline.store import PROVENANCE_SUFFIX, TENSORBOARD_DIR
 from synth.report.context import ReportContext, short_key
 from synth.report.html import write_html
-from synth.report.compare import NUMBERS_FILE, table_numbers
+from synth.report.compare import NUMBERS_FILE, machines, table_numbers
 from synth.report.summary import resumes, summary_section
 
 #: Folder under the runs root that reports go to by default.
@@ -87,7 +87,8 @@ def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path | Non
     (ctx.dest / "REPORT.md").write_text("\n".join(md))
     save_json(ctx.dest / NUMBERS_FILE, {"report": ctx.dest.name, "pipelines": ctx.data["pipelines"],
                                          "numbers": table_numbers(md),
-                                         "keys": {n: r.key for n, r in ctx.runs.items()}})
+                                         "keys": {n: r.key for n, r in ctx.runs.items()},
+                                         "machines": machines(ctx.runs.values())})
     write_html(ctx, md)
     save_json(ctx.dest / "report.json", ctx.data)
     return ctx.dest / "REPORT.md"
