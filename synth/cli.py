@@ -295,10 +295,17 @@ def cmd_demo(args) -> int:
 
 def cmd_report(args) -> int:
     from synth.pipeline.runner import load_pipeline
+    from synth.pipeline.store import MANIFEST
     from synth.report.compare import compare, read_numbers
     from synth.report.core import build_report
 
     pipes = [load_pipeline(name, args.overrides, args.root) for name in args.pipeline]
+    # a report of nothing but "Not run yet" rows is no report (one pipeline of several may have none)
+    if not any((p.store.run_dir(p.nodes[n].spec.name, p.key(n)) / MANIFEST).is_file() for p in pipes for n in p.nodes):
+        names = ", ".join(p.name for p in pipes)
+        raise SynthError(f"nothing of pipeline{'s' * (len(pipes) > 1)} {names} has run yet under "
+                         f"{pipes[0].store.root}: run `synth run all -p {pipes[0].name}` first (or name the runs "
+                         "root with --root)")
     reference = read_numbers(args.compare) if args.compare else None  # read first: --out may overwrite it
     path = build_report(pipes, args.out, name=args.name, teacher_level=args.teacher_level)
     print(f"report: {path} (and {path.with_name('REPORT.html').name} beside it)")

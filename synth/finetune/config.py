@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Literal
 
 from synth.errors import ConfigError
 from synth.pipeline.config import check_positive
+from synth.pipeline.cores import env_worker_pays
 
 
 @dataclass(frozen=True)
@@ -62,13 +62,12 @@ class FinetuneConfig:
     eval_episodes: int = 20
     """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
     env_workers: int | Literal["auto"] = "auto"
-    """0: every env stepped in this process; 1: a forked process steps the envs, in two groups that
-    alternate with the nets' forwards on the other core; ``auto`` (default): 1 where this process may
-    run on two or more cores (``os.sched_getaffinity``), else 0. The stepper is faster where a second
-    core is free (idle 2-core machine: 0.43 vs 0.40 of raw, bench/bench_finetune.py) and slower where
-    it is not (0.17 vs 0.28 of raw at load 30): set 0 when other jobs fill the cores (``-j N`` on N
-    cores). The two groups change the forwards' batches, so 0 and 1 differ by float rounding; on one
-    machine ``auto`` always resolves the same way."""
+    """0: every env stepped in this process, forwarded as one batch; 1: a forked process steps the envs,
+    in two groups that alternate with the nets' forwards on the other core; ``auto`` (default): the two
+    groups, stepped by a forked process where the stage has a second core free when it starts (its
+    ``-j`` share and affinity mask hold two or more cores and other processes leave them free:
+    :func:`synth.pipeline.cores.env_worker_pays`), else in this process. ``auto`` and 1 give the same
+    bytes whichever way ``auto`` resolves; 0 forwards other batches, so differs by float rounding."""
     torch_threads: int = 1
     """torch threads (tiny nets are fastest single-threaded)."""
     seed: int = 0
@@ -92,10 +91,16 @@ class FinetuneConfig:
             raise ConfigError(f"gamma and gae_lambda: expected values in (0, 1], got {self.gamma}, {self.gae_lambda}")
 
     def workers(self) -> int:
-        """``env_workers`` resolved: 0 or 1 (``auto``: 1 where this process may use two or more cores)."""
+        """``env_workers`` resolved to a process count: 0 or 1 (``auto``: 1 where a second core is free,
+        :func:`~synth.pipeline.cores.env_worker_pays`). The trainer resolves it once, when it starts."""
         if self.env_workers == "auto":
-            return 1 if len(os.sched_getaffinity(0)) >= 2 else 0
+            return int(env_worker_pays())
         return int(self.env_workers)
+
+    @property
+    def env_groups(self) -> int:
+        """Groups of envs forwarded in turn during collection: 1 for ``env_workers`` 0, else 2."""
+        return 1 if self.env_workers == 0 else 2
 
     @property
     def updates(self) -> int:

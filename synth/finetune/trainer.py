@@ -169,13 +169,16 @@ class GraphPPO:
                 params[k] += list(head.parameters())
         self.optimizers = [torch.optim.Adam(ps, lr=config.learning_rate, eps=1e-5, fused=True) for ps in params]
         self._params = params
-        self.stepper = make_stepper(env_fn, config.n_envs, config.seed * 1_000_003, config.workers())
+        #: env stepper processes (0 or 1), ``env_workers`` resolved once, here (``auto``: from the free cores)
+        self.env_workers = config.workers()
+        self.stepper = make_stepper(env_fn, config.n_envs, config.seed * 1_000_003, self.env_workers)
         self.envs = self.stepper.envs
-        # with a stepper process two groups of envs alternate: one is stepped while the other is
-        # forwarded (at the cost of more, smaller forwards); in-process, one group. The per-step draws
-        # make the groups change nothing sampled, up to float rounding of the smaller batches
+        # two groups of envs alternate (unless env_workers is 0): with a stepper process one is stepped
+        # while the other is forwarded (at the cost of more, smaller forwards). The groups do not depend
+        # on where the envs are stepped, so ``auto`` gives the same bytes at any load; the per-step
+        # draws make them change nothing sampled, up to float rounding of the smaller batches
         half = config.n_envs // 2
-        self._groups = [(0, half), (half, config.n_envs)] if half and config.workers() else [(0, config.n_envs)]
+        self._groups = [(0, half), (half, config.n_envs)] if half and config.env_groups == 2 else [(0, config.n_envs)]
         specs = {f"s{i}": _BatchedUnit(i, self) for i in range(self.k)}
         self.graph: PolicyGraph = two_level_graph(_BatchedRouter(self), specs, horizon=horizon)
         if self.learned_returns:

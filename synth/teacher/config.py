@@ -8,13 +8,14 @@ phase's env is usually the target env. Derived values (the total budget, ...) ar
 
 from __future__ import annotations
 
-import os
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
 from synth.errors import ConfigError
 from synth.envs.minigrid import resolve_env_id
 from synth.pipeline.config import UNKEYED, check_positive
+from synth.pipeline.cores import env_worker_pays, share_of_cores
 
 Architecture = Literal["cnn", "mlp"]
 ActionMode = Literal["sampled", "greedy"]
@@ -66,8 +67,9 @@ class TeacherConfig:
     env_workers: int | Literal["auto"] = field(default="auto", metadata=UNKEYED)
     """``dummy`` only. 0: every env stepped in this process; 1: a forked process steps the upper half of
     the envs while this one steps the lower half, on the second core (the same episodes, samples and
-    parameters either way, so not part of the cache key); ``auto`` (default): 1 where this process may
-    use two or more cores. Set 0 on a machine busy with other jobs."""
+    parameters either way, so not part of the cache key); ``auto`` (default): 1 where the stage has a
+    second core free when it starts (its ``-j`` share and affinity mask hold two or more cores and other
+    processes leave them free: :func:`synth.pipeline.cores.env_worker_pays`), else 0."""
     learning_rate: float = 3e-4
     """Adam learning rate (constant)."""
     n_steps: int = 2048
@@ -127,12 +129,20 @@ class TeacherConfig:
             raise ConfigError(f"env_workers: 1 splits a `dummy` vec_env of at least 2 envs, got vec_env "
                               f"{self.vec_env!r} with {self.n_envs} envs (set env_workers 0 or auto)")
 
-    def workers(self) -> int:
+    def workers(self, load: bool = True) -> int:
         """``env_workers`` resolved: 0 or 1 (``auto``: 1 for a ``dummy`` vec_env of two or more envs where
-        this process may use two or more cores)."""
+        a second core is free, :func:`~synth.pipeline.cores.env_worker_pays`; ``load`` False: where the
+        stage's share of the cores holds two, whatever their load). A stage resolves it once, at its
+        start (:meth:`resolved`)."""
         if self.env_workers == "auto":
-            return int(self.vec_env == "dummy" and self.n_envs >= 2 and len(os.sched_getaffinity(0)) >= 2)
+            if self.vec_env != "dummy" or self.n_envs < 2:
+                return 0
+            return int(env_worker_pays() if load else share_of_cores() >= 2)
         return int(self.env_workers)
+
+    def resolved(self) -> TeacherConfig:
+        """This config with ``env_workers`` resolved (:meth:`workers`), as a run uses it throughout."""
+        return dataclasses.replace(self, env_workers=self.workers())
 
     @property
     def total_timesteps(self) -> int:

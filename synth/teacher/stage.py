@@ -53,14 +53,14 @@ def _cpus(cfg: TeacherConfig) -> int:
     forked env worker)."""
     if cfg.load is not None:
         return cfg.torch_threads
-    return cfg.n_envs if cfg.vec_env == "subproc" else cfg.torch_threads + cfg.workers()
+    return cfg.n_envs if cfg.vec_env == "subproc" else cfg.torch_threads + cfg.workers(load=False)
 
 
 @stage("teacher", config=TeacherConfig, inputs=(), version="1", headline="success_sampled", resumable=True,
        files=_loaded_files, code=_loaded_code, num_cpus=_cpus)
 def run(ctx: StageContext) -> dict:
     """Train a PPO teacher on MiniGrid (or load an SB3 .zip), freeze the best checkpoint, evaluate it."""
-    cfg: TeacherConfig = ctx.config
+    cfg: TeacherConfig = ctx.config.resolved()  # env_workers: auto looks at the cores once, now
     with torch_threads(cfg.torch_threads):
         return _teacher(ctx, cfg)
 

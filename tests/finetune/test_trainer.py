@@ -160,11 +160,15 @@ def test_a_forced_return_keeps_the_state_it_returned_in():
     assert checked >= 6
 
 
-def test_the_stepper_process_changes_nothing_sampled():
+def test_the_stepper_process_changes_nothing_sampled(monkeypatch):
+    from synth.finetune import config as finetune_config
+    from synth.finetune.stepper import ForkedStepper
+
     runs = []
-    for workers in (0, 1):
-        tr = trainer(k=3, horizon=4, n_envs=4, n_steps=15, env_workers=workers)
-        tr._groups = [(0, 2), (2, 4)]  # in-process with the stepper's groups: the same batches, so bit for bit
+    for free in (False, True):  # env_workers auto resolved both ways: the same groups, so bit for bit
+        monkeypatch.setattr(finetune_config, "env_worker_pays", lambda free=free: free)
+        tr = trainer(k=3, horizon=4, n_envs=4, n_steps=15, env_workers="auto")
+        assert isinstance(tr.stepper, ForkedStepper) == free and tr._groups == [(0, 2), (2, 4)]
         out = []
         for _ in range(2):
             buf = tr.collect()
@@ -245,17 +249,26 @@ def test_return_log_probs_join_the_action_only_between_the_bounds():
     assert 0 < stats["returns/forced_pct"] < 100 and np.isfinite(stats["unit0/return_prob"])
 
 
-def test_env_workers_auto_takes_the_stepper_only_where_a_second_core_is_usable(monkeypatch):
+def test_env_workers_auto_takes_the_stepper_only_where_a_second_core_is_free(monkeypatch):
     import os
 
     from synth.errors import ConfigError
     from synth.finetune.stepper import ForkedStepper, Stepper
+    from synth.pipeline import cores
 
-    for cores, expected, stepper in ((1, 0, Stepper), (2, 1, ForkedStepper), (16, 1, ForkedStepper)):
-        monkeypatch.setattr(os, "sched_getaffinity", lambda pid, n=cores: set(range(n)))
+    for n, busy, share, expected, stepper in ((1, 0.0, None, 0, Stepper), (2, 0.0, None, 1, ForkedStepper),
+                                              (2, 1.0, None, 0, Stepper), (16, 3.0, None, 1, ForkedStepper),
+                                              (16, 0.0, "1", 0, Stepper)):
+        monkeypatch.setattr(os, "sched_getaffinity", lambda pid, n=n: set(range(n)))
+        monkeypatch.setattr(cores, "busy_cores", lambda busy=busy: busy)
+        if share is None:
+            monkeypatch.delenv(cores.SHARE_ENV, raising=False)
+        else:
+            monkeypatch.setenv(cores.SHARE_ENV, share)
         assert FinetuneConfig().workers() == expected
         tr = trainer(k=2, n_envs=4, n_steps=5, env_workers="auto")
-        assert type(tr.stepper) is stepper and len(tr._groups) == 1 + expected
+        assert type(tr.stepper) is stepper and tr.env_workers == expected
+        assert len(tr._groups) == 2  # whichever way auto resolves
         tr.collect()
         tr.close()
     assert FinetuneConfig(env_workers=0).workers() == 0 and FinetuneConfig(env_workers=1).workers() == 1

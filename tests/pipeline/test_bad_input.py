@@ -90,3 +90,16 @@ def test_a_folder_without_a_manifest_is_shown_and_cleaned(toy_pipeline, tmp_path
     assert row.state == "corrupted" and "has no manifest" in row.detail
     assert pipe.store.strays("toy_count") == [stray]
     assert run_pipeline(pipe, ["toy_count"], quiet=True)["toy_count"].verify() == []  # the next run replaces it
+
+
+def test_a_report_of_a_pipeline_nothing_of_which_has_run_is_one_line(toy_pipeline, tmp_path, cli_env):
+    root = tmp_path / "runs"
+    out = _cli("report", "-p", str(toy_pipeline), "--root", str(root), "--out", str(tmp_path / "out"), env=cli_env)
+    _one_line(out, f"synth: error: nothing of pipeline toy has run yet under {root}: run `synth run all -p toy` "
+                   "first (or name the runs root with --root)")
+    assert out.returncode == 2 and not (tmp_path / "out").exists()
+    # one row run: the report is built, the other row "Not run yet"
+    assert _cli("run", "toy_count", "-p", str(toy_pipeline), "--root", str(root), env=cli_env).returncode == 0
+    out = _cli("report", "-p", str(toy_pipeline), "--root", str(root), "--out", str(tmp_path / "out"), env=cli_env)
+    assert out.returncode == 0, out.stderr
+    assert "**Not run yet**" in (tmp_path / "out" / "toy" / "REPORT.md").read_text()

@@ -113,4 +113,5 @@ def test_config_validation_names_the_key():
     with pytest.raises(ConfigError, match="env_workers: 1 splits a `dummy` vec_env"):
         TeacherConfig(env_workers=1, vec_env="subproc")
     assert TeacherConfig(vec_env="subproc").workers() == 0 and TeacherConfig(env_workers=0).workers() == 0
-    assert TeacherConfig().workers() == int(len(os.sched_getaffinity(0)) >= 2)
+    # auto: from the free cores (tests/pipeline/test_cores.py); without the load, from the share alone
+    assert TeacherConfig().workers(load=False) == int(len(os.sched_getaffinity(0)) >= 2)

@@ -181,3 +181,42 @@ def test_worker_exits_when_its_parent_is_killed():
             os.killpg(proc.pid, signal.SIGKILL)  # nothing left running if the test fails
         except ProcessLookupError:
             pass
+
+
+def test_the_waiter_stops_polling_where_another_process_needs_the_core(monkeypatch):
+    """Polls that got less CPU than wall time (another process ran on the core) switch polling off;
+    after its blocking spell the waiter polls again to look. Real pipes, messages sent beside."""
+    import threading
+    import time
+
+    from multiprocessing import Pipe
+
+    from synth.teacher import vec_env
+
+    def waits(waiter, n, delay):
+        ours, theirs = Pipe()
+
+        def send():
+            for i in range(n):
+                time.sleep(delay)
+                theirs.send(i)
+
+        sender = threading.Thread(target=send)
+        sender.start()
+        for i in range(n):
+            waiter(ours)
+            assert ours.recv() == i
+        sender.join()
+
+    shared = vec_env._Waiter()
+    monkeypatch.setattr(vec_env.time, "thread_time", lambda: time.perf_counter() * 0.5)  # half the core
+    waits(shared, vec_env.PROBE_WAITS, 0.0002)
+    assert shared.spin_s == 0.0
+    waits(shared, 8 * vec_env.PROBE_WAITS - 1, 0.0)
+    assert shared.spin_s == 0.0
+    waits(shared, 1, 0.0)
+    assert shared.spin_s == vec_env.SPIN_S  # polls again, to see whether the core is free now
+    own = vec_env._Waiter()
+    monkeypatch.setattr(vec_env.time, "thread_time", time.perf_counter)  # the core to itself
+    waits(own, vec_env.PROBE_WAITS, 0.0002)
+    assert own.spin_s == vec_env.SPIN_S
