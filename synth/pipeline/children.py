@@ -33,8 +33,6 @@ import subprocess
 import time
 from collections.abc import Callable, Sequence
 
-from synth.pipeline.store import LOCK_PREFIX
-
 PR_SET_PDEATHSIG = 1
 _libc = None
 
@@ -89,6 +87,8 @@ def close_inherited_locks() -> None:
     """Close the run lock files a forked child inherited from its parent (call it first thing in the
     child): a child holding its parent's ``flock`` would make a killed run look running until the child
     is gone."""
+    from synth.pipeline.store import LOCK_PREFIX
+
     for fd in os.listdir("/proc/self/fd"):
         try:
             if os.path.basename(os.readlink(f"/proc/self/fd/{fd}")).startswith(LOCK_PREFIX):

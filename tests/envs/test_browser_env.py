@@ -24,6 +24,7 @@ from synth.envs.browser.agents import RandomAgent, ScriptedAgent, run_episode
 from synth.envs.browser._watchdog import instance_pids as profile_pids
 from synth.envs.browser.chromium import chromium_pids as _all_chromium_pids
 from synth.envs.browser.chromium import profile_prefix
+from synth.pipeline.children import process_tree, running, wait_gone
 
 pytestmark = [pytest.mark.browser, pytest.mark.usefixtures("warm_driver")]
 
@@ -427,7 +428,10 @@ def test_garbage_collected_env_leaves_no_process():
     assert chromium_pids() - before == set()
 
 
-def test_killed_parent_leaves_no_process(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["sigkill", "sigterm"])
+def test_killed_parent_leaves_no_process(sig):
+    """Chromium, its helpers, the Playwright driver and the watchdog (the owner's whole tree) end after the
+    owner's SIGKILL or SIGTERM, and the profile folder is removed."""
     script = textwrap.dedent(
         """
         import sys, time, gymnasium as gym, synth.envs
@@ -439,19 +443,25 @@ def test_killed_parent_leaves_no_process(tmp_path):
     )
     before = chromium_pids()
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    tree = {}
     try:
         profile = _track(proc.stdout.readline().strip())
         assert profile and profile_pids(profile)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
-        deadline = time.monotonic() + 15
-        while profile_pids(profile) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        tree = process_tree(proc.pid)
+        assert set(profile_pids(profile)) <= set(tree)  # the browser's processes are the owner's descendants
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+        assert wait_gone(tree, 30) == []  # the bound only ends a failing test
         assert profile_pids(profile) == []
         assert chromium_pids() - before == set()
+        deadline = time.monotonic() + 30
+        while os.path.exists(profile) and time.monotonic() < deadline:
+            time.sleep(0.1)
         assert not os.path.exists(profile)
     finally:
         proc.kill()
+        for pid in running({**tree, **process_tree(proc.pid)}):  # nothing left running if the test fails
+            os.kill(pid, signal.SIGKILL)
 
 
 # --------------------------------------------------------------------------- vector envs

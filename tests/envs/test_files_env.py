@@ -21,6 +21,7 @@ from synth.envs.files import FilesEnv, SystemPackageMissingError, Transition, Vi
 from synth.envs.files.agents import ScriptedAgent, run_episode
 from synth.envs.files.sandbox import hash_tree, snapshot
 from synth.errors import ConfigError
+from synth.pipeline.children import process_tree, running, wait_gone
 
 pytestmark = pytest.mark.files
 
@@ -371,29 +372,35 @@ def test_close_leaves_no_process_and_no_sandbox(make_env):
     assert not os.path.exists(folder)
 
 
-def test_sigkilled_owner_leaves_no_process_and_no_sandbox(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["sigkill", "sigterm"])
+def test_killed_owner_leaves_no_process_and_no_sandbox(sig):
+    """Every process the env started (Xvfb, the session bus and what it activated, the jail, pcmanfm,
+    the reader, the watchdog: the owner's whole tree) ends after the owner's SIGKILL or SIGTERM."""
     script = textwrap.dedent(
         """
-        import os, signal, sys, gymnasium as gym, synth.envs
+        import os, signal, sys, time, gymnasium as gym, synth.envs
         env = gym.make("FilesEnv-v0")
         env.reset(seed=0)
-        u = env.unwrapped
-        pids = [str(p) for p in __import__("synth.envs.browser._watchdog", fromlist=["x"])
-                .instance_pids(u.instance_dir)] + [str(u.manager_pid)]
-        print(u.instance_dir, " ".join(pids), flush=True)
-        os.kill(os.getpid(), signal.SIGKILL)
+        print(env.unwrapped.instance_dir, flush=True)
+        time.sleep(600)
         """
     )
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == -signal.SIGKILL, out.stderr
-    folder, *pids = out.stdout.split()
-    deadline = time.monotonic() + 15
-    while time.monotonic() < deadline and (os.path.exists(folder)
-                                           or any(_alive(int(p)) for p in pids)):
-        time.sleep(0.1)
-    assert [p for p in pids if _alive(int(p))] == []
-    assert not os.path.exists(folder)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    tree = {}
+    try:
+        folder = proc.stdout.readline().strip()
+        tree = process_tree(proc.pid)
+        assert len(tree) >= 6, tree  # the owner, Xvfb, the session, the jail, the reader, the watchdog
+        proc.send_signal(sig)
+        assert proc.wait(timeout=60) == -sig
+        assert wait_gone(tree, 30) == []  # the bound only ends a failing test
+        deadline = time.monotonic() + 30
+        while os.path.exists(folder) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not os.path.exists(folder)
+    finally:
+        for pid in running({**tree, **process_tree(proc.pid)}):  # nothing left running if the test fails
+            os.kill(pid, signal.SIGKILL)
 
 
 def test_cli_records_frames(tmp_path):

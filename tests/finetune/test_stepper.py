@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from synth.finetune.stepper import ForkedStepper, Stepper
 from synth.routing.rollout import make_route_env
@@ -18,6 +19,7 @@ import signal
 # as in a terminal: a test run in the background (nohup, a shell's `&`) inherits SIGINT ignored
 signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
+import pytest
 from synth.finetune.stepper import ForkedStepper
 from synth.routing.rollout import make_route_env
 stepper = ForkedStepper(lambda i: make_route_env("Empty-5x5", None), 2, 0)
@@ -99,3 +101,49 @@ def test_both_steppers_checkpoint_and_rebuild_episodes_in_flight():
         finally:
             original.close()
             copy.close()
+
+
+STUCK_IN_A_STEP = """
+import os, time
+import gymnasium as gym
+import numpy as np
+import pytest
+from synth.finetune.stepper import ForkedStepper
+from synth.routing.rollout import make_route_env
+OWNER = os.getpid()
+class Stuck(gym.Wrapper):  # a step that never returns, in the stepper child only
+    def step(self, action):
+        if os.getpid() != OWNER:
+            print("stuck", flush=True)
+            time.sleep(3600)
+        return self.env.step(action)
+stepper = ForkedStepper(lambda i: Stuck(make_route_env("Empty-5x5", None)), 2, 0)
+stepper.reset_all()
+stepper.send(0, 2, np.zeros(2, dtype=np.int64))
+stepper.recv(0, 2)
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["sigkill", "sigterm"])
+def test_a_stepper_child_stuck_in_a_step_dies_with_its_trainer(sig):
+    """The child dies with the trainer however it ends, even stuck in an env's step, where it reads no EOF
+    (issue #24: before, it slept on, orphaned)."""
+    from synth.pipeline.children import process_tree, running, wait_gone
+
+    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", STUCK_IN_A_STEP], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    tree = {}
+    try:
+        assert proc.stdout.readline().strip() == "stuck"
+        tree = process_tree(proc.pid)
+        assert len(tree) == 2, tree  # the trainer and its stepper child
+        proc.send_signal(sig)
+        assert proc.wait(timeout=60) == -sig
+        assert wait_gone(tree, 60) == [], "the stepper child outlived its trainer"  # the bound only ends a failing test
+    finally:
+        for pid in running({**tree, **process_tree(proc.pid)}):  # nothing left running if the test fails
+            os.kill(pid, signal.SIGKILL)
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

@@ -54,6 +54,7 @@ class Run:
             start_new_session=True)
         self.lines: queue.Queue[str | None] = queue.Queue()
         self.seen: list[str] = []
+        self.tree: dict[int, int] = {}
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
@@ -79,7 +80,7 @@ class Run:
     def interrupt(self, sig: int) -> tuple[float, list[int]]:
         """Send ``sig`` as a terminal would (Ctrl-C: to the whole process group; SIGTERM: to synth);
         ``(seconds until synth exited, processes of its tree still running after that)``."""
-        tree = process_tree(self.proc.pid)
+        self.tree = tree = process_tree(self.proc.pid)
         t0 = time.monotonic()
         if sig == signal.SIGINT:
             os.killpg(self.proc.pid, sig)
@@ -95,7 +96,7 @@ class Run:
 
     def kill(self) -> None:
         """Nothing left running, whatever the test saw."""
-        for pid in running(process_tree(self.proc.pid)):
+        for pid in running({**self.tree, **process_tree(self.proc.pid)}):
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:

@@ -220,3 +220,52 @@ def test_the_waiter_stops_polling_where_another_process_needs_the_core(monkeypat
     monkeypatch.setattr(vec_env.time, "thread_time", time.perf_counter)  # the core to itself
     waits(own, vec_env.PROBE_WAITS, 0.0002)
     assert own.spin_s == vec_env.SPIN_S
+
+
+STUCK_IN_A_STEP = """
+import os, time
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.env_util import make_vec_env
+from synth.envs.minigrid import make_teacher_env
+from synth.teacher.vec_env import ForkedVecEnv
+OWNER = os.getpid()
+class Stuck(gym.Wrapper):  # a step that never returns, in the worker only
+    def step(self, action):
+        if os.getpid() != OWNER:
+            print("stuck", flush=True)
+            time.sleep(3600)
+        return self.env.step(action)
+env = make_vec_env(lambda **kw: Stuck(make_teacher_env(**kw)), n_envs=2, seed=0, vec_env_cls=ForkedVecEnv,
+                   env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 7})
+env.reset()
+env.step(np.zeros(2, dtype=np.int64))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["sigkill", "sigterm"])
+def test_a_worker_stuck_in_a_step_dies_with_its_parent(sig):
+    """The worker dies with the training process however it ends, even stuck in an env's step, where it
+    reads no EOF (issue #24: before, it slept on, orphaned)."""
+    import subprocess
+    import sys
+
+    from synth.pipeline.children import process_tree, running, wait_gone
+
+    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", STUCK_IN_A_STEP], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    tree = {}
+    try:
+        assert proc.stdout.readline().strip() == "stuck"
+        tree = process_tree(proc.pid)
+        assert len(tree) == 2, tree  # the training process and its worker
+        proc.send_signal(sig)
+        assert proc.wait(timeout=60) == -sig
+        assert wait_gone(tree, 60) == [], "the worker outlived its parent"  # the bound only ends a failing test
+    finally:
+        for pid in running({**tree, **process_tree(proc.pid)}):  # nothing left running if the test fails
+            os.kill(pid, signal.SIGKILL)
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # nothing left running if the test fails
+        except ProcessLookupError:
+            pass

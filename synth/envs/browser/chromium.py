@@ -24,6 +24,7 @@ from pathlib import Path
 
 from synth.envs.browser import _watchdog
 from synth.errors import SynthError
+from synth.pipeline.children import spawn
 
 log = logging.getLogger(__name__)
 
@@ -170,8 +171,9 @@ class Chromium:
         self.page = None
         self.cdp = None
         self.browser_pid: int | None = None
-        self._watchdog = subprocess.Popen(
+        self._watchdog = spawn(  # outlives this process to sweep up after it: not killed with it
             [sys.executable, "-S", _watchdog.__file__, self.profile],
+            die_with_owner=False,
             stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,

@@ -30,6 +30,7 @@ from synth.envs.files.manager import (
 )
 from synth.envs.files.tasks import FILE_KEYS, Goal, Item, Outcome, Transition, View, make_task
 from synth.envs.files.xserver import Xvfb, check_programs
+from synth.pipeline.children import spawn
 
 log = logging.getLogger(__name__)
 
@@ -173,8 +174,8 @@ class FilesEnv(gym.Env):
     def _start(self) -> None:
         cfg = self.config
         self.instance_dir = folder = tempfile.mkdtemp(prefix="synth-filesenv-", dir=instance_root())
-        self._watchdog = subprocess.Popen(
-            watchdog_command(folder), stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+        self._watchdog = spawn(  # outlives this process to sweep up after it: not killed with it
+            watchdog_command(folder), die_with_owner=False, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL, start_new_session=True, close_fds=True)
         self.home.mkdir()
         write_settings(self.home, cfg.screen)

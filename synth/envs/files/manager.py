@@ -32,6 +32,7 @@ from pathlib import Path
 
 from synth.envs.files import _a11y
 from synth.envs.files.xserver import SystemPackageMissingError, check_programs
+from synth.pipeline.children import spawn
 
 log = logging.getLogger(__name__)
 
@@ -227,7 +228,7 @@ class FileManager:
         # races the activation), inside the session's PID namespace with the daemon.
         script = f"exec dbus-daemon --session --address=unix:path={run}/bus --nofork --nopidfile"
         log_file = open(os.path.join(run, "session.log"), "ab", buffering=0)
-        self.session = subprocess.Popen(
+        self.session = spawn(
             ["bwrap", "--bind", "/", "/", "--dev-bind", "/dev", "/dev", "--proc", "/proc",
              "--die-with-parent", "--unshare-pid", "--chdir", run, "--", "sh", "-c", script],
             env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -252,7 +253,7 @@ class FileManager:
         # A fresh reader: the old one's AT-SPI cache still holds the dead window (and
         # telling it to forget measured slower than starting a new one).
         self._restart_reader()
-        self.proc = subprocess.Popen(
+        self.proc = spawn(
             _jail_args(self.folder, self.x_socket) + ["--", "pcmanfm", start],
             env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL, start_new_session=True,
@@ -298,7 +299,7 @@ class FileManager:
 
     def _spawn_reader(self) -> subprocess.Popen:
         with open(os.path.join(self.folder, "run", "a11y.log"), "a") as log_file:
-            return subprocess.Popen(
+            return spawn(
                 [SYSTEM_PYTHON, "-S", _a11y.__file__, self.folder],
                 env={**self.env, "PYTHONPATH": "/usr/lib/python3/dist-packages"},
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log_file,

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from synth.errors import SynthError
+from synth.pipeline.children import spawn
 
 log = logging.getLogger(__name__)
 
@@ -102,7 +103,7 @@ class Xvfb:
         fbdir.mkdir(exist_ok=True)
         read_fd, write_fd = os.pipe()
         w, h = self.size
-        self.proc = subprocess.Popen(
+        self.proc = spawn(
             ["Xvfb", "-displayfd", str(write_fd), "-screen", "0", f"{w}x{h}x24",
              "-fbdir", str(fbdir), "-nolisten", "tcp", "-noreset", "-nocursor"],
             pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
