@@ -9,15 +9,17 @@ import torch
 from synth.artifacts import load_state_dict, save_json, save_state_dict
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.distill.loading import load_student, save_student
-from synth.graph import Executor, PolicyGraph, TorchUnit, format_metrics, format_trace, trace_metrics, two_level_graph
+from synth.graph import Executor, PolicyGraph, format_metrics, format_trace, trace_metrics
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.finetune.config import EvaluateConfig, FinetuneConfig
 from synth.finetune.report import evaluation_section
-from synth.finetune.trainer import GraphPPO
+from synth.finetune.agent import PPO
+from synth.finetune.agent import executable_graph as build_graph  # the student's executable graph
+from synth.finetune.callbacks import ProgressBarCallback, ResumeCallback
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
-from synth.routing.rollout import hard_graph, load_return_heads
+from synth.routing.rollout import load_return_heads
 from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
@@ -41,17 +43,6 @@ def _teacher_probs_fn(ctx: StageContext):
     return probs
 
 
-def build_graph(router: RouterNet | None, specialists: list[PolicyNet], horizon: int, greedy: bool,
-                seed: int, return_heads: list | None = None, k_min: int | None = None) -> PolicyGraph:
-    """The executable graph of a student: router + K specialists (with their return heads, bounded
-    ``(k_min, horizon)``, where it was fine-tuned with learned returns), or a single unit."""
-    if router is not None:
-        return hard_graph(router, specialists, horizon, greedy, seed, return_heads, k_min)
-    rng = np.random.default_rng(seed)
-    unit = TorchUnit(specialists[0], greedy=greedy, preprocess=lambda o: torch.as_tensor(np.asarray(o)), rng=rng)
-    return two_level_graph(lambda obs, ctx: np.zeros(1), {"s0": unit}, horizon=horizon)
-
-
 @stage("finetune", config=FinetuneConfig, inputs=("student", "teacher"), version="2",
        headline="success_rate_last", resumable=True)
 def finetune(ctx: StageContext) -> dict:
@@ -61,18 +52,22 @@ def finetune(ctx: StageContext) -> dict:
     router, specialists, meta = load_student(ctx.inputs["student"])
     horizon = cfg.horizon or meta["horizon"]
     env_id, t_max = meta["env_id"], meta["t_max"]
-    trainer = GraphPPO(router, specialists, lambda i: make_teacher_env(env_id, t_max), cfg, horizon,
-                       teacher_probs=_teacher_probs_fn(ctx) if cfg.imitation_coef > 0 else None)
+    agent = PPO((router, specialists), lambda i: make_teacher_env(env_id, t_max), config=cfg, horizon=horizon,
+                teacher=_teacher_probs_fn(ctx) if cfg.imitation_coef > 0 else None,
+                tensorboard_log=ctx.out / TENSORBOARD_DIR)  # tb/<node>: TensorBoard names it
     ckpt = ctx.out / ".ckpt" / "state.pt"
     if ckpt.is_file():
-        if not trainer.load_state_dict(load_state_dict(ckpt)):
+        if not agent.set_training_state(load_state_dict(ckpt)):
             ctx.inexact_resume("its envs cannot be checkpointed (not MiniGrid): the episodes in flight were "
                                "lost and new ones started")
-        ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
-    try:
-        _train(ctx, trainer, ckpt)
+        ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, agent.num_updates, agent.num_timesteps)
+    try:  # a curve row and a checkpoint every checkpoint_every updates (the same values in both)
+        agent.learn(cfg.total_timesteps - agent.num_timesteps, log_interval=cfg.checkpoint_every, tb_log_name=ctx.node,
+                    callback=[ProgressBarCallback(lambda total: ctx.progress(total=total, desc="finetune", unit="step")),
+                              ResumeCallback(ckpt, cfg.checkpoint_every)])
     finally:  # interrupted too: the env stepper child is stopped, not left to its owner's exit
-        trainer.close()
+        agent.close()
+    trainer = agent.trainer
     meta = {**meta, "horizon": horizon, "finetuned_steps": trainer.state.steps, "k_min": trainer.k_min}
     save_student(ctx.out, router, specialists, meta)
     if trainer.return_heads is not None:
@@ -86,40 +81,6 @@ def finetune(ctx: StageContext) -> dict:
             "success_rate_last": last.get("train_success", 0.0), "return_last": last.get("train_return", 0.0),
             "forced_returns": forced, "chosen_returns": chosen, "env_workers": trainer.env_workers,
             "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
-
-
-def _train(ctx: StageContext, trainer: GraphPPO, ckpt) -> None:
-    """Collect and update until the budget is spent; TensorBoard scalars every update, a curve row
-    and a checkpoint every ``checkpoint_every`` updates (the same values in both)."""
-    from torch.utils.tensorboard import SummaryWriter
-
-    cfg: FinetuneConfig = ctx.config
-    per = cfg.n_envs * cfg.n_steps
-    bar = ctx.progress(total=cfg.updates * per, desc="finetune", unit="step")
-    bar.update(trainer.state.steps)
-    writer = SummaryWriter(log_dir=str(ctx.out / TENSORBOARD_DIR / ctx.node))  # tb/<node>: TensorBoard names it
-    try:
-        while trainer.state.update < cfg.updates:
-            buf = trainer.collect()
-            stats = trainer.update(buf)
-            trainer.state.update += 1
-            trainer.state.steps += per
-            bar.update(per)
-            trainer.state.recent = recent = (trainer.state.recent + buf["episodes"])[-100:]
-            stats = {"train_success": float(np.mean([s for _, s in recent])) if recent else 0.0,
-                     "train_return": float(np.mean([r for r, _ in recent])) if recent else 0.0,
-                     "unit_forwards_per_step": trainer.forwards["unit"] / max(trainer.forwards["steps"], 1),
-                     "router_forwards_per_step": trainer.forwards["router"] / max(trainer.forwards["steps"], 1),
-                     **{k: float(v) for k, v in stats.items()}}
-            for name, value in stats.items():
-                writer.add_scalar(name if "/" in name else f"train/{name}", value, trainer.state.steps)
-            if trainer.state.update % cfg.checkpoint_every == 0 or trainer.state.update == cfg.updates:
-                trainer.state.curve.append({"steps": trainer.state.steps, "update": trainer.state.update, **stats})
-                save_state_dict(ckpt, trainer.state_dict())
-                writer.flush()
-    finally:
-        writer.close()
-        bar.close()
 
 
 def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:

@@ -6,7 +6,8 @@ forwards only what acts: the router on the envs whose call is due (batched), and
 on the envs it acts in (an idle unit is not forwarded); for the conv nets these small forwards
 run on numpy copies of the weights, every row through its own unit's weights
 (:mod:`synth.finetune.infer`), else one torch forward per acting unit. The counters in
-:attr:`GraphPPO.forwards` count those rows.
+:attr:`GraphPPO.forwards` count those rows (a mixture as the single unit: the rows of its units and
+its router).
 
 Updates (after every rollout of ``n_envs * n_steps`` steps), maths in :mod:`synth.finetune.core`:
 
@@ -258,13 +259,22 @@ class GraphPPO:
                 if logits is None:
                     logits = np.zeros((len(obs), out.shape[1]), np.float64)
                 logits[rows], values[rows] = out.numpy(), value.numpy()
-                self.forwards["unit"] += len(rows)
+                self._count_unit_rows(k, len(rows))
         for row, (out, value) in known.items():
             if logits is None:
                 logits = np.zeros((len(obs), len(out)), np.float64)
             logits[row], values[row] = out, value
         actions, logp = sample_categorical(logits, u=u)
         return actions, logp.astype(np.float32), values
+
+    def _count_unit_rows(self, k: int, rows: int) -> None:
+        """Count unit ``k``'s forward on ``rows`` observations: one unit row each, or, for a unit that
+        mixes others (route 2's soft MoE and soft top-k, ``forward_rows``), the rows its units and its
+        router are forwarded on (top-k: k unit rows and one router row per observation)."""
+        forward_rows = getattr(self.specialists[k], "forward_rows", None)
+        unit_rows, router_rows = forward_rows(rows) if forward_rows is not None else (rows, 0)
+        self.forwards["unit"] += unit_rows
+        self.forwards["router"] += router_rows
 
     @torch.no_grad()
     def _unit_heads(self, k: int, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -48,6 +48,19 @@ def usage_penalty(usage: torch.Tensor, min_usage: float = 0.10, max_usage: float
     return coef * (underuse_weight * under + overuse_weight * over).sum()
 
 
+def usage_router_loss(min_usage: float = 0.10, max_usage: float = 0.40, underuse_weight: float = 5.0,
+                      overuse_weight: float = 10.0, coef: float = 5.0):
+    """:func:`usage_penalty` on a router minibatch's mean probabilities, as a ``router_loss(probs,
+    choices)`` of the graph trainer (route 2's anti-collapse term for :class:`synth.PPO`'s hard routing).
+
+    >>> round(usage_router_loss()(torch.tensor([[0.1, 0.9], [0.0, 1.0]]), torch.tensor([1, 1])).item(), 4)  # 5 * (5*.05 + 10*.55)
+    28.75
+    """
+    def loss(probs: torch.Tensor, choices: torch.Tensor) -> torch.Tensor:
+        return usage_penalty(probs.mean(0), min_usage, max_usage, underuse_weight, overuse_weight, coef)
+    return loss
+
+
 def switch_penalties(choices: np.ndarray, previous: np.ndarray, cost: float) -> np.ndarray:
     """Penalty of each call: ``cost`` where the router picked another unit than its previous call.
 
@@ -135,6 +148,15 @@ class MixturePolicy(nn.Module):
             values = values.index_put((rows, slot), value)
         mixed = torch.logsumexp(log_w[..., None] + logp, dim=1)
         return mixed, (log_w.exp() * values).sum(1), idx, log_w
+
+    def forward_rows(self, n: int) -> tuple[int, int]:
+        """``(unit rows, router rows)`` of a forward on ``n`` observations: every row through the
+        router and through ``top_k`` units (all K for soft MoE), as :class:`ForwardCounter` counts them.
+
+        >>> MixturePolicy(nn.Linear(2, 3), [nn.Linear(2, 2)] * 3, top_k=2).forward_rows(5)
+        (10, 5)
+        """
+        return n * (self.top_k or len(self.units)), n
 
     def logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mixed, value, _, _ = self.mix(obs)

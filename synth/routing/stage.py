@@ -26,12 +26,13 @@ from synth.artifacts import load_state_dict, save_json, save_state_dict
 from synth.distill.loading import load_student, save_student
 from synth.distill.nets import PolicyNet, RouterNet
 from synth.errors import StageError
-from synth.finetune.trainer import GraphPPO
+from synth.finetune.agent import PPO
+from synth.finetune.callbacks import BaseCallback, EvalCallback, ProgressBarCallback, ResumeCallback
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.report.context import ReportContext
 from synth.routing.config import RouteConfig, RouteDistillConfig, RouteEvaluateConfig
-from synth.routing.core import fit_router, switch_penalties, usage_penalty
+from synth.routing.core import fit_router, switch_penalties, usage_router_loss
 from synth.routing.rollout import (
     RETURN_HEADS_FILE, RoutedPolicy, counter_for, episode_metrics, load_routed, make_route_env, mixture_states,
     run_episodes,
@@ -65,15 +66,17 @@ def _pool(ctx: StageContext, cfg: RouteConfig) -> tuple[RouterNet, list[PolicyNe
     return router, units, meta
 
 
-def _trainer(cfg: RouteConfig, policy: RoutedPolicy, meta: dict) -> GraphPPO:
+def _agent(cfg: RouteConfig, policy: RoutedPolicy, meta: dict, tensorboard_log=None) -> PPO:
+    """The shared trainer through :class:`synth.PPO`: hard routing with the usage-threshold penalty on the
+    router, or the mixture as its single unit; the forward-pass columns under route 2's names."""
     env_fn = lambda i: make_route_env(meta["env_id"], meta["t_max"], cfg.reward_scale)  # noqa: E731
-    if cfg.method == "hard":
-        def penalty(probs: torch.Tensor, choices: torch.Tensor) -> torch.Tensor:
-            return usage_penalty(probs.mean(0), cfg.min_usage, cfg.max_usage, cfg.underuse_weight,
-                                 cfg.overuse_weight, cfg.usage_coef)
-        return GraphPPO(policy.router, policy.units, env_fn, cfg.trainer_config(), cfg.horizon,
-                        router_loss=penalty if cfg.usage_coef > 0 else None)
-    return GraphPPO(None, [policy.mixture], env_fn, cfg.trainer_config(), cfg.horizon)
+    penalty = None
+    if cfg.method == "hard" and cfg.usage_coef > 0:
+        penalty = usage_router_loss(cfg.min_usage, cfg.max_usage, cfg.underuse_weight, cfg.overuse_weight,
+                                    cfg.usage_coef)
+    return PPO((policy.router, policy.units), env_fn, method=cfg.method, horizon=cfg.horizon,
+               top_k=cfg.top_k, config=cfg.trainer_config(), router_loss=penalty,
+               tensorboard_log=tensorboard_log, forward_columns=("expert_fp_per_step", "router_fp_per_step"))
 
 
 def apply_switch_penalty(calls: list, last: dict[int, int], cost: float) -> None:
@@ -102,24 +105,38 @@ def route(ctx: StageContext) -> dict:
     torch.set_num_threads(cfg.torch_threads)
     router, units, meta = _pool(ctx, cfg)
     policy = RoutedPolicy(router, units, cfg.method, cfg.horizon, meta["top_k"], meta)
-    trainer = _trainer(cfg, policy, meta)
-    counter = counter_for(router, units)
+    agent = _agent(cfg, policy, meta, tensorboard_log=ctx.out / TENSORBOARD_DIR)  # tb/<node>: TensorBoard names it
+    counter = counter_for(router, units)  # its hooks also keep collection on torch's forwards
     counter.active = False
     extra = {"rows": dict(counter.rows), "last": {}, "wall_s": 0.0}
     ckpt = ctx.out / ".ckpt" / "state.pt"
     if ckpt.is_file():
         state = load_state_dict(ckpt)
-        if not trainer.load_state_dict(state["trainer"]):
+        if not agent.set_training_state(state["trainer"]):
             ctx.inexact_resume("its envs cannot be checkpointed (not MiniGrid): the episodes in flight were "
                                "lost and new ones started")
         extra = state["extra"]
         counter.rows = dict(extra["rows"])
-        ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, trainer.state.update, trainer.state.steps)
-    try:
-        _train(ctx, trainer, policy, counter, extra, ckpt)
+        ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, agent.num_updates, agent.num_timesteps)
+
+    def saved_extra() -> dict:
+        extra["rows"] = dict(counter.rows)
+        return extra
+
+    callbacks = [ProgressBarCallback(lambda total: ctx.progress(total=total, desc=f"route {cfg.method}", unit="step")),
+                 _RouteCallback(cfg, counter, extra)]
+    if cfg.eval_episodes:  # the chapter's periodic greedy episodes (calls of H steps, as always)
+        callbacks.append(EvalCallback(lambda: make_route_env(meta["env_id"], meta["t_max"]), cfg.eval_every,
+                                      cfg.eval_episodes, max_steps=cfg.eval_max_steps, seed=cfg.seed * 1000,
+                                      return_heads=False))
+    callbacks.append(ResumeCallback(ckpt, cfg.checkpoint_every, extra=saved_extra))
+    try:  # a curve row and a checkpoint every checkpoint_every updates
+        agent.learn(cfg.total_timesteps - agent.num_timesteps, callbacks, log_interval=cfg.checkpoint_every,
+                    tb_log_name=ctx.node)
     finally:  # interrupted too: the env stepper child is stopped, not left to its owner's exit
-        trainer.close()
+        agent.close()
         counter.close()
+    trainer = agent.trainer
     save_student(ctx.out, router, units, {**meta, "trained_steps": trainer.state.steps, "k_min": trainer.k_min})
     if trainer.return_heads is not None:  # learned returns: route_evaluate runs the heads through the executor
         save_state_dict(ctx.out / RETURN_HEADS_FILE, trainer.return_heads.state_dict())
@@ -138,7 +155,7 @@ def route(ctx: StageContext) -> dict:
             **_returns(trainer, cfg)}
 
 
-def _returns(trainer: GraphPPO, cfg: RouteConfig) -> dict:
+def _returns(trainer, cfg: RouteConfig) -> dict:
     """Training-time returns of hard routing: forced (k_max reached) vs chosen by a unit's return head."""
     if cfg.method != "hard":
         return {}
@@ -147,56 +164,26 @@ def _returns(trainer: GraphPPO, cfg: RouteConfig) -> dict:
             "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
 
 
-def _train(ctx: StageContext, trainer: GraphPPO, policy: RoutedPolicy, counter, extra: dict, ckpt) -> None:
-    """Collect (counting forwards) and update until the budget is spent; TensorBoard every update, a
-    curve row and a checkpoint every ``checkpoint_every`` updates, greedy episodes every ``eval_every`` steps."""
-    from torch.utils.tensorboard import SummaryWriter
+class _RouteCallback(BaseCallback):
+    """Route 2's part of each update: forwards counted by hooks during collection, the switching penalty
+    on the completed calls' rewards (hard routing), the training wall clock."""
 
-    cfg: RouteConfig = ctx.config
-    per = cfg.n_envs * cfg.n_steps
-    bar = ctx.progress(total=cfg.updates * per, desc=f"route {cfg.method}", unit="step")
-    bar.update(trainer.state.steps)
-    writer = SummaryWriter(log_dir=str(ctx.out / TENSORBOARD_DIR / ctx.node))  # tb/<node>: TensorBoard names it
-    try:
-        while trainer.state.update < cfg.updates:
-            start = time.perf_counter()
-            counter.active = True
-            buf = trainer.collect()
-            counter.active = False
-            if cfg.method == "hard" and cfg.switch_penalty > 0:
-                apply_switch_penalty(buf["calls"], extra["last"], cfg.switch_penalty)
-            stats = trainer.update(buf)
-            extra["wall_s"] += time.perf_counter() - start
-            trainer.state.update += 1
-            trainer.state.steps += per
-            bar.update(per)
-            trainer.state.recent = recent = (trainer.state.recent + buf["episodes"])[-100:]
-            stats = {"train_success": float(np.mean([s for _, s in recent])) if recent else 0.0,
-                     "train_return": float(np.mean([r for r, _ in recent])) if recent else 0.0,
-                     "expert_fp_per_step": counter.rows["expert"] / trainer.state.steps,
-                     "router_fp_per_step": counter.rows["router"] / trainer.state.steps,
-                     **{k: float(v) for k, v in stats.items()}}
-            if cfg.eval_episodes and trainer.state.steps // cfg.eval_every > (trainer.state.steps - per) // cfg.eval_every:
-                stats.update(_greedy_eval(policy, cfg, trainer.state.steps))
-            for name, value in stats.items():
-                writer.add_scalar(name if "/" in name else f"train/{name}", value, trainer.state.steps)
-            if trainer.state.update % cfg.checkpoint_every == 0 or trainer.state.update == cfg.updates:
-                trainer.state.curve.append({"steps": trainer.state.steps, "update": trainer.state.update, **stats})
-                extra["rows"] = dict(counter.rows)
-                save_state_dict(ckpt, {"trainer": trainer.state_dict(), "extra": extra})
-                writer.flush()
-    finally:
-        writer.close()
-        bar.close()
+    def __init__(self, cfg: RouteConfig, counter, extra: dict):
+        super().__init__()
+        self.cfg, self.counter, self.extra = cfg, counter, extra
 
+    def on_rollout_start(self) -> None:
+        self.start = time.perf_counter()
+        self.counter.active = True
 
-def _greedy_eval(policy: RoutedPolicy, cfg: RouteConfig, steps: int) -> dict:
-    """The chapter's periodic evaluation: ``eval_episodes`` greedy episodes of at most ``eval_max_steps``."""
-    env = make_route_env(policy.meta["env_id"], policy.meta["t_max"])
-    eps = run_episodes(policy, env, cfg.eval_episodes, seed=cfg.seed * 1000 + steps // cfg.eval_every, greedy=True,
-                       max_steps=cfg.eval_max_steps)
-    env.close()
-    return {"eval_return": float(np.mean(eps.returns)), "eval_success": float(np.mean(eps.successes))}
+    def on_rollout_end(self, rollout: dict) -> None:
+        self.counter.active = False
+        if self.cfg.method == "hard" and self.cfg.switch_penalty > 0:
+            apply_switch_penalty(rollout["calls"], self.extra["last"], self.cfg.switch_penalty)
+
+    def on_update(self, stats: dict) -> bool:
+        self.extra["wall_s"] += time.perf_counter() - self.start
+        return True
 
 
 def _plot_curve(curve: pd.DataFrame, path, title: str) -> None:

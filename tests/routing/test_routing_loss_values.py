@@ -23,7 +23,7 @@ from synth.finetune.trainer import Call, GraphPPO, _Stats
 from synth.routing.config import RouteConfig
 from synth.routing.core import MixturePolicy, fit_router, usage_penalty
 from synth.routing.rollout import RoutedPolicy, make_route_env
-from synth.routing.stage import _trainer, apply_switch_penalty
+from synth.routing.stage import _agent, apply_switch_penalty
 
 ENV, SHAPE, N_ACTIONS = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3), 7
 
@@ -98,13 +98,13 @@ def test_mixture_log_probs_and_value_by_hand(top_k):
 # -- the wiring: the router's loss on one minibatch -------------------------------------------------
 
 def route_trainer(k=2, **cfg):
-    """Route 2's hard-routing trainer as the `route` stage builds it (:func:`synth.routing.stage._trainer`)."""
+    """Route 2's hard-routing trainer as the `route` stage builds it (:func:`synth.routing.stage._agent`)."""
     cfg = RouteConfig(**{"k": k, "horizon": 2, "n_envs": 2, "n_steps": 12, "n_epochs": 1, "batch_size": 4096,
                          "total_timesteps": 96, "t_max": 200, "env_id": ENV, **cfg})
     torch.manual_seed(0)
     router, units = RouterNet("cnn", SHAPE, k), [PolicyNet("cnn", SHAPE, N_ACTIONS) for _ in range(k)]
     meta = {"env_id": ENV, "t_max": cfg.t_max}
-    return _trainer(cfg, RoutedPolicy(router, units, cfg.method, cfg.horizon, None, meta), meta), cfg
+    return _agent(cfg, RoutedPolicy(router, units, cfg.method, cfg.horizon, None, meta), meta).trainer, cfg
 
 
 def test_route_two_attaches_the_usage_penalty_to_the_router_loss():
@@ -236,23 +236,22 @@ def test_soft_moe_loss_is_ppo_on_the_mixture(top_k):
     assert stats["unit0/entropy"] == pytest.approx(entropy, rel=1e-5)
 
 
-class _Bar:
-    def update(self, n):
-        pass
-
-    def close(self):
-        pass
-
-
 def test_route_two_trains_the_router_on_call_rewards_less_the_switching_penalty(tmp_path):
     """The `route` stage's loop with ``switch_penalty`` set: the calls each update trains on carry the
     reward they collected minus the penalty wherever the router switched unit from its previous call in
     the same episode (the previous call possibly in the rollout before)."""
     from types import SimpleNamespace
 
-    from synth.routing.stage import _train
+    from synth.routing.stage import _RouteCallback
 
-    tr, cfg = route_trainer(k=3, switch_penalty=0.25, eval_episodes=0, total_timesteps=48, checkpoint_every=5)
+    cfg = RouteConfig(**{"k": 3, "horizon": 2, "n_envs": 2, "n_steps": 12, "n_epochs": 1, "batch_size": 4096,
+                         "total_timesteps": 48, "t_max": 200, "env_id": ENV, "switch_penalty": 0.25,
+                         "eval_episodes": 0, "checkpoint_every": 5})
+    torch.manual_seed(0)
+    router, units = RouterNet("cnn", SHAPE, 3), [PolicyNet("cnn", SHAPE, N_ACTIONS) for _ in range(3)]
+    meta = {"env_id": ENV, "t_max": cfg.t_max}
+    agent = _agent(cfg, RoutedPolicy(router, units, cfg.method, cfg.horizon, None, meta), meta)
+    tr = agent.trainer
     collected, trained = [], []
     collect, update = tr.collect, tr.update
 
@@ -266,9 +265,8 @@ def test_route_two_trains_the_router_on_call_rewards_less_the_switching_penalty(
         return update(buf)
 
     tr.collect, tr.update = spy_collect, spy_update
-    ctx = SimpleNamespace(config=cfg, progress=lambda **kw: _Bar(), out=tmp_path, node="route")
     counter = SimpleNamespace(rows={"expert": 0, "router": 0}, active=False)
-    _train(ctx, tr, None, counter, {"rows": {}, "last": {}, "wall_s": 0.0}, tmp_path / "state.pt")
+    agent.learn(cfg.total_timesteps, _RouteCallback(cfg, counter, {"rows": {}, "last": {}, "wall_s": 0.0}))
     assert len(trained) == 2
     previous, switches = {}, 0
     for calls, rewards in zip(collected, trained):
