@@ -22,6 +22,29 @@ ActionMode = Literal["sampled", "greedy"]
 VecEnvKind = Literal["dummy", "subproc"]
 
 
+def check_teacher_env(env_id: str, field_name: str = "env_id") -> str:
+    """The full id of ``env_id`` if the teacher stage can take it (an env of the minigrid package, seen
+    through its 7x7x3 egocentric view: Box observations, Discrete actions), else one ConfigError line
+    naming what it is and what is supported. A gymnasium env is made once to name its spaces."""
+    import gymnasium as gym
+
+    full = resolve_env_id(env_id)
+    entry = gym.spec(full).entry_point
+    entry = entry if isinstance(entry, str) else f"{entry.__module__}.{entry.__qualname__}"
+    if entry.startswith("minigrid."):
+        return full
+    what = f"from {entry.split(':')[0]}"
+    if entry.startswith("gymnasium."):  # cheap to make: name its spaces
+        env = gym.make(full)
+        obs, act = env.observation_space, env.action_space
+        shape = f"{type(obs).__name__}{obs.shape} {obs.dtype}" if isinstance(obs, gym.spaces.Box) else str(obs)
+        what = f"{shape} observations, {act} actions"
+        env.close()
+    raise ConfigError(f"{field_name}: {env_id} ({what}) is not an env the teacher stage takes: it trains MiniGrid "
+                      "envs (MiniGrid-<task>-v0 or <task>, e.g. KeyCorridorS3R1) through their 7x7x3 egocentric "
+                      "view; train a policy graph on any Box/Discrete env with synth.PPO (docs/LIBRARY.md)")
+
+
 @dataclass(frozen=True)
 class CurriculumPhase:
     """One phase of the teacher's training: train on ``env_id`` for ``steps`` env steps."""
@@ -32,7 +55,7 @@ class CurriculumPhase:
     """Environment steps of this phase (summed over the vectorised envs)."""
 
     def __post_init__(self):
-        resolve_env_id(self.env_id)
+        check_teacher_env(self.env_id, "curriculum")
         if self.steps < 1:
             raise ConfigError(f"curriculum: steps of {self.env_id} must be positive, got {self.steps}")
 
@@ -51,7 +74,8 @@ class TeacherConfig:
     """A PPO teacher (stable-baselines3) on a MiniGrid task's 7x7x3 egocentric image."""
 
     env_id: str = "MiniGrid-KeyCorridorS3R3-v0"
-    """Target env: validation, the 200-episode reference and every later stage run on it."""
+    """Target env: validation, the 200-episode reference and every later stage run on it (a MiniGrid env;
+    one of the curriculum's envs)."""
     curriculum: tuple[CurriculumPhase, ...] = KEYCORRIDOR_CURRICULUM
     """Training phases ``[{env_id, steps}, ...]`` run in order; their steps add up to the budget."""
     t_max: int = 200
@@ -108,9 +132,14 @@ class TeacherConfig:
     """Seed of PPO, of the training envs and of the evaluations."""
 
     def __post_init__(self):
-        resolve_env_id(self.env_id)
+        target = check_teacher_env(self.env_id)
         if not self.curriculum and self.load is None:
             raise ConfigError("curriculum: needs at least one {env_id, steps} phase (or set `load`)")
+        trained = list(dict.fromkeys(resolve_env_id(p.env_id) for p in self.curriculum))
+        if self.load is None and target not in trained:  # else it trains on one env and is validated on another
+            raise ConfigError(f"curriculum: trains on {', '.join(trained)} but env_id is {target} (validation, the "
+                              "reference and every later stage run on env_id): set both, e.g. --set "
+                              f"teacher.curriculum.{len(self.curriculum) - 1}.env_id={self.env_id}")
         check_positive(self, "t_max", "n_envs", "n_steps", "batch_size", "n_epochs", "validate_every",
                        "validate_episodes", "eval_episodes", "torch_threads")
         if self.batch_size > self.n_steps * self.n_envs:
