@@ -306,6 +306,35 @@ def test_instances_side_by_side_see_only_their_own_sandbox(make_env):
     assert snapshot(ub.home) == tree_b
 
 
+def test_the_session_bus_and_its_services_write_nothing_outside_the_instance(make_env, tmp_path, monkeypatch):
+    """The session bus and what it activates run in the file manager's jail (issue #24: they ran with the
+    host's whole filesystem writable). The jail's HOME is made a decoy home of this test's own on the host;
+    during an episode an app asks the bus's dconf service to store a setting, as GTK apps do: it lands in
+    the sandbox, and the decoy hashes the same before and after."""
+    from synth.envs.files import env as env_module
+    from synth.envs.files import manager
+
+    decoy = tmp_path / "decoy-home"
+    (decoy / ".config" / "dconf").mkdir(parents=True)
+    (decoy / ".config" / "dconf" / "note.txt").write_text("the host user's settings")
+    monkeypatch.setattr(manager, "JAIL_HOME", str(decoy))
+    monkeypatch.setattr(env_module, "JAIL_HOME", str(decoy))
+    before = hash_tree(decoy)
+    env = make_env("FilesEnv-Select-L1-v0")
+    info = env.reset(seed=0)[1]
+    assert info["folder"] == ""
+    u = env.unwrapped
+    for name in ("move_down", "click", "move_right"):
+        _act(env, name)
+    setting = subprocess.run(  # through the instance's bus, to its dconf service; returns once written
+        ["gsettings", "set", "org.gnome.desktop.interface", "cursor-size", "31"],
+        env=manager.sandbox_env(u.instance_dir, u.display), capture_output=True, text=True, timeout=60)
+    assert setting.returncode == 0, setting.stderr
+    _act(env, "move_up")
+    assert hash_tree(decoy) == before, sorted(str(p.relative_to(decoy)) for p in decoy.rglob("*"))
+    assert (u.home / ".config" / "dconf" / "user").is_file()  # the service wrote the jail's HOME: the sandbox
+
+
 # --------------------------------------------------------------------------- faults
 
 

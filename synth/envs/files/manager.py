@@ -9,8 +9,9 @@ Per instance, inside the instance folder ``synth-filesenv-XXXX/``:
 
 Three process groups, each killed as a whole:
 
-* the *session*: ``dbus-daemon`` (and the ``at-spi-bus-launcher`` it activates) in a
-  bubblewrap PID namespace (killing its ``bwrap`` kills everything in it);
+* the *session*: ``dbus-daemon`` and the services it activates (``at-spi-bus-launcher``, the
+  dconf service) in a jail of their own like the file manager's (killing its ``bwrap`` kills
+  everything in it): the sandbox and the runtime folder are all of the host they can write;
 * the *file manager*: ``pcmanfm`` in a bubblewrap jail with no network, its own PID
   namespace, a read-only ``/usr`` and ``/etc``, an empty ``/tmp`` holding only this instance's
   X socket and runtime folder, and the sandbox as the only writable, visible user folder.
@@ -228,9 +229,10 @@ class FileManager:
         # races the activation), inside the session's PID namespace with the daemon.
         script = f"exec dbus-daemon --session --address=unix:path={run}/bus --nofork --nopidfile"
         log_file = open(os.path.join(run, "session.log"), "ab", buffering=0)
+        # The file manager's jail: the bus and the services it activates (the accessibility bus, dconf)
+        # can write the sandbox and the runtime folder and nothing else of the host.
         self.session = spawn(
-            ["bwrap", "--bind", "/", "/", "--dev-bind", "/dev", "/dev", "--proc", "/proc",
-             "--die-with-parent", "--unshare-pid", "--chdir", run, "--", "sh", "-c", script],
+            _jail_args(self.folder, self.x_socket) + ["--", "sh", "-c", script],
             env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=log_file, start_new_session=True,
         )
