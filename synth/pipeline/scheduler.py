@@ -27,7 +27,7 @@ from typing import Any
 
 from synth.errors import SynthError
 from synth.pipeline.cores import SHARE_ENV, scheduler_share
-from synth.pipeline.children import process_tree, wait_gone
+from synth.pipeline.children import die_with_parent, process_tree, wait_gone
 
 log = logging.getLogger("synth")
 
@@ -53,8 +53,9 @@ _in_stage = False
 _stopping = False
 
 
-def _worker_init(modules: tuple[str, ...], cpu_share: int | None = None) -> None:
-    """A worker unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned), and
+def _worker_init(modules: tuple[str, ...], cpu_share: int | None = None, scheduler: int | None = None) -> None:
+    """A worker dies with the scheduler (pid ``scheduler``: a SIGKILLed ``synth run -j N`` leaves no worker
+    running its stage), unwinds on SIGTERM like ``synth run`` does (checkpoints kept, work folder cleaned), and
     knows its share of the cores (``cpu_share``, in :data:`synth.pipeline.cores.SHARE_ENV`: what its
     stages' ``env_workers: auto`` may use).
 
@@ -72,6 +73,7 @@ def _worker_init(modules: tuple[str, ...], cpu_share: int | None = None) -> None
 
     if cpu_share is not None:
         os.environ[SHARE_ENV] = str(cpu_share)
+    die_with_parent(scheduler)
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.basicConfig(level=logging.WARNING, format="synth: %(message)s", stream=sys.stderr)
@@ -109,7 +111,7 @@ class LocalExecutor:
     def __init__(self, jobs: int, modules: tuple[str, ...]):
         ctx = multiprocessing.get_context("spawn")
         self.pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                           initargs=(modules, scheduler_share(jobs)))
+                                           initargs=(modules, scheduler_share(jobs), os.getpid()))
 
     def submit(self, job: NodeJob, num_cpus: int):
         return self.pool.submit(run_node, job)

@@ -44,6 +44,11 @@ def _synth(*args, root: Path, timeout: float = 600) -> subprocess.CompletedProce
                           capture_output=True, text=True, timeout=timeout)
 
 
+def _ctrl_c_default() -> None:
+    """As in a terminal: a test run in the background (nohup, a shell's `&`) would hand synth SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Run:
     """``synth --quiet run all -j 2`` in a session of its own, its stderr lines read as they come."""
 
@@ -51,7 +56,7 @@ class Run:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "synth.cli", "--quiet", "run", "all", "-j", "2", "-p", str(pipeline),
              "--root", str(root)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-            start_new_session=True)
+            start_new_session=True, preexec_fn=_ctrl_c_default)
         self.lines: queue.Queue[str | None] = queue.Queue()
         self.seen: list[str] = []
         self.tree: dict[int, int] = {}
@@ -196,3 +201,27 @@ def test_drill_interrupt_at_every_stage_boundary_resumes_to_the_same_keys(tmp_pa
     status = json.loads(_synth("status", "--json", "-p", str(pipeline), root=root).stdout)
     assert {n["node"]: (n["state"], n["key"]) for n in status["nodes"]} == {
         n: ("cached", k) for n, k in expected.items()}
+
+
+def test_sigkill_of_the_scheduler_leaves_no_worker_running_its_stage(tmp_path):
+    """A SIGKILLed ``synth run -j 2`` takes its workers with it (before, each went on running its stage,
+    orphaned, to the end)."""
+    (tmp_path / "slow.yaml").write_text("stages:\n  c1: {stage: toy_count, n: 3000, sleep: 0.05}\n"
+                                        "  c2: {stage: toy_count, n: 3000, sleep: 0.05, seed: 1}\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]),
+               SYNTH_STAGE_MODULES="toy_stages")
+    proc = subprocess.Popen([sys.executable, "-m", "synth.cli", "--quiet", "run", "-j", "2", "-p",
+                             str(tmp_path / "slow.yaml"), "--root", str(tmp_path / "runs")], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    tree = {}
+    try:
+        while len(list((tmp_path / "runs" / "toy_count").glob(".work-*/.ckpt/state.json"))) < 2:
+            time.sleep(0.1)  # both workers in their stage
+            assert proc.poll() is None
+        tree = process_tree(proc.pid)
+        proc.kill()
+        proc.wait()
+        assert wait_gone(tree, 60) == []  # the bound only ends a failing test
+    finally:
+        for pid in running({**tree, **process_tree(proc.pid)}):
+            os.kill(pid, signal.SIGKILL)
