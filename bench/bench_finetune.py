@@ -6,9 +6,9 @@ call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 gr
 fast paths (the default: collection's forwards in numpy, update minibatches laid out channels-first)
 and without (``fast_paths=False``: torch forwards per unit, plain minibatches, the path before), the
 envs stepped in this process (``env_workers=0``) or in a forked stepper process that overlaps with
-the nets' forwards on a second core (``env_workers=1``; the default ``auto`` is 1 on a machine with
-two or more cores, 0 on one: the header names which), and the
-ratios of (2) and (3) to (1). Every GraphPPO measurement is paired with a raw chunk measured just
+the nets' forwards on a second core (``env_workers=1``; the default ``auto`` forwards the same two env
+groups as 1 and steps them in a forked process where a second core is free when it starts, else in
+this process: the header names which; ``--beside N`` adds N CPU-bound processes), and the ratios of (2) and (3) to (1). Every GraphPPO measurement is paired with a raw chunk measured just
 before it (its ratio is to that chunk), so a change of machine load hits both.
 
     python bench/bench_finetune.py [--rounds 5] [--steps 4096] [--k 5] [--out FILE]
@@ -28,8 +28,10 @@ from synth.graph import Executor, two_level_graph
 from synth.finetune.config import FinetuneConfig
 from synth.finetune.trainer import GraphPPO
 from synth.envs.minigrid import make_teacher_env
+from synth.pipeline import cores
 
-from _provenance import tee_output  # bench/_provenance.py, beside this script
+from _load import beside, machine  # bench/_load.py, beside this script
+from _provenance import tee_output
 
 ENV = "MiniGrid-KeyCorridorS3R3-v0"
 
@@ -71,7 +73,7 @@ def executor_rate(n_envs: int, steps: int, k: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def make_trainer(n_envs: int, k: int, steps: int, env_workers: int = 1, fast_paths: bool = True) -> GraphPPO:
+def make_trainer(n_envs: int, k: int, steps: int, env_workers: int | str = 1, fast_paths: bool = True) -> GraphPPO:
     cfg = FinetuneConfig(total_timesteps=steps, n_envs=n_envs, n_steps=128, imitation_coef=0.0, env_workers=env_workers)
     torch.manual_seed(0)
     specs = [PolicyNet("cnn", (7, 7, 3), 7) for _ in range(k)]
@@ -104,14 +106,22 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="rounds of interleaved measurements")
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--k", type=int, default=5)
+    parser.add_argument("--fast-only", action="store_true", help="leave out the reference path's rows")
+    parser.add_argument("--beside", type=int, default=0, help="CPU-bound processes beside the bench (load 1 + N)")
     parser.add_argument("--out", help="also write the output to this file, with its provenance "
                         "(command, commit, packages, machine, date) in OUT.provenance.json beside it")
     args = parser.parse_args()
-    with tee_output(args.out):
+    with tee_output(args.out), beside(args.beside):
         torch.set_num_threads(1)
+        auto = FinetuneConfig().workers()  # as a stage starting now resolves it
+        print(f"{machine(args.beside)}; env_workers auto resolves to {auto} "
+              f"({cores.SHARE_ENV}={os.environ.get(cores.SHARE_ENV, 'unset')})")
         variants = {  # name -> (env_workers, fast_paths)
+            f"fast paths, env_workers=auto (the default: two env groups, stepper {auto})": ("auto", True),
             "fast paths, env_workers=0": (0, True), "reference path, env_workers=0": (0, False),
             "fast paths, env_workers=1": (1, True), "reference path, env_workers=1": (1, False)}
+        if args.fast_only:
+            variants = {name: v for name, v in variants.items() if v[1]}
         trainers = {name: make_trainer(args.n_envs, args.k, args.steps, w, f) for name, (w, f) in variants.items()}
         rows, ratios, cpu_ratios = [], [], []
         load = os.getloadavg()[0]
@@ -136,9 +146,7 @@ def main() -> None:
         print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
               f"median of {args.rounds} interleaved rounds, torch threads 1, "
               f"load average (1 min) {load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end")
-        default = FinetuneConfig().workers()
-        print(f"the default env_workers=auto resolves to {default} here ({len(os.sched_getaffinity(0))} usable cores): "
-              f"the default trainer is 'fast paths, env_workers={default}'")
+        print(f"the default env_workers=auto resolved to {auto} at the start ({machine(args.beside)})")
         print(f"{'raw env, random actions':<56} {med[0]:8.0f} steps/s   1.00")
         print(f"{'executor, random units':<56} {med[1]:8.0f} steps/s   {rat[0]:.2f} of raw")
         for j, name in enumerate(trainers):

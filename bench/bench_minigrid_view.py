@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
-import subprocess
 import time
 
 import numpy as np
@@ -32,17 +30,8 @@ from synth.envs.minigrid import EgocentricImage, make_env, make_teacher_env
 from synth.envs.minigrid_view import NumpyView
 from minigrid.minigrid_env import MiniGridEnv
 
-from _provenance import tee_output  # bench/_provenance.py, beside this script
-
-
-def cpu_model() -> str:
-    """``lscpu``'s model name (the platform's processor string where lscpu is missing)."""
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return platform.processor() or "unknown CPU"
-    return next((line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name")),
-                "unknown CPU")
+from _load import cpu_model  # bench/_load.py, beside this script
+from _provenance import tee_output
 
 
 def load() -> str:
