@@ -1,11 +1,13 @@
 """synth run -j N: every ready stage at once on worker processes; same keys and files as -j 1."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
 import time
 
+from synth.pipeline.children import process_tree, running, wait_gone
 from synth.pipeline.runner import load_pipeline, run_pipeline
 from synth.pipeline.scheduler import run_scheduled
 
@@ -60,45 +62,70 @@ def test_failed_stage_stops_its_dependants_only(tmp_path, cli_env):
                                                                "good": "cached"}
 
 
-def _run_until_two_checkpoint(pipeline, cli_env):
-    """``synth run -j 2`` on ``pipeline`` in the background, returned once two of its toy_count stages
-    have checkpointed (or after 180 s); ``(process, the toy_count runs folder)``."""
+def _held(root, hold_at):
+    """The toy_hold stages of the runs folder ``root`` held at step ``hold_at`` (their checkpoint says so)."""
+    held = 0
+    for state in (root / "toy_hold").glob(".work-*/.ckpt/state.json"):
+        try:
+            held += json.loads(state.read_text())["i"] == hold_at
+        except (OSError, ValueError):  # replaced right now
+            pass
+    return held
+
+
+def _sigterm_once_two_are_held(pipeline, cli_env, hold_at):
+    """``synth run -j 2`` on ``pipeline`` (toy_hold stages held at ``hold_at``), SIGTERMed once two of its
+    stages are held there, both at once mid-stage however busy the machine: ``(returncode, stderr, the
+    processes of its tree still running once it exited)``. Every wait is for an event; the bounds (minutes)
+    only end a hung run."""
     args = [sys.executable, "-m", "synth.cli", "--quiet", "run", "-j", "2", "-p", str(pipeline)]
-    proc = subprocess.Popen(args, env=cli_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    root = pipeline.parent / "runs" / "toy_count"
-    deadline = time.time() + 180
-    while len(list(root.glob(".work-*/.ckpt/state.json"))) < 2 and time.time() < deadline:
-        time.sleep(0.2)
-    return proc, root
+    proc = subprocess.Popen(args, env=cli_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    tree = {}
+    try:
+        end = time.monotonic() + 300
+        while _held(pipeline.parent / "runs", hold_at) < 2:
+            assert proc.poll() is None, f"synth exited {proc.returncode}: {proc.stderr.read()[-2000:]}"
+            assert time.monotonic() < end, "no two stages held within 300 s"
+            time.sleep(0.05)
+        tree = process_tree(proc.pid)  # the scheduler, its two workers and the pool's helpers
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+        return proc.returncode, err, wait_gone(tree, 60)
+    finally:
+        for pid in running({**tree, **process_tree(proc.pid)}):
+            os.kill(pid, signal.SIGKILL)
+        proc.wait()
 
 
 def test_sigterm_stops_all_workers_and_stages_resume(tmp_path, cli_env):
-    (tmp_path / "slow.yaml").write_text("stages:\n  c1: {stage: toy_count, n: 200, sleep: 0.05}\n"
-                                        "  c2: {stage: toy_count, n: 200, sleep: 0.05, seed: 1}\n")
-    proc, root = _run_until_two_checkpoint(tmp_path / "slow.yaml", cli_env)
-    assert len(list(root.glob(".work-*/.ckpt/state.json"))) == 2, "both stages should be running"
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "interrupted" in err
-    status = json.loads(synth("status", "--json", "-p", str(tmp_path / "slow.yaml"), env=cli_env).stdout)
-    assert {n["state"] for n in status["nodes"]} == {"interrupted"}  # no worker left running, nothing finished
+    hold = tmp_path / "go"
+    (tmp_path / "slow.yaml").write_text(f"stages:\n  c1: {{stage: toy_hold, n: 20, hold: {hold}, hold_at: 5}}\n"
+                                        f"  c2: {{stage: toy_hold, n: 20, hold: {hold}, hold_at: 5, seed: 1}}\n")
+    code, err, left = _sigterm_once_two_are_held(tmp_path / "slow.yaml", cli_env, hold_at=5)
+    assert code == 130 and "interrupted" in err, err
+    assert not left, f"left running after synth exited: {left}"
     assert "Traceback" not in err, err
+    status = json.loads(synth("status", "--json", "-p", str(tmp_path / "slow.yaml"), env=cli_env).stdout)
+    assert {n["state"] for n in status["nodes"]} == {"interrupted"}  # nothing finished
+    hold.touch()
     out = synth("--quiet", "run", "-j", "2", "-p", str(tmp_path / "slow.yaml"), env=cli_env)
     assert out.returncode == 0, out.stderr
-    resumed = [json.loads(p.read_text())["metrics"]["resumed_from"] for p in root.glob("*/manifest.json")]
-    assert len(resumed) == 2 and min(resumed) > 0  # each stage went on from its checkpoint
+    resumed = [json.loads(p.read_text())["metrics"]["resumed_from"] for p in (tmp_path / "runs" / "toy_hold")
+               .glob("*/manifest.json")]
+    assert resumed == [5, 5]  # each stage went on from its checkpoint
 
 
 def test_sigterm_starts_no_queued_stage(tmp_path, cli_env):
     # -j 2 with five ready stages: the process pool has already handed a third one to a busy worker;
-    # after SIGTERM that worker must exit once its stage has unwound, not go on to the queued one
-    (tmp_path / "queue.yaml").write_text("".join(f"  c{i}: {{stage: toy_count, n: 100, sleep: 0.05, seed: {i}}}\n"
-                                                 for i in range(5)).join(["stages:\n", ""]))
-    proc, root = _run_until_two_checkpoint(tmp_path / "queue.yaml", cli_env)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "interrupted" in err, err
-    time.sleep(1.0)  # a worker that went on would have written its checkpoint by now
+    # after SIGTERM that worker must exit once its stage has unwound, not go on to the queued one (which
+    # would checkpoint its first step at once: it sleeps nowhere)
+    (tmp_path / "queue.yaml").write_text("".join(f"  c{i}: {{stage: toy_hold, n: 20, hold: {tmp_path / 'never'}, "
+                                                 f"hold_at: 5, seed: {i}}}\n" for i in range(5))
+                                         .join(["stages:\n", ""]))
+    code, err, left = _sigterm_once_two_are_held(tmp_path / "queue.yaml", cli_env, hold_at=5)
+    assert code == 130 and "interrupted" in err, err
+    assert not left, f"left running after synth exited: {left}"  # nothing can start a stage any more
     status = json.loads(synth("status", "--json", "-p", str(tmp_path / "queue.yaml"), env=cli_env).stdout)
     assert sorted(n["state"] for n in status["nodes"]) == ["interrupted"] * 2 + ["missing"] * 3, status
 

@@ -29,9 +29,30 @@ class CountConfig:
 @stage("toy_count", config=CountConfig, version="1", headline="total", resumable=True)
 def count(ctx):
     """Count to n, checkpointing after every step."""
+    return _count(ctx)
+
+
+@dataclass(frozen=True)
+class HoldConfig(CountConfig):
+    hold: str = field(default="", metadata=UNKEYED)
+    """A file the count waits for before its step ``hold_at`` ("": none). A test kills the stage while it
+    is held and creates the file afterwards: the kill finds the stage mid-run however busy the machine."""
+    hold_at: int = field(default=1, metadata=UNKEYED)
+    """The step the count is held at (its checkpoint then says ``i == hold_at``)."""
+
+
+@stage("toy_hold", config=HoldConfig, version="1", headline="total", resumable=True)
+def count_held(ctx):
+    """toy_count, held at step ``hold_at`` until the file ``hold`` exists."""
+    return _count(ctx, ctx.config.hold, ctx.config.hold_at)
+
+
+def _count(ctx, hold: str = "", hold_at: int = 0):
     ckpt = ctx.out / ".ckpt" / "state.json"
     start = load_json(ckpt)["i"] if ckpt.exists() else 0
     for i in range(start, ctx.config.n):
+        while hold and i == hold_at and not os.path.exists(hold):
+            time.sleep(0.02)
         time.sleep(ctx.config.sleep)
         # atomically, as the real stages checkpoint: a reader (or a kill) never meets a half-written file
         save_json(ckpt.with_name("state.json.tmp"), {"i": i + 1, "pid": os.getpid()})
