@@ -51,47 +51,96 @@ def _common(p: argparse.ArgumentParser, pipeline_required: bool = True, repeat_p
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.KEY=VALUE",
                    help="override a config value (repeatable); VALUE is read as YAML")
     p.add_argument("--root", help="runs root (default: $SYNTH_RUNS, else the pipeline's `root`, else ./runs)")
+    p.add_argument("--receipts", metavar="DIR", help="folder of exported receipts (`synth receipts export`) that stand "
+                   "for the runs the runs root lacks (default: the pipeline's `receipts`, where it exists)")
 
 
 def cmd_run(args) -> int:
     from synth.pipeline.runner import dry_run, load_pipeline, run_pipeline
+    from synth.pipeline.timebox import deadline_of
 
-    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
     targets = pipe.targets(args.stages or ["all"])
     force = list(pipe.nodes) if args.force and targets == ["all"] else (targets if args.force else [])
     if args.jobs < 1:
         raise ConfigError(f"-j expects a positive number of workers, got {args.jobs}")
     if args.address and args.executor != "ray":
         raise ConfigError("--address names a Ray cluster; add --executor ray")
+    deadline = deadline_of(args.until, args.budget)
+    if deadline is not None and args.executor == "ray":
+        raise ConfigError("--until/--budget run on local workers (-j N); a Ray cluster's tasks do not see the deadline")
     if args.dry_run:
         for node, action, reason in dry_run(pipe, targets, force):
             print(f"{'would run' if action == 'run' else 'cached':<10} {node:<28} {reason}")
         return 0
-    if args.jobs == 1 and args.executor == "local":
+    if args.jobs == 1 and args.executor == "local" and deadline is None:
         runs = run_pipeline(pipe, targets, force=force, quiet=args.quiet)
         if not args.quiet:
             for name, run in runs.items():
                 print(f"{name:<24} {run.key[:12]}  {run.path}")
-        return 0
-    return _run_scheduled(args, pipe, targets, force)
+        differs = [n for n, r in runs.items() if r.manifest.get("receipt_check", {}).get("equal") is False]
+        return _receipts_differ(differs, runs) if differs else 0
+    return _run_scheduled(args, pipe, targets, force, deadline)
 
 
-def _run_scheduled(args, pipe, targets, force) -> int:
+def _receipts_differ(nodes: list[str], runs) -> int:
+    """The loud line of recomputed runs whose files differ from their receipts (same key, another result)."""
+    detail = "; ".join(f"{n} {runs[n].key[:12]}: {', '.join(runs[n].manifest['receipt_check']['differing'][:3])}"
+                       for n in nodes)
+    print(f"synth: error: RECOMPUTED RUNS DIFFER FROM THEIR RECEIPTS (same key, other files): {detail}; "
+          "`synth inspect KEY` names each run's numerics and machine", file=sys.stderr)
+    return 1
+
+
+def _run_scheduled(args, pipe, targets, force, deadline: float | None = None) -> int:
+    import os
+
     from synth.pipeline.scheduler import Display, run_scheduled
+    from synth.pipeline.timebox import DEADLINE_ENV, EXIT_TIME_BOX
 
     executor = None
     if args.executor == "ray":
         from synth.pipeline.ray_executor import RayExecutor
 
         executor = RayExecutor(pipe, address=args.address)
+    if deadline is not None:  # before any worker starts: each inherits it
+        os.environ[DEADLINE_ENV] = repr(deadline)
     sched = run_scheduled(pipe, targets, jobs=args.jobs, force=force, executor=executor,
-                          display=Display(live=False if args.quiet else None))
+                          display=Display(live=False if args.quiet else None), deadline=deadline)
+    if deadline is not None:
+        print(_time_box_line(sched, deadline), file=sys.stderr)
+    status = 0
+    if sched.differs:
+        runs = {n: pipe.store.get(pipe.nodes[n].spec.name, pipe.key(n)) for n in sched.differs}
+        status = _receipts_differ(sched.differs, runs)
     if sched.failed:
         errors = "; ".join(f"{n} ({sched.states[n].error})" for n in sched.failed)
         skipped = f"; not run, an input failed: {', '.join(sched.skipped)}" if sched.skipped else ""
         print(f"synth: error: failed: {errors}{skipped}", file=sys.stderr)
         return 1
-    return 0
+    if status:
+        return status
+    return EXIT_TIME_BOX if sched.stopped or sched.not_started else 0
+
+
+def _time_box_line(sched, deadline: float) -> str:
+    """The last line of a time-boxed run: what finished, what the time box stopped, what it did not start."""
+    states = sched.states
+    ran = [n for n, s in states.items() if s.state == "done"]
+    kept = [n for n, s in states.items() if s.state in ("cached", "receipt")]
+    parts = [f"{len(ran) + len(kept)} finished ({len(ran)} run now, {len(kept)} cached or receipts)"]
+    if sched.stopped:
+        parts.append(f"{len(sched.stopped)} stopped for the time box, resuming from their checkpoints on the next run "
+                     f"({', '.join(sched.stopped)})")
+    if sched.not_started:
+        shown = "; ".join(f"{n}: {states[n].error}" for n in sched.not_started[:4])
+        more = f"; and {len(sched.not_started) - 4} more" if len(sched.not_started) > 4 else ""
+        parts.append(f"{len(sched.not_started)} not started ({shown}{more})")
+    if sched.failed:
+        parts.append(f"{len(sched.failed)} failed ({', '.join(sched.failed)})")
+    when = time.strftime("%Y-%m-%d %H:%M", time.localtime(deadline))
+    rest = "; run the same command again to go on" if sched.stopped or sched.not_started else ""
+    return f"synth: time box until {when}: " + "; ".join(parts) + rest
 
 
 def _status_line(row, first: str) -> str:
@@ -104,7 +153,7 @@ def cmd_status(args) -> int:
 
     from synth.pipeline.runner import load_pipeline, pipeline_status
 
-    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
     rows = pipeline_status(pipe)
     matrix_of = {node: m for m in pipe.matrices.values() for node in m.nodes.values()}
     if args.json:
@@ -113,7 +162,8 @@ def cmd_status(args) -> int:
                                      "matrix": matrix_of[r.node].template if r.node in matrix_of else None}
                                     for r in rows]}, indent=2, default=str))
         return 0
-    print(f"pipeline {pipe.name} ({pipe.path}), runs in {pipe.store.root}")
+    receipts = f", receipts in {pipe.store.receipts}" if pipe.store.receipts is not None else ""
+    print(f"pipeline {pipe.name} ({pipe.path}), runs in {pipe.store.root}{receipts}")
     print(f"{'stage':<24} {'state':<12} {'key':<13} {'age':>5}  headline / detail")
     by_node = {r.node: r for r in rows}
     shown: set[str] = set()
@@ -142,7 +192,7 @@ def _find_run(args):
 
     target = args.target
     if args.pipeline:
-        pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+        pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
         if target in pipe.nodes:
             run = cached_run(pipe, target, verify=True)
             if run is None:
@@ -151,7 +201,7 @@ def _find_run(args):
             return run
         store = pipe.store
     else:
-        store = Store(runs_root(args.root))
+        store = Store(runs_root(args.root), receipts=args.receipts)
     stages = all_stages()
     if target in stages:
         runs = store.runs(target)
@@ -239,7 +289,7 @@ def _export_trace(run, out: str) -> int:
 def cmd_clean(args) -> int:
     from synth.pipeline.runner import load_pipeline
 
-    pipe = load_pipeline(args.pipeline, args.overrides, args.root)
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
     doomed: list[Path] = []
     for stage in dict.fromkeys(n.spec.name for n in pipe.nodes.values()):
         doomed += [p.path for p in pipe.store.partials(stage) if not p.running]
@@ -261,6 +311,28 @@ def cmd_clean(args) -> int:
     for line in failed:
         print(f"synth: error: {line}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def cmd_receipts_export(args) -> int:
+    from synth.pipeline.receipts import export_receipts
+    from synth.pipeline.runner import _read_pipeline_file, find_pipeline, load_pipeline
+
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
+    if args.max_file_kib < 1:
+        raise ConfigError(f"--max-file-kib expects a positive size in KiB, got {args.max_file_kib}")
+    out = args.out or _read_pipeline_file(find_pipeline(args.pipeline)).get("receipts") or f"receipts/{pipe.name}"
+    result = export_receipts(pipe, out, max_bytes=args.max_file_kib * 1024, prune=args.prune)
+    done = len(result.written) + len(result.unchanged)
+    print(f"receipts of {pipe.name} in {result.out}: {done} of {len(pipe.nodes)} nodes ({len(result.written)} written, "
+          f"{len(result.unchanged)} unchanged), {result.bytes / 1024:.0f} KiB; {result.left_out} files left out "
+          f"(weights, arrays, over {args.max_file_kib} KiB)")
+    if result.missing:
+        print(f"not finished, no receipt: {', '.join(result.missing)}")
+    if result.pruned:
+        print(f"pruned {len(result.pruned)} receipts of superseded keys")
+    if result.stale:
+        print(f"{len(result.stale)} receipts of keys no node has now are left in {result.out} (--prune removes them)")
+    return 0
 
 
 def cmd_stages(args) -> int:
@@ -295,13 +367,12 @@ def cmd_demo(args) -> int:
 
 def cmd_report(args) -> int:
     from synth.pipeline.runner import load_pipeline
-    from synth.pipeline.store import MANIFEST
     from synth.report.compare import compare, read_numbers
     from synth.report.core import build_report
 
-    pipes = [load_pipeline(name, args.overrides, args.root) for name in args.pipeline]
+    pipes = [load_pipeline(name, args.overrides, args.root, receipts=args.receipts) for name in args.pipeline]
     # a report of nothing but "Not run yet" rows is no report (one pipeline of several may have none)
-    if not any((p.store.run_dir(p.nodes[n].spec.name, p.key(n)) / MANIFEST).is_file() for p in pipes for n in p.nodes):
+    if not any(p.store.get(p.nodes[n].spec.name, p.key(n)) is not None for p in pipes for n in p.nodes):
         names = ", ".join(p.name for p in pipes)
         raise SynthError(f"nothing of pipeline{'s' * (len(pipes) > 1)} {names} has run yet under "
                          f"{pipes[0].store.root}: run `synth run all -p {pipes[0].name}` first (or name the runs "
@@ -352,6 +423,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local worker processes, or each stage a Ray task (pip install 'synth[ray]')")
     p.add_argument("--address", help="Ray cluster address (with --executor ray; default: a local Ray instance)")
     p.add_argument("--dry-run", action="store_true", help="list what would run and why, run nothing")
+    p.add_argument("--until", metavar="HH:MM", help="time box: start no node that is not expected to finish by then "
+                   "(today's HH:MM, tomorrow's once it has passed, or an ISO date and time), and stop the resumable ones "
+                   "still running at it (they resume from their checkpoint on the next run); exit 75 while work is left")
+    p.add_argument("--budget", metavar="DURATION", help="time box of this long from now: 90 (minutes), 45m, 6h, 1h30m "
+                   "(with --until: the earlier of the two)")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("status", help="state of each stage of a pipeline (matrix nodes grouped by their axes)")
@@ -385,6 +461,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--teacher-level", type=float, metavar="P", help="sampled success under which a teacher makes "
                    "every row below it uninformative (default: the pipeline's report.teacher_level, else 0.8)")
     p.set_defaults(fn=cmd_report)
+
+    p = sub.add_parser("receipts", help="export each finished run's manifest and small outputs into a folder to commit")
+    rsub = p.add_subparsers(dest="receipts_command", required=True, metavar="ACTION")
+    e = rsub.add_parser("export", help="write receipts/<pipeline>/<stage>/<key>/: manifest.json, metrics, curves, "
+                        "tables and figures of every node with a finished run (no weights, no arrays)")
+    _common(e)
+    e.add_argument("--out", metavar="DIR", help="receipts folder (default: the pipeline's `receipts`, else "
+                   "receipts/<pipeline>)")
+    e.add_argument("--max-file-kib", type=int, default=1024, metavar="KIB",
+                   help="largest file a receipt holds, in KiB (default 1024); larger ones are listed, not copied")
+    e.add_argument("--prune", action="store_true", help="remove the folder's receipts of keys no node has now")
+    e.set_defaults(fn=cmd_receipts_export)
 
     p = sub.add_parser("stages", help="list stages, or one stage's config fields")
     p.add_argument("name", nargs="?")

@@ -21,6 +21,11 @@ names and groups the rows of ``synth report`` and adds paragraphs under its head
 touching any run's key; a table may also be ``{rows: [...], teacher: NODE, paper: "5.4"}`` to
 name its reference teacher and the chapter's table whose numbers stand beside ours where the
 runs' env is the chapter's (``synth/report/paper.yaml``).
+
+Two optional top-level keys serve long campaigns: ``receipts: receipts/NAME`` names the folder of
+the pipeline's committed receipts (:mod:`synth.pipeline.receipts`; ``--receipts`` beats it), and
+``estimates: {node or glob: 45m}`` declares how long nodes take, for ``synth run --until/--budget``
+(:mod:`synth.pipeline.timebox`). Neither touches a key.
 """
 
 from __future__ import annotations
@@ -40,13 +45,14 @@ from synth.errors import ArtifactError, ConfigError, StageError, did_you_mean
 from synth.pipeline.code import changed_modules, code_hashes, combined_hash
 from synth.pipeline.config import build_config, config_to_dict, parse_override, set_nested, unkeyed_settings
 from synth.pipeline.matrix import Matrix, expand
+from synth.pipeline import timebox
 from synth.pipeline.registry import StageContext, StageSpec, get_stage
 from synth.pipeline.store import Run, RunWriter, Store, compute_key, runs_root
 
 log = logging.getLogger(__name__)
 
 RESERVED = ("stage", "inputs", "matrix", "name")
-TOP_LEVEL = ("stages", "seed", "root", "description", "report")
+TOP_LEVEL = ("stages", "seed", "root", "description", "report", "receipts", "estimates")
 
 
 @dataclass
@@ -83,6 +89,7 @@ class Pipeline:
     axes: dict[str, dict[str, Any]] = field(default_factory=dict)
     matrices: dict[str, Matrix] = field(default_factory=dict)
     numerics: num.NumericsProfile = field(default_factory=num.get_profile)
+    estimates: dict[str, Any] = field(default_factory=dict)
     _keys: dict[str, str] = field(default_factory=dict)
 
     def key(self, node: str) -> str:
@@ -175,7 +182,7 @@ def find_pipeline(name: str) -> Path:
 
 
 def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None,
-                  numerics: str | None = None) -> Pipeline:
+                  numerics: str | None = None, receipts: str | None = None) -> Pipeline:
     """Load, override and validate a pipeline; every error is one ConfigError line.
 
     Args:
@@ -184,6 +191,8 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None,
         root: Runs root (``--root``); see :func:`synth.pipeline.store.runs_root` for the order.
         numerics: Numerics profile its runs compute under, and are keyed by (default: the process's,
             ``$SYNTH_NUMERICS``, else ``avx2``; see :mod:`synth.numerics`).
+        receipts: Folder of exported receipts that serve the runs the runs root lacks (``--receipts``;
+            default: the pipeline's ``receipts`` key, where that folder exists).
     """
     path = find_pipeline(name)
     raw = _read_pipeline_file(path)
@@ -200,9 +209,21 @@ def load_pipeline(name: str, overrides: list[str] = (), root: str | None = None,
     _apply_overrides(stages, overrides, path.stem, matrices)
     seed = raw.get("seed")
     nodes = {node_name: _build_node(node_name, entry, stages, seed) for node_name, entry in stages.items()}
-    return Pipeline(name=path.stem, path=path, nodes=_topo_order(nodes), store=Store(runs_root(root, raw.get("root"))),
+    estimates = raw.get("estimates") or {}
+    if not isinstance(estimates, dict):
+        raise ConfigError(f"{path}: `estimates` expects a mapping of node name (or glob) to a duration (45m, 2h)")
+    from synth.pipeline.timebox import parse_duration
+
+    for pattern, text in estimates.items():
+        parse_duration(text, f"{path}: estimates.{pattern}")
+    declared = raw.get("receipts")
+    if receipts is None and declared and Path(declared).is_dir():  # none exported yet: a campaign's first run
+        receipts = declared
+    return Pipeline(name=path.stem, path=path, nodes=_topo_order(nodes),
+                    store=Store(runs_root(root, raw.get("root")), receipts=receipts),
                     description=str(raw.get("description", "")), report=report,
-                    overrides=tuple(overrides), axes=axes, matrices=matrices, numerics=num.get_profile(numerics))
+                    overrides=tuple(overrides), axes=axes, matrices=matrices, numerics=num.get_profile(numerics),
+                    estimates={str(k): v for k, v in estimates.items()})
 
 
 def _fields_of(stage_name: str) -> tuple[set[str], tuple[str, ...]]:
@@ -389,19 +410,45 @@ def cached_run(pipeline: Pipeline, node: str, verify: bool = True) -> Run | None
     return run
 
 
+def plan_runs(pipeline: Pipeline, needed: list[str], force: list[str] = (), verify: bool = True) -> dict[str, tuple[str, str]]:
+    """What each needed node takes: ``{node: ("cached" | "receipt" | "run" | "recompute", why)}``.
+
+    A receipt (a run exported with its small outputs only) stands for its run unless a node that has
+    to run reads it and it lacks files: then it is recomputed first (same key) into the runs root,
+    and so on up the chain (``needed`` is in dependency order).
+    """
+    plan: dict[str, tuple[str, str]] = {}
+    for name in needed:
+        if name in force:
+            plan[name] = ("run", "forced")
+            continue
+        run = cached_run(pipeline, name, verify=verify)
+        if run is None:
+            plan[name] = ("run", why_rerun(pipeline, name))
+        elif run.receipt is not None:
+            plan[name] = ("receipt", f"receipt in {pipeline.store.receipts}, skipping")
+        else:
+            plan[name] = ("cached", "didn't change, skipping")
+    for name in reversed(needed):  # dependants first: a recomputed node's own inputs are visited after it
+        if plan[name][0] not in ("run", "recompute"):
+            continue
+        for src in pipeline.nodes[name].inputs.values():
+            if plan.get(src, ("",))[0] != "receipt":
+                continue
+            receipt = cached_run(pipeline, src, verify=False)
+            if receipt.omitted:
+                plan[src] = ("recompute", f"its receipt lacks {', '.join(receipt.omitted[:3])}"
+                             f"{' ...' if len(receipt.omitted) > 3 else ''}, which {name} reads")
+    return plan
+
+
 def dry_run(pipeline: Pipeline, targets: list[str] | None = None, force: list[str] = ()) -> list[tuple[str, str, str]]:
-    """What ``run_pipeline`` would do, without running: ``(node, "run" | "cached", why)`` in order."""
+    """What ``run_pipeline`` would do, without running: ``(node, "run" | "cached", why)`` in order
+    (a recomputed receipt is a ``run``, a receipt that stands for its run ``cached``)."""
     if not targets or targets == ["all"]:
         targets = list(pipeline.nodes)
-    plan = []
-    for name in pipeline.upstream(targets):
-        if name in force:
-            plan.append((name, "run", "forced"))
-        elif cached_run(pipeline, name, verify=False) is not None:
-            plan.append((name, "cached", "didn't change, skipping"))
-        else:
-            plan.append((name, "run", why_rerun(pipeline, name)))
-    return plan
+    plan = plan_runs(pipeline, pipeline.upstream(targets), force, verify=False)
+    return [(name, "run" if action in ("run", "recompute") else "cached", why) for name, (action, why) in plan.items()]
 
 
 def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force: list[str] = (),
@@ -420,20 +467,22 @@ def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force:
     if not targets or targets == ["all"]:
         targets = list(pipeline.nodes)
     done: dict[str, Run] = {}
-    for name in pipeline.upstream(targets):
+    plan = plan_runs(pipeline, pipeline.upstream(targets), force)
+    for name, (action, why) in plan.items():
         n = pipeline.nodes[name]
         key = pipeline.key(name)
-        run = None if name in force else cached_run(pipeline, name)
+        run = None if action in ("run", "recompute") else cached_run(pipeline, name)
         if run is None and name not in force and pipeline.store.is_running(n.spec.name, key):
             log.info("%s: another process is running %s; waiting for it", name, key[:12])
             while pipeline.store.is_running(n.spec.name, key):
                 time.sleep(2.0)
             run = cached_run(pipeline, name)
         if run is not None:
-            log.info("%s: didn't change, skipping (cached %s)", name, key[:12])
+            log.info("%s: %s (%s %s)", name, "didn't change, skipping" if run.receipt is None else "receipt, skipping",
+                     "cached" if run.receipt is None else "receipt", key[:12])
             done[name] = run
             continue
-        reason = "forced" if name in force else why_rerun(pipeline, name)
+        reason = why if action == "recompute" else "forced" if name in force else why_rerun(pipeline, name)
         done[name] = _execute(pipeline, n, key, {s: done[src] for s, src in n.inputs.items()},
                               reason, quiet)
     return done
@@ -441,7 +490,11 @@ def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force:
 
 def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reason: str,
              quiet: bool) -> Run:
+    from synth.pipeline.receipts import check_against_receipt
+    from synth.pipeline.store import file_table
+
     store = pipeline.store
+    receipt = store.receipt_of(n.spec.name, key)  # what the recomputed run must equal
     with RunWriter(store, n.spec.name, key, resumable=n.spec.resumable) as writer:
         verb = "resuming" if writer.resumed else "running"
         log.info("%s: %s %s (%s)", n.name, verb, key[:12], reason)
@@ -449,7 +502,8 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
                            key=key, quiet=quiet, resumed=writer.resumed)
         seen = num.check(pipeline.numerics)
         t0 = time.time()
-        metrics = n.spec.fn(ctx) or {}
+        with timebox.stage_body():  # a time box's deadline stops a resumable stage here, not mid-commit
+            metrics = n.spec.fn(ctx) or {}
         if not isinstance(metrics, dict):
             raise TypeError(f"stage {n.spec.name} returned {type(metrics).__name__}, expected a dict of metrics")
         manifest = {
@@ -470,6 +524,17 @@ def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reas
             "numerics": num.manifest_record(pipeline.numerics, seen),
             **({"inexact_resume": ctx.inexact} if ctx.inexact else {}),
         }
+        if receipt is not None:  # one key, one result: a recomputed run must make its receipt's files
+            manifest["receipt_check"] = check_against_receipt(receipt, file_table(writer.work))
+            if not manifest["receipt_check"]["equal"]:
+                log.error("%s: RECOMPUTED RUN DIFFERS FROM ITS RECEIPT: key %s, %d of %d files differ (%s); the "
+                          "receipt in %s says otherwise: same key, another result (another machine's numerics? "
+                          "`synth inspect %s`)", n.name, key[:12], len(manifest["receipt_check"]["differing"]),
+                          manifest["receipt_check"]["checked"], ", ".join(manifest["receipt_check"]["differing"][:5]),
+                          receipt.path, key[:12])
+            else:
+                log.info("%s: recomputed %s equals its receipt (%d files' sha256)", n.name, key[:12],
+                         manifest["receipt_check"]["checked"])
         run = writer.commit(manifest, exact_resume=not ctx.inexact)
         log.info("%s: done in %.1fs -> %s", n.name, time.time() - t0, run.path)
         return run
@@ -504,8 +569,14 @@ def pipeline_status(pipeline: Pipeline, verify: bool = True) -> list[StatusRow]:
             continue
         if run is not None:
             problems = run.verify() if verify else []
-            state = "corrupted" if problems else "cached"
+            state = "corrupted" if problems else "cached" if run.receipt is None else "receipt"
             detail = "; ".join(problems)
+            if state == "receipt":
+                detail = (f"receipt only ({len(run.omitted)} file(s) not exported: recomputed when a run reads them)"
+                          if run.omitted else "receipt (every file exported)")
+            elif state == "cached" and run.manifest.get("receipt_check", {}).get("equal") is False:
+                detail = ("recomputed from a receipt, DIFFERS from it: "
+                          + ", ".join(run.manifest["receipt_check"]["differing"][:5]))
             finished = run.manifest.get("finished")
             if finished:
                 age = time.time() - time.mktime(time.strptime(finished[:19], "%Y-%m-%dT%H:%M:%S"))

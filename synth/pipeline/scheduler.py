@@ -28,6 +28,7 @@ from typing import Any
 from synth.errors import SynthError
 from synth.pipeline.cores import SHARE_ENV, scheduler_share
 from synth.pipeline.children import die_with_parent, process_tree, wait_gone
+from synth.pipeline.timebox import TimeBoxStop, stopped_at_deadline
 
 log = logging.getLogger("synth")
 
@@ -42,6 +43,7 @@ class NodeJob:
     node: str
     force: bool
     modules: tuple[str, ...]
+    receipts: str | None = None
 
 
 def _import_stage_modules(modules: tuple[str, ...]) -> None:
@@ -88,15 +90,17 @@ def run_node(job: NodeJob) -> dict[str, Any]:
     if _stopping:  # told to stop while its last stage unwound: start nothing new
         os._exit(128 + signal.SIGTERM)
     _import_stage_modules(job.modules)
-    pipe = load_pipeline(job.pipeline, list(job.overrides), job.root)
+    pipe = load_pipeline(job.pipeline, list(job.overrides), job.root, receipts=job.receipts)
     _in_stage = True
     try:
-        run = run_pipeline(pipe, [job.node], force=[job.node] if job.force else [], quiet=True)[job.node]
+        with stopped_at_deadline(pipe.nodes[job.node].spec.resumable):
+            run = run_pipeline(pipe, [job.node], force=[job.node] if job.force else [], quiet=True)[job.node]
     finally:
         _in_stage = False
     spec = pipe.nodes[job.node].spec
     value = run.metrics.get(spec.headline) if spec.headline else None
-    return {"key": run.key, "path": str(run.path), "headline": _headline(spec.headline, value)}
+    return {"key": run.key, "path": str(run.path), "headline": _headline(spec.headline, value),
+            "receipt_check": run.manifest.get("receipt_check")}
 
 
 def _headline(name: str | None, value: Any) -> str:
@@ -174,6 +178,7 @@ class NodeState:
     ended: float | None = None
     headline: str = ""
     error: str = ""
+    receipt_differs: bool = False
 
     def elapsed(self) -> str:
         if self.started is None:
@@ -195,13 +200,28 @@ class Schedule:
     def skipped(self) -> list[str]:
         return [n for n, s in self.states.items() if s.state == "skipped"]
 
+    @property
+    def stopped(self) -> list[str]:
+        """Nodes the time box stopped (checkpointed: they resume on the next run)."""
+        return [n for n, s in self.states.items() if s.state == "stopped"]
+
+    @property
+    def not_started(self) -> list[str]:
+        """Nodes the time box did not start (they did not fit, or an input did not finish in it)."""
+        return [n for n, s in self.states.items() if s.state == "not started"]
+
+    @property
+    def differs(self) -> list[str]:
+        """Nodes recomputed from a receipt whose files differ from the receipt's."""
+        return [n for n, s in self.states.items() if s.receipt_differs]
+
 
 class PipelineFailed(SynthError):
     """One or more stages failed; their dependants did not run."""
 
 
 def run_scheduled(pipe, targets: list[str] | None, *, jobs: int = 2, force: list[str] = (), executor=None,
-                  display=None) -> Schedule:
+                  display=None, deadline: float | None = None) -> Schedule:
     """Run the targets and what they need, every ready stage at once on ``jobs`` workers.
 
     Args:
@@ -211,30 +231,35 @@ def run_scheduled(pipe, targets: list[str] | None, *, jobs: int = 2, force: list
         force: Nodes to rerun even if cached.
         executor: An executor (default: :class:`LocalExecutor` with ``jobs`` workers).
         display: ``fn(states)`` called on every change (the live table), or None.
+        deadline: End of the time box (seconds since the epoch): no node starts that is not expected
+            to finish by then (:mod:`synth.pipeline.timebox`; the stages themselves stop at it).
 
     Raises:
         KeyboardInterrupt: after stopping every worker (each stage resumes from its checkpoint).
     """
-    from synth.pipeline.runner import cached_run
+    from synth.pipeline.runner import cached_run, plan_runs
 
     if not targets or targets == ["all"]:
         targets = list(pipe.nodes)
     needed = pipe.upstream(targets)
     sched = Schedule({n: NodeState(n, pipe.nodes[n].spec.name) for n in needed})
-    for name in needed:
-        if name not in force and cached_run(pipe, name) is not None:
-            sched.states[name].state = "cached"
+    plan = plan_runs(pipe, needed, force)
+    # a receipt recomputed for its dependants is run by its worker as `synth run NODE --force` would
+    force = [*force, *(n for n, (action, _) in plan.items() if action == "recompute")]
+    for name, (action, _) in plan.items():
+        if action in ("cached", "receipt"):
+            sched.states[name].state = action
             run = cached_run(pipe, name, verify=False)
             sched.states[name].headline = _headline(pipe.nodes[name].spec.headline,
                                                     run.metrics.get(pipe.nodes[name].spec.headline or ""))
-    if all(s.state == "cached" for s in sched.states.values()):
+    if all(s.state in ("cached", "receipt") for s in sched.states.values()):
         _show(display, sched)
         return sched
     modules = tuple(dict.fromkeys(pipe.nodes[n].spec.module for n in needed))
     executor = executor or LocalExecutor(jobs, modules)
     handles: dict[Any, str] = {}
     try:
-        _loop(pipe, sched, executor, handles, modules, force, display)
+        _loop(pipe, sched, executor, handles, modules, force, display, deadline)
     except BaseException:
         executor.shutdown(cancel=True)
         raise
@@ -242,9 +267,13 @@ def run_scheduled(pipe, targets: list[str] | None, *, jobs: int = 2, force: list
     return sched
 
 
-def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force, display) -> None:
+def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force, display,
+          deadline: float | None = None) -> None:
+    from synth.pipeline.timebox import fits
+
     states = sched.states
     root = str(pipe.store.root)
+    receipts = str(pipe.store.receipts) if pipe.store.receipts is not None else None
     while True:
         for name, st in states.items():
             if st.state != "waiting":
@@ -252,8 +281,15 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
             ups = [states[src].state for src in pipe.nodes[name].inputs.values()]
             if any(u in ("failed", "skipped") for u in ups):
                 st.state, st.error = "skipped", "an input failed"
-            elif all(u in ("done", "cached") for u in ups):
-                job = NodeJob(str(pipe.path), tuple(pipe.overrides), root, name, name in force, modules)
+            elif any(u in ("stopped", "not started") for u in ups):
+                st.state, st.error = "not started", "an input did not finish in the time box"
+            elif all(u in ("done", "cached", "receipt") for u in ups):
+                if deadline is not None:
+                    ok, why = fits(pipe, name, deadline)
+                    if not ok:
+                        st.state, st.error = "not started", why
+                        continue
+                job = NodeJob(str(pipe.path), tuple(pipe.overrides), root, name, name in force, modules, receipts)
                 node = pipe.nodes[name]
                 handles[executor.submit(job, node.spec.cpus(node.config))] = name
                 st.state, st.started = "running", time.time()
@@ -267,6 +303,9 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
                 out = executor.result(handle)
             except KeyboardInterrupt:
                 raise
+            except TimeBoxStop as exc:  # checkpointed at the deadline: resumes on the next run
+                st.state, st.error = "stopped", str(exc)
+                continue
             except BaseException as exc:  # a stage's failure stops its dependants only
                 st.state, st.error = "failed", f"{type(exc).__name__}: {exc}".splitlines()[0]
                 log.warning("%s failed: %s", st.node, st.error)
@@ -276,6 +315,10 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
                 st.state, st.error = "failed", f"the worker made key {out['key'][:12]}, expected {pipe.key(st.node)[:12]}"
                 continue
             st.state, st.headline = "done", out["headline"]
+            check = out.get("receipt_check")
+            if check and not check.get("equal"):
+                st.receipt_differs = True
+                st.error = f"DIFFERS from its receipt: {', '.join(check['differing'][:3])}"
 
 
 def _show(display, sched: Schedule) -> None:

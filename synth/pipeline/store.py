@@ -28,6 +28,10 @@ from synth.artifacts import load_json, save_json, sha256_file
 from synth.errors import ArtifactError
 
 MANIFEST = "manifest.json"
+#: Beside the manifest of a run exported as a receipt: which of its files the receipt holds (``synth.pipeline.receipts``).
+RECEIPT = "receipt.json"
+#: In a resumable run's checkpoint folder: the seconds its earlier, interrupted sessions spent.
+ELAPSED = "elapsed.json"
 KEY_DIR_LEN = 16
 WORK_PREFIX, LOCK_PREFIX = ".work-", ".lock-"
 #: A run's TensorBoard folder: kept with the run, left out of its file table (event files hold
@@ -180,12 +184,26 @@ class Partial:
 
 @dataclass(frozen=True)
 class Run:
-    """A finished run in the store."""
+    """A finished run in the store, or its receipt (``receipt``: the manifest and small outputs only)."""
 
     stage: str
     key: str
     path: Path
     manifest: dict[str, Any]
+    receipt: dict[str, Any] | None = None
+
+    @property
+    def omitted(self) -> list[str]:
+        """Files of the manifest a receipt-only run does not hold (weights, big arrays); [] for a whole run."""
+        if self.receipt is None:
+            return []
+        held = set(self.receipt.get("included", []))
+        return [f["path"] for f in self.manifest.get("files", []) if f["path"] not in held]
+
+    @property
+    def held(self) -> set[str]:
+        """Paths of the manifest's files this folder holds: all of them, or what a receipt exported."""
+        return {f["path"] for f in self.manifest.get("files", [])} - set(self.omitted)
 
     def file(self, name: str) -> Path:
         """Path of one of the run's files, with a clear error if the manifest lacks it."""
@@ -194,6 +212,12 @@ class Run:
             raise ArtifactError(
                 f"{self.stage} run {self.key[:12]} has no file {name!r} (it has: "
                 f"{', '.join(sorted(listed)) or 'none'})"
+            )
+        if name in self.omitted:
+            raise ArtifactError(
+                f"{self.stage} run {self.key[:12]} ({self.manifest.get('node')}) is a receipt: {name!r} was not exported "
+                f"with it ({self.receipt.get('omitted', {}).get(name, 'not a small output')}); `synth run "
+                f"{self.manifest.get('node')} --force` recomputes the run"
             )
         return self.path / name
 
@@ -215,7 +239,10 @@ class Run:
         if self.path.name != self.key[:KEY_DIR_LEN] or self.path.parent.name != self.stage:
             problems.append(f"the folder {self.path.parent.name}/{self.path.name} holds the manifest of "
                             f"{self.stage} run {self.key[:12]} ({self.manifest.get('node')})")
+        omitted = set(self.omitted)
         for entry in self.manifest.get("files", []):
+            if entry["path"] in omitted:  # a receipt vouches for the files it holds
+                continue
             path = self.path / entry["path"]
             if not path.is_file():
                 problems.append(f"{entry['path']} is missing")
@@ -227,13 +254,18 @@ class Run:
 
 
 class Store:
-    """Runs under one root folder, by stage and key."""
+    """Runs under one root folder, by stage and key; with ``receipts``, a folder of exported receipts
+    (laid out as a runs root) that serves the runs the root lacks, as receipt-only runs."""
 
-    def __init__(self, root: str | os.PathLike):
+    def __init__(self, root: str | os.PathLike, receipts: str | os.PathLike | None = None):
         self.root = Path(root)
         if self.root.exists() and not self.root.is_dir():
             raise ArtifactError(f"the runs root {self.root} is a file, not a folder; name a folder with --root "
                                 "or $SYNTH_RUNS")
+        self.receipts = Path(receipts) if receipts else None
+        if self.receipts is not None and not self.receipts.is_dir():
+            raise ArtifactError(f"the receipts folder {self.receipts} does not exist; export receipts with "
+                                "`synth receipts export -p PIPELINE`, or leave --receipts out")
 
     def run_dir(self, stage: str, key: str) -> Path:
         return self.root / stage / key[:KEY_DIR_LEN]
@@ -249,37 +281,59 @@ class Store:
         return sorted(p.name for p in self.root.glob("*") if p.is_dir()) if self.root.is_dir() else []
 
     def get(self, stage: str, key: str) -> Run | None:
-        """The finished run for ``(stage, key)``, or None."""
+        """The finished run for ``(stage, key)``, else its receipt, or None."""
         path = self.run_dir(stage, key)
-        if not (path / MANIFEST).is_file():
+        if (path / MANIFEST).is_file():
+            return self._read(path)
+        return self.receipt_of(stage, key)
+
+    def receipt_of(self, stage: str, key: str) -> Run | None:
+        """The receipt of ``(stage, key)`` in the receipts folder, or None (no folder, no receipt)."""
+        if self.receipts is None:
             return None
-        return self._read(path)
+        path = self.receipts / stage / key[:KEY_DIR_LEN]
+        return self._read(path) if (path / MANIFEST).is_file() else None
 
     def _read(self, path: Path) -> Run:
         manifest = load_json(path / MANIFEST)
         if not isinstance(manifest, dict) or "key" not in manifest or "stage" not in manifest:
             raise ArtifactError(f"cannot read {path / MANIFEST}: not a synth manifest")
-        return Run(stage=manifest["stage"], key=manifest["key"], path=path, manifest=manifest)
+        receipt = load_json(path / RECEIPT) if (path / RECEIPT).is_file() else None
+        return Run(stage=manifest["stage"], key=manifest["key"], path=path, manifest=manifest, receipt=receipt)
 
-    def runs(self, stage: str | None = None) -> list[Run]:
-        """All finished runs (of one stage, or all), oldest first; unreadable manifests are passed over."""
+    def runs(self, stage: str | None = None, receipts: bool = False) -> list[Run]:
+        """All finished runs (of one stage, or all), oldest first; unreadable manifests are passed over.
+        With ``receipts``, also the receipts of runs the root does not hold."""
         found = []
-        for name in [stage] if stage else self.stages():
-            for path in sorted((self.root / name).glob("*")):
-                if path.name.startswith(".") or not (path / MANIFEST).is_file():
-                    continue
-                try:
-                    found.append(self._read(path))
-                except ArtifactError:
-                    continue
+        roots = [self.root, *([self.receipts] if receipts and self.receipts is not None else [])]
+        seen: set[tuple[str, str]] = set()
+        for root in roots:
+            names = [stage] if stage else sorted(p.name for p in root.glob("*") if p.is_dir()) if root.is_dir() else []
+            for name in names:
+                for path in sorted((root / name).glob("*")):
+                    if path.name.startswith(".") or not (path / MANIFEST).is_file() or (name, path.name) in seen:
+                        continue
+                    try:
+                        found.append(self._read(path))
+                    except ArtifactError:
+                        continue
+                    seen.add((name, path.name))
         # "finished" has whole seconds: runs finished within one second keep their order by the
         # manifest's modification time (written once, when the run is renamed into place)
         return sorted(found, key=lambda r: (r.manifest.get("finished", ""), (r.path / MANIFEST).stat().st_mtime_ns))
 
-    def node_runs(self, stage: str, pipeline: str, node: str) -> list[Run]:
-        """Finished runs of one pipeline node (any config), oldest first."""
-        return [r for r in self.runs(stage)
+    def node_runs(self, stage: str, pipeline: str, node: str, receipts: bool = False) -> list[Run]:
+        """Finished runs of one pipeline node (any config), oldest first (with ``receipts``, their receipts too)."""
+        return [r for r in self.runs(stage, receipts=receipts)
                 if r.manifest.get("pipeline") == pipeline and r.manifest.get("node") == node]
+
+    def spent_seconds(self, stage: str, key: str) -> float:
+        """Seconds the interrupted sessions of an unfinished resumable run have spent (0 when none)."""
+        path = self.work_dir(stage, key) / ".ckpt" / ELAPSED
+        try:
+            return float(load_json(path)["seconds"]) if path.is_file() else 0.0
+        except (ArtifactError, KeyError, TypeError, ValueError):
+            return 0.0
 
     def partials(self, stage: str | None = None) -> list[Partial]:
         """Work folders of runs not finished (of one stage, or all), each marked running or not."""
@@ -300,8 +354,8 @@ class Store:
                       and not (p / MANIFEST).is_file())
 
     def find(self, key_prefix: str) -> list[Run]:
-        """Finished runs whose key starts with ``key_prefix``."""
-        return [r for r in self.runs() if r.key.startswith(key_prefix)]
+        """Finished runs (and receipts) whose key starts with ``key_prefix``."""
+        return [r for r in self.runs(receipts=True) if r.key.startswith(key_prefix)]
 
     def is_running(self, stage: str, key: str) -> bool:
         """True while another process holds the run's lock."""
@@ -386,6 +440,7 @@ class RunWriter:
         """
         finished = time.time()
         resumed = self.resume_count()
+        spent = self.store.spent_seconds(self.stage, self.key)
         ckpt = self.work / ".ckpt"
         if ckpt.exists():
             shutil.rmtree(ckpt)
@@ -396,6 +451,7 @@ class RunWriter:
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(self._started)),
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(finished)),
             "duration_s": round(finished - self._started, 3),
+            **({"duration_total_s": round(spent + finished - self._started, 3)} if spent else {}),
             "files": file_table(self.work),
             "packages": package_versions(),
             "system": system_info(),
@@ -420,6 +476,12 @@ class RunWriter:
         if exc[0] is not None and self.work.exists() and (
                 not self.resumable or not any(p.is_file() for p in self.work.rglob("*"))):
             shutil.rmtree(self.work, ignore_errors=True)
+        elif exc[0] is not None and self.work.exists() and self._started:
+            # a checkpoint kept: count this session's time, so the run's total (and a time box's
+            # estimate of what is left) includes it
+            with contextlib.suppress(OSError, ArtifactError):
+                spent = self.store.spent_seconds(self.stage, self.key) + time.time() - self._started
+                save_json(self.work / ".ckpt" / ELAPSED, {"seconds": round(spent, 3)})
         if self._lock is not None:
             with contextlib.suppress(OSError):
                 os.unlink(self.store.lock_path(self.stage, self.key))  # while still held: see _enter

@@ -80,7 +80,7 @@ def plot_timelines(labels: dict[str, np.ndarray], k: int, path, episodes: int = 
 def figures(ctx: ReportContext, node: str, run: Run) -> list[str]:
     """The PCA and timeline figures of a regimes node, drawn from its ``labels.npz`` (the run's own PNGs
     where it has none)."""
-    listed = {f["path"] for f in run.manifest.get("files", [])}
+    listed = run.held  # a receipt holds no arrays: then the run's own figure
     m = run.metrics
     md: list[str] = []
     if "labels.npz" not in listed:

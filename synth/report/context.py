@@ -125,7 +125,7 @@ class ReportContext:
             for node, n in pipe.nodes.items():
                 if n.spec.name != stage:
                     continue
-                found += [NodeRun(pipe.name, node, run=r) for r in pipe.store.node_runs(stage, pipe.name, node)]
+                found += [NodeRun(pipe.name, node, run=r) for r in pipe.store.node_runs(stage, pipe.name, node, receipts=True)]
                 if partials:
                     key = pipe.key(node)
                     found += [NodeRun(pipe.name, node, partial=p) for p in pipe.store.partials(stage)

@@ -168,8 +168,11 @@ def _header(ctx: ReportContext) -> list[str]:
     md += ["## About this report", ""]
     if pipe.overrides:
         md += [f"Overrides: `{' '.join('--set ' + o for o in pipe.overrides)}`.", ""]
+    receipts = [n for n, r in ctx.runs.items() if r.receipt is not None]
+    source = (f" and the receipts in `{pipe.store.receipts}` ({len(receipts)} of {len(ctx.runs)} runs: manifests and "
+              "small outputs)" if receipts else "")
     md += [f"Generated {ctx.data['generated']} by synth {__version__} from the cached runs under "
-           f"`{pipe.store.root}`. Every number below is read from a run's manifest; the `key` columns "
+           f"`{pipe.store.root}`{source}. Every number below is read from a run's manifest; the `key` columns "
            "name the run (`synth inspect KEY`).", ""]
     if missing:
         md += [f"**Not run yet** (no cached run with the current config): {', '.join(f'`{m}`' for m in missing)}.", ""]

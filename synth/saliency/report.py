@@ -74,7 +74,7 @@ def plot_phases(d: dict[str, np.ndarray], maps: np.ndarray, rows: list[int], nor
 
 def figure(ctx: ReportContext, node: str, run: Run) -> str | None:
     """The node's Fig. 5.9 analogue drawn from its maps; the run's own PNG where the data is missing."""
-    listed = {f["path"] for f in run.manifest.get("files", [])}
+    listed = run.held  # a receipt holds no arrays: then the run's own figure
     ref = run.manifest.get("inputs", {}).get("rollouts")
     rollouts = ctx.pipe.store.get(ref["stage"], ref["key"]) if isinstance(ref, dict) and "key" in ref else None
     if not {"saliency.npz", "figure_frames.json"} <= listed or rollouts is None:

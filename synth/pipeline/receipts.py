@@ -1,0 +1,204 @@
+"""Receipts: a finished run's manifest and small outputs, exported into a folder meant to be committed.
+
+The runs root does not survive a change of machine; the repository does. ``synth receipts export
+-p P --out receipts/P`` copies, for each node of pipeline P with a finished run of its current
+key, the run's ``manifest.json`` (verbatim: it still vouches for itself with its seal) and its
+small outputs: files whose suffix is in :data:`SMALL_SUFFIXES` and whose size is at most the cap
+(:data:`DEFAULT_MAX_FILE_BYTES`, ``--max-file-kib``). Weights and arrays (``.zip``, ``.pt``,
+``.npz``, ...) never go in. Beside them ``receipt.json`` lists the files held and why each other
+one was left out. The folder is laid out as a runs root (``<stage>/<key16>/``), so a store reads
+it as is (:class:`synth.pipeline.store.Store` ``receipts=``): ``synth report``, ``status``,
+``inspect`` and ``run`` take ``--receipts receipts/P`` (or the pipeline's ``receipts:`` key).
+
+A receipt stands for its run wherever only its manifest and small outputs are read: a report, an
+upstream whose metrics a node reads, a cached node. A node that has to run and whose input is a
+receipt missing files gets that input recomputed first into the runs root (same key: the same
+config, inputs, code and numerics profile), and the recomputed files are checked against the
+receipt's sha256s (:func:`check_against_receipt`).
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from synth.artifacts import save_json, sha256_file
+from synth.errors import ArtifactError
+from synth.pipeline.store import KEY_DIR_LEN, MANIFEST, RECEIPT, Run, source_commit
+
+if TYPE_CHECKING:
+    from synth.pipeline.runner import Pipeline
+
+#: Suffixes of the files a receipt may hold: metrics, curves, tables, figures, text.
+SMALL_SUFFIXES = (".json", ".csv", ".tsv", ".md", ".txt", ".png", ".svg", ".yaml")
+#: Largest file a receipt holds by default (bytes): 1 MiB.
+DEFAULT_MAX_FILE_BYTES = 1 << 20
+#: The receipts folder's index: pipeline, export time, commit, and each node's key and files.
+INDEX = "index.json"
+#: Version of the receipt layout (``receipt.json``'s ``format``).
+FORMAT = 1
+
+
+def why_left_out(path: str, size: int, max_bytes: int) -> str | None:
+    """Why a run's file is not a small output (None when it goes into the receipt).
+
+    >>> why_left_out("metrics.json", 10, 1024), why_left_out("teacher.zip", 10, 1024)
+    (None, 'not a small output (.zip: weights or arrays)')
+    >>> why_left_out("curve.csv", 4096, 1024)
+    'over the cap (4096 B > 1024 B)'
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix not in SMALL_SUFFIXES:
+        return f"not a small output ({suffix or 'no suffix'}: weights or arrays)"
+    if size > max_bytes:
+        return f"over the cap ({size} B > {max_bytes} B)"
+    return None
+
+
+@dataclass
+class Export:
+    """What :func:`export_receipts` wrote."""
+
+    out: Path
+    written: dict[str, str] = field(default_factory=dict)
+    """Node -> key of each receipt written (or rewritten)."""
+    unchanged: dict[str, str] = field(default_factory=dict)
+    """Node -> key of each receipt already there, the same."""
+    missing: list[str] = field(default_factory=list)
+    """Nodes with no finished run of their current key (nothing to export)."""
+    pruned: list[Path] = field(default_factory=list)
+    """Receipts removed by ``prune``: of keys no node of the pipeline has now."""
+    stale: list[Path] = field(default_factory=list)
+    """Receipts of keys no node has now, left in place (``prune`` removes them)."""
+    bytes: int = 0
+    """Size of the files of every current receipt."""
+    left_out: int = 0
+    """Files of current runs left out (weights, arrays, files over the cap)."""
+
+
+def export_run(run: Run, dest: Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES) -> tuple[bool, int, int]:
+    """Write ``run``'s receipt into ``dest`` (its ``<stage>/<key16>`` folder); return (changed, bytes, left out).
+
+    A receipt already there with the same manifest and files is left as is (an export is incremental);
+    one that differs is replaced whole. A run that is itself a receipt is copied with what it holds.
+    """
+    problems = run.verify()
+    if problems:
+        raise ArtifactError(f"{run.manifest.get('node')} run {run.key[:12]} at {run.path} is corrupted "
+                            f"({'; '.join(problems)}); no receipt is exported from it")
+    held = set(run.receipt.get("included", [])) if run.receipt is not None else None
+    included, omitted, size = [], {}, 0
+    for entry in run.manifest.get("files", []):
+        why = why_left_out(entry["path"], entry["size"], max_bytes)
+        if why is None and held is not None and entry["path"] not in held:
+            why = (run.receipt or {}).get("omitted", {}).get(entry["path"], "not in the receipt it came from")
+        if why is None:
+            included.append(entry["path"])
+            size += entry["size"]
+        else:
+            omitted[entry["path"]] = why
+    receipt = {"format": FORMAT, "stage": run.stage, "node": run.manifest.get("node"), "key": run.key,
+               "max_file_bytes": max_bytes, "included": included, "omitted": omitted}
+    if _same(dest, run, receipt):
+        return False, size, len(omitted)
+    tmp = dest.with_name(f".tmp-{dest.name}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    shutil.copyfile(run.path / MANIFEST, tmp / MANIFEST)
+    for rel in included:
+        (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(run.path / rel, tmp / rel)
+    save_json(tmp / RECEIPT, receipt)
+    if dest.exists():
+        shutil.rmtree(dest)
+    tmp.rename(dest)
+    return True, size, len(omitted)
+
+
+def _same(dest: Path, run: Run, receipt: dict[str, Any]) -> bool:
+    """True when ``dest`` already holds this receipt: the same manifest bytes, file list and files."""
+    from synth.artifacts import load_json
+
+    if not (dest / MANIFEST).is_file() or not (dest / RECEIPT).is_file():
+        return False
+    if sha256_file(dest / MANIFEST) != sha256_file(run.path / MANIFEST):
+        return False
+    try:
+        if load_json(dest / RECEIPT) != receipt:
+            return False
+    except ArtifactError:
+        return False
+    hashes = {f["path"]: f["sha256"] for f in run.manifest.get("files", [])}
+    return all((dest / rel).is_file() and sha256_file(dest / rel) == hashes[rel] for rel in receipt["included"])
+
+
+def export_receipts(pipe: Pipeline, out: str | Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES,
+                    prune: bool = False) -> Export:
+    """Export the receipt of every node of ``pipe`` with a finished run of its current key into ``out``.
+
+    Args:
+        pipe: A loaded pipeline (its runs root, and receipts folder if any, are read).
+        out: The receipts folder (``receipts/<pipeline>`` by convention; committed).
+        max_bytes: Largest file a receipt holds.
+        prune: Remove the receipts in ``out`` of keys no node of the pipeline has now (superseded runs).
+
+    Returns:
+        What was written, found unchanged, missing, pruned or left stale; ``out/index.json`` lists each node's key.
+    """
+    from synth.pipeline.runner import cached_run
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = Export(out=out)
+    index: dict[str, Any] = {}
+    current: set[tuple[str, str]] = set()
+    for name, n in pipe.nodes.items():
+        run = cached_run(pipe, name)
+        if run is None:
+            result.missing.append(name)
+            continue
+        dest = out / n.spec.name / run.key[:KEY_DIR_LEN]
+        if run.path.resolve() == dest.resolve():  # exporting into the receipts folder it is read from
+            changed, size, left = False, sum(f["size"] for f in run.manifest["files"] if f["path"] not in run.omitted), \
+                len(run.omitted)
+        else:
+            changed, size, left = export_run(run, dest, max_bytes)
+        (result.written if changed else result.unchanged)[name] = run.key
+        result.bytes += size
+        result.left_out += left
+        current.add((n.spec.name, run.key[:KEY_DIR_LEN]))
+        index[name] = {"stage": n.spec.name, "key": run.key, "finished": run.manifest.get("finished"),
+                       "duration_s": run.manifest.get("duration_total_s", run.manifest.get("duration_s")),
+                       "metrics": {k: v for k, v in run.metrics.items() if isinstance(v, (int, float, str, bool))}}
+    stages = {n.spec.name for n in pipe.nodes.values()}
+    for stage in sorted(stages):
+        for path in sorted((out / stage).glob("*")) if (out / stage).is_dir() else []:
+            if not path.is_dir() or (stage, path.name) in current:
+                continue
+            if path.name.startswith(".tmp-") or prune:
+                shutil.rmtree(path)
+                result.pruned.append(path)
+            else:
+                result.stale.append(path)
+    commit = source_commit()
+    save_json(out / INDEX, {"format": FORMAT, "pipeline": pipe.name, "exported": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                            "commit": commit["commit"], "dirty": commit["dirty"], "max_file_bytes": max_bytes,
+                            "numerics": pipe.numerics.name,
+                            "overrides": list(pipe.overrides), "missing": result.missing, "nodes": index})
+    return result
+
+
+def check_against_receipt(receipt: Run, files: list[dict[str, Any]]) -> dict[str, Any]:
+    """Compare a recomputed run's file table with its receipt's manifest (same key).
+
+    Returns:
+        ``{"receipt": key, "equal": bool, "checked": n, "differing": [path, ...]}``: every file of the
+        receipt's manifest (weights included: the manifest lists their sha256s) against the new run's.
+    """
+    theirs = {f["path"]: f["sha256"] for f in receipt.manifest.get("files", [])}
+    mine = {f["path"]: f["sha256"] for f in files}
+    differing = sorted(p for p in set(theirs) | set(mine) if theirs.get(p) != mine.get(p))
+    return {"receipt": receipt.key, "equal": not differing, "checked": len(theirs), "differing": differing}
