@@ -46,22 +46,28 @@ def same_keys(tmp: Path) -> dict:
 
 
 def killed_worker(tmp: Path) -> dict:
-    """SIGKILL the Ray worker running a resumable stage ten steps in; what the retry finished with."""
-    (tmp / "slow.yaml").write_text("stages:\n  toy_count: {n: 120, sleep: 0.05}\n  toy_scale: {}\n")
+    """SIGKILL the Ray worker running a resumable stage while it is held at step 10 (toy_hold, released once
+    the worker is dead); what the retry finished with. Waits on events only: the subprocess's timeout in
+    test_ray.py ends a hung Ray."""
+    hold = tmp / "go"
+    (tmp / "slow.yaml").write_text(f"stages:\n  toy_hold: {{n: 120, sleep: 0.01, hold: {hold}, hold_at: 10}}\n"
+                                   "  toy_scale: {inputs: {toy_count: toy_hold}}\n")
     pipe = load_pipeline(str(tmp / "slow.yaml"), root=str(tmp / "runs"))
     executor = RayExecutor(pipe)
     result = {}
     thread = threading.Thread(target=lambda: result.update(s=run_scheduled(pipe, None, executor=executor)))
     thread.start()
-    ckpt = pipe.store.work_dir("toy_count", pipe.key("toy_count")) / ".ckpt" / "state.json"
-    deadline = time.time() + 120
-    while time.time() < deadline and not (ckpt.exists() and load_json(ckpt)["i"] >= 10):
-        time.sleep(0.1)
-    first = load_json(ckpt)
-    os.kill(first["pid"], signal.SIGKILL)  # the Ray worker process running the stage
-    thread.join(timeout=240)
-    run = pipe.store.get("toy_count", pipe.key("toy_count"))
-    return {"states": {n: s.state for n, s in result["s"].states.items()}, "killed_at": first["i"],
+    ckpt = pipe.store.work_dir("toy_hold", pipe.key("toy_hold")) / ".ckpt" / "state.json"
+    while not (ckpt.exists() and load_json(ckpt)["i"] == 10):  # replaced atomically: never half-written
+        if not thread.is_alive():
+            raise SystemExit(f"the pipeline ended before its stage was held: {result}")
+        time.sleep(0.05)
+    held = load_json(ckpt)
+    os.kill(held["pid"], signal.SIGKILL)  # the Ray worker process running the stage
+    hold.touch()  # the retry goes on past step 10
+    thread.join()
+    run = pipe.store.get("toy_hold", pipe.key("toy_hold"))
+    return {"states": {n: s.state for n, s in result["s"].states.items()}, "killed_at": held["i"],
             "resumed_from": run.metrics["resumed_from"], "total": run.metrics["total"]}
 
 

@@ -1,13 +1,13 @@
 """Resume equals no resume through a Ray retry: the Ray worker training a teacher is SIGKILLed mid-stage,
 Ray retries the task, the retry resumes from the checkpoint and ends with the bytes of an uninterrupted run.
 
-The scenario runs in a child process with its own local Ray instance (as tests/pipeline/test_ray.py's do).
+The scenario runs in a child process with its own local Ray instance (as tests/pipeline/test_ray.py's do), in a
+session of its own: nothing of it is left running afterwards.
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray")  # the `ray` extra; `make test` installs it
+from test_ray import run_in_session  # noqa: E402
 pytestmark = pytest.mark.slow
 
 TEACHER_TESTS = Path(__file__).parents[1] / "teacher"
@@ -91,10 +92,10 @@ SCENARIO = textwrap.dedent("""
 
 
 def test_a_teacher_whose_ray_worker_is_killed_is_retried_to_the_bytes_of_an_uninterrupted_run(tmp_path):
-    out = subprocess.run([sys.executable, "-c", SCENARIO, str(tmp_path)], capture_output=True, text=True,
-                         timeout=900)  # the bound only ends a hung Ray
-    assert out.returncode == 0, out.stderr[-4000:]
-    found = json.loads(out.stdout.strip().splitlines()[-1])
+    code, out, err = run_in_session([sys.executable, "-c", SCENARIO, str(tmp_path)], tmp_path / "scenario",
+                                    timeout=900)
+    assert code == 0, f"exited {code} (None: still running after 900 s):\n{err[-4000:]}"
+    found = json.loads(out.strip().splitlines()[-1])
     assert found["states"] == {"teacher": "done"}
     assert found["resumes"] == 1  # the retry went on from the checkpoint
     assert found["retried"] == found["whole"]  # every artifact in the file table, by sha256
