@@ -29,7 +29,7 @@ def viewer_data(ctx: ReportContext) -> list[dict]:
     """The viewer's runs: node, key and episodes (acting units per step, calls) from each run's traces.json."""
     runs = []
     for node, run in ctx.runs.items():
-        if run.stage not in TRACE_STAGES or "traces.json" not in {f["path"] for f in run.manifest.get("files", [])}:
+        if run.stage not in TRACE_STAGES or "traces.json" not in run.held:  # a receipt over the cap has none
             continue
         episodes = []
         for ep in load_json(run.path / "traces.json")[:MAX_EPISODES]:
