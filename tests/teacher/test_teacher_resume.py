@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +63,22 @@ def _run(argv: list[str], log: Path) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(argv, code, log.with_suffix(".out").read_text(), log.with_suffix(".err").read_text())
 
 
+def _of_run(root: Path) -> list[int]:
+    """The processes whose command line names ``root``: a run's script and the env worker it forked."""
+    pids = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                argv = fh.read().split(b"\0")
+            with open(f"/proc/{pid}/stat", "rb") as fh:
+                ended = fh.read().rsplit(b")", 1)[-1].split()[0] in (b"Z", b"X")
+        except OSError:
+            continue
+        if str(root).encode() in argv and not ended:
+            pids.append(int(pid))
+    return pids
+
+
 def finished(out: subprocess.CompletedProcess) -> tuple[str, str]:
     assert out.returncode == 0, out.stderr[-3000:]
     lines = dict(line.split(" ", 1) for line in out.stdout.splitlines() if line.startswith(("FILES", "RESUMES")))
@@ -73,6 +91,10 @@ def test_a_teacher_killed_at_a_random_update_resumes_to_the_bytes_of_an_uninterr
     assert resumes == "0"
     killed = teacher(tmp_path / "killed", kill_at)
     assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    end = time.monotonic() + 60  # the event: its forked env worker ended too (the kernel kills it with its owner)
+    while (left := _of_run(tmp_path / "killed")) and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not left, f"left running by the killed teacher: {left}"
     assert list((tmp_path / "killed" / "teacher").glob(".work-*/.ckpt/state.json")), "no checkpoint to resume"
     again, resumes = finished(teacher(tmp_path / "killed"))
     assert resumes == "1"

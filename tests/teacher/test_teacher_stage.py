@@ -128,20 +128,20 @@ def test_teacher_resumes_from_its_last_checkpoint_after_sigkill(tmp_path):
         from teacher.tiny_teacher import run_quick
         run_quick({str(tmp_path)!r}, ["teacher"], {budget!r})
     """)
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    err = tmp_path / "teacher.err"  # a file, not a pipe: a pipe nobody reads while it trains could fill up
+    with open(err, "w") as stderr:
+        proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL, stderr=stderr)
     state = None
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        found = list(tmp_path.glob("teacher/.work-*/.ckpt/state.json"))
-        if found:
-            try:
-                state = load_json(found[0])
-            except Exception:
-                state = None
-            if state and state["curve"] and state["curve"][-1]["timesteps"] >= 4096:
-                break
+    end = time.monotonic() + 600  # the event is the checkpoint at 4096 steps; the bound only ends a hung run
+    while not (state and state["curve"] and state["curve"][-1]["timesteps"] >= 4096):
+        assert proc.poll() is None, f"training ended before it could be killed: {err.read_text()[-500:]}"
+        assert time.monotonic() < end, "no checkpoint at 4096 steps within 600 s"
         time.sleep(0.05)
-    assert proc.poll() is None, f"training ended before it could be killed: {proc.stderr.read().decode()[-500:]}"
+        found = list(tmp_path.glob("teacher/.work-*/.ckpt/state.json"))
+        try:
+            state = load_json(found[0]) if found else None
+        except Exception:  # being replaced right now
+            state = None
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     killed_at = state["curve"][-1]["timesteps"]
