@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from synth.artifacts import load_npz
+from synth.artifacts import load_json, load_npz
 from synth.errors import ArtifactError, ConfigError
 from synth.pipeline.runner import load_pipeline, pipeline_status, run_pipeline
 
@@ -101,29 +101,33 @@ def test_bad_override_and_key_errors(toy_pipeline, tmp_path):
         load_pipeline("nope")
 
 
-def test_sigkill_leaves_nothing_done_and_rerun_resumes(toy_pipeline, tmp_path, cli_env):
-    cmd = [sys.executable, "-m", "synth.cli", "--quiet", "run", "toy_count", "-p", str(toy_pipeline),
-           "--set", "toy_count.n=40", "--set", "toy_count.sleep=0.05"]
+def test_sigkill_leaves_nothing_done_and_rerun_resumes(tmp_path, cli_env):
+    # the count is held at step 5 until the file `go` exists: the kill finds it mid-run however busy the machine
+    hold = tmp_path / "go"
+    (tmp_path / "held.yaml").write_text(f"stages:\n  toy_hold: {{n: 40, hold: {hold}, hold_at: 5}}\n")
+    cmd = [sys.executable, "-m", "synth.cli", "--quiet", "run", "toy_hold", "-p", str(tmp_path / "held.yaml")]
     proc = subprocess.Popen(cmd, env=cli_env, start_new_session=True)
-    pipe = load_pipeline(str(toy_pipeline), ["toy_count.n=40", "toy_count.sleep=0.05"], root=cli_env["SYNTH_RUNS"])
-    ckpt = pipe.store.work_dir("toy_count", pipe.key("toy_count")) / ".ckpt" / "state.json"
-    deadline = time.time() + 60
-    while not ckpt.exists() and time.time() < deadline:
-        time.sleep(0.05)
-    assert ckpt.exists(), "the stage never started"
-    assert states(pipe)["toy_count"] == "running"
-    time.sleep(0.3)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=10)
-    assert states(pipe)["toy_count"] == "interrupted"
-    assert pipe.store.get("toy_count", pipe.key("toy_count")) is None
-    done = subprocess.run(cmd, env=cli_env, capture_output=True, text=True, timeout=120)
+    pipe = load_pipeline(str(tmp_path / "held.yaml"), root=cli_env["SYNTH_RUNS"])
+    ckpt = pipe.store.work_dir("toy_hold", pipe.key("toy_hold")) / ".ckpt" / "state.json"
+    try:
+        end = time.monotonic() + 300  # the bound only ends a hung run
+        while not (ckpt.exists() and load_json(ckpt)["i"] == 5):  # replaced atomically: never half-written
+            assert proc.poll() is None and time.monotonic() < end, "the stage never got to its step 5"
+            time.sleep(0.05)
+        assert states(pipe)["toy_hold"] == "running"
+    finally:  # a held stage waits forever: killed however the test went
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+    assert states(pipe)["toy_hold"] == "interrupted"
+    assert pipe.store.get("toy_hold", pipe.key("toy_hold")) is None
+    hold.touch()
+    done = subprocess.run(cmd, env=cli_env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    run = pipe.store.get("toy_count", pipe.key("toy_count"))
+    run = pipe.store.get("toy_hold", pipe.key("toy_hold"))
     assert run is not None and run.verify() == []
-    assert 0 < run.metrics["resumed_from"] < 40
+    assert run.metrics["resumed_from"] == 5
     assert not (run.path / ".ckpt").exists()
-    assert states(pipe)["toy_count"] == "cached"
+    assert states(pipe)["toy_hold"] == "cached"
 
 
 def test_glob_override_sets_every_matching_stage(toy_pipeline):
