@@ -1,4 +1,12 @@
-description: The whole synthesis chain on KeyCorridorS3R1 at small budgets (a few minutes on 2 cores) - teacher, rollouts, saliency, masking, regimes, distillation, fine-tuning, evaluation.
+description: The whole synthesis chain on KeyCorridorS3R1 at small budgets (a few minutes on 2 cores) - teacher, rollouts, saliency, masking, regimes, distillation, fine-tuning (3 seeds), evaluation.
+# Budgets: the teacher warms up on Unlock (take the key, open the door: 60k steps), then trains on
+# KeyCorridorS3R1 and stops at the first validation of 20 episodes with >= 95% success (at most 400k
+# steps in all). Seed 0 reaches it under both the avx2 and the baseline numerics profiles (100% and
+# 96% sampled over 50 episodes) and so does seed 1; seed 2 does under avx2 only: KeyCorridor's sparse
+# reward makes about one teacher seed in six never find the ball within 400k steps, whatever the
+# recipe tried (reports/quick-teacher-seeds/TABLE.md: three recipes, both profiles). The old
+# 40k-step S3R1 teacher gave 8-44% depending on the CPU's code paths. The fine-tuned rows run 3
+# fine-tuning seeds (_s0.._s2) on one teacher, distillation and router.
 seed: 0
 stages:
   teacher:
@@ -6,12 +14,14 @@ stages:
     t_max: 200
     architecture: cnn
     curriculum:
-      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 40000}
+      - {env_id: MiniGrid-Unlock-v0, steps: 60000}
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 340000}
+    stop_at_success: 0.95
     n_steps: 512
     ent_coef: 0.01
     n_epochs: 4
     batch_size: 256
-    validate_every: 10000
+    validate_every: 20000
     validate_episodes: 20
     eval_episodes: 50
   rollouts:
@@ -30,6 +40,9 @@ stages:
   monolithic:
     steps: 1600
   finetune:
+    stage: finetune
+    matrix: {seed: [0, 1, 2]}
+    name: finetune
     inputs: {student: distill}
     total_timesteps: 16384
     n_envs: 8
@@ -37,6 +50,8 @@ stages:
     checkpoint_every: 2
   finetune_mono:
     stage: finetune
+    matrix: {seed: [0, 1, 2]}
+    name: finetune_mono
     inputs: {student: monolithic}
     student: monolithic
     total_timesteps: 16384
@@ -45,6 +60,8 @@ stages:
     checkpoint_every: 2
   evaluate_graph:
     stage: evaluate
+    matrix: {seed: [0, 1, 2]}
+    name: evaluate_graph
     inputs: {student: finetune}
     episodes: 50
   evaluate_distilled:
@@ -53,6 +70,8 @@ stages:
     episodes: 50
   evaluate_monolithic:
     stage: evaluate
+    matrix: {seed: [0, 1, 2]}
+    name: evaluate_monolithic
     inputs: {student: finetune_mono}
     episodes: 50
 report:

@@ -82,11 +82,31 @@ class Row:
 
 
 def difference(a: Row, b: Row) -> tuple[float, float, float]:
-    """a - b with its 95% interval (Welch over seeds when both have two or more, else two proportions)."""
-    d = statistics.fmean(a.values) - statistics.fmean(b.values)
-    if a.n >= 2 and b.n >= 2:
-        from scipy import stats
+    """a - b with its 95% interval.
 
+    Both rows over two or more seeds: Welch's t over the seeds. Both over one seed: the two
+    proportions over their episodes, Agresti-Caffo (one success and one failure added to each
+    side, so that a row at 0% or 100% still has a spread). One of each: the seeds' variance of the
+    mean plus the other row's Agresti-Caffo variance, with the seeded row's n - 1 degrees of
+    freedom (its episodes pooled as if they were one policy's would hide the spread between seeds).
+
+    >>> three = Row("ft", [96.0, 100.0, 96.0], [50, 50, 50], [])
+    >>> one = Row("d", [100.0], [50], [])
+    >>> [round(x, 1) for x in difference(three, one)]
+    [-2.7, -12.7, 7.3]
+    >>> [round(x, 1) for x in difference(Row("a", [46.0], [50], []), Row("b", [44.0], [50], []))]
+    [2.0, -17.1, 21.1]
+    """
+    from scipy import stats
+
+    d = statistics.fmean(a.values) - statistics.fmean(b.values)
+
+    def proportion_var(row: Row) -> float:  # Agresti-Caffo, in percent squared
+        n = sum(row.episodes)
+        p = (statistics.fmean(row.values) / 100 * n + 1) / (n + 2)
+        return 1e4 * p * (1 - p) / (n + 2)
+
+    if a.n >= 2 and b.n >= 2:
         va, vb = statistics.variance(a.values) / a.n, statistics.variance(b.values) / b.n
         se = math.sqrt(va + vb)
         if se == 0:
@@ -94,9 +114,12 @@ def difference(a: Row, b: Row) -> tuple[float, float, float]:
         dof = (va + vb) ** 2 / ((va ** 2 / (a.n - 1) if va else 0) + (vb ** 2 / (b.n - 1) if vb else 0) or 1e-12)
         half = float(stats.t.ppf(0.975, dof)) * se
         return d, d - half, d + half
-    pa, pb = statistics.fmean(a.values) / 100, statistics.fmean(b.values) / 100
-    na, nb = sum(a.episodes), sum(b.episodes)
-    half = 100 * 1.959964 * math.sqrt(pa * (1 - pa) / max(na, 1) + pb * (1 - pb) / max(nb, 1))
+    if a.n >= 2 or b.n >= 2:
+        seeded, single = (a, b) if a.n >= 2 else (b, a)
+        se = math.sqrt(statistics.variance(seeded.values) / seeded.n + proportion_var(single))
+        half = float(stats.t.ppf(0.975, seeded.n - 1)) * se
+        return d, d - half, d + half
+    half = 1.959964 * math.sqrt(proportion_var(a) + proportion_var(b))
     return d, d - half, d + half
 
 

@@ -23,8 +23,18 @@ def test_seed_interval_is_the_t_interval_and_difference_welch():
     d, lo, hi = difference(Row("a", [10.0, 12.0], [1, 1]), Row("b", [0.0, 0.0], [1, 1]))
     # se = sqrt(2/2 + 0) = 1, dof = 1, t(0.975, 1) = 12.706
     assert d == 11.0 and lo == pytest.approx(11 - 12.706, abs=1e-3) and hi == pytest.approx(11 + 12.706, abs=1e-3)
+    # one seed each: Agresti-Caffo, p~ = (50 + 1) / 102 = 0.5 on each side, var p~(1 - p~) / 102 each
     d, lo, hi = difference(Row("a", [50.0], [100]), Row("b", [50.0], [100]))
-    assert d == 0 and hi == pytest.approx(100 * 1.959964 * math.sqrt(0.005), abs=1e-9) == -lo
+    assert d == 0 and hi == pytest.approx(100 * 1.959964 * math.sqrt(2 * 0.25 / 102), abs=1e-9) == -lo
+    # a row at 100% still has a spread: p~ = 51/52
+    d, lo, hi = difference(Row("a", [100.0], [50]), Row("b", [100.0], [50]))
+    assert d == 0 and hi == pytest.approx(100 * 1.959964 * math.sqrt(2 * (51 / 52) * (1 / 52) / 52), abs=1e-9)
+    # three seeds against one: the seeds' variance of the mean plus the single row's, t with 2 dof
+    # (the three seeds' 150 episodes pooled as one policy's put 97.3 vs 100 "below": [-5.3, -0.1])
+    d, lo, hi = difference(Row("ft", [96.0, 100.0, 96.0], [50] * 3), Row("d", [100.0], [50]))
+    se = math.sqrt((16 / 3) / 3 + 1e4 * (51 / 52) * (1 / 52) / 52)
+    assert d == pytest.approx(-8 / 3) and hi == pytest.approx(-8 / 3 + 4.302653 * se, abs=1e-4)
+    assert lo == pytest.approx(-8 / 3 - 4.302653 * se, abs=1e-4) and lo < 0 < hi
 
 
 def test_verdict_rules():
