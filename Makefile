@@ -28,10 +28,11 @@ procgen:  ## Procgen heist/coinrun: procgen2 and gym3 installed without their st
 system:  ## Debian packages for the real-component tests (Chromium, Xvfb, pcmanfm)
 	bash scripts/install-system.sh
 
-# The report goes to runs/reports/quick/ (git-ignored: the clone stays clean); its last line says
+# Two stages at a time (-j 2: the same bytes as -j 1). The report goes to runs/reports/quick/
+# (git-ignored: the clone stays clean); its last line says
 # whether its numbers equal the committed reference's (exit status 1 if they differ)
 quick: setup  ## the main job: the whole synthesis chain at small budgets, ending in runs/reports/quick/REPORT.md
-	$(BIN)/synth run all -p quick
+	$(BIN)/synth run all -p quick -j 2
 	$(BIN)/synth report -p quick --compare reports/quick
 
 demo: setup  ## a hand-built policy graph on MiniGrid, with its call trace
