@@ -71,3 +71,45 @@ def test_the_cli_refuses_an_unknown_profile_in_one_line(tmp_path):
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
         "synth: error: unknown numerics profile `fast`. Profiles: avx2, baseline, native"]
+
+
+def _synth(root, *args, env_extra=None):
+    env = {k: v for k, v in os.environ.items() if k not in numerics.PROFILES["avx2"].environment()
+           and k != numerics.PROFILE_VAR}
+    env.update(env_extra or {})
+    out = subprocess.run([sys.executable, "-m", "synth.cli", "--quiet", *args, "-p", str(TINY), "--root", str(root)],
+                         capture_output=True, text=True, env=env, timeout=1800)
+    assert out.returncode == 0, out.stderr
+    return out
+
+
+def _file_tables(root) -> dict[str, dict[str, str]]:
+    """``{stage/key: {path: sha256}}`` of every finished run under a runs root."""
+    import json
+
+    tables = {}
+    for manifest in sorted(root.glob("*/*/manifest.json")):
+        m = json.loads(manifest.read_text())
+        tables[f"{m['stage']}/{m['key'][:12]}"] = {f["path"]: f["sha256"] for f in m["files"]}
+    return tables
+
+
+@pytest.mark.slow
+def test_the_tiny_chain_gives_the_same_bytes_whatever_code_path_the_machine_would_pick(tmp_path):
+    """The CI check of "one key, one result": the tiny chain (teacher to fine-tuning) run plainly, and
+    run again in an environment that asks every library for other code paths (a machine whose
+    libraries pick other kernels), gives the same keys and byte-identical artifacts under the profile;
+    under another profile the same chain has other keys and other weights."""
+    other_paths = {"ATEN_CPU_CAPABILITY": "default", "ONEDNN_MAX_CPU_ISA": "SSE41", "MKL_CBWR": "COMPATIBLE",
+                   "OPENBLAS_CORETYPE": "Nehalem", "OMP_NUM_THREADS": "2"}
+    _synth(tmp_path / "plain", "run", "finetune")
+    _synth(tmp_path / "forced", "run", "finetune", env_extra=other_paths)
+    plain, forced = _file_tables(tmp_path / "plain"), _file_tables(tmp_path / "forced")
+    assert sorted(plain) == sorted(forced) and len(plain) == 6
+    for run, files in plain.items():
+        assert files == forced[run], run
+    _synth(tmp_path / "baseline", "--numerics", "baseline", "run", "teacher")
+    (baseline_run, baseline_files), = _file_tables(tmp_path / "baseline").items()
+    teacher_run = next(r for r in plain if r.startswith("teacher/"))
+    assert baseline_run != teacher_run
+    assert baseline_files["teacher.zip"] != plain[teacher_run]["teacher.zip"]
