@@ -41,11 +41,12 @@ def test_finetune_checkpoints_and_resumes_after_sigkill(tiny_runs, tmp_path):
     big = load_pipeline(str(TINY), sets, root=str(pipe.store.root))
     ckpt = big.store.work_dir("finetune", big.key("finetune")) / ".ckpt" / "state.pt"
     proc = subprocess.Popen(cmd + ["--quiet"], env=env, start_new_session=True)
-    deadline = time.time() + 120
-    while not ckpt.exists() and time.time() < deadline:
-        time.sleep(0.1)
+    # the event is the first checkpoint (30 updates, one every checkpoint_every): killed at once, the run is
+    # mid-stage however busy the machine; the bound only catches a real hang
+    deadline = time.time() + 900
+    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
     assert ckpt.exists(), "no checkpoint was written"
-    time.sleep(1.0)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     assert {r.node: r.state for r in pipeline_status(big)}["finetune"] == "interrupted"

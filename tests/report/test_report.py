@@ -133,7 +133,7 @@ def _kill_while_training(pipe_file: Path, root: Path, node: str) -> dict:
     env = dict(os.environ, SYNTH_RUNS=str(root))
     proc = subprocess.Popen([sys.executable, "-m", "synth.cli", "--quiet", "run", node, "-p", str(pipe_file)],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline, state = time.time() + 180, None
+    deadline, state = time.time() + 900, None  # waits on the event (two validations); the bound catches a hang
     while time.time() < deadline and proc.poll() is None:
         found = list(root.glob("teacher/.work-*/.ckpt/state.json"))
         if found:
@@ -145,6 +145,7 @@ def _kill_while_training(pipe_file: Path, root: Path, node: str) -> dict:
                 break
         time.sleep(0.05)
     assert proc.poll() is None, f"training ended before it could be killed: {proc.stderr.read().decode()[-500:]}"
+    assert state and len(state["curve"]) >= 2, "no second validation within 15 minutes"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     return state
