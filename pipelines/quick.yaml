@@ -1,12 +1,13 @@
 description: The whole synthesis chain on KeyCorridorS3R1 at small budgets (a few minutes on 2 cores) - teacher, rollouts, saliency, masking, regimes, distillation, fine-tuning (3 seeds), evaluation.
 # Budgets: the teacher warms up on Unlock (take the key, open the door: 60k steps), then trains on
-# KeyCorridorS3R1 and stops at the first validation of 20 episodes with >= 95% success (at most 400k
-# steps in all). Seed 0 reaches it under both the avx2 and the baseline numerics profiles (100% and
-# 96% sampled over 50 episodes) and so does seed 1; seed 2 does under avx2 only: KeyCorridor's sparse
-# reward makes about one teacher seed in six never find the ball within 400k steps, whatever the
-# recipe tried (reports/quick-teacher-seeds/TABLE.md: three recipes, both profiles). The old
-# 40k-step S3R1 teacher gave 8-44% depending on the CPU's code paths. The fine-tuned rows run 3
-# fine-tuning seeds (_s0.._s2) on one teacher, distillation and router.
+# KeyCorridorS3R1 and stops at the first validation of 20 episodes with >= 95% success (at most 800k
+# steps in all). Every teacher seed tried (0, 1, 2) under both the avx2 and the baseline numerics
+# profiles reaches it (96-100% sampled over 50 episodes), at 143k-491k steps; seed 0, the main job's,
+# at 205k (avx2) and 246k (baseline). KeyCorridor's reward is sparse: at most 400k steps one seed of
+# the six (baseline, seed 2) had not found the ball, nor did one of six under other recipes tried
+# (reports/quick-teacher-seeds/TABLE.md). The old 40k-step S3R1 teacher gave 8-44% depending on the
+# CPU's code paths. The fine-tuned rows run 3 fine-tuning seeds (_s0.._s2) on one teacher,
+# distillation and router.
 seed: 0
 stages:
   teacher:
@@ -15,7 +16,7 @@ stages:
     architecture: cnn
     curriculum:
       - {env_id: MiniGrid-Unlock-v0, steps: 60000}
-      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 340000}
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 740000}
     stop_at_success: 0.95
     n_steps: 512
     ent_coef: 0.01
