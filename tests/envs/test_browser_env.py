@@ -421,7 +421,7 @@ def test_garbage_collected_env_leaves_no_process():
     profile = start_and_drop()
     gc.collect()
     assert refs[0]() is None, "the env was not garbage-collected"
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 60  # the event is their exit; the bound only catches a leak, on a busy machine too
     while profile_pids(profile) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert profile_pids(profile) == []
@@ -482,7 +482,7 @@ def test_async_vector_env_runs_instances_side_by_side():
         assert infos["restarts"].tolist() == [0, 0]
     finally:
         venv.close(terminate=True)
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 60  # the event is their exit; the bound only catches a leak, on a busy machine too
     while chromium_pids() - before and time.monotonic() < deadline:
         time.sleep(0.1)
     assert chromium_pids() - before == set()
