@@ -61,13 +61,15 @@ class FinetuneConfig:
     """Updates between checkpoints (a killed run resumes from the last one)."""
     eval_episodes: int = 20
     """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
-    env_workers: int | Literal["auto"] = "auto"
-    """0: every env stepped in this process, forwarded as one batch; 1: a forked process steps the envs,
-    in two groups that alternate with the nets' forwards on the other core; ``auto`` (default): the two
+    env_workers: int | Literal["auto"] = 0
+    """0 (default): every env stepped in this process, forwarded as one batch; 1: a forked process steps
+    the envs, in two groups that alternate with the nets' forwards on the other core; ``auto``: the two
     groups, stepped by a forked process where the stage has a second core free when it starts (its
     ``-j`` share and affinity mask hold two or more cores and other processes leave them free:
     :func:`synth.pipeline.cores.env_worker_pays`), else in this process. ``auto`` and 1 give the same
-    bytes whichever way ``auto`` resolves; 0 forwards other batches, so differs by float rounding."""
+    bytes whichever way ``auto`` resolves; 0 forwards other batches, so differs by float rounding. The
+    default is 0 since MiniGrid's view is computed in numpy: the forked stepper then collects and
+    updates at 0.89x of in-process even on an idle machine (bench/results/issue27/finetune_load0.txt)."""
     torch_threads: int = 1
     """torch threads (tiny nets are fastest single-threaded)."""
     seed: int = 0

@@ -265,7 +265,7 @@ def test_env_workers_auto_takes_the_stepper_only_where_a_second_core_is_free(mon
             monkeypatch.delenv(cores.SHARE_ENV, raising=False)
         else:
             monkeypatch.setenv(cores.SHARE_ENV, share)
-        assert FinetuneConfig().workers() == expected
+        assert FinetuneConfig(env_workers="auto").workers() == expected and FinetuneConfig().workers() == 0
         tr = trainer(k=2, n_envs=4, n_steps=5, env_workers="auto")
         assert type(tr.stepper) is stepper and tr.env_workers == expected
         assert len(tr._groups) == 2  # whichever way auto resolves

@@ -41,7 +41,8 @@ def test_a_worker_pays_where_its_core_is_free(monkeypatch, cpus, busy, share, pa
     else:
         monkeypatch.setenv(cores.SHARE_ENV, share)
     assert cores.env_worker_pays() is pays
-    assert TeacherConfig().workers() == int(pays) and FinetuneConfig().workers() == int(pays)
+    assert TeacherConfig().workers() == int(pays) and FinetuneConfig(env_workers="auto").workers() == int(pays)
+    assert FinetuneConfig().workers() == 0  # the fine-tuner steps in-process unless asked (its default)
     resolved = TeacherConfig().resolved()
     assert resolved.env_workers == int(pays) and resolved.workers() == int(pays)
     assert TeacherConfig(n_envs=1).workers() == 0 and TeacherConfig(env_workers=1).workers() == 1
