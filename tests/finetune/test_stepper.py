@@ -13,6 +13,7 @@ import pytest
 
 from synth.finetune.stepper import ForkedStepper, Stepper
 from synth.routing.rollout import make_route_env
+from tests.conftest import kill_owner_of_stuck_child
 
 STEP_UNTIL_INTERRUPTED = """
 import signal
@@ -128,22 +129,4 @@ stepper.recv(0, 2)
 def test_a_stepper_child_stuck_in_a_step_dies_with_its_trainer(sig):
     """The child dies with the trainer however it ends, even stuck in an env's step, where it reads no EOF
     (issue #24: before, it slept on, orphaned)."""
-    from synth.pipeline.children import process_tree, running, wait_gone
-
-    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", STUCK_IN_A_STEP], stdout=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    tree = {}
-    try:
-        assert proc.stdout.readline().strip() == "stuck"
-        tree = process_tree(proc.pid)
-        assert len(tree) == 2, tree  # the trainer and its stepper child
-        proc.send_signal(sig)
-        assert proc.wait(timeout=60) == -sig
-        assert wait_gone(tree, 60) == [], "the stepper child outlived its trainer"  # the bound only ends a failing test
-    finally:
-        for pid in running({**tree, **process_tree(proc.pid)}):  # nothing left running if the test fails
-            os.kill(pid, signal.SIGKILL)
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+    assert kill_owner_of_stuck_child(STUCK_IN_A_STEP, sig) == [], "the stepper child outlived its trainer"

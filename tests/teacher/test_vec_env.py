@@ -13,6 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from synth.envs.minigrid import make_teacher_env
 from synth.teacher.training import _vec_step
 from synth.teacher.vec_env import ForkedVecEnv
+from tests.conftest import kill_owner_of_stuck_child
 
 
 def pair(n_envs=5, t_max=7):
@@ -247,25 +248,4 @@ env.step(np.zeros(2, dtype=np.int64))
 def test_a_worker_stuck_in_a_step_dies_with_its_parent(sig):
     """The worker dies with the training process however it ends, even stuck in an env's step, where it
     reads no EOF (issue #24: before, it slept on, orphaned)."""
-    import subprocess
-    import sys
-
-    from synth.pipeline.children import process_tree, running, wait_gone
-
-    proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", STUCK_IN_A_STEP], stdout=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    tree = {}
-    try:
-        assert proc.stdout.readline().strip() == "stuck"
-        tree = process_tree(proc.pid)
-        assert len(tree) == 2, tree  # the training process and its worker
-        proc.send_signal(sig)
-        assert proc.wait(timeout=60) == -sig
-        assert wait_gone(tree, 60) == [], "the worker outlived its parent"  # the bound only ends a failing test
-    finally:
-        for pid in running({**tree, **process_tree(proc.pid)}):  # nothing left running if the test fails
-            os.kill(pid, signal.SIGKILL)
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)  # nothing left running if the test fails
-        except ProcessLookupError:
-            pass
+    assert kill_owner_of_stuck_child(STUCK_IN_A_STEP, sig) == [], "the worker outlived its parent"
