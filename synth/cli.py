@@ -387,6 +387,55 @@ def cmd_report(args) -> int:
     return 0 if result.reproduced else 1
 
 
+def _add_run_parser(sub) -> None:
+    """``synth run``: which stages, how many at a time, where, and within which time box."""
+    p = sub.add_parser("run", help="run stages of a pipeline (cached runs are reused)")
+    p.add_argument("stages", nargs="*", metavar="STAGE", help="stages to run, with what they need (default: all): node names, a matrix entry's "
+                   "name for all its nodes, or globs ('eval_*_s1')")
+    _common(p)
+    p.add_argument("--force", action="store_true", help="rerun the named stages even if cached")
+    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
+                   help="run every stage whose inputs are ready on N local worker processes (default 1)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="local worker processes, or each stage a Ray task (pip install 'synth[ray]')")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray; default: a local Ray instance)")
+    p.add_argument("--dry-run", action="store_true", help="list what would run and why, run nothing")
+    p.add_argument("--until", metavar="HH:MM", help="time box: start no node that is not expected to finish by then "
+                   "(today's HH:MM, tomorrow's once it has passed, or an ISO date and time), and stop the resumable ones "
+                   "still running at it (they resume from their checkpoint on the next run); exit 75 while work is left")
+    p.add_argument("--budget", metavar="DURATION", help="time box of this long from now: 90 (minutes), 45m, 6h, 1h30m "
+                   "(with --until: the earlier of the two)")
+    p.set_defaults(fn=cmd_run)
+
+
+def _add_report_parsers(sub) -> None:
+    """``synth report`` and ``synth receipts``: what is read out of the runs."""
+    p = sub.add_parser("report", help="write <runs root>/reports/<pipeline>/REPORT.md from the cached runs (or one "
+                       "report over several pipelines: -p A -p B --name NAME)")
+    _common(p, repeat_pipeline=True)
+    p.add_argument("--name", help="the report's folder under --out (default: the pipeline's name; "
+                   "required with several pipelines)")
+    p.add_argument("--out", metavar="DIR", help="parent folder of the report (default: <runs root>/reports, "
+                   "git-ignored; `--out reports` writes the committed reference reports/<pipeline>)")
+    p.add_argument("--compare", metavar="REPORT_DIR", help="compare the new report's numbers with a reference "
+                   "report's (e.g. reports/quick) and print one line; exit 1 if they differ")
+    p.add_argument("--teacher-level", type=float, metavar="P", help="sampled success under which a teacher makes "
+                   "every row below it uninformative (default: the pipeline's report.teacher_level, else 0.8)")
+    p.set_defaults(fn=cmd_report)
+
+    p = sub.add_parser("receipts", help="export each finished run's manifest and small outputs into a folder to commit")
+    rsub = p.add_subparsers(dest="receipts_command", required=True, metavar="ACTION")
+    e = rsub.add_parser("export", help="write receipts/<pipeline>/<stage>/<key>/: manifest.json, metrics, curves, "
+                        "tables and figures of every node with a finished run (no weights, no arrays)")
+    _common(e)
+    e.add_argument("--out", metavar="DIR", help="receipts folder (default: the pipeline's `receipts`, else "
+                   "receipts/<pipeline>)")
+    e.add_argument("--max-file-kib", type=int, default=1024, metavar="KIB",
+                   help="largest file a receipt holds, in KiB (default 1024); larger ones are listed, not copied")
+    e.add_argument("--prune", action="store_true", help="remove the folder's receipts of keys no node has now")
+    e.set_defaults(fn=cmd_receipts_export)
+
+
 def build_parser() -> argparse.ArgumentParser:
     # --quiet / --verbose work before or after the command (SUPPRESS keeps one from hiding the other)
     flags = _Parser(add_help=False)
@@ -412,23 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser = add_parser
 
-    p = sub.add_parser("run", help="run stages of a pipeline (cached runs are reused)")
-    p.add_argument("stages", nargs="*", metavar="STAGE", help="stages to run, with what they need (default: all): node names, a matrix entry's "
-                   "name for all its nodes, or globs ('eval_*_s1')")
-    _common(p)
-    p.add_argument("--force", action="store_true", help="rerun the named stages even if cached")
-    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
-                   help="run every stage whose inputs are ready on N local worker processes (default 1)")
-    p.add_argument("--executor", choices=("local", "ray"), default="local",
-                   help="local worker processes, or each stage a Ray task (pip install 'synth[ray]')")
-    p.add_argument("--address", help="Ray cluster address (with --executor ray; default: a local Ray instance)")
-    p.add_argument("--dry-run", action="store_true", help="list what would run and why, run nothing")
-    p.add_argument("--until", metavar="HH:MM", help="time box: start no node that is not expected to finish by then "
-                   "(today's HH:MM, tomorrow's once it has passed, or an ISO date and time), and stop the resumable ones "
-                   "still running at it (they resume from their checkpoint on the next run); exit 75 while work is left")
-    p.add_argument("--budget", metavar="DURATION", help="time box of this long from now: 90 (minutes), 45m, 6h, 1h30m "
-                   "(with --until: the earlier of the two)")
-    p.set_defaults(fn=cmd_run)
+    _add_run_parser(sub)
 
     p = sub.add_parser("status", help="state of each stage of a pipeline (matrix nodes grouped by their axes)")
     _common(p)
@@ -449,30 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="only list what would be removed")
     p.set_defaults(fn=cmd_clean)
 
-    p = sub.add_parser("report", help="write <runs root>/reports/<pipeline>/REPORT.md from the cached runs (or one "
-                       "report over several pipelines: -p A -p B --name NAME)")
-    _common(p, repeat_pipeline=True)
-    p.add_argument("--name", help="the report's folder under --out (default: the pipeline's name; "
-                   "required with several pipelines)")
-    p.add_argument("--out", metavar="DIR", help="parent folder of the report (default: <runs root>/reports, "
-                   "git-ignored; `--out reports` writes the committed reference reports/<pipeline>)")
-    p.add_argument("--compare", metavar="REPORT_DIR", help="compare the new report's numbers with a reference "
-                   "report's (e.g. reports/quick) and print one line; exit 1 if they differ")
-    p.add_argument("--teacher-level", type=float, metavar="P", help="sampled success under which a teacher makes "
-                   "every row below it uninformative (default: the pipeline's report.teacher_level, else 0.8)")
-    p.set_defaults(fn=cmd_report)
-
-    p = sub.add_parser("receipts", help="export each finished run's manifest and small outputs into a folder to commit")
-    rsub = p.add_subparsers(dest="receipts_command", required=True, metavar="ACTION")
-    e = rsub.add_parser("export", help="write receipts/<pipeline>/<stage>/<key>/: manifest.json, metrics, curves, "
-                        "tables and figures of every node with a finished run (no weights, no arrays)")
-    _common(e)
-    e.add_argument("--out", metavar="DIR", help="receipts folder (default: the pipeline's `receipts`, else "
-                   "receipts/<pipeline>)")
-    e.add_argument("--max-file-kib", type=int, default=1024, metavar="KIB",
-                   help="largest file a receipt holds, in KiB (default 1024); larger ones are listed, not copied")
-    e.add_argument("--prune", action="store_true", help="remove the folder's receipts of keys no node has now")
-    e.set_defaults(fn=cmd_receipts_export)
+    _add_report_parsers(sub)
 
     p = sub.add_parser("stages", help="list stages, or one stage's config fields")
     p.add_argument("name", nargs="?")
