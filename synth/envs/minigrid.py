@@ -35,6 +35,7 @@ Terminated on success (or on failure where the task has one); truncated at ``t_m
 from __future__ import annotations
 
 import importlib
+import operator
 from typing import Any
 
 import gymnasium as gym
@@ -100,6 +101,13 @@ class EgocentricImage(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         shape = env.observation_space["image"].shape
         high = np.broadcast_to(np.array(CHANNEL_MAX, dtype=np.uint8), shape).copy()
         self.observation_space = spaces.Box(low=0, high=high, shape=shape, dtype=np.uint8)
+
+    def step(self, action):
+        # MiniGrid compares the action with its IntEnum (``action == self.actions.left``). With a numpy
+        # integer there, numpy looks up special attributes on the enum and clears whatever that raised
+        # (numpy/numpy#20596), a KeyboardInterrupt included: a Ctrl-C landing there was lost (1 in 12
+        # in tests/teacher/test_vec_env.py's Ctrl-C test). A Python int compares without numpy.
+        return super().step(operator.index(action))
 
     def observation(self, observation):
         return observation["image"]

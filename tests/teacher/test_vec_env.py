@@ -108,8 +108,9 @@ from synth.teacher.vec_env import ForkedVecEnv
 env = make_vec_env(make_teacher_env, n_envs=2, seed=0, vec_env_cls=ForkedVecEnv,
                    env_kwargs={"env_id": "MiniGrid-KeyCorridorS3R1-v0", "t_max": 50})
 env.reset()
-print("stepping", flush=True)
 try:
+    env.step(np.zeros(2, dtype=np.int64))
+    print("stepping", flush=True)  # in the try, after a first step: a Ctrl-C once this is read lands mid-stepping
     while True:
         env.step(np.zeros(2, dtype=np.int64))
 except KeyboardInterrupt:
@@ -122,13 +123,11 @@ def test_ctrl_c_stops_the_worker_quietly_through_its_parent():
     """Ctrl-C reaches the whole process group: the worker ignores it, the parent stops it."""
     import subprocess
     import sys
-    import time
 
     proc = subprocess.Popen([sys.executable, "-W", "ignore", "-c", STEP_UNTIL_INTERRUPTED], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         assert proc.stdout.readline() == "stepping\n"
-        time.sleep(0.5)
         os.killpg(proc.pid, signal.SIGINT)
         out, _ = proc.communicate(timeout=30)
     finally:
