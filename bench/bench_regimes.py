@@ -29,16 +29,12 @@ from sklearn.metrics import adjusted_rand_score
 from threadpoolctl import threadpool_limits
 
 from synth.regimes import RegimesConfig, discover_regimes
-from synth.regimes.core import (
-    episode_starts_from_lengths,
-    fit_pca,
-    hmm_segment,
-    random_labels,
-    segment_stats,
-    select_k,
-    silhouettes,
-    smooth_labels,
-)
+from synth.regimes.baselines import hmm_segment, random_labels
+from synth.regimes.clustering import select_k, silhouettes
+from synth.regimes.episodes import episode_starts_from_lengths
+from synth.regimes.features import fit_pca
+from synth.regimes.smoothing import smooth_labels
+from synth.regimes.stats import segment_stats
 
 from _provenance import tee_output  # bench/_provenance.py, beside this script
 

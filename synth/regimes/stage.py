@@ -9,7 +9,9 @@ import pandas as pd
 
 from synth.artifacts import load_npz, save_json, save_npz
 from synth.regimes.config import RegimesConfig
-from synth.regimes.core import discover_regimes, episode_lengths, regime_table, segment_stats
+from synth.regimes.core import discover_regimes
+from synth.regimes.episodes import episode_lengths
+from synth.regimes.stats import regime_table, segment_stats
 from synth.errors import StageError
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run

@@ -7,15 +7,9 @@ import itertools
 import numpy as np
 import pytest
 
-from synth.regimes.core import (
-    episode_slices,
-    episode_starts_from_lengths,
-    hmm_segment,
-    random_labels,
-    regime_table,
-    segment_stats,
-    segments,
-)
+from synth.regimes.baselines import hmm_segment, random_labels
+from synth.regimes.episodes import episode_slices, episode_starts_from_lengths, segments
+from synth.regimes.stats import regime_table, segment_stats
 
 
 def permutation_accuracy(pred: np.ndarray, truth: np.ndarray, k: int) -> float:

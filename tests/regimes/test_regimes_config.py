@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from synth.regimes import RegimesConfig, discover_regimes
-from synth.regimes.core import episode_starts_from_lengths, segments, smooth_labels
+from synth.regimes.episodes import episode_starts_from_lengths, segments
+from synth.regimes.smoothing import smooth_labels
 from synth.errors import ConfigError
 
 

@@ -5,15 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synth.regimes.core import (
-    fit_pca,
-    flatten_features,
-    kmeans_sweep,
-    select_k,
-    silhouette,
-    silhouette_sample_indices,
-    silhouettes,
-)
+from synth.regimes.clustering import kmeans_sweep, select_k, silhouette, silhouette_sample_indices, silhouettes
+from synth.regimes.features import fit_pca, flatten_features
 
 
 def blobs(k: int, n_per: int, dim: int, seed: int, spread: float = 0.3) -> tuple[np.ndarray, np.ndarray]:

@@ -7,15 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from synth.regimes.core import (
-    episode_lengths,
-    episode_slices,
-    episode_starts_from_lengths,
-    majority_filter,
-    merge_short_segments,
-    segments,
-    smooth_labels,
-)
+from synth.regimes.episodes import episode_lengths, episode_slices, episode_starts_from_lengths, segments
+from synth.regimes.smoothing import majority_filter, merge_short_segments, smooth_labels
 
 
 def starts(*lengths: int) -> np.ndarray:
