@@ -251,8 +251,8 @@ def cmd_miniwob(args) -> None:
     from gymnasium.utils.env_checker import check_env
 
     from synth.envs import MINIWOB_NAMES
-    from synth.envs.browser.agents import RandomAgent, run_episode
-    from synth.envs.browser.miniwob import MINIWOB_TASKS, MiniWoBScriptedAgent
+    from synth.envs.browser.agents import MiniWoBScriptedAgent, RandomAgent, run_episode
+    from synth.envs.browser.miniwob import MINIWOB_TASKS
 
     rows = []
     names = args.tasks or list(MINIWOB_NAMES)

@@ -136,7 +136,7 @@ def run_env_command(args: argparse.Namespace) -> int:
         return run_files_command(args)
     from synth.envs import BROWSER_VARIANTS, MINIWOB_NAMES
     from synth.envs.browser import BrowserEnv
-    from synth.envs.browser.agents import RandomAgent, ScriptedAgent
+    from synth.envs.browser.agents import MiniWoBScriptedAgent, RandomAgent, ScriptedAgent
     from synth.envs.browser.tasks import TASK_NAMES
 
     checks = [_resolve_miniwob(args, MINIWOB_NAMES), _check("task", args.task, TASK_NAMES),
@@ -163,8 +163,6 @@ def run_env_command(args: argparse.Namespace) -> int:
     if args.policy == "random":
         agent = RandomAgent(env, seed=args.seed)
     elif args.task == "miniwob":
-        from synth.envs.browser.miniwob import MiniWoBScriptedAgent
-
         agent = MiniWoBScriptedAgent(env)
     else:
         agent = ScriptedAgent(env)

@@ -13,8 +13,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from synth.envs import BROWSER_VARIANTS, MINIWOB_NAMES
-from synth.envs.browser.agents import run_episode
-from synth.envs.browser.miniwob import MINIWOB_TASKS, MiniWoBScriptedAgent, miniwob_html, parse_fields
+from synth.envs.browser.agents import MiniWoBScriptedAgent, run_episode
+from synth.envs.browser.miniwob import MINIWOB_TASKS, miniwob_html, parse_fields
 from synth.errors import ConfigError
 
 pytestmark = [pytest.mark.browser, pytest.mark.usefixtures("warm_driver")]

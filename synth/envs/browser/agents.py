@@ -1,9 +1,11 @@
-"""Reference agents: a uniformly random one and a scripted one that reads the page.
+"""Reference agents: a uniformly random one and scripted ones that read the page.
 
-The scripted agent is privileged: it asks the env where elements are
-(:meth:`BrowserEnv.element_rect`) instead of looking at pixels, then acts only through the
-ordinary action space, one action a step. It shows that every task level can be solved with
-the declared actions and gives the success ceiling the benchmark quotes.
+The scripted agents are privileged: they ask the env where elements are
+(:meth:`BrowserEnv.element_rect`) instead of looking at pixels, then act only through the
+ordinary action space, one action a step. :class:`ScriptedAgent` (BrowserEnv's own tasks) and
+:class:`MiniWoBScriptedAgent` (the registered MiniWoB++ pages) show that every task level can
+be solved with the declared actions and give the success ceiling the benchmark quotes;
+:class:`FormExpert` labels a learner's states for DAgger.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from collections import deque
 import numpy as np
 
 from synth.envs.browser.env import BrowserEnv
+from synth.envs.browser.miniwob import MiniWoBTask
 
 
 class RandomAgent:
@@ -172,6 +175,69 @@ class ScriptedAgent:
             _, at, name = a
             return self._op(name, at)
         return a
+
+
+class MiniWoBScriptedAgent:
+    """Solves the registered MiniWoB++ tasks through the ordinary action space.
+
+    Privileged like :class:`ScriptedAgent`: it asks the page where elements are
+    (:meth:`BrowserEnv.element_rect`), then nudges the cursor there and clicks, or types a
+    token, one action a step.
+    """
+
+    def __init__(self, env):
+        self.env = env.unwrapped
+        self.task: MiniWoBTask = self.env.task
+        self._nav = ScriptedAgent(env)
+        self.names = self.env.codec.names()
+        self.queue: list = []
+        self.plan: list = []
+
+    def reset(self, info: dict) -> None:
+        self.queue, self.plan = [], []
+        for step in self.task.spec.plan:
+            if step[0] == "checkboxes":
+                fields = self.task.fields
+                self.plan += [("click", "#boxes label", fields[k]) for k in sorted(fields)]
+            elif step[0] == "dialog2":
+                if self.task.fields.get("target") == "x":
+                    self.plan.append(("click", ".ui-dialog-titlebar-close", None))
+                else:
+                    self.plan.append(("click", ".ui-dialog-buttonpane button", "{target}"))
+            else:
+                self.plan.append(step)
+
+    def _expand(self, step) -> list:
+        if step[0] == "type":
+            return [self.names.index(f"type:{step[1]}")]
+        _, selector, text = step
+        fields = self.task.fields
+        selector = selector.format(**fields)
+        text = text.format(**fields) if text else None
+        rect = self.env.element_rect(selector, text)
+        if rect is None:
+            raise RuntimeError(f"{self.task.spec.name}: no element {selector!r} {text!r} on the page")
+        x, y, w, h = rect
+        # Before clicking, look again: the element may have moved meanwhile (an animation).
+        return [*self._nav._moves_to(x + w / 2, y + h / 2), ("verify", step)]
+
+    def act(self, obs, info: dict):
+        for _ in range(10):
+            while not self.queue:
+                if not self.plan:
+                    return self.names.index("move_up")  # nothing left to do: a harmless nudge
+                self.queue = self._expand(self.plan.pop(0))
+            item = self.queue.pop(0)
+            if not isinstance(item, tuple):
+                return item
+            step = item[1]
+            fields = self.task.fields
+            rect = self.env.element_rect(step[1].format(**fields), step[2].format(**fields) if step[2] else None)
+            cx, cy = self.env.cursor
+            if rect and rect[0] <= cx < rect[0] + rect[2] and rect[1] <= cy < rect[1] + rect[3]:
+                return self.names.index("click")
+            self.queue = self._expand(step)
+        return self.names.index("click")
 
 
 def run_episode(env, agent, seed: int | None = None, on_step=None) -> dict:

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from synth.envs.browser.chromium import DEFAULT_EXECUTABLE
+from synth.envs.browser.miniwob import MINIWOB_CLOCKS, MINIWOB_REWARDS, MINIWOB_TASKS
 from synth.envs.browser.sites import DOMAIN_NAMES
 from synth.envs.browser.tasks import TASK_NAMES
 from synth.envs.common import ACTION_MODES, OBSERVATION_MODES, check_choice
@@ -117,8 +118,6 @@ class BrowserEnvConfig:
             check_choice("render_mode", self.render_mode, ("rgb_array",))
         check_choice("screenshot_format", self.screenshot_format, ("jpeg", "png"))
         if self.task == "miniwob":
-            from synth.envs.browser.miniwob import MINIWOB_CLOCKS, MINIWOB_REWARDS, MINIWOB_TASKS
-
             check_choice("miniwob_task", self.miniwob_task, tuple(MINIWOB_TASKS))
             check_choice("miniwob_clock", self.miniwob_clock, MINIWOB_CLOCKS)
             check_choice("miniwob_reward", self.miniwob_reward, MINIWOB_REWARDS)

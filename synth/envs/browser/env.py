@@ -1,12 +1,14 @@
-"""BrowserEnv: a Gymnasium environment over a real headless Chromium and its own local web."""
+"""BrowserEnv: a Gymnasium environment over a real headless Chromium and its own local web.
+
+This module holds the env class, its Gymnasium API (make, reset, step, render, close) and the
+weighing of the task's reward terms. Its two other bases drive the browser
+(:class:`~synth.envs.browser.driver.BrowserDriver`: launch, deadline, restart, the action's
+input) and read the page (:class:`~synth.envs.browser.page.PageReader`: events, info, frames,
+the observation).
+"""
 
 from __future__ import annotations
 
-import base64
-import copy
-import io
-import logging
-import threading
 import time
 import weakref
 from pathlib import Path
@@ -15,64 +17,22 @@ from urllib.parse import urlsplit
 
 import gymnasium as gym
 import numpy as np
-from PIL import Image
 
 from synth.envs.browser.chromium import Chromium, finalize_chromium
 from synth.envs.browser.config import BrowserEnvConfig
+from synth.envs.browser.driver import BrowserCrashError, BrowserDriver
+from synth.envs.browser.page import UTTERANCE_CHARSET, UTTERANCE_MAX, PageReader
 from synth.envs.browser.server import LocalWebServer
 from synth.envs.browser.sites import LOCAL_HOST, TLD, generate_web
-from synth.envs.browser.tasks import CursorStart, Episode, Outcome, make_task, page_key
-from synth.envs.common import ActionCodec, Op, draw_cursor, foveate, observation_space
+from synth.envs.browser.task_base import CursorStart, Episode, Outcome, page_key
+from synth.envs.browser.tasks import make_task
+from synth.envs.common import ActionCodec, draw_cursor, observation_space
 from synth.errors import ConfigError
 
-log = logging.getLogger(__name__)
-
-_INSTRUMENT = (Path(__file__).with_name("instrument.js")).read_text()
+__all__ = ["BrowserCrashError", "BrowserEnv", "UTTERANCE_CHARSET", "UTTERANCE_MAX"]
 
 
-class BrowserCrashError(RuntimeError):
-    """The browser died again right after a restart: something is wrong beyond one crash."""
-
-
-class _Deadline:
-    """Kill the browser if the guarded block outlives ``seconds``.
-
-    Playwright's CDP calls have no timeout of their own; killing the browser makes any call
-    in flight fail at once, which turns a hang into an error the env recovers from.
-    """
-
-    def __init__(self, seconds: float, kill):
-        self.seconds = seconds
-        self.kill = kill
-        self.fired = False
-        self._timer: threading.Timer | None = None
-
-    def _fire(self):
-        self.fired = True
-        self.kill()
-
-    def __enter__(self):
-        self._timer = threading.Timer(self.seconds, self._fire)
-        self._timer.daemon = True
-        self._timer.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._timer.cancel()
-        return False
-
-
-# Info values keep one type across steps (vector envs stack them): "nothing" is an empty
-# record, never None.
-_NO_CLICK = {"text": "", "tag": "", "rect": [0, 0, 0, 0], "href": ""}
-_NO_FOCUS = {"tag": "", "name": ""}
-
-#: The ``utterance`` of ``utterance_in_obs``: printable ASCII, at most this many characters.
-UTTERANCE_MAX = 256
-UTTERANCE_CHARSET = "".join(chr(c) for c in range(32, 127))
-
-
-class BrowserEnv(gym.Env):
+class BrowserEnv(BrowserDriver, PageReader, gym.Env):
     """A real Chromium, its own multi-site local web, and tasks on it.
 
     Each instance launches its own headless Chromium (Debian's, through Playwright) on a fresh
@@ -121,7 +81,7 @@ class BrowserEnv(gym.Env):
     the page, ``selection`` (0.1) for each newly selected sentence of at least
     ``min_selection_chars`` characters. Goal tasks default to their own reward only (``task``
     weight 1.0: 1 on success). The task computes the terms
-    (:meth:`~synth.envs.browser.tasks.Task.reward`, as Minigrid's ``_reward()``); the env
+    (:meth:`~synth.envs.browser.task_base.Task.reward`, as Minigrid's ``_reward()``); the env
     weighs them and reports them in ``info["reward_terms"]``.
 
     ## Starting State
@@ -234,8 +194,6 @@ class BrowserEnv(gym.Env):
         # The browser starts at the first reset: making an env (to read its spaces, in a
         # vector env's parent, in check_env's close check) costs no Chromium.
 
-    # ------------------------------------------------------------------ browser plumbing
-
     @staticmethod
     def _local_start(start_url: str | None) -> tuple[Path | None, str | None]:
         if start_url is None or start_url.startswith(("http://", "https://")):
@@ -251,279 +209,6 @@ class BrowserEnv(gym.Env):
         if path.is_dir():
             return path, "/"
         return path.parent, "/" + path.name
-
-    def _on_route(self, route) -> None:
-        url = route.request.url
-        parts = urlsplit(url)
-        host = parts.hostname or ""
-        local = parts.scheme == "http" and (host == LOCAL_HOST or host.endswith("." + TLD))
-        if local or parts.scheme in ("data", "blob", "about"):
-            route.continue_()
-        else:
-            self._blocked.append(url)
-            route.abort("blockedbyclient")
-
-    def _on_binding(self, source, event) -> None:
-        if isinstance(event, dict):
-            self._events.append(event)
-
-    def _on_load(self) -> None:
-        self._loads += 1
-
-    def _launch(self) -> None:
-        # Playwright keeps its callbacks alive; weak ones let an unclosed env be collected.
-        ref = weakref.ref(self)
-
-        def on_route(route):
-            env = ref()
-            if env is None:
-                route.abort("blockedbyclient")
-            else:
-                env._on_route(route)
-
-        def on_binding(source, event):
-            env = ref()
-            if env is not None:
-                env._on_binding(source, event)
-
-        def on_load():
-            env = ref()
-            if env is not None:
-                env._on_load()
-
-        def on_crash(_page):
-            env = ref()
-            if env is not None:
-                env._crashed = True
-
-        page = self._chromium.launch(on_route, on_binding, on_load, _INSTRUMENT)
-        page.on("crash", on_crash)
-        page.set_default_timeout(self.config.nav_timeout_s * 1000)
-        page.set_default_navigation_timeout(self.config.nav_timeout_s * 1000)
-        self._crashed = False
-        self._held = False
-        self._last_contact = time.monotonic()
-
-    def _restart(self, reason: str) -> None:
-        self._restarts += 1
-        msg = f"browser restarted: {reason}"
-        log.warning("BrowserEnv: %s", msg)
-        self._pending_warning = msg if self._pending_warning is None else self._pending_warning + "; " + msg
-        self._chromium.shutdown_browser(graceful=False)
-        self._launch()
-
-    def _healthy(self) -> bool:
-        if self._crashed or not self._chromium.alive():
-            return False
-        if time.monotonic() - self._last_contact > self.config.stale_after_s:
-            try:
-                with _Deadline(min(5.0, self.config.step_timeout_s), self._chromium.kill):
-                    self._chromium.page.evaluate("1")
-            except Exception:
-                return False
-        return True
-
-    def _guarded(self, fn, what: str):
-        """Run ``fn`` under the step deadline; on a browser failure restart and retry once."""
-        from playwright.sync_api import Error as PlaywrightError
-
-        if self._chromium.page is None and self._chromium.launches == 0:
-            self._launch()
-        elif not self._healthy():
-            reason = "browser process gone" if not self._chromium.alive() else "page crashed or stale"
-            self._restart(f"{reason} (noticed before {what})")
-        for attempt in range(2):
-            try:
-                with _Deadline(self.config.step_timeout_s, self._chromium.kill) as dl:
-                    out = fn()
-                self._last_contact = time.monotonic()
-                return out
-            except PlaywrightError as exc:
-                if attempt:
-                    raise BrowserCrashError(
-                        f"the browser failed again right after a restart during {what}: {exc}"
-                    ) from exc
-                why = (
-                    f"{what} exceeded step_timeout_s={self.config.step_timeout_s}"
-                    if dl.fired
-                    else f"{what} failed: {str(exc).splitlines()[0]}"
-                )
-                self._restart(why)
-        raise RuntimeError("unreachable: the retry loop returns or raises")
-
-    # ------------------------------------------------------------------ episode state
-
-    def _reset_episode_state(self) -> None:
-        self._visited: set[str] = set()
-        self._clicked: dict | None = None
-        self._selection: dict = {"text": "", "sentences": []}
-        self._links: list[dict] = []
-        self._hover: str | None = None
-        self._focus: dict | None = None
-        self._scroll = (0, 0)
-        self._url = "about:blank"
-        self._page_state: dict | None = None
-        self._blocked_episode_start = len(self._blocked)
-
-    # ------------------------------------------------------------------ the step's exchange
-
-    #: Click in one driver call (``mouse.click``: move, down, up) instead of a move, a down
-    #: and an up, each a round trip (``bench/bench_browser.py ab`` measures both paths).
-    merged_click: bool = True
-
-    def _apply(self, op: Op, pos: tuple[int, int]) -> None:
-        page = self._chromium.page
-        mouse = page.mouse
-        kind = op.kind
-        if kind == "click" and self.merged_click:
-            if self._held:
-                mouse.up()
-                self._held = False
-            mouse.click(pos[0], pos[1])
-            self._cursor = pos
-            return
-        if pos != self._cursor or kind == "move":
-            mouse.move(pos[0], pos[1])
-            self._cursor = pos
-        if kind == "click":
-            if self._held:
-                mouse.up()
-                self._held = False
-            mouse.down()
-            mouse.up()
-        elif kind == "press":
-            if not self._held:
-                mouse.down()
-                self._held = True
-        elif kind == "release":
-            if self._held:
-                mouse.up()
-                self._held = False
-        elif kind == "scroll":
-            mouse.wheel(0, op.dy)
-        elif kind == "key":
-            page.keyboard.press(op.text)
-        elif kind == "type":
-            page.keyboard.insert_text(self.task.resolve_text(op.text))
-
-    def _drain(self, after_frames: bool = False) -> dict | None:
-        """Pull the page's accumulated state; ``{"navigating": True}`` if a navigation won."""
-        from playwright.sync_api import Error as PlaywrightError
-
-        fn = "drainAfterFrames" if after_frames else "drain"
-        try:
-            return self._chromium.page.evaluate(
-                f"() => window.__synth ? window.__synth.{fn}() : null"
-            )
-        except PlaywrightError as exc:
-            # The document went away under the call: a navigation is in progress.
-            if "context was destroyed" in str(exc) or "navigat" in str(exc).lower():
-                return {"navigating": True, "lost": True}
-            raise
-
-    def _wait_load(self, loads_before: int) -> None:
-        from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
-        if self._loads != loads_before:
-            return
-        try:
-            self._chromium.page.wait_for_event(
-                "domcontentloaded", timeout=self.config.nav_timeout_s * 1000
-            )
-        except PlaywrightTimeout:  # no navigation after all (a prevented click, a 204)
-            pass
-
-    def _sync_events(
-        self, loads_before: int, url_before: str, after_frames: bool = False, quiet: bool = False
-    ) -> tuple[list[dict], bool]:
-        """Collect the events of the step, waiting for a navigation it started to load.
-
-        A drain that reports a navigation in progress (a followed link, a submit, an unload)
-        or that lost its document waits for the next document's ``domcontentloaded`` (at most
-        ``nav_timeout_s``), then drains the new document.
-        """
-        page = self._chromium.page
-        drains = []
-        if quiet and self._loads == loads_before and page.url == url_before:
-            # A nudge with no button held changes nothing a drain reports except the hovered
-            # link, which the page pushes; skipping the round trip saves ~3 ms a step.
-            return drains, False
-        for i in range(4):
-            d = self._drain(after_frames and i == 0)
-            if d is not None and not d.get("lost"):
-                drains.append(d)
-            if d is None or not d.get("navigating"):
-                break
-            self._wait_load(loads_before)
-        navigated = bool(self._loads != loads_before or page.url != url_before)
-        if navigated and (not drains or drains[-1]["url"] != page.url):
-            d = self._drain()
-            if d is not None and not d.get("lost"):
-                drains.append(d)
-        return drains, navigated
-
-    def _capture(self, drains: list | None = None, full: bool = False) -> np.ndarray:
-        """The viewport, or with ``zoomed_clip`` only the fovea (zero-padded as ``foveate``).
-
-        Args:
-            drains: The step's drains, the latest of which says how far the page is scrolled
-                (a clip is in document coordinates).
-            full: The whole viewport even with ``zoomed_clip`` (``render``).
-        """
-        cfg = self.config
-        params: dict[str, Any] = {"format": cfg.screenshot_format, "optimizeForSpeed": True}
-        if cfg.screenshot_format == "jpeg":
-            params["quality"] = cfg.jpeg_quality
-        clip = self._clip and not full
-        if clip:
-            w, h = cfg.viewport
-            zw, zh = cfg.fovea_size
-            x, y = self._cursor
-            left, top = x - zw // 2, y - zh // 2
-            x0, y0, x1, y1 = max(left, 0), max(top, 0), min(left + zw, w), min(top + zh, h)
-            sx, sy = self._scroll
-            for d in drains or ():
-                if d and d.get("scroll") is not None:
-                    sx, sy = d["scroll"]
-            params["clip"] = {"x": x0 + sx, "y": y0 + sy, "width": x1 - x0, "height": y1 - y0, "scale": 1}
-        data = self._chromium.cdp.send("Page.captureScreenshot", params)["data"]
-        img = Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB")
-        if clip:
-            out = np.zeros((zh, zw, 3), np.uint8)
-            part = np.asarray(img)[: y1 - y0, : x1 - x0]
-            out[y0 - top : y0 - top + part.shape[0], x0 - left : x0 - left + part.shape[1]] = part
-            self._frame_is_fovea = True
-            return out
-        self._frame_is_fovea = False
-        if img.size != tuple(cfg.viewport):
-            img = img.resize(tuple(cfg.viewport), Image.BILINEAR)
-        return np.asarray(img)
-
-    def _observe(self, frame: np.ndarray):
-        cfg = self.config
-        x, y = self._cursor
-        obs = {}
-        if cfg.observation_mode in ("full", "both"):
-            fw, fh = cfg.full_size
-            if (fw, fh) != tuple(cfg.viewport):
-                full = np.asarray(Image.fromarray(frame).resize((fw, fh), Image.BILINEAR))
-                full = full.copy()
-            else:
-                full = frame.copy()
-            draw_cursor(full, x * fw // cfg.viewport[0], y * fh // cfg.viewport[1], self._held)
-            obs["full"] = full
-        if cfg.observation_mode in ("zoomed", "both"):
-            zw, zh = cfg.fovea_size
-            zoomed = frame.copy() if self._frame_is_fovea else foveate(frame, x, y, zw, zh)
-            draw_cursor(zoomed, zw // 2, zh // 2, self._held)
-            obs["zoomed"] = zoomed
-        if cfg.utterance_in_obs:
-            text = (self._page_state or {}).get("utterance", "")
-            obs["utterance"] = "".join(c for c in text if c in UTTERANCE_CHARSET)[:UTTERANCE_MAX]
-            return obs
-        if cfg.observation_mode == "both":
-            return obs
-        return obs[cfg.observation_mode]
 
     # ------------------------------------------------------------------ Gymnasium API
 
@@ -690,81 +375,6 @@ class BrowserEnv(gym.Env):
         info["is_success"] = bool(outcome.success)
         info["reward_terms"] = terms
         return reward, outcome, info
-
-    def _absorb(self, drains: list[dict], navigated: bool, clicked_now: bool) -> dict[str, Any]:
-        """Fold the step's events into the env's state (page and domain novelty); return the info."""
-        dx = dy = 0
-        for d in drains:
-            if d.get("links") is not None:
-                self._links = d["links"]
-                for link in self._links:
-                    host = urlsplit(link["href"]).hostname or ""
-                    if host.endswith(TLD):
-                        self._discovered.add(page_key(link["href"]))
-            if d.get("selection") is not None:
-                self._selection = d["selection"]
-            sd = d.get("scrollDelta") or (0, 0)
-            dx += int(sd[0])
-            dy += int(sd[1])
-            self._hover = (d.get("hover") or {}).get("href")
-            self._focus = d.get("focus")
-            self._scroll = tuple(int(v) for v in d.get("scroll", (0, 0)))
-            if d.get("page") is not None:
-                self._page_state = d["page"]
-        if drains:
-            self._url = drains[-1]["url"]
-        for e in self._events:
-            if e.get("type") == "hover":
-                self._hover = e.get("href") or None
-            if e.get("type") == "click":
-                self._clicked = {
-                    "text": e.get("text") or "",
-                    "tag": e.get("tag") or "",
-                    "rect": list(e.get("rect") or [0, 0, 0, 0]),
-                    "href": e.get("href") or "",
-                }
-        self._events.clear()
-
-        key = page_key(self._url)
-        novel_page = key not in self._visited
-        host = urlsplit(self._url).hostname or ""
-        novel_domain = bool(host) and host not in self._seen_domains
-        if self._url.startswith("http"):
-            if novel_page:
-                self._visited.add(key)
-                self._discovered.add(key)
-            if novel_domain:
-                self._seen_domains.add(host)
-        sentences = [s["text"] for s in self._selection.get("sentences", [])]
-        covers = [float(s["covered"]) for s in self._selection.get("sentences", [])]
-        warning, self._pending_warning = self._pending_warning, None
-        blocked = self._blocked[self._blocked_episode_start :]
-        info = {
-            "url": self._url,
-            "navigated": bool(navigated),
-            "novel_page": bool(novel_page and self._url.startswith("http")),
-            "novel_domain": novel_domain,
-            "clicked": copy.deepcopy(self._clicked or _NO_CLICK),
-            "clicked_now": bool(clicked_now),
-            "scroll_delta": (dx, dy),
-            "scroll": self._scroll,
-            "selection": sentences,
-            "selection_cover": covers,
-            "selection_text": self._selection.get("text", ""),
-            "hover_link": self._hover or "",
-            "links": [dict(link) for link in self._links],
-            "mouse_held": self._held,
-            "cursor": tuple(self._cursor),
-            "focus": copy.deepcopy(self._focus or _NO_FOCUS),
-            "is_success": False,
-            "goal": copy.deepcopy(self._episode.goal) if self._episode else {},
-            "blocked_requests": len(blocked),
-            "blocked_urls": blocked[-10:],
-            "warning": warning or "",
-            "restarts": self._restarts,
-            **self.task.page_info(self._page_state),
-        }
-        return info
 
     def render(self):
         """The last frame at viewport resolution with the cursor drawn (``rgb_array``)."""

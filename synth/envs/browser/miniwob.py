@@ -35,7 +35,7 @@ import numpy as np
 
 from synth.envs.browser.server import Submission
 from synth.envs.browser.sites import LOCAL_HOST, Web
-from synth.envs.browser.tasks import CursorStart, Episode, Outcome, Task
+from synth.envs.browser.task_base import CursorStart, Episode, Outcome, Task
 from synth.envs.common import check_choice
 from synth.errors import SynthError
 
@@ -290,68 +290,3 @@ class MiniWoBTask(Task):
             reward = raw * max(0.0, 1.0 - self._t / self.horizon) if st["time_proportional"] else raw
         timed_out = self.clock == "steps" and st["reason"] == "timed out"
         return Outcome(reward=reward, terminated=not timed_out, success=raw >= 1.0)
-
-
-class MiniWoBScriptedAgent:
-    """Solves the registered MiniWoB++ tasks through the ordinary action space.
-
-    Privileged like :class:`~synth.envs.browser.agents.ScriptedAgent`: it asks the page where
-    elements are (:meth:`BrowserEnv.element_rect`), then nudges the cursor there and clicks, or
-    types a token, one action a step.
-    """
-
-    def __init__(self, env):
-        from synth.envs.browser.agents import ScriptedAgent
-
-        self.env = env.unwrapped
-        self.task: MiniWoBTask = self.env.task
-        self._nav = ScriptedAgent(env)
-        self.names = self.env.codec.names()
-        self.queue: list = []
-        self.plan: list = []
-
-    def reset(self, info: dict) -> None:
-        self.queue, self.plan = [], []
-        for step in self.task.spec.plan:
-            if step[0] == "checkboxes":
-                fields = self.task.fields
-                self.plan += [("click", "#boxes label", fields[k]) for k in sorted(fields)]
-            elif step[0] == "dialog2":
-                if self.task.fields.get("target") == "x":
-                    self.plan.append(("click", ".ui-dialog-titlebar-close", None))
-                else:
-                    self.plan.append(("click", ".ui-dialog-buttonpane button", "{target}"))
-            else:
-                self.plan.append(step)
-
-    def _expand(self, step) -> list:
-        if step[0] == "type":
-            return [self.names.index(f"type:{step[1]}")]
-        _, selector, text = step
-        fields = self.task.fields
-        selector = selector.format(**fields)
-        text = text.format(**fields) if text else None
-        rect = self.env.element_rect(selector, text)
-        if rect is None:
-            raise RuntimeError(f"{self.task.spec.name}: no element {selector!r} {text!r} on the page")
-        x, y, w, h = rect
-        # Before clicking, look again: the element may have moved meanwhile (an animation).
-        return [*self._nav._moves_to(x + w / 2, y + h / 2), ("verify", step)]
-
-    def act(self, obs, info: dict):
-        for _ in range(10):
-            while not self.queue:
-                if not self.plan:
-                    return self.names.index("move_up")  # nothing left to do: a harmless nudge
-                self.queue = self._expand(self.plan.pop(0))
-            item = self.queue.pop(0)
-            if not isinstance(item, tuple):
-                return item
-            step = item[1]
-            fields = self.task.fields
-            rect = self.env.element_rect(step[1].format(**fields), step[2].format(**fields) if step[2] else None)
-            cx, cy = self.env.cursor
-            if rect and rect[0] <= cx < rect[0] + rect[2] and rect[1] <= cy < rect[1] + rect[3]:
-                return self.names.index("click")
-            self.queue = self._expand(step)
-        return self.names.index("click")
