@@ -14,7 +14,7 @@ A receipt stands for its run wherever only its manifest and small outputs are re
 upstream whose metrics a node reads, a cached node. A node that has to run and whose input is a
 receipt missing files gets that input recomputed first into the runs root (same key: the same
 config, inputs, code and numerics profile), and the recomputed files are checked against the
-receipt's sha256s (:func:`check_against_receipt`).
+receipt's sha256s (:func:`synth.pipeline.store.check_against_receipt`).
 """
 
 from __future__ import annotations
@@ -189,16 +189,3 @@ def export_receipts(pipe: Pipeline, out: str | Path, max_bytes: int = DEFAULT_MA
                             "numerics": pipe.numerics.name,
                             "overrides": list(pipe.overrides), "missing": result.missing, "nodes": index})
     return result
-
-
-def check_against_receipt(receipt: Run, files: list[dict[str, Any]]) -> dict[str, Any]:
-    """Compare a recomputed run's file table with its receipt's manifest (same key).
-
-    Returns:
-        ``{"receipt": key, "equal": bool, "checked": n, "differing": [path, ...]}``: every file of the
-        receipt's manifest (weights included: the manifest lists their sha256s) against the new run's.
-    """
-    theirs = {f["path"]: f["sha256"] for f in receipt.manifest.get("files", [])}
-    mine = {f["path"]: f["sha256"] for f in files}
-    differing = sorted(p for p in set(theirs) | set(mine) if theirs.get(p) != mine.get(p))
-    return {"receipt": receipt.key, "equal": not differing, "checked": len(theirs), "differing": differing}

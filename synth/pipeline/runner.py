@@ -490,8 +490,7 @@ def run_pipeline(pipeline: Pipeline, targets: list[str] | None = None, *, force:
 
 def _execute(pipeline: Pipeline, n: Node, key: str, inputs: dict[str, Run], reason: str,
              quiet: bool) -> Run:
-    from synth.pipeline.receipts import check_against_receipt
-    from synth.pipeline.store import file_table
+    from synth.pipeline.store import check_against_receipt, file_table
 
     store = pipeline.store
     receipt = store.receipt_of(n.spec.name, key)  # what the recomputed run must equal

@@ -168,6 +168,19 @@ def file_table(folder: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def check_against_receipt(receipt: Run, files: list[dict[str, Any]]) -> dict[str, Any]:
+    """Compare a recomputed run's file table with its receipt's manifest (same key).
+
+    Returns:
+        ``{"receipt": key, "equal": bool, "checked": n, "differing": [path, ...]}``: every file of the
+        receipt's manifest (weights included: the manifest lists their sha256s) against the new run's.
+    """
+    theirs = {f["path"]: f["sha256"] for f in receipt.manifest.get("files", [])}
+    mine = {f["path"]: f["sha256"] for f in files}
+    differing = sorted(p for p in set(theirs) | set(mine) if theirs.get(p) != mine.get(p))
+    return {"receipt": receipt.key, "equal": not differing, "checked": len(theirs), "differing": differing}
+
+
 @dataclass(frozen=True)
 class Partial:
     """The work folder of a run that has not finished: in progress (locked) or interrupted."""
