@@ -10,8 +10,6 @@ they do only where the table's runs are on the env the chapter measured (``paper
 from __future__ import annotations
 
 import re
-from collections import defaultdict
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -20,8 +18,7 @@ from synth.pipeline.store import Run
 from synth.report.context import ReportContext, fmt_mean_std, short_key
 from synth.report.paper import PaperEntry, paper_entry
 from synth.report.summary import RESUMED_MARK, resumed_rows
-
-SEED_SUFFIX = re.compile(r"^(?P<row>.+)_s(?P<seed>\d+)$")
+from synth.report.tables import SEED_SUFFIX, TableSpec, seed_groups, table_specs  # noqa: F401 (synth/routing/report.py imports SEED_SUFFIX from here)
 
 #: How the paper column names the fields of ``paper.yaml`` rows.
 PAPER_TITLES = {"return": "return", "sr_pct": "SR (%)", "entropy": "entropy", "collapse": "collapse"}
@@ -29,43 +26,6 @@ PAPER_TITLES = {"return": "return", "sr_pct": "SR (%)", "entropy": "entropy", "c
 HEADER = ("| condition | return ↑ | SR (%) ↑ | SR greedy / sampled (%) | decision entropy | collapse ↓ | switch rate | K | H "
           "| params: student / pool / router | fine-tune steps | seeds | keys |")
 COLUMNS = 13
-
-
-@dataclass(frozen=True)
-class TableSpec:
-    """One table of the report: its rows (evaluate nodes without seed suffix), teacher and paper table."""
-
-    title: str
-    rows: list[str]
-    teacher: str | None
-    paper: str | None
-
-
-def seed_groups(nodes: list[str]) -> dict[str, list[str]]:
-    """Evaluate nodes by row: ``x``, ``x_s1``, ``x_s2`` are seeds of row ``x``.
-
-    >>> seed_groups(["a", "a_s1", "b_s2"])
-    {'a': ['a', 'a_s1'], 'b': ['b_s2']}
-    """
-    groups: dict[str, list[str]] = defaultdict(list)
-    for name in nodes:
-        match = SEED_SUFFIX.match(name)
-        groups[match["row"] if match else name].append(name)
-    return dict(groups)
-
-
-def table_specs(ctx: ReportContext, groups: dict[str, list[str]]) -> list[TableSpec]:
-    """The pipeline's ``report.tables``; by default one table of every row under the first teacher."""
-    teachers = ctx.nodes("teacher")
-    tables = ctx.pipe.report.get("tables") or {"Evaluation (Table 5.4 analogue)": list(groups)}
-    specs = []
-    for index, (title, spec) in enumerate(tables.items()):
-        if isinstance(spec, dict):  # {rows: [...], teacher: NODE, paper: TABLE}
-            specs.append(TableSpec(title, list(spec.get("rows", [])), spec.get("teacher"),
-                                   str(spec["paper"]) if spec.get("paper") is not None else None))
-        else:  # a list of rows: the first table carries the (first) teacher's reference row
-            specs.append(TableSpec(title, list(spec), teachers[0] if teachers and index == 0 else None, None))
-    return specs
 
 
 def _finetune_steps(ctx: ReportContext, evaluate_node: str) -> int:

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext
 from synth.report.replication import Row, difference
+from synth.report.tables import seed_groups, table_specs
 
 #: Sampled success under which a teacher makes every row below it uninformative (``--teacher-level``).
 DEFAULT_TEACHER_LEVEL = 0.8
@@ -103,8 +104,6 @@ class Headline:
 
 def headline_rows(ctx: ReportContext) -> list[Headline]:
     """The teacher (reference mode) on top, then each test-split evaluation row in table order."""
-    from synth.finetune.report import seed_groups, table_specs
-
     rows: list[Headline] = []
     for node in ctx.nodes("teacher"):
         m = ctx.runs[node].metrics
