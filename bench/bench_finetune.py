@@ -23,10 +23,10 @@ import time
 import numpy as np
 import torch
 
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet
 from synth.graph import Executor, two_level_graph
 from synth.finetune.config import FinetuneConfig
-from synth.finetune.trainer import GraphPPO
+from synth.ppo.trainer import GraphPPO
 from synth.envs.minigrid import make_teacher_env
 from synth.pipeline import cores
 

@@ -31,12 +31,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from synth.distill.core import student_graph
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.ppo.pools import student_graph
+from synth.nets.policy import PolicyNet, RouterNet
 from synth.graph import Executor
 from synth.pipeline.store import package_versions, system_info
-from synth.routing.core import MixturePolicy, param_count
-from synth.routing.rollout import counter_for
+from synth.ppo.pools import MixturePolicy, param_count
+from synth.ppo.pools import counter_for
 
 OBS_SHAPE, N_ACTIONS = (4, 84, 84), 8
 
@@ -83,12 +83,12 @@ def env_step_time(steps: int) -> float | None:
 
 def make_trainers(router, units, horizon: int, top_k: int, steps: int) -> dict:
     """One shared trainer (GraphPPO) per method on ViZDoom basic, ``steps`` env steps per rollout (4 envs)."""
-    from synth.finetune.trainer import GraphPPO
+    from synth.ppo.trainer import GraphPPO
     from synth.routing.config import RouteConfig
     from synth.routing.core import usage_penalty
-    from synth.routing.rollout import make_route_env
+    from synth.envs.makers import make_task_env
 
-    env_fn = lambda i: make_route_env("synth/VizdoomBasic-v0", None, 0.01)  # noqa: E731
+    env_fn = lambda i: make_task_env("synth/VizdoomBasic-v0", None, 0.01)  # noqa: E731
     out = {}
     for method in ("hard", "soft", "topk"):
         cfg = RouteConfig(method=method, env_id="synth/VizdoomBasic-v0", architecture="nature", n_envs=4,

@@ -18,7 +18,8 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from synth.saliency.core import saliency_maps
 from synth.envs.minigrid import make_teacher_env
-from synth.teacher.core import action_probs, policy_kwargs
+from synth.nets.sb3 import action_probs
+from synth.teacher.core import policy_kwargs
 
 from _provenance import tee_output  # bench/_provenance.py, beside this script
 

@@ -15,7 +15,7 @@ description: >-
   REDUCED BUDGET for 2 shared CPU cores: 30 expert demonstrations, 6 DAgger iterations of 20 episodes, no PPO
   for the teacher, 500 rollout frames, 512 fine-tuning steps per student (2 envs x 128 steps per update, 2 updates),
   one seed. The chapter's fine-tuning budget (1M steps, Table 5.2) is --set 'finetune*.total_timesteps=1000000'
-  away; PPO for the teacher --set teacher.ppo_timesteps=N.
+  away; PPO for the teacher --set teacher.total_timesteps=N.
 seed: 0
 stages:
   teacher:
@@ -28,7 +28,7 @@ stages:
     dagger_epochs: 15
     dagger_beta: 0.5
     dagger_mode: greedy
-    ppo_timesteps: 0
+    total_timesteps: 0
     eval_episodes: 50
     reference_mode: greedy
   rollouts:

@@ -3,7 +3,7 @@
 The training API is loaded on first use, so ``import synth`` stays light (no torch)::
 
     import synth
-    model = synth.PPO("cnn", "KeyCorridorS3R1", k=3, horizon=5)   # synth.finetune.agent.PPO
+    model = synth.PPO("cnn", "KeyCorridorS3R1", k=3, horizon=5)   # synth.ppo.agent.PPO
     model.learn(4096, callback=synth.CheckpointCallback(2, "ckpts"))
 """
 
@@ -11,14 +11,14 @@ __version__ = "0.1.0"
 
 #: Public names and the modules that define them (imported on first access).
 _LAZY = {
-    "PPO": "synth.finetune.agent",
-    "executable_graph": "synth.finetune.agent",
-    "BaseCallback": "synth.finetune.callbacks",
-    "CallbackList": "synth.finetune.callbacks",
-    "CheckpointCallback": "synth.finetune.callbacks",
-    "EvalCallback": "synth.finetune.callbacks",
-    "ProgressBarCallback": "synth.finetune.callbacks",
-    "ResumeCallback": "synth.finetune.callbacks",
+    "PPO": "synth.ppo.agent",
+    "executable_graph": "synth.ppo.agent",
+    "BaseCallback": "synth.ppo.callbacks",
+    "CallbackList": "synth.ppo.callbacks",
+    "CheckpointCallback": "synth.ppo.callbacks",
+    "EvalCallback": "synth.ppo.callbacks",
+    "ProgressBarCallback": "synth.ppo.callbacks",
+    "ResumeCallback": "synth.ppo.callbacks",
 }
 
 __all__ = ["__version__", *_LAZY]

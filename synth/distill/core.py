@@ -1,4 +1,5 @@
-"""Distillation maths: KL to the teacher per regime, router cross-entropy, graph assembly.
+"""Distillation maths: KL to the teacher per regime, router cross-entropy (the student's executable
+graph is :func:`synth.ppo.pools.student_graph`).
 
 Weighting ("inverse frequency", so rare regimes count): every specialist receives the same
 number of gradient steps, drawing minibatches from its own regime's frames ``D_k`` (with
@@ -8,14 +9,11 @@ one holding 50%. The router's cross-entropy weights class ``k`` by ``N / (K * N_
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from synth.distill.nets import PolicyNet, RouterNet
-from synth.graph import PolicyGraph, RouterUnit, TorchUnit, two_level_graph
+from synth.nets.policy import PolicyNet, RouterNet
 
 
 def kl_teacher_student(teacher_probs: torch.Tensor, student_logits: torch.Tensor,
@@ -106,16 +104,3 @@ def router_accuracy(net: RouterNet, obs: np.ndarray, labels: np.ndarray, batch: 
     return hits / max(len(obs), 1)
 
 
-def student_graph(router: RouterNet, specialists: Sequence[PolicyNet], horizon: int, greedy: bool,
-                  seed: int = 0) -> PolicyGraph:
-    """The flat student graph: router + K specialists with ``k_min = k_max = H``."""
-    rng = np.random.default_rng(seed)
-    names = [f"s{i}" for i in range(len(specialists))]
-
-    def scorer(obs, ctx):
-        with torch.no_grad():
-            return router(torch.as_tensor(np.asarray(obs))[None]).squeeze(0).numpy()
-
-    units = {name: TorchUnit(net, greedy=greedy, preprocess=lambda o: torch.as_tensor(np.asarray(o)), rng=rng)
-             for name, net in zip(names, specialists)}
-    return two_level_graph(RouterUnit(names, scorer, greedy=greedy, rng=rng), units, horizon=horizon)

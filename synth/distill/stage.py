@@ -1,6 +1,6 @@
 """The `distill` and `monolithic` stages: students from the teacher's rollouts and the regimes.
 
-Each writes a student artifact (:mod:`synth.distill.loading` reads and writes it).
+Each writes a student artifact (:mod:`synth.nets.student` reads and writes it).
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import torch
 
 from synth.artifacts import load_json, load_npz, save_json
 from synth.distill.config import DistillConfig, MonolithicConfig
-from synth.distill.loading import save_student
+from synth.nets.student import save_student
 from synth.distill.core import distill_policy, mean_kl, router_accuracy, train_router
-from synth.distill.nets import PolicyNet, RouterNet, frozen_count, matched_width, param_count, router_size
+from synth.nets.policy import PolicyNet, RouterNet, frozen_count, matched_width, param_count, router_size
 from synth.errors import ArtifactError
 from synth.pipeline.registry import StageContext, stage, summary
 from synth.pipeline.store import Run

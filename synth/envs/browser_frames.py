@@ -1,6 +1,6 @@
 """BrowserEnv as Section 5.7 preprocesses it (Table 5.7): zoomed 96x96 RGB in [0, 1], 1 frame, relative primitives.
 
-The chapter's pixel networks (:class:`~synth.distill.nets.NatureEncoder`) take channel-first float
+The chapter's pixel networks (:class:`~synth.nets.policy.NatureEncoder`) take channel-first float
 frames in [0, 1]; BrowserEnv gives ``(96, 96, 3)`` uint8 crops. :class:`ChannelFirstFrames` converts
 them and leaves actions, rewards and ``info`` untouched (``env.unwrapped`` is the BrowserEnv, so the
 labels of the routing and synthesis studies are read from its ``info``).

@@ -18,7 +18,7 @@ from synth.pipeline.store import Run
 from synth.report.context import ReportContext, fmt_mean_std, short_key
 from synth.report.paper import PaperEntry, paper_entry
 from synth.report.summary import RESUMED_MARK, resumed_rows
-from synth.report.tables import SEED_SUFFIX, TableSpec, seed_groups, table_specs  # noqa: F401 (synth/routing/report.py imports SEED_SUFFIX from here)
+from synth.report.tables import TableSpec, seed_groups, table_specs
 
 #: How the paper column names the fields of ``paper.yaml`` rows.
 PAPER_TITLES = {"return": "return", "sr_pct": "SR (%)", "entropy": "entropy", "collapse": "collapse"}

@@ -7,20 +7,19 @@ import pandas as pd
 import torch
 
 from synth.artifacts import load_state_dict, save_json, save_state_dict
-from synth.distill.nets import PolicyNet, RouterNet
-from synth.distill.loading import load_student, save_student
+from synth.nets.student import load_student, save_student
 from synth.graph import Executor, PolicyGraph, format_metrics, format_trace, trace_metrics
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.finetune.config import EvaluateConfig, FinetuneConfig
 from synth.finetune.report import evaluation_section
-from synth.finetune.agent import PPO
-from synth.finetune.agent import executable_graph as build_graph  # the student's executable graph
-from synth.finetune.callbacks import ProgressBarCallback, ResumeCallback
+from synth.ppo.agent import PPO
+from synth.ppo.agent import executable_graph as build_graph
+from synth.ppo.callbacks import ProgressBarCallback, ResumeCallback
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
-from synth.routing.rollout import load_return_heads
-from synth.routing.rollout import make_route_env as make_teacher_env  # MiniGrid as the teacher sees it, else gym.make
+from synth.ppo.pools import load_return_heads
+from synth.envs.makers import make_task_env as make_teacher_env
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
 VALIDATION_EVAL_SEED = 6_000_000  # episodes for choosing settings, disjoint from the reported ones
@@ -31,7 +30,7 @@ PARAM_FIELDS = ("student_params", "pool_params", "router_params", "router_frozen
 
 
 def _teacher_probs_fn(ctx: StageContext):
-    from synth.teacher.core import action_probs
+    from synth.nets.sb3 import action_probs
     from synth.teacher.loading import TEACHER_FILE, load_policy
 
     policy = load_policy(ctx.inputs["teacher"].file(TEACHER_FILE)).policy

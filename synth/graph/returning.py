@@ -2,7 +2,7 @@
 
 Section 5.7's learned returns: from ``k_min`` steps into a call a unit may hand control back to its
 router; at ``k_max`` the executor force-returns it. The shared trainer
-(:class:`synth.finetune.trainer.GraphPPO` with ``k_min`` below the horizon) trains a Bernoulli head
+(:class:`synth.ppo.trainer.GraphPPO` with ``k_min`` below the horizon) trains a Bernoulli head
 per unit on the unit's encoder features; :class:`ReturnHeadUnit` runs that head at execution time,
 so a head-trained policy is evaluated with the same call-and-return semantics it was trained under.
 The executor records how each call ended (``returned``: the head chose it; ``forced``: ``k_max``),

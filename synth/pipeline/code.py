@@ -44,7 +44,7 @@ EXCLUDED = ("synth.pipeline", "synth.report", "synth.errors", "synth.cli")
 def excluded(module: str) -> bool:
     """True for modules left out of every code set: the runner machinery and report code.
 
-    >>> excluded("synth.pipeline.runner"), excluded("synth.finetune.report"), excluded("synth.finetune.core")
+    >>> excluded("synth.pipeline.runner"), excluded("synth.finetune.report"), excluded("synth.ppo.core")
     (True, True, False)
     >>> excluded("synth.envs"), excluded("synth.envs.minigrid")
     (True, False)
@@ -173,7 +173,7 @@ def _module_info(module: str) -> tuple[str, str, frozenset[str]] | None:
 def code_hashes(modules: tuple[str, ...] | list[str]) -> dict[str, str]:
     """``{path: hash}`` of the modules and everything of theirs they import, transitively.
 
-    Paths are the module names as files (``synth/finetune/core.py``), the same on every
+    Paths are the module names as files (``synth/ppo/core.py``), the same on every
     machine. Followed: modules of ``synth`` and of each starting module's top-level package.
 
     >>> "synth/graph/trace.py" in code_hashes(["synth.graph.trace"])

@@ -191,7 +191,16 @@ def unkeyed_settings(config: Any) -> dict[str, Any]:
 
 @cache
 def field_docs(cls: type) -> dict[str, str]:
-    """Read the one-line docstring written under each dataclass field (CleanRL style)."""
+    """Read the one-line docstring written under each dataclass field (CleanRL style), the class's own
+    over those of the dataclasses it extends (a stage config that extends :class:`synth.ppo.config.PPOConfig`)."""
+    docs: dict[str, str] = {}
+    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+        docs.update(_own_field_docs(klass))
+    return docs
+
+
+def _own_field_docs(cls: type) -> dict[str, str]:
+    """The field docstrings written in ``cls``'s own body."""
     try:
         source = textwrap.dedent(inspect.getsource(cls))
     except (OSError, TypeError):

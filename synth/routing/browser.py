@@ -26,7 +26,8 @@ from synth.pipeline.store import Run
 from synth.report.context import ReportContext, short_key
 from synth.routing.browser_config import BrowserAgentsConfig, RouteLabelsConfig
 from synth.routing.labels import field_submit_sequences, interrupted, label_table
-from synth.routing.rollout import EVAL_SEED, hard_graph, load_routed
+from synth.ppo.episodes import EVAL_SEED
+from synth.ppo.pools import hard_graph, load_routed
 
 #: The chapter's activation shares on labelled BrowserEnv states (one specialist each, Section 5.7).
 PAPER_SHARES = {"text_focus": 62.0, "over_submit": 71.0, "page2": 58.0}

@@ -11,13 +11,15 @@ from dataclasses import dataclass
 from typing import Literal
 
 from synth.errors import ConfigError
-from synth.finetune.config import FinetuneConfig
 from synth.pipeline.config import check_positive
+from synth.ppo.config import PPOConfig
 
 
 @dataclass(frozen=True)
-class RouteConfig:
-    """Train a router over a pool of K units: hard routing, soft MoE or soft top-k."""
+class RouteConfig(PPOConfig):
+    """Train a router over a pool of K units: hard routing, soft MoE or soft top-k. The PPO fields are
+    :class:`~synth.ppo.config.PPOConfig`'s, with the chapter's route-2 defaults where they differ (and no
+    imitation or Switch balance: the pool has no teacher, the usage penalty holds the router)."""
 
     method: Literal["hard", "soft", "topk"] = "hard"
     """``hard``: one unit acts per call of H steps (policy graph); ``soft``: per-step mixture of all K
@@ -31,39 +33,21 @@ class RouteConfig:
     """Number of units K; None: 6 fresh units, or the pool's K."""
     horizon: int = 10
     """Commitment horizon H of hard routing (``k_min = k_max = H``)."""
-    k_min: int | None = None
-    """Learned early returns under hard routing: from ``k_min`` steps into a call each unit's return head may
-    return (the shared trainer's, trained with the unit's PPO); at ``k_max = horizon`` the return is forced.
-    None: ``k_min = k_max = H``, fixed commitment (the chapter's primary setting)."""
+    imitation_coef: float = 0.0
+    """No imitation term: a pool has no teacher (must stay 0)."""
+    balance_coef: float = 0.0
+    """Switch-style balance on the router; 0: the usage penalty (``usage_coef``) replaces it."""
     top_k: int = 2
     """Units mixed per step by ``method: topk``."""
     architecture: Literal["cnn", "mlp", "nature"] = "cnn"
     """Fresh units' network: ``cnn`` the MiniGrid CNN, ``mlp``, ``nature`` the chapter's CNN (conv 32 8x8 s4,
     conv 64 4x4 s2, conv 64 3x3 s1, linear 256) for pixel envs. A pool keeps its own."""
-    total_timesteps: int = 1_000_000
-    """Environment steps of training (the chapter: 1M per scenario per seed)."""
-    n_envs: int = 8
-    """Environments stepped side by side."""
     n_steps: int = 256
     """Steps per env between updates (8 x 256 = the chapter's 2048 per update)."""
-    n_epochs: int = 4
-    """PPO epochs per update."""
     batch_size: int = 32
     """Minibatch size (steps for units and mixtures, calls for the hard router)."""
     learning_rate: float = 3e-4
     """Adam learning rate (eps 1e-5)."""
-    gamma: float = 0.99
-    """Discount; hard-router transitions are discounted by gamma**dt."""
-    gae_lambda: float = 0.95
-    """GAE lambda."""
-    clip_range: float = 0.2
-    """PPO clipping epsilon."""
-    ent_coef: float = 0.01
-    """Entropy bonus."""
-    vf_coef: float = 0.5
-    """Value-loss coefficient."""
-    max_grad_norm: float = 0.5
-    """Gradient clipping."""
     reward_scale: float = 1.0
     """Factor on every training reward (the PPO value targets); evaluations report unscaled returns. ViZDoom's
     rewards reach +-100s per step (basic: +101 per kill, -5 per miss), so its value loss swamps the rest at 1.0."""
@@ -88,14 +72,16 @@ class RouteConfig:
     """Greedy episodes per curve evaluation (the chapter: 3); 0 turns them off."""
     eval_max_steps: int = 2000
     """Maximum length of a curve evaluation episode (the chapter: 2000)."""
-    torch_threads: int = 1
-    """torch threads."""
-    seed: int = 0
-    """Seed of the networks, the envs, the sampling and the minibatch order."""
 
     def __post_init__(self):
-        check_positive(self, "horizon", "top_k", "total_timesteps", "n_envs", "n_steps", "n_epochs", "batch_size",
-                       "checkpoint_every", "eval_every", "eval_max_steps", "torch_threads")
+        super().__post_init__()
+        check_positive(self, "top_k", "eval_every", "eval_max_steps")
+        if self.imitation_coef:
+            raise ConfigError(f"imitation_coef: a pool has no teacher to imitate; expected 0, "
+                              f"got {self.imitation_coef}")
+        if self.env_workers != 0:
+            raise ConfigError("env_workers: route 2 steps its envs in-process (its forward counter hooks the nets); "
+                              f"expected 0, got {self.env_workers}")
         if self.k is not None and self.k < 1:
             raise ConfigError(f"k: expected a positive integer or null, got {self.k}")
         if self.k is not None and self.method == "topk" and self.top_k > self.k:
@@ -103,8 +89,7 @@ class RouteConfig:
         if not 0 <= self.min_usage <= self.max_usage <= 1:
             raise ConfigError(f"min_usage, max_usage: expected 0 <= min <= max <= 1, got {self.min_usage}, "
                               f"{self.max_usage}")
-        for name in ("usage_coef", "underuse_weight", "overuse_weight", "switch_penalty", "ent_coef", "vf_coef",
-                     "eval_episodes"):
+        for name in ("usage_coef", "underuse_weight", "overuse_weight", "switch_penalty"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: expected a value >= 0, got {getattr(self, name)}")
         if self.k_min is not None and not 1 <= self.k_min <= self.horizon:
@@ -115,23 +100,6 @@ class RouteConfig:
             raise ConfigError(f"reward_scale: expected a positive value, got {self.reward_scale}")
         if self.t_max is not None and self.t_max < 1:
             raise ConfigError(f"t_max: expected a positive integer or null, got {self.t_max}")
-
-    @property
-    def updates(self) -> int:
-        """PPO updates: total steps over steps per rollout (rounded up)."""
-        return -(-self.total_timesteps // (self.n_envs * self.n_steps))
-
-    def trainer_config(self) -> FinetuneConfig:
-        """The shared trainer's config: the same PPO numbers, no imitation, no Switch balance
-        (the usage penalty replaces it)."""
-        return FinetuneConfig(
-            total_timesteps=self.total_timesteps, n_envs=self.n_envs, n_steps=self.n_steps, n_epochs=self.n_epochs,
-            batch_size=self.batch_size, learning_rate=self.learning_rate, gamma=self.gamma,
-            gae_lambda=self.gae_lambda, clip_range=self.clip_range, ent_coef=self.ent_coef, vf_coef=self.vf_coef,
-            max_grad_norm=self.max_grad_norm, imitation_coef=0.0, balance_coef=0.0, horizon=self.horizon, k_min=self.k_min,
-            checkpoint_every=self.checkpoint_every, torch_threads=self.torch_threads, seed=self.seed,
-            env_workers=0)  # in-process: route 2 counts forwards with hooks and runs beside browser envs
-
 
 @dataclass(frozen=True)
 class RouteEvaluateConfig:

@@ -22,7 +22,7 @@ METHODS = {"soft": "Soft MoE", "topk": "Soft top-k", "hard": "Hard routing"}
 
 
 def _rows(runs: dict[str, Run]) -> dict[str, list[Run]]:
-    from synth.finetune.report import SEED_SUFFIX
+    from synth.report.tables import SEED_SUFFIX
 
     rows: dict[str, list[Run]] = {}
     for name, run in runs.items():
@@ -166,7 +166,7 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
     """k_min < k_max: hard-routing `route` runs whose units' return heads may end a call between the bounds;
     forced returns (k_max reached) as a share of the calls completed in training, and in each `route_evaluate`
     of the run (the executor runs the heads: sampled, and greedy where evaluated), beside fixed commitment."""
-    from synth.finetune.report import SEED_SUFFIX
+    from synth.report.tables import SEED_SUFFIX
 
     groups: dict[str, list[Run]] = {}
     for name, run in runs.items():

@@ -1,7 +1,7 @@
 """The `route`, `route_evaluate` and `route_distill` stages (Section 5.7).
 
 `route` trains a router over a pool of K units (fresh, or a distilled graph's specialists from a
-``pool`` input) with the shared graph trainer (:class:`~synth.finetune.trainer.GraphPPO`):
+``pool`` input) with the shared graph trainer (:class:`~synth.ppo.trainer.GraphPPO`):
 
 * ``hard``: the two-level policy graph under the executor, ``k_min = k_max = H``; the router on
   call-level transitions (gamma**dt) plus the usage-threshold penalty, each unit on its own steps;
@@ -23,20 +23,19 @@ import pandas as pd
 import torch
 
 from synth.artifacts import load_state_dict, save_json, save_state_dict
-from synth.distill.loading import load_student, save_student
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.nets.student import load_student, save_student
+from synth.nets.policy import PolicyNet, RouterNet
 from synth.errors import StageError
-from synth.finetune.agent import PPO
-from synth.finetune.callbacks import BaseCallback, EvalCallback, ProgressBarCallback, ResumeCallback
+from synth.ppo.agent import PPO
+from synth.ppo.callbacks import BaseCallback, EvalCallback, ProgressBarCallback, ResumeCallback
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.report.context import ReportContext
 from synth.routing.config import RouteConfig, RouteDistillConfig, RouteEvaluateConfig
 from synth.routing.core import fit_router, switch_penalties, usage_router_loss
-from synth.routing.rollout import (
-    RETURN_HEADS_FILE, RoutedPolicy, counter_for, episode_metrics, load_routed, make_route_env, mixture_states,
-    run_episodes,
-)
+from synth.ppo.pools import RETURN_HEADS_FILE, RoutedPolicy, counter_for, load_routed
+from synth.ppo.episodes import episode_metrics, mixture_states, run_episodes
+from synth.envs.makers import make_task_env
 
 DEFAULT_K = 6
 
@@ -54,7 +53,7 @@ def _pool(ctx: StageContext, cfg: RouteConfig) -> tuple[RouterNet, list[PolicyNe
         obs_shape, n_actions = tuple(meta["obs_shape"]), meta["n_actions"]
     else:
         env_id, t_max, arch = cfg.env_id, cfg.t_max, cfg.architecture
-        env = make_route_env(env_id, t_max)
+        env = make_task_env(env_id, t_max)
         obs_shape, n_actions = env.observation_space.shape, int(env.action_space.n)
         env.close()
         units = [PolicyNet(arch, obs_shape, n_actions) for _ in range(cfg.k or DEFAULT_K)]
@@ -69,13 +68,13 @@ def _pool(ctx: StageContext, cfg: RouteConfig) -> tuple[RouterNet, list[PolicyNe
 def _agent(cfg: RouteConfig, policy: RoutedPolicy, meta: dict, tensorboard_log=None) -> PPO:
     """The shared trainer through :class:`synth.PPO`: hard routing with the usage-threshold penalty on the
     router, or the mixture as its single unit; the forward-pass columns under route 2's names."""
-    env_fn = lambda i: make_route_env(meta["env_id"], meta["t_max"], cfg.reward_scale)  # noqa: E731
+    env_fn = lambda i: make_task_env(meta["env_id"], meta["t_max"], cfg.reward_scale)  # noqa: E731
     penalty = None
     if cfg.method == "hard" and cfg.usage_coef > 0:
         penalty = usage_router_loss(cfg.min_usage, cfg.max_usage, cfg.underuse_weight, cfg.overuse_weight,
                                     cfg.usage_coef)
     return PPO((policy.router, policy.units), env_fn, method=cfg.method, horizon=cfg.horizon,
-               top_k=cfg.top_k, config=cfg.trainer_config(), router_loss=penalty,
+               top_k=cfg.top_k, config=cfg.ppo_config(), router_loss=penalty,
                tensorboard_log=tensorboard_log, forward_columns=("expert_fp_per_step", "router_fp_per_step"))
 
 
@@ -126,7 +125,7 @@ def route(ctx: StageContext) -> dict:
     callbacks = [ProgressBarCallback(lambda total: ctx.progress(total=total, desc=f"route {cfg.method}", unit="step")),
                  _RouteCallback(cfg, counter, extra)]
     if cfg.eval_episodes:  # the chapter's periodic greedy episodes (calls of H steps, as always)
-        callbacks.append(EvalCallback(lambda: make_route_env(meta["env_id"], meta["t_max"]), cfg.eval_every,
+        callbacks.append(EvalCallback(lambda: make_task_env(meta["env_id"], meta["t_max"]), cfg.eval_every,
                                       cfg.eval_episodes, max_steps=cfg.eval_max_steps, seed=cfg.seed * 1000,
                                       return_heads=False))
     callbacks.append(ResumeCallback(ckpt, cfg.checkpoint_every, extra=saved_extra))
@@ -214,7 +213,7 @@ def route_evaluate(ctx: StageContext) -> dict:
     cfg: RouteEvaluateConfig = ctx.config
     torch.set_num_threads(1)
     policy = load_routed(ctx.inputs["policy"])  # with its units' return heads where it learned returns
-    env = make_route_env(policy.meta["env_id"], policy.meta["t_max"])
+    env = make_task_env(policy.meta["env_id"], policy.meta["t_max"])
     start = time.perf_counter()
     eps = run_episodes(policy, env, cfg.episodes, cfg.seed, cfg.mode == "greedy", cfg.max_steps)
     wall = time.perf_counter() - start
@@ -246,7 +245,7 @@ def route_distill(ctx: StageContext) -> dict:
     if soft.method == "hard":
         raise StageError(f"{ctx.node}: input `soft` is a hard-routing run; route_distill needs a soft or topk one")
     meta = soft.meta
-    env = make_route_env(meta["env_id"], meta["t_max"])
+    env = make_task_env(meta["env_id"], meta["t_max"])
     states, dominant = mixture_states(soft, env, cfg.imitation_steps, cfg.seed, cfg.mode == "greedy")
     env.close()
     torch.manual_seed(cfg.seed)

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from synth.artifacts import load_npz, save_npz
-from synth.distill.loading import load_student
+from synth.nets.student import load_student
 from synth.pipeline.config import check_positive
 from synth.pipeline.registry import StageContext, report_section, stage
 from synth.report.context import ReportContext, short_key

@@ -23,9 +23,8 @@ from synth.saliency.config import MaskingConfig, SaliencyConfig
 from synth.saliency.core import (
     apply_mask, mask_fill, masked_count, random_fraction_mask, saliency_maps, top_fraction_mask,
 )
-from synth.teacher.core import (
-    HELD_OUT_SEED, action_probs, choose_actions, probs_and_hidden, run_episodes, torch_threads,
-)
+from synth.teacher.core import HELD_OUT_SEED, choose_actions, probs_and_hidden, run_episodes, torch_threads
+from synth.nets.sb3 import action_probs
 from synth.teacher.loading import teacher_of
 
 CHANNELS = ("object", "colour", "state")

@@ -4,7 +4,7 @@
 reads the page, then acts with the ordinary actions, from any state) into the chapter's pixel CNN on the
 zoomed frames, runs DAgger (the learner acts, the expert labels the states it visits, cloning goes on
 over the aggregated frames: the cure for compounding errors off the demonstrated states), refines it with PPO
-(the shared trainer, :class:`~synth.finetune.trainer.GraphPPO`, as a one-unit graph) and evaluates it
+(the shared trainer, :class:`~synth.ppo.trainer.GraphPPO`, as a one-unit graph) and evaluates it
 greedy and sampled. It writes ``student.pt`` / ``student.json`` (a monolithic student, so the synthesis
 stages read it as they read any network) and the metrics the Table 5.4 analogue's teacher row reads.
 `browser_rollouts` rolls it out and stores D (``rollouts.npz``: the arrays of the MiniGrid rollouts that
@@ -21,11 +21,10 @@ import torch
 import torch.nn.functional as F
 
 from synth.artifacts import save_json, save_npz
-from synth.distill.loading import load_student, save_student
-from synth.distill.nets import PolicyNet
+from synth.nets.student import load_student, save_student
+from synth.nets.policy import PolicyNet
 from synth.envs.browser_frames import LabelledStates
-from synth.finetune.config import FinetuneConfig
-from synth.finetune.trainer import GraphPPO
+from synth.ppo.trainer import GraphPPO
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext, short_key
@@ -175,11 +174,8 @@ def browser_teacher(ctx: StageContext) -> dict:
     pd.DataFrame(dagger).to_csv(ctx.out / "dagger.csv", index=False)
     bc_eval, _ = _evaluate(net, cfg, cfg.reference_mode == "greedy", HELD_OUT_SEED + 500_000 + cfg.seed * 10_000)
     curve = []
-    if cfg.ppo_timesteps:
-        ft = FinetuneConfig(total_timesteps=cfg.ppo_timesteps, n_envs=cfg.n_envs, n_steps=cfg.n_steps,
-                            n_epochs=cfg.n_epochs, batch_size=cfg.batch_size, learning_rate=cfg.learning_rate,
-                            ent_coef=cfg.ent_coef, imitation_coef=0.0, balance_coef=0.0, seed=cfg.seed,
-                            env_workers=0)  # Chromium envs stay in this process
+    if cfg.total_timesteps:
+        ft = cfg.ppo_config()  # Chromium envs stay in this process (env_workers 0)
         trainer = GraphPPO(None, [net], lambda i: gym.make(cfg.env_id), ft, horizon=1)
         try:
             recent: list = []
@@ -203,8 +199,8 @@ def browser_teacher(ctx: StageContext) -> dict:
                "dagger_iterations": cfg.dagger_iterations, "dagger_episodes": cfg.dagger_episodes,
                "dagger_beta": cfg.dagger_beta, "dagger_mode": cfg.dagger_mode,
                "dagger": dagger, "labelled_frames": int(len(obs)),
-               "bc_success_reference": bc_eval["success"], "ppo_timesteps": cfg.ppo_timesteps,
-               "total_timesteps": int(len(obs)) + cfg.ppo_timesteps, "eval_episodes": cfg.eval_episodes}
+               "bc_success_reference": bc_eval["success"], "ppo_timesteps": cfg.total_timesteps,
+               "total_timesteps": int(len(obs)) + cfg.total_timesteps, "eval_episodes": cfg.eval_episodes}
     evaluation = {}
     for mode in ("greedy", "sampled"):
         res, rows = _evaluate(net, cfg, mode == "greedy", EVALUATION_SEED + cfg.seed * 10_000)

@@ -7,11 +7,13 @@ from typing import Literal
 
 from synth.errors import ConfigError
 from synth.pipeline.config import check_positive
+from synth.ppo.config import PPOConfig
 
 
 @dataclass(frozen=True)
-class BrowserTeacherConfig:
-    """A neural teacher on a BrowserEnv task: behaviour cloning of the form expert, DAgger, then PPO."""
+class BrowserTeacherConfig(PPOConfig):
+    """A neural teacher on a BrowserEnv task: behaviour cloning of the form expert, DAgger, then PPO (the
+    fields of :class:`~synth.ppo.config.PPOConfig`, with defaults for refining a cloned policy)."""
 
     env_id: str = "synth/BrowserEnv-Form-L1-Frames-v0"
     """BrowserEnv id with channel-first [0, 1] frames (``synth/BrowserEnv-Form-L*-Frames-v0``)."""
@@ -37,7 +39,7 @@ class BrowserTeacherConfig:
     (else the learner's), so the visited states drift from the expert's towards the learner's own."""
     dagger_mode: Literal["greedy", "sampled"] = "greedy"
     """How the learner picks its actions while DAgger collects (the evaluation runs both modes)."""
-    ppo_timesteps: int = 1024
+    total_timesteps: int = 1024
     """PPO env steps after cloning (0: the cloned policy is the teacher)."""
     n_envs: int = 2
     """Envs stepped side by side during PPO."""
@@ -49,24 +51,24 @@ class BrowserTeacherConfig:
     """PPO epochs per update."""
     learning_rate: float = 1e-4
     """PPO Adam learning rate (small: PPO refines the cloned policy)."""
-    ent_coef: float = 0.01
-    """PPO entropy bonus."""
+    imitation_coef: float = 0.0
+    """No imitation term during PPO (the form expert is not a distribution; must stay 0)."""
     eval_episodes: int = 15
     """Evaluation episodes per mode (greedy and sampled)."""
     reference_mode: Literal["sampled", "greedy"] = "sampled"
     """Mode later stages roll the teacher out in."""
-    seed: int = 0
-    """Seed of the demonstrations, the networks, PPO and the evaluation."""
 
     def __post_init__(self):
-        check_positive(self, "demo_episodes", "bc_epochs", "bc_batch_size", "n_envs", "n_steps", "batch_size",
-                       "n_epochs", "eval_episodes", "dagger_episodes", "dagger_epochs")
+        super().__post_init__()
+        check_positive(self, "demo_episodes", "bc_epochs", "bc_batch_size", "eval_episodes", "dagger_episodes",
+                       "dagger_epochs")
+        if self.imitation_coef or self.env_workers != 0 or self.k_min is not None or self.horizon not in (None, 1):
+            raise ConfigError("imitation_coef, env_workers, k_min, horizon: the browser teacher is one unit in this "
+                              "process, with no teacher of its own (keep 0, 0, null, null)")
         if not 0 <= self.dagger_beta <= 1:
             raise ConfigError(f"dagger_beta: expected a value in [0, 1], got {self.dagger_beta}")
         if self.dagger_iterations < 0:
             raise ConfigError(f"dagger_iterations: expected a value >= 0, got {self.dagger_iterations}")
-        if self.ppo_timesteps < 0:
-            raise ConfigError(f"ppo_timesteps: expected a value >= 0, got {self.ppo_timesteps}")
         for name in ("bc_learning_rate", "learning_rate"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: expected a positive value, got {getattr(self, name)}")

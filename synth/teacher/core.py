@@ -96,21 +96,6 @@ def spaces_mismatch(model_obs: spaces.Space, model_act: spaces.Space, env_obs: s
     return None
 
 
-def action_logits(policy, obs: torch.Tensor) -> torch.Tensor:
-    """The teacher's action logits for a batch of observations (differentiable in ``obs``).
-
-    The same path as SB3's ``get_distribution`` (preprocess, features, actor latent, head),
-    without building a distribution object.
-    """
-    features = policy.extract_features(obs, policy.pi_features_extractor)
-    return policy.action_net(policy.mlp_extractor.forward_actor(features))
-
-
-def action_probs(policy, obs: torch.Tensor) -> torch.Tensor:
-    """pi_T(. | o) for a batch of observations: the softmax over the action logits."""
-    return torch.softmax(action_logits(policy, obs), dim=-1)
-
-
 def probs_and_hidden(policy, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Action probabilities ``(N, A)`` and the actor's last hidden layer ``(N, H)`` (float32)."""
     with torch.no_grad():

@@ -39,7 +39,8 @@ from synth.artifacts import load_json, load_state_dict, save_json, save_state_di
 from synth.envs.minigrid import make_teacher_env, resolve_env_id
 from synth.teacher.config import TeacherConfig
 from synth.teacher.core import VALIDATION_SEED, PaperCNN, evaluate, policy_kwargs
-from synth.teacher.vec_env import EpisodeReplay, ForkedVecEnv, episode_states, restore_episodes, step_one
+from synth.envs.replay import EpisodeReplay, episode_states, restore_episodes
+from synth.teacher.vec_env import ForkedVecEnv, step_one
 
 log = logging.getLogger(__name__)
 

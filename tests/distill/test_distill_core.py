@@ -3,15 +3,10 @@ import pytest
 import torch
 
 from synth.distill.core import (
-    distill_policy,
-    inverse_frequency_weights,
-    kl_teacher_student,
-    mean_kl,
-    router_accuracy,
-    student_graph,
-    train_router,
+    distill_policy, inverse_frequency_weights, kl_teacher_student, mean_kl, router_accuracy, train_router,
 )
-from synth.distill.nets import PolicyNet, RouterNet, matched_width, param_count
+from synth.ppo.pools import student_graph
+from synth.nets.policy import PolicyNet, RouterNet, matched_width, param_count
 from synth.graph import Executor
 
 OBS = (7, 7, 3)
@@ -80,7 +75,7 @@ def test_student_graph_respects_horizon_in_minigrid():
 
 
 def test_conv_encoder_equals_its_layers_run_as_modules():
-    from synth.distill.nets import PolicyNet
+    from synth.nets.policy import PolicyNet
 
     torch.manual_seed(3)
     net = PolicyNet("cnn", (7, 7, 3), 7)

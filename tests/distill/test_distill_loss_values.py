@@ -17,7 +17,7 @@ import torch
 
 from synth.distill import core
 from synth.distill.core import inverse_frequency_weights, kl_teacher_student
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet
 
 OBS = (7, 7, 3)
 

@@ -4,8 +4,8 @@
 import pytest
 
 from synth.artifacts import load_json
-from synth.distill.loading import load_student
-from synth.distill.nets import param_count
+from synth.nets.student import load_student
+from synth.nets.policy import param_count
 
 from pathlib import Path
 

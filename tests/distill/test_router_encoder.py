@@ -4,7 +4,7 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
-from synth.distill.nets import PolicyNet, RouterNet, frozen_count, matched_width, param_count, router_size
+from synth.nets.policy import PolicyNet, RouterNet, frozen_count, matched_width, param_count, router_size
 from synth.envs.minigrid import make_teacher_env
 from synth.teacher.core import policy_kwargs
 

@@ -6,7 +6,7 @@ import logging
 import pandas as pd
 import pytest
 
-from synth.finetune.trainer import GraphPPO
+from synth.ppo.trainer import GraphPPO
 from synth.pipeline.registry import StageContext, get_stage
 from synth.routing.config import RouteConfig
 

@@ -30,7 +30,7 @@ SCRIPT = textwrap.dedent("""
         numerics.apply()
     except ImportError:
         pass
-    from synth.finetune.trainer import GraphPPO
+    from synth.ppo.trainer import GraphPPO
     from synth.pipeline.runner import load_pipeline, run_pipeline
 
     root, target, kill_at, done = sys.argv[1], sys.argv[2], int(sys.argv[3]), []

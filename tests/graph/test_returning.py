@@ -88,9 +88,9 @@ def test_bounds_are_checked():
 
 def test_hard_graph_runs_the_trainers_heads_in_one_forward(counting_env):
     """The routing graph of a student with return heads: one encoder forward per deciding step."""
-    from synth.distill.nets import PolicyNet, RouterNet
-    from synth.routing.core import ForwardCounter, encoders
-    from synth.routing.rollout import hard_graph
+    from synth.nets.policy import PolicyNet, RouterNet
+    from synth.ppo.pools import ForwardCounter, encoders
+    from synth.ppo.pools import hard_graph
 
     torch.manual_seed(0)
     units = [PolicyNet("mlp", (1,), 3) for _ in range(2)]

@@ -86,7 +86,7 @@ def test_report_hooks_of_a_stage_module_do_not_count():
 
 def test_code_set_follows_imports_and_leaves_out_the_runner():
     finetune = code.code_hashes(["synth.finetune.stage"])
-    assert {"synth/finetune/stage.py", "synth/finetune/core.py", "synth/graph/executor.py"} <= set(finetune)
+    assert {"synth/finetune/stage.py", "synth/ppo/core.py", "synth/graph/executor.py"} <= set(finetune)
     assert not [p for p in finetune if p.startswith(("synth/pipeline/", "synth/report/")) or p.endswith("/report.py")]
     loaded = code.code_hashes(["synth.teacher.loading"])
     assert "synth/teacher/loading.py" in loaded and "synth/teacher/training.py" not in loaded

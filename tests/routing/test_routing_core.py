@@ -5,11 +5,9 @@ import pytest
 import torch
 from torch import nn
 
-from synth.distill.nets import PolicyNet, RouterNet
-from synth.routing.core import (
-    ForwardCounter, MixturePolicy, encoders, mixture_log_probs, param_count, switch_penalties, top_k_weights,
-    usage_penalty,
-)
+from synth.nets.policy import PolicyNet, RouterNet
+from synth.ppo.pools import ForwardCounter, MixturePolicy, encoders, mixture_log_probs, param_count, top_k_weights
+from synth.routing.core import switch_penalties, usage_penalty
 
 
 @pytest.mark.parametrize("usage", [[0.1, 0.4, 0.25, 0.25], [0.2] * 5, [0.1] * 4 + [0.3, 0.3], [0.4, 0.4, 0.2]])

@@ -17,12 +17,15 @@ import pytest
 import torch
 from torch import nn
 
-from synth.distill.nets import PolicyNet, RouterNet
-from synth.finetune.config import FinetuneConfig
-from synth.finetune.trainer import Call, GraphPPO, _Stats
+from synth.nets.policy import PolicyNet, RouterNet
+from synth.ppo.config import PPOConfig
+from synth.ppo.trainer import Call, GraphPPO
+from synth.ppo.update import _Stats
 from synth.routing.config import RouteConfig
-from synth.routing.core import MixturePolicy, fit_router, usage_penalty
-from synth.routing.rollout import RoutedPolicy, make_route_env
+from synth.ppo.pools import MixturePolicy
+from synth.routing.core import fit_router, usage_penalty
+from synth.ppo.pools import RoutedPolicy
+from synth.envs.makers import make_task_env
 from synth.routing.stage import _agent, apply_switch_penalty
 
 ENV, SHAPE, N_ACTIONS = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3), 7
@@ -131,7 +134,7 @@ def test_route_two_trains_with_the_chapters_ppo_hyperparameters_of_its_config():
     tr, _ = route_trainer(k=2, **values)
     assert {name: getattr(tr.cfg, name) for name in values} == values
     assert (tr.cfg.imitation_coef, tr.cfg.balance_coef, tr.horizon) == (0.0, 0.0, 2)
-    assert RouteConfig().trainer_config().clip_range == 0.2 and RouteConfig().trainer_config().batch_size == 32
+    assert RouteConfig().ppo_config().clip_range == 0.2 and RouteConfig().ppo_config().batch_size == 32
 
 
 def router_terms(tr, route, penalty):
@@ -197,9 +200,9 @@ def test_soft_moe_loss_is_ppo_on_the_mixture(top_k):
     k = 3
     router, units = RouterNet("cnn", SHAPE, k), [PolicyNet("cnn", SHAPE, N_ACTIONS) for _ in range(k)]
     mixture = MixturePolicy(router, units, top_k)
-    config = FinetuneConfig(total_timesteps=96, n_envs=2, n_steps=12, n_epochs=1, batch_size=4096, env_workers=0,
+    config = PPOConfig(total_timesteps=96, n_envs=2, n_steps=12, n_epochs=1, batch_size=4096, env_workers=0,
                             imitation_coef=0.0)
-    tr = GraphPPO(None, [mixture], lambda i: make_route_env(ENV, 200), config, 2)
+    tr = GraphPPO(None, [mixture], lambda i: make_task_env(ENV, 200), config, 2)
     buf = tr.collect()
     adv, returns = (a.reshape(-1) for a in tr._unit_targets(buf))
     buf["logp"] = (buf["logp"] - np.resize([-0.5, 0.5, 0.1, -0.3, 0.05], buf["logp"].shape)).astype(np.float32)

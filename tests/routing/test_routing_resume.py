@@ -35,7 +35,7 @@ SCRIPT = textwrap.dedent("""
         numerics.apply()
     except ImportError:
         pass
-    from synth.finetune.trainer import GraphPPO
+    from synth.ppo.trainer import GraphPPO
     from synth.pipeline.runner import load_pipeline, run_pipeline
 
     kill_at, done = int(sys.argv[3]), []

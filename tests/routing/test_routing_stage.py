@@ -10,7 +10,8 @@ from synth.errors import ConfigError
 from synth.pipeline.config import build_config
 from synth.pipeline.runner import load_pipeline, run_pipeline
 from synth.routing.config import RouteConfig
-from synth.routing.rollout import EVAL_SEED, make_route_env
+from synth.ppo.episodes import EVAL_SEED
+from synth.envs.makers import make_task_env
 from synth.routing.report import _band_entropy_floor
 from synth.routing.stage import apply_switch_penalty
 
@@ -43,7 +44,7 @@ def routed(tmp_path_factory):
 
 
 def _random_return(episodes: int, seed: int) -> float:
-    env, rng, total = make_route_env(ENV, None), np.random.default_rng(0), 0.0
+    env, rng, total = make_task_env(ENV, None), np.random.default_rng(0), 0.0
     for i in range(episodes):
         env.reset(seed=EVAL_SEED + seed * 10_000 + i)
         done = False
@@ -195,7 +196,7 @@ def test_reward_scale_scales_training_rewards_and_is_checked():
         RouteConfig(reward_scale=0)
     rewards = {}
     for scale in (1.0, 0.01):
-        env = make_route_env("synth/VizdoomBasic-v0", None, scale)
+        env = make_task_env("synth/VizdoomBasic-v0", None, scale)
         env.reset(seed=0)
         rewards[scale] = [env.step(0)[1] for _ in range(3)]  # no-op: the scenario's -1 per tic
         env.close()

@@ -14,7 +14,8 @@ from synth.saliency.core import (
     apply_mask, masked_count, normalise, random_fraction_mask, saliency_maps, top_fraction_mask,
 )
 from synth.envs.minigrid import make_teacher_env
-from synth.teacher.core import action_probs, policy_kwargs
+from synth.nets.sb3 import action_probs
+from synth.teacher.core import policy_kwargs
 
 
 def test_saliency_of_a_linear_softmax_policy_is_the_analytic_gradient():

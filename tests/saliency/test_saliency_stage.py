@@ -9,7 +9,7 @@ import pytest
 from synth.artifacts import load_json, load_npz
 from synth.saliency.core import saliency_maps
 from synth.saliency.stage import render_observation
-from synth.teacher.core import action_probs
+from synth.nets.sb3 import action_probs
 from synth.teacher.loading import load_policy
 
 pytestmark = pytest.mark.slow

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from synth.artifacts import load_npz
-from synth.distill.nets import PolicyNet
+from synth.nets.policy import PolicyNet
 from synth.pipeline.runner import load_pipeline, run_pipeline
 from synth.teacher.browser import behaviour_clone
 
@@ -27,7 +27,7 @@ CHAIN = """\
 seed: 0
 stages:
   teacher: {stage: browser_teacher, env_id: synth/BrowserEnv-Form-L0-Frames-v0, demo_episodes: 2, bc_epochs: 2,
-    dagger_iterations: 1, dagger_episodes: 1, dagger_epochs: 1, ppo_timesteps: 16, n_envs: 1, n_steps: 16, batch_size: 8, n_epochs: 1, eval_episodes: 1}
+    dagger_iterations: 1, dagger_episodes: 1, dagger_epochs: 1, total_timesteps: 16, n_envs: 1, n_steps: 16, batch_size: 8, n_epochs: 1, eval_episodes: 1}
   rollouts: {stage: browser_rollouts, frames: 20}
   saliency: {stage: browser_saliency, pool: 8, figure_frames: 2}
   regimes: {feature: saliency, ks: [2], random_segment_mean: 4.0}

@@ -3,12 +3,12 @@
 During collection a unit is forwarded on the handful of rows it acts in (2 on average at K=5,
 8 envs), where torch's per-op dispatch (~15 ops, ~100 us per small forward on this CPU) costs far
 more than the arithmetic. :class:`NumpyConvNets` holds float32 numpy copies of K nets of the
-:class:`~synth.distill.nets.ConvEncoder` family (taken with :meth:`~NumpyConvNets.refresh` at the
+:class:`~synth.nets.policy.ConvEncoder` family (taken with :meth:`~NumpyConvNets.refresh` at the
 start of each rollout) and forwards a batch of rows in which row ``i`` uses net ``units[i]``: the
 2x2 convolutions as matmuls over patches, one matmul per acting net and layer on that net's rows
 only. Exactly one net's weights touch each row, as in the per-unit torch forward (the compute
 claim of hard routing), and the same float32 arithmetic up to summation order (logits within
-~1e-6 of torch's, checked in tests/finetune/test_infer.py).
+~1e-6 of torch's, checked in tests/ppo/test_infer.py).
 
 Nets of another architecture (MLP, the pixel ``nature`` CNN) are not supported
 (:meth:`NumpyConvNets.supports` is False) and keep the torch forward, as do nets watched by
@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 from torch import nn
 
-from synth.distill.nets import ConvEncoder
+from synth.nets.policy import ConvEncoder
 
 
 def _patches(x: np.ndarray) -> np.ndarray:
@@ -166,10 +166,10 @@ class NumpyConvNets:
 
 
 def unit_heads(net: nn.Module) -> list[list[nn.Module]]:
-    """A :class:`~synth.distill.nets.PolicyNet`'s outputs: action logits, value."""
+    """A :class:`~synth.nets.policy.PolicyNet`'s outputs: action logits, value."""
     return [[net.pi], [net.v]]
 
 
 def router_heads(net: nn.Module) -> list[list[nn.Module]]:
-    """A :class:`~synth.distill.nets.RouterNet`'s outputs: its MLP's logits, value."""
+    """A :class:`~synth.nets.policy.RouterNet`'s outputs: its MLP's logits, value."""
     return [list(net.head), [net.v]]

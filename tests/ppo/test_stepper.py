@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from synth.finetune.stepper import ForkedStepper, Stepper
-from synth.routing.rollout import make_route_env
+from synth.ppo.stepper import ForkedStepper, Stepper
+from synth.envs.makers import make_task_env
 from tests.conftest import kill_owner_of_stuck_child
 
 STEP_UNTIL_INTERRUPTED = """
@@ -21,9 +21,9 @@ import signal
 signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
 import pytest
-from synth.finetune.stepper import ForkedStepper
-from synth.routing.rollout import make_route_env
-stepper = ForkedStepper(lambda i: make_route_env("Empty-5x5", None), 2, 0)
+from synth.ppo.stepper import ForkedStepper
+from synth.envs.makers import make_task_env
+stepper = ForkedStepper(lambda i: make_task_env("Empty-5x5", None), 2, 0)
 stepper.reset_all()
 try:
     print(stepper._proc.pid, flush=True)  # in the try: a Ctrl-C sent once this line is read is caught
@@ -81,7 +81,7 @@ def _current(stepper, n: int) -> np.ndarray:
 def test_both_steppers_checkpoint_and_rebuild_episodes_in_flight():
     """Each env's episode as its seed and actions, rebuilt in the process holding the env (the forked
     stepper's child): the same observations now, and the same steps after."""
-    env_fn = lambda i: make_route_env("KeyCorridorS3R1", 40)  # noqa: E731
+    env_fn = lambda i: make_task_env("KeyCorridorS3R1", 40)  # noqa: E731
     actions = np.random.default_rng(0).integers(0, 7, size=(50, 3))
     for cls in (Stepper, ForkedStepper):
         original, copy = cls(env_fn, 3, 100), cls(env_fn, 3, 500)
@@ -109,8 +109,8 @@ import os, time
 import gymnasium as gym
 import numpy as np
 import pytest
-from synth.finetune.stepper import ForkedStepper
-from synth.routing.rollout import make_route_env
+from synth.ppo.stepper import ForkedStepper
+from synth.envs.makers import make_task_env
 OWNER = os.getpid()
 class Stuck(gym.Wrapper):  # a step that never returns, in the stepper child only
     def step(self, action):
@@ -118,7 +118,7 @@ class Stuck(gym.Wrapper):  # a step that never returns, in the stepper child onl
             print("stuck", flush=True)
             time.sleep(3600)
         return self.env.step(action)
-stepper = ForkedStepper(lambda i: Stuck(make_route_env("Empty-5x5", None)), 2, 0)
+stepper = ForkedStepper(lambda i: Stuck(make_task_env("Empty-5x5", None)), 2, 0)
 stepper.reset_all()
 stepper.send(0, 2, np.zeros(2, dtype=np.int64))
 stepper.recv(0, 2)

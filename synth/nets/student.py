@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from synth.artifacts import load_json, load_state_dict, save_json, save_state_dict
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet
 from synth.errors import ArtifactError
 
 if TYPE_CHECKING:

@@ -28,14 +28,12 @@ import numpy as np
 import pytest
 import torch
 
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet
 from synth.envs.minigrid import make_teacher_env
-from synth.finetune import trainer as trainer_module
-from synth.finetune.config import FinetuneConfig
-from synth.finetune.core import (
-    balance_loss, bernoulli_logp, imitation_kl, joint_ppo_terms, normalise, ppo_terms,
-)
-from synth.finetune.trainer import GraphPPO
+from synth.ppo import update as update_module  # where the trainer computes its PPO terms
+from synth.ppo.config import PPOConfig
+from synth.ppo.core import balance_loss, bernoulli_logp, imitation_kl, joint_ppo_terms, normalise, ppo_terms
+from synth.ppo.trainer import GraphPPO
 
 ENV, SHAPE, N_ACTIONS = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3), 7
 
@@ -175,7 +173,7 @@ def teacher_probs(obs: np.ndarray) -> np.ndarray:
 
 def make_trainer(k=2, horizon=4, k_min=None, n_envs=2, n_steps=12, t_max=200, **cfg):
     torch.manual_seed(0)
-    config = FinetuneConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps, n_epochs=1,
+    config = PPOConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps, n_epochs=1,
                             batch_size=4096, env_workers=0, k_min=k_min, **cfg)
     units = [PolicyNet("cnn", SHAPE, N_ACTIONS) for _ in range(k)]
     router = RouterNet("cnn", SHAPE, k) if k > 1 else None
@@ -339,14 +337,14 @@ def recorded_terms(monkeypatch):
     """Wrap the trainer's ``ppo_terms`` / ``joint_ppo_terms``: each call's arguments and terms."""
     calls = []
     for name in ("ppo_terms", "joint_ppo_terms"):
-        original = getattr(trainer_module, name)
+        original = getattr(update_module, name)
 
         def spy(*args, _original=original, _name=name, **kwargs):
             out = _original(*args, **kwargs)
             calls.append((_name, args, out))
             return out
 
-        monkeypatch.setattr(trainer_module, name, spy)
+        monkeypatch.setattr(update_module, name, spy)
     return calls
 
 
@@ -383,7 +381,7 @@ def test_router_loss_and_its_gradient_are_the_sum_of_its_terms():
     here a stand-in for route 2's penalty, ``2 mean(P_0^2)``), with stored log-probs moved off the router's
     so that the clip shows. The gradient left on the router's parameters is that of this sum, clipped to
     ``max_grad_norm`` (set small enough to bind): every term is back-propagated, none detached."""
-    from synth.finetune.trainer import _Stats
+    from synth.ppo.update import _Stats
 
     tr = make_trainer(k=2, horizon=2, balance_coef=0.3, imitation_coef=0.0, max_grad_norm=0.01)  # a clip that binds
     tr.router_loss = lambda probs, choices: 2.0 * (probs[:, 0] ** 2).mean()

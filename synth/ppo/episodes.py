@@ -1,131 +1,21 @@
-"""Routed policies as artifacts, their environments, and counted evaluation episodes.
-
-A `route` run stores its router and units the way a distilled student is stored
-(:func:`synth.distill.loading.save_student`: ``student.pt`` + ``student.json``), with ``method``
-(``hard``, ``soft`` or ``topk``) and ``top_k`` in the description, so any stage that reads a
-student reads a routed pool too. :func:`run_hard_episodes` executes hard routing through the
-policy-graph executor; :func:`run_mixture_episodes` steps the per-step mixture. Both count forward
-passes with :class:`~synth.routing.core.ForwardCounter` (module calls, not estimates).
+"""Counted evaluation episodes of a routed pool: hard routing through the policy-graph executor
+(:func:`run_hard_episodes`), the per-step mixture stepped directly (:func:`run_mixture_episodes`), each
+counting forward passes with :class:`~synth.ppo.pools.ForwardCounter` (module calls, not estimates),
+and the metrics of a set of episodes (:func:`episode_metrics`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import gymnasium as gym
 import numpy as np
 import torch
 
-from synth.artifacts import load_state_dict
-from synth.distill.core import student_graph
-from synth.distill.loading import load_student
-from synth.distill.nets import PolicyNet, RouterNet
-from synth.errors import ArtifactError
-from synth.graph import Executor, PolicyGraph, RouterUnit, call_durations, forced_return_pct, switch_rate, usage_entropy
-from synth.graph.returning import ReturnHeadUnit, returning_graph
-from synth.routing.core import ForwardCounter, MixturePolicy, encoders, param_count
+from synth.graph import Executor, call_durations, forced_return_pct, switch_rate, usage_entropy
+from synth.ppo.pools import RoutedPolicy, counter_for, hard_graph
+
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training seeds
-#: The units' "return now" heads of a run trained with learned returns (k_min < k_max), beside ``student.pt``.
-RETURN_HEADS_FILE = "return_heads.pt"
-
-
-def make_route_env(env_id: str, t_max: int | None, reward_scale: float = 1.0) -> gym.Env:
-    """MiniGrid ids as the teacher sees them (egocentric codes, ``t_max`` or the chapter's limit);
-    any other registered id (``synth/VizdoomBasic-v0``) through ``gym.make``. ``reward_scale`` multiplies
-    every reward (training envs only: evaluations report returns in the env's own units)."""
-    from synth.envs.minigrid import TEACHER_ENVS, EgocentricImage, make_env, make_teacher_env, resolve_env_id
-
-    full = resolve_env_id(env_id)
-    if not full.startswith("MiniGrid-"):
-        env = gym.make(full)
-    else:
-        short = full.removeprefix("MiniGrid-").removesuffix("-v0")
-        limit = t_max or TEACHER_ENVS.get(short)
-        env = make_teacher_env(full, limit) if limit else EgocentricImage(make_env(full))
-    if reward_scale != 1.0:
-        env = gym.wrappers.TransformReward(env, lambda r: r * reward_scale)
-    return env
-
-
-@dataclass
-class RoutedPolicy:
-    """A router and its K units, and how they are combined."""
-
-    router: RouterNet
-    units: list[PolicyNet]
-    method: str
-    horizon: int
-    top_k: int | None
-    meta: dict = field(default_factory=dict)
-    #: One linear "return now" head per unit on its encoder features (learned returns), else None.
-    return_heads: list[torch.nn.Linear] | None = None
-
-    @property
-    def k_min(self) -> int:
-        """Commitment's lower bound: ``horizon`` (fixed commitment) unless trained with learned returns."""
-        return int(self.meta.get("k_min") or self.horizon)
-
-    @property
-    def mixture(self) -> MixturePolicy:
-        return MixturePolicy(self.router, self.units, self.top_k if self.method == "topk" else None)
-
-    @property
-    def params(self) -> int:
-        return param_count([self.router, *self.units])
-
-
-def load_routed(run) -> RoutedPolicy:
-    """The routed policy of a `route` run (with its units' return heads where it learned returns)."""
-    router, units, meta = load_student(run)
-    return RoutedPolicy(router, units, meta.get("method", "hard"), meta["horizon"], meta.get("top_k"), meta,
-                        load_return_heads(run, units, meta))
-
-
-def load_return_heads(run, units: list[PolicyNet], meta: dict) -> list[torch.nn.Linear] | None:
-    """The return heads of a student trained with ``k_min < horizon`` (``return_heads.pt``), else None."""
-    if int(meta.get("k_min") or meta["horizon"]) >= meta["horizon"]:
-        return None
-    heads = [torch.nn.Linear(net.encoder.out_dim, 1) for net in units]
-    try:
-        torch.nn.ModuleList(heads).load_state_dict(load_state_dict(run.file(RETURN_HEADS_FILE)))
-    except (ArtifactError, KeyError, RuntimeError) as exc:
-        raise ArtifactError(f"{run.path}: trained with learned returns (k_min={meta['k_min']} < "
-                            f"H={meta['horizon']}) but its return heads cannot be read: {exc}") from exc
-    return heads
-
-
-def hard_graph(router: RouterNet, units: list[PolicyNet], horizon: int, greedy: bool, seed: int,
-               return_heads: list[torch.nn.Linear] | None = None, k_min: int | None = None) -> PolicyGraph:
-    """The executable hard-routing graph: ``k_min = k_max = H`` (:func:`student_graph`), or with
-    ``return_heads`` each unit a :class:`ReturnHeadUnit` bounded ``(k_min, H)`` that acts and decides
-    its return from one forward of its encoder."""
-    if return_heads is None:
-        return student_graph(router, units, horizon, greedy, seed)
-    if len(return_heads) != len(units):
-        raise ArtifactError(f"{len(return_heads)} return heads for {len(units)} units")
-    rng = np.random.default_rng(seed)
-    names = [f"s{i}" for i in range(len(units))]
-
-    def scorer(obs, ctx):
-        with torch.no_grad():
-            return router(torch.as_tensor(np.asarray(obs))[None]).squeeze(0).numpy()
-
-    def heads_of(net: PolicyNet, head: torch.nn.Linear):
-        @torch.no_grad()
-        def heads(obs):
-            h = net.encoder(torch.as_tensor(np.asarray(obs))[None])
-            return net.pi(h)[0].numpy(), float(head(h)[0, 0])
-        return heads
-
-    units_ = {name: ReturnHeadUnit(heads_of(net, head), greedy=greedy, rng=rng)
-              for name, net, head in zip(names, units, return_heads)}
-    return returning_graph(RouterUnit(names, scorer, greedy=greedy, rng=rng), units_, k_min or horizon, horizon)
-
-
-def counter_for(router, units) -> ForwardCounter:
-    """Forward rows of the units together (``expert``) and of the router (``router``)."""
-    return ForwardCounter({"expert": encoders(units), "router": encoders([router])})
 
 
 @dataclass
@@ -249,7 +139,7 @@ def episode_metrics(policy: RoutedPolicy, eps: Episodes) -> dict:
 @torch.no_grad()
 def mixture_states(policy: RoutedPolicy, env, steps: int, seed: int, greedy: bool) -> tuple[np.ndarray, np.ndarray]:
     """``steps`` states of the mixture's own episodes and the unit that dominated its mixture at each."""
-    from synth.routing.core import dominant_units
+    from synth.ppo.pools import dominant_units
 
     net, rng = policy.mixture, np.random.default_rng(seed)
     states, dominant = [], []

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet
 from synth.envs.minigrid import make_teacher_env
-from synth.finetune.config import FinetuneConfig
-from synth.finetune.trainer import GraphPPO
+from synth.ppo.config import PPOConfig
+from synth.ppo.trainer import GraphPPO
 
 ENV, SHAPE = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3)
 
@@ -15,7 +15,7 @@ ENV, SHAPE = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3)
 def trainer(k=3, horizon=4, t_max=30, n_envs=3, n_steps=20, fast_paths=True, **cfg):
     torch.manual_seed(0)
     cfg.setdefault("env_workers", 0)
-    config = FinetuneConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps,
+    config = PPOConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps,
                             imitation_coef=0.0, batch_size=32, **cfg)
     units = [PolicyNet("cnn", SHAPE, 7) for _ in range(k)]
     return GraphPPO(RouterNet("cnn", SHAPE, k), units, lambda i: make_teacher_env(ENV, t_max), config, horizon,
@@ -161,12 +161,12 @@ def test_a_forced_return_keeps_the_state_it_returned_in():
 
 
 def test_the_stepper_process_changes_nothing_sampled(monkeypatch):
-    from synth.finetune import config as finetune_config
-    from synth.finetune.stepper import ForkedStepper
+    from synth.ppo import config as ppo_config
+    from synth.ppo.stepper import ForkedStepper
 
     runs = []
     for free in (False, True):  # env_workers auto resolved both ways: the same groups, so bit for bit
-        monkeypatch.setattr(finetune_config, "env_worker_pays", lambda free=free: free)
+        monkeypatch.setattr(ppo_config, "env_worker_pays", lambda free=free: free)
         tr = trainer(k=3, horizon=4, n_envs=4, n_steps=15, env_workers="auto")
         assert isinstance(tr.stepper, ForkedStepper) == free and tr._groups == [(0, 2), (2, 4)]
         out = []
@@ -253,7 +253,7 @@ def test_env_workers_auto_takes_the_stepper_only_where_a_second_core_is_free(mon
     import os
 
     from synth.errors import ConfigError
-    from synth.finetune.stepper import ForkedStepper, Stepper
+    from synth.ppo.stepper import ForkedStepper, Stepper
     from synth.pipeline import cores
 
     for n, busy, share, expected, stepper in ((1, 0.0, None, 0, Stepper), (2, 0.0, None, 1, ForkedStepper),
@@ -265,15 +265,15 @@ def test_env_workers_auto_takes_the_stepper_only_where_a_second_core_is_free(mon
             monkeypatch.delenv(cores.SHARE_ENV, raising=False)
         else:
             monkeypatch.setenv(cores.SHARE_ENV, share)
-        assert FinetuneConfig(env_workers="auto").workers() == expected and FinetuneConfig().workers() == 0
+        assert PPOConfig(env_workers="auto").workers() == expected and PPOConfig().workers() == 0
         tr = trainer(k=2, n_envs=4, n_steps=5, env_workers="auto")
         assert type(tr.stepper) is stepper and tr.env_workers == expected
         assert len(tr._groups) == 2  # whichever way auto resolves
         tr.collect()
         tr.close()
-    assert FinetuneConfig(env_workers=0).workers() == 0 and FinetuneConfig(env_workers=1).workers() == 1
+    assert PPOConfig(env_workers=0).workers() == 0 and PPOConfig(env_workers=1).workers() == 1
     with pytest.raises(ConfigError, match="env_workers: expected 0, 1 or auto, got 2"):
-        FinetuneConfig(env_workers=2)
+        PPOConfig(env_workers=2)
 
 
 def test_a_checkpoint_rebuilds_the_episodes_and_calls_in_flight():
@@ -296,7 +296,7 @@ def test_a_checkpoint_rebuilds_the_episodes_and_calls_in_flight():
 
 def test_envs_that_cannot_be_replayed_resume_with_new_episodes(monkeypatch):
     """Where no checkpoint can hold the envs (Chromium, ViZDoom), a resume starts new episodes, as it says."""
-    import synth.finetune.stepper as stepper
+    import synth.ppo.stepper as stepper
 
     monkeypatch.setattr(stepper, "replayable", lambda env: False)
     a = trainer(n_steps=10)

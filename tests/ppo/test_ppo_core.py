@@ -6,7 +6,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
 
-from synth.finetune.core import (
+from synth.ppo.core import (
     balance_loss, call_gae, explained_variance, imitation_kl, ppo_terms, sample_categorical, segment_ends,
     segment_gae, usage_shares,
 )

@@ -25,7 +25,7 @@ from collections.abc import Callable
 import numpy as np
 
 from synth.pipeline.children import start_child, stop_child
-from synth.teacher.vec_env import EpisodeReplay, replayable
+from synth.envs.replay import EpisodeReplay, replayable
 
 
 class _Arrays:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from synth.finetune.agent import PPO
+    from synth.ppo.agent import PPO
 
 
 class BaseCallback:

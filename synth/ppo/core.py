@@ -14,7 +14,7 @@ A policy graph is trained with PPO at two levels (Section 5.3's training templat
 
 Then the loss terms: PPO's clipped surrogate with its diagnostics (:func:`ppo_terms`), the
 Switch-style load-balancing loss on the router (:func:`balance_loss`) and the imitation KL to
-the teacher (:func:`imitation_kl`). Each is checked by hand in ``tests/finetune/test_finetune_core.py``.
+the teacher (:func:`imitation_kl`). Each is checked by hand in ``tests/ppo/test_ppo_core.py``.
 """
 
 from __future__ import annotations

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from synth.distill.nets import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet
 from synth.envs.minigrid import make_teacher_env
-from synth.finetune.config import FinetuneConfig
-from synth.finetune.infer import NumpyConvNets, router_heads, unit_heads
-from synth.finetune.trainer import GraphPPO
+from synth.ppo.config import PPOConfig
+from synth.ppo.infer import NumpyConvNets, router_heads, unit_heads
+from synth.ppo.trainer import GraphPPO
 
 SHAPE = (7, 7, 3)
 
@@ -61,7 +61,7 @@ def test_other_architectures_keep_torch():
 
 def graph_ppo(fast_paths):
     torch.manual_seed(0)
-    cfg = FinetuneConfig(total_timesteps=4 * 60, n_envs=4, n_steps=30, imitation_coef=0.0, batch_size=32, env_workers=0)
+    cfg = PPOConfig(total_timesteps=4 * 60, n_envs=4, n_steps=30, imitation_coef=0.0, batch_size=32, env_workers=0)
     units = [PolicyNet("cnn", SHAPE, 7) for _ in range(3)]
     return GraphPPO(RouterNet("cnn", SHAPE, 3), units, lambda i: make_teacher_env("MiniGrid-KeyCorridorS3R1-v0", 30),
                     cfg, horizon=4, fast_paths=fast_paths)

@@ -5,12 +5,13 @@ import pytest
 import torch
 
 import synth
-from synth.distill.loading import load_student
-from synth.distill.nets import PolicyNet, RouterNet
-from synth.finetune.agent import _Folder
-from synth.finetune.config import FinetuneConfig
-from synth.finetune.trainer import GraphPPO
-from synth.routing.rollout import load_routed, make_route_env
+from synth.nets.student import load_student
+from synth.nets.policy import PolicyNet, RouterNet
+from synth.ppo.agent import _Folder
+from synth.ppo.config import PPOConfig
+from synth.ppo.trainer import GraphPPO
+from synth.ppo.pools import load_routed
+from synth.envs.makers import make_task_env
 
 ENV = "Empty-5x5"
 TINY = dict(n_envs=2, n_steps=32, batch_size=32, n_epochs=1, seed=0)
@@ -42,7 +43,7 @@ def test_learn_is_the_trainers_own_loop():
     router.load_state_dict(state[0])
     for u, s in zip(units, state[1]):
         u.load_state_dict(s)
-    tr = GraphPPO(router, units, lambda i: make_route_env(ENV, None), FinetuneConfig(env_workers=0, **TINY), 3)
+    tr = GraphPPO(router, units, lambda i: make_task_env(ENV, None), PPOConfig(env_workers=0, **TINY), 3)
     for _ in range(2):
         tr.update(tr.collect())
     tr.close()
@@ -63,7 +64,7 @@ def test_save_load_predict_and_go_on(tmp_path):
     with synth.PPO("cnn", ENV, k=2, horizon=4, **TINY) as model:
         model.learn(64)
         model.save(tmp_path / "m")
-        obs = np.stack([make_route_env(ENV, None).reset(seed=s)[0] for s in range(5)])
+        obs = np.stack([make_task_env(ENV, None).reset(seed=s)[0] for s in range(5)])
         before, _ = model.predict(obs, deterministic=True)
     loaded = synth.PPO.load(tmp_path / "m", env=ENV)
     assert all(torch.equal(a, b) for a, b in zip(_params(model), _params(loaded)))
@@ -81,7 +82,7 @@ def test_predict_state_carries_the_open_call():
     """Under hard routing with H=3 the unit called stays committed for 3 predicts, then the router calls
     again; episode_start starts a new session."""
     model = synth.PPO("cnn", ENV, k=2, horizon=3, **TINY)
-    env = make_route_env(ENV, None)
+    env = make_task_env(ENV, None)
     obs, _ = env.reset(seed=0)
     action, state = model.predict(obs)
     assert isinstance(action, int) and len(state) == 1

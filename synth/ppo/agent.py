@@ -1,10 +1,10 @@
 """``synth.PPO``: train, save, load and run a policy graph, the way stable-baselines3 trains a policy.
 
-One class over the shared graph trainer (:class:`~synth.finetune.trainer.GraphPPO`, which the
+One class over the shared graph trainer (:class:`~synth.ppo.trainer.GraphPPO`, which the
 `finetune` and `route` stages run through it too), built from
 
 * an architecture name (``"cnn"``, ``"mlp"``, ``"nature"``): K fresh units and a fresh router;
-* a pool (a list of :class:`~synth.distill.nets.PolicyNet`): a fresh router over them;
+* a pool (a list of :class:`~synth.nets.policy.PolicyNet`): a fresh router over them;
 * a graph: ``(router, units)`` (``router=None`` with one unit: a monolithic policy);
 * a folder holding ``student.pt`` / ``student.json``: what :meth:`PPO.save` writes, and every
   `distill`, `finetune` and `route` run folder;
@@ -33,15 +33,17 @@ import torch
 from torch import nn
 
 from synth.artifacts import load_json, load_state_dict, save_json, save_state_dict
-from synth.distill.loading import STUDENT_META, load_student, save_student
-from synth.distill.nets import ConvEncoder, MLPEncoder, NatureEncoder, PolicyNet, RouterNet
+from synth.nets.student import STUDENT_META, load_student, save_student
+from synth.nets.policy import ConvEncoder, MLPEncoder, NatureEncoder, PolicyNet, RouterNet
 from synth.errors import did_you_mean
-from synth.finetune.callbacks import BaseCallback, ProgressBarCallback, as_callback
-from synth.finetune.config import FinetuneConfig
-from synth.finetune.trainer import GraphPPO
+from synth.ppo.callbacks import BaseCallback, ProgressBarCallback, as_callback
+from synth.ppo.config import PPOConfig
+from synth.ppo.trainer import GraphPPO
 from synth.graph import Executor, PolicyGraph, TorchUnit, trace_metrics, two_level_graph
-from synth.routing.core import MixturePolicy
-from synth.routing.rollout import RETURN_HEADS_FILE, RoutedPolicy, episode_metrics, hard_graph, make_route_env, run_episodes
+from synth.ppo.pools import MixturePolicy
+from synth.ppo.pools import RETURN_HEADS_FILE, RoutedPolicy, hard_graph
+from synth.ppo.episodes import episode_metrics, run_episodes
+from synth.envs.makers import make_task_env
 
 ARCHITECTURES = ("cnn", "mlp", "nature")
 METHODS = ("hard", "soft", "topk")
@@ -64,7 +66,7 @@ def executable_graph(router: RouterNet | None, units: Sequence[nn.Module], horiz
 
 
 class _Folder:
-    """A folder read as a run (``file(name)``), for :func:`~synth.distill.loading.load_student`."""
+    """A folder read as a run (``file(name)``), for :func:`~synth.nets.student.load_student`."""
 
     def __init__(self, path: Path):
         self.path = path
@@ -79,7 +81,7 @@ def _describe(net: nn.Module) -> tuple[str, float]:
     for cls, name, base in ((ConvEncoder, "cnn", 64), (MLPEncoder, "mlp", 64), (NatureEncoder, "nature", 256)):
         if type(enc) is cls:
             return name, enc.out_dim / base
-    raise ValueError(f"expected synth.distill.nets.PolicyNet units (a cnn, mlp or nature encoder), got "
+    raise ValueError(f"expected synth.nets.policy.PolicyNet units (a cnn, mlp or nature encoder), got "
                      f"{type(net).__name__}")
 
 
@@ -102,7 +104,7 @@ class PPO:
             SB3 model; None: no imitation term.
         router_loss: ``f(probs, choices) -> loss`` added to the hard router's loss on every minibatch,
             e.g. route 2's :func:`~synth.routing.core.usage_router_loss`.
-        config: A :class:`~synth.finetune.config.FinetuneConfig` to start from; ``**hyperparameters``
+        config: A :class:`~synth.ppo.config.PPOConfig` to start from; ``**hyperparameters``
             (its field names: ``n_envs``, ``n_steps``, ``batch_size``, ``learning_rate``, ``k_min``,
             ``seed``, ...) override it. Unlike the `finetune` stage's default, envs are stepped in this
             process (``env_workers=0``) unless set.
@@ -112,16 +114,16 @@ class PPO:
 
     def __init__(self, policy: Any, env: Any = None, *, method: str | None = None, k: int | None = None,
                  horizon: int | None = None, top_k: int = 2, t_max: int | None = None, teacher: Any = None,
-                 router_loss: Callable | None = None, config: FinetuneConfig | None = None,
+                 router_loss: Callable | None = None, config: PPOConfig | None = None,
                  tensorboard_log: str | Path | None = None,
                  forward_columns: tuple[str, str] = ("unit_forwards_per_step", "router_forwards_per_step"),
                  **hyperparameters):
-        fields = {f.name for f in dataclasses.fields(FinetuneConfig)}
+        fields = {f.name for f in dataclasses.fields(PPOConfig)}
         for name in hyperparameters:
             if name not in fields:
                 raise TypeError(f"PPO got an unexpected hyperparameter {name!r}{did_you_mean(name, fields)}")
-        base = config if config is not None else FinetuneConfig(env_workers=0)
-        self.config: FinetuneConfig = dataclasses.replace(base, **hyperparameters) if hyperparameters else base
+        base = config if config is not None else PPOConfig(env_workers=0)
+        self.config: PPOConfig = dataclasses.replace(base, **hyperparameters) if hyperparameters else base
         self.t_max, self.teacher, self.router_loss = t_max, teacher, router_loss
         self.tensorboard_log = None if tensorboard_log is None else Path(tensorboard_log)
         self.forward_columns = forward_columns
@@ -207,7 +209,7 @@ class PPO:
         if isinstance(env, str):
             self.env_id = env
             t_max = self.t_max
-            self._env_fn = lambda i: make_route_env(env, t_max)
+            self._env_fn = lambda i: make_task_env(env, t_max)
         elif isinstance(env, gym.Env):
             if self.config.n_envs != 1:
                 raise ValueError(f"an env instance is one env; n_envs={self.config.n_envs} needs its id or a function "
@@ -225,7 +227,7 @@ class PPO:
     def make_env(self, env_id: str | None = None) -> gym.Env:
         """One env as this model sees it (``env_id``: another id, the same wrapping)."""
         if env_id is not None:
-            return make_route_env(env_id, self.t_max)
+            return make_task_env(env_id, self.t_max)
         if self._env_fn is None:
             raise ValueError("this model has no env: PPO.load(path, env=...) or model.set_env(env)")
         return self._env_fn(0)
@@ -260,7 +262,7 @@ class PPO:
                 raise ValueError("this model has no env to train on: PPO.load(path, env=...) or model.set_env(env)")
             teacher = self.teacher
             if teacher is not None and hasattr(teacher, "policy"):  # an SB3 model
-                from synth.teacher.core import action_probs
+                from synth.nets.sb3 import action_probs
 
                 sb3 = teacher.policy
 
@@ -413,7 +415,7 @@ class PPO:
         if not (path / CONFIG_FILE).is_file():
             raise ValueError(f"{path} holds no saved model ({CONFIG_FILE} missing): PPO(...).save(path) writes one")
         saved = load_json(path / CONFIG_FILE)
-        config = FinetuneConfig(**saved["config"])
+        config = PPOConfig(**saved["config"])
         args = {"method": saved["method"], "horizon": saved["horizon"], "top_k": saved["top_k"] or 2,
                 "t_max": saved["t_max"], "forward_columns": tuple(saved["forward_columns"]), "config": config}
         args.update(kwargs)
