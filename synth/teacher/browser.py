@@ -24,9 +24,9 @@ from synth.artifacts import save_json, save_npz
 from synth.nets.student import load_student, save_student
 from synth.nets.policy import PolicyNet
 from synth.envs.browser_frames import LabelledStates
-from synth.ppo.trainer import GraphPPO
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
+from synth.ppo.agent import PPO
 from synth.report.context import ReportContext, short_key
 from synth.teacher.browser_config import BrowserRolloutsConfig, BrowserTeacherConfig
 from synth.teacher.core import EVALUATION_SEED, HELD_OUT_SEED
@@ -174,21 +174,12 @@ def browser_teacher(ctx: StageContext) -> dict:
     pd.DataFrame(dagger).to_csv(ctx.out / "dagger.csv", index=False)
     bc_eval, _ = _evaluate(net, cfg, cfg.reference_mode == "greedy", HELD_OUT_SEED + 500_000 + cfg.seed * 10_000)
     curve = []
-    if cfg.total_timesteps:
-        ft = cfg.ppo_config()  # Chromium envs stay in this process (env_workers 0)
-        trainer = GraphPPO(None, [net], lambda i: gym.make(cfg.env_id), ft, horizon=1)
+    if cfg.total_timesteps:  # the cloned net refined by the shared trainer, its envs in this process
+        model = PPO((None, [net]), lambda i: gym.make(cfg.env_id), horizon=1, config=cfg.ppo_config())
         try:
-            recent: list = []
-            while trainer.state.update < ft.updates:
-                buf = trainer.collect()
-                stats = trainer.update(buf)
-                trainer.state.update += 1
-                trainer.state.steps += ft.n_envs * ft.n_steps
-                recent = (recent + buf["episodes"])[-100:]
-                curve.append({"steps": trainer.state.steps, "train_success": float(np.mean([s for _, s in recent]))
-                              if recent else 0.0, **{k: float(v) for k, v in stats.items() if np.isscalar(v)}})
+            curve = model.learn(cfg.total_timesteps).curve
         finally:
-            trainer.close()
+            model.close()
     pd.DataFrame(curve).to_csv(ctx.out / "curve.csv", index=False)
     meta = {"kind": "monolithic", "k": 1, "horizon": 1, "architecture": cfg.architecture,
             "obs_shape": list(obs.shape[1:]), "n_actions": n_actions, "env_id": cfg.env_id, "t_max": None,
