@@ -195,8 +195,8 @@ class EvalCallback(BaseCallback):
         seed: Evaluation ``j`` (at ``j * eval_freq`` steps) runs :meth:`synth.PPO.evaluate` with seed
             ``seed + j``.
         best_model_save_path: Where to save the model whenever its mean return is the best so far.
-        return_heads: Run learned returns' heads (False: every call lasts ``k_max`` steps, as route 2's
-            learning-curve evaluations have always run).
+        return_heads: Run learned returns' heads (False: every call lasts ``k_max`` steps, a policy that
+            learned returns never ran; route 2's learning curve ran so until issue #29).
     """
 
     def __init__(self, eval_env, eval_freq: int = 10_000, n_eval_episodes: int = 5, deterministic: bool = True,

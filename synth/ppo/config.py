@@ -58,6 +58,26 @@ class PPOConfig:
     """Learned early returns: from ``k_min`` steps into a call each unit's return head (Bernoulli,
     trained with the unit's PPO) may return; at ``k_max = horizon`` the return is forced. None:
     ``k_min = k_max = horizon``, fixed commitment, no head."""
+    deliberation_cost: float = 0.0
+    """Learned returns: the margin xi taken off every chosen return's termination advantage,
+    ``A_beta(s) = V_router(s) - V_unit(s) - xi`` (Harb et al. 2018's deliberation cost, in the form their
+    termination gradient takes it): a unit returns only where the router expects more than xi above the
+    unit's own value. A margin, not a cost in the router's reward: the router's critic and the success it
+    is judged by stay the env's, and forced returns (the engine's, at k_max) cost nothing. 0: the plain
+    option-critic advantage; no effect under fixed commitment."""
+    unit_bootstrap: Literal["own", "router"] = "own"
+    """Learned returns: what a unit's segment bootstraps from where its call ends (a chosen or forced
+    return, the episode going on). ``own``: the unit's own value of the return state (unit-local GAE, as
+    under fixed commitment); ``router``: the router's value of that state (option-critic's
+    ``U(w, s') = V_Omega(s')`` at a termination), so that V_unit(s) estimates the graph's discounted
+    return of going on with the unit from s, on the targets V_router is fit to. No effect under fixed
+    commitment."""
+    centre_return_gap: bool = False
+    """Learned returns: take off every termination advantage the rollout's mean gap
+    ``V_router - V_unit`` over its decision states (every state where a head decided: returns and
+    go-ons), so that a systematic offset between the two critics does not make returning look better
+    everywhere; the head learns where to return, ``deliberation_cost`` how often. No effect under fixed
+    commitment."""
     checkpoint_every: int = 10
     """Updates between checkpoints (a killed run resumes from the last one)."""
     eval_episodes: int = 20
@@ -89,7 +109,7 @@ class PPOConfig:
             raise ConfigError(f"env_workers: expected 0, 1 or auto, got {self.env_workers}")
         if self.horizon is not None and self.horizon < 1:
             raise ConfigError(f"horizon: expected a positive integer or null, got {self.horizon}")
-        for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes"):
+        for name in ("imitation_coef", "balance_coef", "ent_coef", "vf_coef", "eval_episodes", "deliberation_cost"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: expected a value >= 0, got {getattr(self, name)}")
         if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:

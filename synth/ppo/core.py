@@ -13,8 +13,9 @@ A policy graph is trained with PPO at two levels (Section 5.3's training templat
   (:func:`call_gae`).
 
 Then the loss terms: PPO's clipped surrogate with its diagnostics (:func:`ppo_terms`), the
-Switch-style load-balancing loss on the router (:func:`balance_loss`) and the imitation KL to
-the teacher (:func:`imitation_kl`). Each is checked by hand in ``tests/ppo/test_ppo_core.py``.
+Switch-style load-balancing loss on the router (:func:`balance_loss`), the imitation KL to
+the teacher (:func:`imitation_kl`) and, with learned returns, the termination advantage of a
+chosen return (:func:`termination_advantage`). Each is checked by hand in ``tests/ppo/test_ppo_core.py``.
 """
 
 from __future__ import annotations
@@ -198,6 +199,34 @@ def joint_ppo_terms(logits: torch.Tensor, values: torch.Tensor, return_logit: to
     return JointTerms(loss=policy + vf_coef * value - ent_coef * entropy, policy_loss=policy.item(),
                       value_loss=value.item(), entropy=entropy.item(), approx_kl=approx_kl,
                       clip_fraction=clipped, logp_all=logp_all, return_prob=prob)
+
+
+def termination_advantage(v_router: np.ndarray, v_unit: np.ndarray, deliberation_cost: float = 0.0,
+                          centre: float = 0.0) -> np.ndarray:
+    """The advantage of a unit's chosen return in state ``s``: ``V_router(s) - V_unit(s) - centre - xi``.
+
+    Option-critic's termination advantage ([OC] Theorem 2: return where the policy over options expects
+    more from ``s`` than the option), less Harb et al.'s deliberation cost ``xi`` (``deliberation_cost``,
+    a margin the router's value must clear) and ``centre``, the critics' systematic gap where it is
+    taken off (the mean of ``V_router - V_unit`` over the rollout's decision states; 0 keeps the gap).
+
+    >>> termination_advantage(np.array([2.0], np.float32), np.array([0.5], np.float32), 0.25).tolist()
+    [1.25]
+    """
+    gap = np.asarray(v_router, np.float32) - np.asarray(v_unit, np.float32)
+    return (gap - np.float32(centre + deliberation_cost)).astype(np.float32)
+
+
+def step_switch_rate(units: np.ndarray, dones: np.ndarray) -> float:
+    """Changes of the acting unit between consecutive steps per step, for ``(T, E)`` step arrays, never
+    across an episode end (:func:`synth.graph.trace.switch_rate`'s count, on a rollout's arrays; a
+    rollout's first step has no predecessor in it).
+
+    >>> step_switch_rate(np.array([[0], [0], [1], [1]]), np.zeros((4, 1), bool))
+    0.25
+    """
+    switched = (units[1:] != units[:-1]) & ~dones[:-1].astype(bool)
+    return float(switched.sum() / units.size) if units.size else float("nan")
 
 
 def balance_loss(choices: torch.Tensor, probs: torch.Tensor, k: int) -> torch.Tensor:

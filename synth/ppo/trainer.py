@@ -17,7 +17,11 @@ Updates (after every rollout of ``n_envs * n_steps`` steps), maths in :mod:`synt
   the state it returns in; truncation bootstraps, termination does not), plus
   ``imitation_coef * KL(pi_teacher || pi_unit)`` on the visited states;
 * router: PPO-clip on the calls completed in the rollout, call-level GAE with ``gamma**dt``,
-  plus ``balance_coef * K * sum_i f_i P_i``.
+  plus ``balance_coef * K * sum_i f_i P_i``;
+* return heads (learned returns, ``k_min < H``): trained with their unit, a return row's advantage
+  :func:`~synth.ppo.core.termination_advantage` ``V_router(s) - V_unit(s) - centre - xi`` (the config's
+  ``deliberation_cost``, ``centre_return_gap``; ``unit_bootstrap: router`` bootstraps a unit's segment
+  from the router's value where its call returns, :meth:`GraphUpdates._unit_targets`).
 
 **Calls across rollouts.** A call still open when a rollout ends stays open; it is trained in
 the rollout in which it returns. The log-probability and value of every call are recomputed
@@ -299,6 +303,8 @@ class GraphPPO(GraphUpdates):
             logits, values, ret = self._unit_heads(k, torch.as_tensor(self._obs[envs]))
             self.forwards["unit"] += len(envs)
             logp_ret, logp_stay = bernoulli_logp(ret.numpy().astype(np.float64))
+            total, count = self._return_probs
+            self._return_probs = (total + float(np.exp(logp_ret).sum()), count + len(envs))
             for j, i in enumerate(envs):
                 if self._draws[2, i] < np.exp(logp_ret[j]):
                     self._returning.add(i)
@@ -370,9 +376,13 @@ class GraphPPO(GraphUpdates):
         self._finished: list[Call] = []
         episodes: list[tuple[float, bool]] = []
         learned = self.learned_returns
+        marking = learned and self.cfg.unit_bootstrap == "router"
         if learned:
             buf["decided"] = np.zeros((n, e), bool)
             buf["return_rows"] = self._return_rows = []
+            self._return_probs = (0.0, 0)  # sum and count of the heads' return probabilities where they decided
+        if marking:
+            buf["call_end"] = np.zeros((n, e), bool)
         for t in range(n):
             # learned returns draw a third uniform per env (the return head's); fixed commitment does not
             self._draws = self.rng.random((3 if learned else 2, e))
@@ -384,6 +394,8 @@ class GraphPPO(GraphUpdates):
                 if learned:
                     self._decided = {}
                     known = self._decide_returns(lo, hi, t)
+                if marking and t > 0:
+                    self._mark_call_ends(lo, hi, buf["call_end"][t - 1])
                 units = self._choose_units(lo, hi)
                 actions, buf["logp"][t, lo:hi], buf["values"][t, lo:hi] = self._act_units(
                     self._obs[lo:hi], units, self._draws[1, lo:hi], known)
@@ -399,7 +411,18 @@ class GraphPPO(GraphUpdates):
             self._absorb(n - 1, lo, hi, buf, episodes)
         self.forwards["steps"] += n * e
         buf["calls"], buf["episodes"] = self._finished, episodes
+        if learned:
+            total, count = self._return_probs
+            buf["return_prob"] = total / count if count else float("nan")
         return buf
+
+    def _mark_call_ends(self, lo: int, hi: int, ended: np.ndarray) -> None:
+        """Mark in ``ended`` (the previous step's row) the envs of ``lo:hi`` whose call returns now, before
+        this step acts: forced (k_max reached) or chosen (the head's return, sampled just before)."""
+        for i in range(lo, hi):
+            stack = self.sessions[i].stack
+            if len(stack) > 1 and (stack[-1].steps >= stack[-1].k_max or i in self._returning):
+                ended[i] = True
 
     def _absorb(self, t: int, lo: int, hi: int, buf: dict, episodes: list) -> None:
         """Read step ``t`` of envs ``lo:hi`` back from the stepper into the sessions and the buffer."""

@@ -14,7 +14,7 @@ from torch import nn
 
 from synth.ppo.core import (
     balance_loss, call_gae, explained_variance, imitation_kl, joint_ppo_terms, normalise, ppo_terms, segment_ends,
-    segment_gae, usage_shares,
+    segment_gae, step_switch_rate, termination_advantage, usage_shares,
 )
 
 if TYPE_CHECKING:
@@ -28,15 +28,25 @@ class GraphUpdates:
     @torch.no_grad()
     def _unit_targets(self, buf) -> tuple[np.ndarray, np.ndarray]:
         """Unit-local advantages and returns; bootstrap values of segment ends forwarded here, by
-        the units as they were during collection (they have not been updated since)."""
+        the units as they were during collection (they have not been updated since). With
+        ``unit_bootstrap: router`` (``buf["call_end"]``: the steps after which a call returned, chosen or
+        forced, the episode going on) a call's end also ends its unit's segment, where the router re-called
+        the same unit too, and bootstraps from the router's value of the return state, the router as it
+        was during collection; a call that returns at the next rollout's first step is not marked (its
+        last step ends this rollout's segment, bootstrapped from the unit's own value)."""
         ends = segment_ends(buf["units"], buf["dones"])
-        need = ends & ~buf["terminated"]
+        call_end = buf.get("call_end")
+        from_router = np.zeros_like(ends) if call_end is None else call_end & ~buf["dones"]
+        ends = ends | from_router
+        need = ends & ~buf["terminated"] & ~from_router
         next_values = np.zeros_like(buf["values"])
         for k in range(self.k):
             rows = need & (buf["units"] == k)
             if rows.any():
                 next_values[rows] = self.specialists[k].logits_and_value(
                     self._minibatch(buf["next_obs"][rows], self._conv_units))[1].numpy()
+        if from_router.any():
+            next_values[from_router] = self._router_values(buf["next_obs"][from_router])
         return segment_gae(buf["rewards"], buf["values"], next_values, buf["terminated"].astype(np.float32),
                            ends, self.cfg.gamma, self.cfg.gae_lambda)
 
@@ -59,6 +69,12 @@ class GraphUpdates:
                                 ends, self.cfg.gamma, self.cfg.gae_lambda)[0]
         return {"obs": np.stack([c.obs for c in calls]), "choices": choices, "logp": logp.astype(np.float32),
                 "values": values, "adv": adv, "returns": adv + values}
+
+    def _router_values(self, obs: np.ndarray, chunk: int | None = None) -> np.ndarray:
+        """The router's value of each observation (forwarded in ``chunk`` rows at a time; None: at once)."""
+        chunk = chunk or max(len(obs), 1)
+        return np.concatenate([self.router.logits_and_value(self._minibatch(obs[i:i + chunk], self._conv_router))[1].numpy()
+                               for i in range(0, len(obs), chunk)] or [np.zeros(0, np.float32)])
 
     def _teacher(self, obs: np.ndarray) -> np.ndarray | None:
         if self.teacher_probs is None:
@@ -92,8 +108,10 @@ class GraphUpdates:
         self.state.chosen_returns += int(stats.fixed["returns/chosen"])
         if self.learned_returns:
             steps["decided"] = flat(buf["decided"])
-            steps["return_rows"] = self._return_targets(buf["return_rows"])
+            go_on = (steps["obs"][steps["decided"]], steps["values"][steps["decided"]])
+            steps["return_rows"] = self._return_targets(buf["return_rows"], stats, go_on)
             stats.set("returns/decided_pct", 100.0 * float(steps["decided"].mean()))
+            self._learned_return_stats(buf, stats)
         route = self._router_targets(calls) if calls else None
         if route is not None:
             stats.set("router/explained_variance", explained_variance(route["values"], route["returns"]))
@@ -122,18 +140,47 @@ class GraphUpdates:
         stats.set("returns/forced_pct", 100.0 * forced / (forced + chosen) if forced + chosen else float("nan"))
         stats.set("returns/mean_call_steps", float(np.mean([c.dt for c in calls])) if calls else float("nan"))
 
+    @staticmethod
+    def _learned_return_stats(buf: dict, stats: _Stats) -> None:
+        """Learned returns' rollout diagnostics: the heads' mean return probability over the decision
+        states, chosen returns as a share of the finished calls, and the switch rate per step (the acting
+        unit changing between consecutive steps of an episode: at most 1/k_min with learned returns,
+        1/H under fixed commitment)."""
+        forced, chosen = stats.fixed["returns/forced"], stats.fixed["returns/chosen"]
+        stats.set("returns/return_prob", buf["return_prob"])
+        stats.set("returns/chosen_pct", 100.0 * chosen / (forced + chosen) if forced + chosen else float("nan"))
+        stats.set("returns/switch_rate", step_switch_rate(buf["units"], buf["dones"]))
+
     @torch.no_grad()
-    def _return_targets(self, rows: list[dict]) -> dict[str, np.ndarray]:
+    def _return_targets(self, rows: list[dict], stats: _Stats | None = None,
+                        go_on: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """The return rows of the rollout: a unit's choice to return in state ``s``, with the advantage
-        ``V_router(s) - V_unit(s)`` (option-critic's termination advantage: return where the router
-        expects more from ``s`` than the unit itself), the router as it stands before the update."""
+        :func:`~synth.ppo.core.termination_advantage` ``V_router(s) - V_unit(s) - centre - xi``
+        (option-critic's: return where the router expects more from ``s`` than the unit itself, by more
+        than the ``deliberation_cost`` xi), the router as it stands before the update. ``go_on``: the
+        observations and unit values of the rollout's states where a head decided to go on; with them the
+        gap is measured there too (``stats``: ``returns/value_gap`` at the return states,
+        ``returns/value_gap_go_on`` at these) and, with ``centre_return_gap``, ``centre`` is the mean gap
+        over all decision states (returns and go-ons), else 0."""
+        cfg = self.cfg
+        obs = np.stack([r["obs"] for r in rows]) if rows else None
+        v_router = self._router_values(obs) if rows else np.zeros(0, np.float32)
+        v_unit = np.array([r["value"] for r in rows], np.float32)
+        gap = v_router - v_unit
+        go_gap = (self._router_values(go_on[0], 512) - go_on[1] if go_on is not None and len(go_on[0])
+                  else np.zeros(0, np.float32))
+        decisions = np.concatenate([gap, go_gap])
+        centre = float(decisions.mean()) if cfg.centre_return_gap and len(decisions) else 0.0
+        adv = termination_advantage(v_router, v_unit, cfg.deliberation_cost, centre)
+        if stats is not None:
+            mean = lambda a: float(a.mean()) if len(a) else float("nan")  # noqa: E731
+            stats.set("returns/value_gap", mean(gap))
+            stats.set("returns/value_gap_go_on", mean(go_gap))
+            stats.set("returns/termination_adv", mean(adv))
         if not rows:
             return {"unit": np.zeros(0, np.int64)}
-        obs = np.stack([r["obs"] for r in rows])
-        v_router = self.router.logits_and_value(self._minibatch(obs, self._conv_router))[1].numpy()
-        v_unit = np.array([r["value"] for r in rows], np.float32)
         return {"unit": np.array([r["unit"] for r in rows]), "obs": obs, "logp": np.array([r["logp"] for r in rows], np.float32),
-                "adv": (v_router - v_unit).astype(np.float32)}
+                "adv": adv}
 
     def _unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
         """One PPO epoch of every unit over its own buffer, in minibatches: the steps it acted and,

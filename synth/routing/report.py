@@ -193,8 +193,8 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
           "eval mode | eval success (%) | eval forced returns (%) | eval chosen / forced calls | eval mean call "
           "(steps) | eval expert FP/step | seeds | keys |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for row, rs in sorted(groups.items(), key=lambda kv: (kv[1][0].metrics["horizon"],
-                                                         kv[1][0].metrics.get("k_min") or 0, kv[0])):
+    order = sorted(groups.items(), key=lambda kv: (kv[1][0].metrics["horizon"], kv[1][0].metrics.get("k_min") or 0, kv[0]))
+    for row, rs in order:
         ms = [r.metrics for r in rs]
         m = ms[0]
         calls = []
@@ -219,6 +219,7 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
                       f"{_ms([x['forced_return_pct'] for x in xs], 1)} | {chosen} / {forced} | "
                       f"{_ms([x['call_duration_mean'] for x in xs], 1)} | {_ms([x['expert_fp_per_step'] for x in xs])} | "
                       f"{len(xs)} | {keys} |")
+    md += _termination(order)
     paper = paper_entry("5.10", "any")
     if paper:
         md += ["", f"Chapter (Table 5.10): forced returns 2.8-9.1% per env, mean {paper.rows['hard (mean)']['forced_pct']}%, "
@@ -226,6 +227,36 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
     md += ["Expert FP per step above 1.0 with learned returns: a step where a unit's head returns spends that unit's "
            "forward on the decision, and the next unit forwards the same state again.", ""]
     return md
+
+
+def _termination(order: list[tuple[str, list[Run]]]) -> list[str]:
+    """The termination objective in training, per row (mean ± std over seeds of each run's curve.csv): the
+    heads' return probability at the first and last update, the last update's switch rate beside its bounds
+    and the critics' gap at the return and go-on states (forced returns and the mean call: the table above)."""
+    md = ["", "Training diagnostics of the termination objective (issue #29; `curve.csv`'s `returns/*` columns, one "
+          "row per update): ξ the deliberation cost (a margin on the termination advantage V_router(s) − V_unit(s) "
+          "− centre − ξ), the critic a unit bootstraps from where its call returns (own, or the router's), centred "
+          "(the rollout's mean gap over its decision states taken off). Return probability: the heads' mean over "
+          "the decision states (k_min ≤ steps < k_max), first → last update; switch rate: changes of the acting "
+          "unit per step in training, beside its bounds 1/k_min (learned returns) and 1/H (fixed commitment); "
+          "gap: V_router − V_unit at the states where a head returned and where it went on.", "",
+          "| row | ξ | bootstrap | centred | return prob (first → last) | switch rate (last) | 1/k_min | 1/H | "
+          "gap at returns (last) | gap at go-ons (last) | seeds |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row, rs in order:
+        m, curves = rs[0].metrics, [pd.read_csv(r.file("curve.csv")) for r in rs]
+        col = lambda name, at=-1: [float(c[name].iloc[at]) for c in curves  # noqa: E731
+                                   if name in c and len(c) and not np.isnan(c[name].iloc[at])]
+        k_min = m.get("k_min") or m["horizon"]
+        learned = _learned(m)
+        md.append(f"| {row} | {m.get('deliberation_cost', 0.0) if learned else '—'} | "
+                  f"{m.get('unit_bootstrap', 'own') if learned else '—'} | "
+                  f"{('yes' if m.get('centre_return_gap') else 'no') if learned else '—'} | "
+                  f"{_ms(col('returns/return_prob', 0), 3)} → {_ms(col('returns/return_prob'), 3)} | "
+                  f"{_ms(col('returns/switch_rate'), 3)} | {1 / k_min:.3f} | "
+                  f"{1 / m['horizon']:.3f} | {_ms(col('returns/value_gap'), 3)} | {_ms(col('returns/value_gap_go_on'), 3)} | "
+                  f"{len(rs)} |")
+    return md + [""]
 
 
 def _ablations(rows: dict[str, list[Run]]) -> list[str]:

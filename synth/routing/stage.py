@@ -124,10 +124,10 @@ def route(ctx: StageContext) -> dict:
 
     callbacks = [ProgressBarCallback(lambda total: ctx.progress(total=total, desc=f"route {cfg.method}", unit="step")),
                  _RouteCallback(cfg, counter, extra)]
-    if cfg.eval_episodes:  # the chapter's periodic greedy episodes (calls of H steps, as always)
+    if cfg.eval_episodes:  # the chapter's periodic greedy episodes, of the policy being trained: with learned
+        # returns its return heads end calls (a return where p > 0.5), as in route_evaluate; fixed H has no heads
         callbacks.append(EvalCallback(lambda: make_task_env(meta["env_id"], meta["t_max"]), cfg.eval_every,
-                                      cfg.eval_episodes, max_steps=cfg.eval_max_steps, seed=cfg.seed * 1000,
-                                      return_heads=False))
+                                      cfg.eval_episodes, max_steps=cfg.eval_max_steps, seed=cfg.seed * 1000))
     callbacks.append(ResumeCallback(ckpt, cfg.checkpoint_every, extra=saved_extra))
     try:  # a curve row and a checkpoint every checkpoint_every updates
         agent.learn(cfg.total_timesteps - agent.num_timesteps, callbacks, log_interval=cfg.checkpoint_every,
@@ -159,8 +159,12 @@ def _returns(trainer, cfg: RouteConfig) -> dict:
     if cfg.method != "hard":
         return {}
     forced, chosen = trainer.state.forced_returns, trainer.state.chosen_returns
-    return {"k_min": trainer.k_min, "forced_returns": forced, "chosen_returns": chosen,
-            "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
+    out = {"k_min": trainer.k_min, "forced_returns": forced, "chosen_returns": chosen,
+           "forced_returns_pct": 100.0 * forced / (forced + chosen) if forced + chosen else None}
+    if trainer.learned_returns:  # the termination objective's settings (fixed commitment's metrics unchanged)
+        out.update(deliberation_cost=cfg.deliberation_cost, unit_bootstrap=cfg.unit_bootstrap,
+                   centre_return_gap=cfg.centre_return_gap)
+    return out
 
 
 class _RouteCallback(BaseCallback):

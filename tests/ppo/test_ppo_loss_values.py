@@ -274,12 +274,17 @@ def test_unit_loss_is_the_sum_of_its_terms(k):
     assert len(seen) == k + (k > 1)  # one minibatch per unit, and one of the router
 
 
-def test_unit_loss_with_return_heads_is_the_sum_of_its_terms():
+@pytest.mark.parametrize("termination", [{}, {"deliberation_cost": 0.3, "centre_return_gap": True},
+                                         {"deliberation_cost": 0.3, "unit_bootstrap": "router"}])
+def test_unit_loss_with_return_heads_is_the_sum_of_its_terms(termination):
     """Learned returns (k_min < k_max): a unit's minibatch holds its acting rows (log-prob of the action
     plus ``log(1 - beta)`` where its head decided to go on) and its return rows (``log beta``), whose
-    advantage is the termination advantage ``V_router(s) - V_unit(s)`` (:func:`test_termination_advantage_by_hand`).
-    The gradient reaches the unit and its head, clipped as one module."""
-    tr = make_trainer(k=2, horizon=4, k_min=2, imitation_coef=0.5, max_grad_norm=0.01)
+    advantage is the termination advantage ``V_router(s) - V_unit(s) - centre - xi``
+    (:func:`test_termination_advantage_by_hand`; tests/ppo/test_termination.py): xi the
+    ``deliberation_cost``, the centre the mean gap over the rollout's decision states (return rows and
+    the states where a head went on) with ``centre_return_gap``, else 0. The gradient reaches the unit
+    and its head, clipped as one module."""
+    tr = make_trainer(k=2, horizon=4, k_min=2, imitation_coef=0.5, max_grad_norm=0.01, **termination)
     buf = tr.collect()
     assert len(buf["return_rows"]) >= 2 and buf["decided"].any()
     adv, returns = (a.reshape(-1) for a in tr._unit_targets(buf))
@@ -288,6 +293,13 @@ def test_unit_loss_with_return_heads_is_the_sum_of_its_terms():
         row["logp"] -= float(OFFSETS[j % len(OFFSETS)])
     obs, units = buf["obs"].reshape(-1, *SHAPE), buf["units"].reshape(-1)
     actions, old, decided = buf["actions"].reshape(-1), buf["logp"].reshape(-1), buf["decided"].reshape(-1)
+    with torch.no_grad():
+        router_v = lambda o: tr.router.logits_and_value(torch.as_tensor(o))[1].double().numpy()  # noqa: E731
+        gaps = np.concatenate([router_v(np.stack([r["obs"] for r in buf["return_rows"]]))
+                               - np.array([r["value"] for r in buf["return_rows"]]),
+                               router_v(obs[decided]) - buf["values"].reshape(-1)[decided]])
+    centre = gaps.mean() if termination.get("centre_return_gap") else 0.0
+    margin = centre + termination.get("deliberation_cost", 0.0)
     expected, grads = [], []
     for unit in range(2):
         rows = np.flatnonzero(units == unit)
@@ -303,7 +315,7 @@ def test_unit_loss_with_return_heads_is_the_sum_of_its_terms():
         expected.append(expected_unit_loss(
             tr.cfg, logits, values, np.concatenate([actions[rows], np.zeros(len(back), np.int64)]),
             np.concatenate([old[rows], [r["logp"] for r in back]]).astype(np.float64),
-            np.concatenate([adv[rows], v_router - np.array([r["value"] for r in back])]),
+            np.concatenate([adv[rows], v_router - np.array([r["value"] for r in back]) - margin]),
             np.concatenate([returns[rows], np.zeros(len(back))]), teacher_probs(all_obs), ret,
             is_action=np.arange(len(all_obs)) < n_act, decided=np.concatenate([decided[rows], np.ones(len(back), bool)])))
         grads.append(reference_gradients(expected[-1], [net, head], tr.cfg.max_grad_norm))

@@ -191,6 +191,27 @@ def test_learned_returns_end_calls_between_k_min_and_k_max(tmp_path):
     assert all(2 <= c["duration"] <= 6 for c in calls if c["ended"] != "episode_end")
 
 
+def test_curve_evaluations_run_the_return_heads(tmp_path, monkeypatch):
+    """The learning curve's periodic evaluations run the policy being trained: with learned returns its
+    units' return heads end calls (issue #29: they ran every call to k_max, a policy never trained)."""
+    from synth.pipeline.registry import StageContext, get_stage
+    from synth.ppo.agent import PPO
+
+    seen, original = [], PPO.evaluate
+
+    def spy(self, *args, **kwargs):
+        m = original(self, *args, **kwargs)
+        seen.append((kwargs.get("return_heads", True), m))
+        return m
+
+    monkeypatch.setattr(PPO, "evaluate", spy)
+    cfg = RouteConfig(method="hard", env_id=ENV, total_timesteps=128, n_envs=2, n_steps=64, batch_size=64,
+                      horizon=6, k_min=2, eval_every=128, eval_episodes=2, eval_max_steps=60, seed=2)
+    get_stage("route").fn(StageContext(config=cfg, inputs={}, out=tmp_path, node="r", key="k"))
+    assert [heads for heads, _ in seen] == [True]
+    assert seen[0][1]["k_min"] == 2 and seen[0][1]["finished_calls"] > 0
+
+
 def test_reward_scale_scales_training_rewards_and_is_checked():
     with pytest.raises(ConfigError, match="reward_scale: expected a positive value, got 0"):
         RouteConfig(reward_scale=0)
