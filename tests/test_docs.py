@@ -10,7 +10,7 @@ BLOCKS = re.findall(r"^```python\n(.*?)^```$", DOC.read_text(), flags=re.S | re.
 
 
 def test_the_page_has_its_examples():
-    assert len(BLOCKS) == 7
+    assert len(BLOCKS) == 8
     # the bar: train, save, load and evaluate a graph, and a soft MoE over a pool, in under 20 lines each
     graph = next(b for b in BLOCKS if "model.save(\"graph\")" in b)
     moe = next(b for b in BLOCKS if "method=\"soft\"" in b and "moe.save" in b)

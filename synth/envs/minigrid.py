@@ -143,3 +143,48 @@ def register_teacher_envs() -> list[str]:
             # MiniGrid reports truncation itself (max_steps = t_max): no TimeLimit on top
             gym.register(id=env_id, entry_point="synth.envs.minigrid:make_teacher_env", kwargs=kwargs)
     return list(ids)
+
+
+# -- the synthesis stages' MiniGrid plug-in (synth.envs.families) ------------------------------------
+
+#: MiniGrid's actions, in the order of its ``Discrete(7)``.
+ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
+#: The egocentric view's channels (its last axis).
+CHANNELS = ("object", "colour", "state")
+DOOR, KEY = OBJECT_TO_IDX["door"], OBJECT_TO_IDX["key"]
+FRONT_CELL = (3, 5)  # the cell in front of the agent in the 7x7 egocentric view
+
+
+def carried_object(env: gym.Env) -> dict[str, int]:
+    """The object index the agent carries (0 when empty): marks phases such as "has the key"."""
+    carrying = env.unwrapped.carrying
+    return {"carrying": OBJECT_TO_IDX[carrying.type] if carrying is not None else 0}
+
+
+def regime_descriptors(d: dict[str, np.ndarray], labels: np.ndarray, k: int) -> list[dict]:
+    """Measured descriptors per regime, from the stored rollouts (no hand-typed interpretation): the two
+    commonest actions, how often the agent carries something, sees the key or a door, faces a door, and
+    where in its episode the regime's frames lie."""
+    obs, actions = d["obs"], d["actions"]
+    objects = obs[..., 0]
+    key_visible = (objects == KEY).any(axis=(1, 2))
+    door_visible = (objects == DOOR).any(axis=(1, 2))
+    door_ahead = objects[:, FRONT_CELL[0], FRONT_CELL[1]] == DOOR
+    carrying = d["carrying"] != 0 if "carrying" in d else np.zeros(len(obs), bool)
+    lengths = np.maximum(d["episode_length"][d["episode_index"]], 1) if "episode_index" in d else None
+    phase = d["step_index"] / lengths if lengths is not None else np.zeros(len(obs))
+    rows = []
+    for r in range(k):
+        m = labels == r
+        counts = np.bincount(actions[m], minlength=len(ACTION_NAMES)) if m.any() else np.zeros(len(ACTION_NAMES))
+        top = np.argsort(-counts)[:2]
+        total = max(counts.sum(), 1)
+        rows.append({
+            "dominant_actions": " / ".join(f"{ACTION_NAMES[a]} {100 * counts[a] / total:.0f}%" for a in top if counts[a]),
+            "carrying_pct": 100 * float(carrying[m].mean()) if m.any() else 0.0,
+            "key_visible_pct": 100 * float(key_visible[m].mean()) if m.any() else 0.0,
+            "door_visible_pct": 100 * float(door_visible[m].mean()) if m.any() else 0.0,
+            "door_ahead_pct": 100 * float(door_ahead[m].mean()) if m.any() else 0.0,
+            "episode_phase_mean": float(phase[m].mean()) if m.any() else 0.0,
+        })
+    return rows

@@ -15,11 +15,12 @@ from synth.finetune.config import EvaluateConfig, FinetuneConfig
 from synth.finetune.report import evaluation_section
 from synth.ppo.agent import PPO
 from synth.ppo.agent import executable_graph as build_graph
-from synth.ppo.callbacks import ProgressBarCallback, ResumeCallback
+from synth.ppo.callbacks import BaseCallback, ProgressBarCallback, ResumeCallback
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
 from synth.ppo.pools import load_return_heads
-from synth.envs.makers import make_task_env as make_teacher_env
+from synth.envs.families import env_family, make_stage_env
+from synth.errors import ConfigError
 
 EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
 VALIDATION_EVAL_SEED = 6_000_000  # episodes for choosing settings, disjoint from the reported ones
@@ -42,6 +43,28 @@ def _teacher_probs_fn(ctx: StageContext):
     return probs
 
 
+class ReturnSuccess(BaseCallback):
+    """Counts a training episode successful by its env family's return threshold (CartPole-v1: a return of 475)
+    rather than by the trainer's own rule (its last reward positive: MiniGrid's, which every CartPole episode
+    meets), before the episode joins the curve's ``train_success``."""
+
+    def __init__(self, threshold: float):
+        super().__init__()
+        self.threshold = threshold
+
+    def on_rollout_end(self, rollout: dict) -> None:
+        rollout["episodes"] = [(r, r >= self.threshold) for r, _ in rollout["episodes"]]
+
+
+def _success_callbacks(env_id: str) -> list[BaseCallback]:
+    """:class:`ReturnSuccess` where the env's family counts success by a return threshold, else none."""
+    try:
+        threshold = env_family(env_id).return_threshold
+    except ConfigError:  # an env no family takes (a route 2 pool's): the trainer's rule
+        return []
+    return [] if threshold is None else [ReturnSuccess(threshold)]
+
+
 @stage("finetune", config=FinetuneConfig, inputs=("student", "teacher"), version="2",
        headline="success_rate_last", resumable=True)
 def finetune(ctx: StageContext) -> dict:
@@ -51,7 +74,7 @@ def finetune(ctx: StageContext) -> dict:
     router, specialists, meta = load_student(ctx.inputs["student"])
     horizon = cfg.horizon or meta["horizon"]
     env_id, t_max = meta["env_id"], meta["t_max"]
-    agent = PPO((router, specialists), lambda i: make_teacher_env(env_id, t_max), config=cfg, horizon=horizon,
+    agent = PPO((router, specialists), lambda i: make_stage_env(env_id, t_max), config=cfg, horizon=horizon,
                 teacher=_teacher_probs_fn(ctx) if cfg.imitation_coef > 0 else None,
                 tensorboard_log=ctx.out / TENSORBOARD_DIR)  # tb/<node>: TensorBoard names it
     ckpt = ctx.out / ".ckpt" / "state.pt"
@@ -62,7 +85,8 @@ def finetune(ctx: StageContext) -> dict:
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, agent.num_updates, agent.num_timesteps)
     try:  # a curve row and a checkpoint every checkpoint_every updates (the same values in both)
         agent.learn(cfg.total_timesteps - agent.num_timesteps, log_interval=cfg.checkpoint_every, tb_log_name=ctx.node,
-                    callback=[ProgressBarCallback(lambda total: ctx.progress(total=total, desc="finetune", unit="step")),
+                    callback=[*_success_callbacks(env_id),
+                              ProgressBarCallback(lambda total: ctx.progress(total=total, desc="finetune", unit="step")),
                               ResumeCallback(ckpt, cfg.checkpoint_every)])
     finally:  # interrupted too: the env stepper child is stopped, not left to its owner's exit
         agent.close()
@@ -137,7 +161,7 @@ def evaluate(ctx: StageContext) -> dict:
 
 def _episodes(ctx: StageContext, graph: PolicyGraph, meta: dict, base: int, n: int, desc: str) -> list:
     """``n`` episodes of ``graph`` on the student's env, episode i seeded ``base + i``."""
-    env = make_teacher_env(meta["env_id"], meta["t_max"])
+    env = make_stage_env(meta["env_id"], meta["t_max"])
     executor = Executor(graph, record_buffers=False)
     episodes = [executor.run_episode(env, seed=base + i) for i in ctx.progress(range(n), desc=desc, unit="ep")]
     env.close()
@@ -152,7 +176,7 @@ def _call_trace_strip(ctx, graph, meta, base, cfg, episodes) -> None:
     import matplotlib.pyplot as plt
 
     pick = next((i for i, e in enumerate(episodes) if e.success), 0)
-    env = make_teacher_env(meta["env_id"], meta["t_max"])
+    env = make_stage_env(meta["env_id"], meta["t_max"])
     env.unwrapped.render_mode = "rgb_array"
     ep = Executor(graph, record_buffers=False).run_episode(env, seed=base + pick,
                                                            keep_frames=True)

@@ -12,15 +12,12 @@ from synth.regimes.config import RegimesConfig
 from synth.regimes.core import discover_regimes
 from synth.regimes.episodes import episode_lengths
 from synth.regimes.stats import regime_table, segment_stats
-from synth.errors import StageError
+from synth.envs.families import env_family
+from synth.errors import ConfigError, StageError
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext, markdown_table, short_key
 from synth.report.paper import paper_entry
-
-ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
-DOOR, KEY = 4, 5  # MiniGrid OBJECT_TO_IDX
-FRONT_CELL = (3, 5)  # the cell in front of the agent in the 7x7 egocentric view
 
 
 def _features(ctx: StageContext, cfg: RegimesConfig, d: dict[str, np.ndarray]) -> np.ndarray | None:
@@ -40,31 +37,16 @@ def _features(ctx: StageContext, cfg: RegimesConfig, d: dict[str, np.ndarray]) -
     return maps.reshape(len(maps), -1).astype(np.float32)
 
 
-def descriptors(d: dict[str, np.ndarray], labels: np.ndarray, k: int) -> list[dict]:
-    """Measured descriptors per regime, from the stored rollouts (no hand-typed interpretation)."""
-    obs, actions = d["obs"], d["actions"]
-    objects = obs[..., 0]
-    key_visible = (objects == KEY).any(axis=(1, 2))
-    door_visible = (objects == DOOR).any(axis=(1, 2))
-    door_ahead = objects[:, FRONT_CELL[0], FRONT_CELL[1]] == DOOR
-    carrying = d["carrying"] != 0 if "carrying" in d else np.zeros(len(obs), bool)
-    lengths = np.maximum(d["episode_length"][d["episode_index"]], 1) if "episode_index" in d else None
-    phase = d["step_index"] / lengths if lengths is not None else np.zeros(len(obs))
-    rows = []
-    for r in range(k):
-        m = labels == r
-        counts = np.bincount(actions[m], minlength=len(ACTION_NAMES)) if m.any() else np.zeros(len(ACTION_NAMES))
-        top = np.argsort(-counts)[:2]
-        total = max(counts.sum(), 1)
-        rows.append({
-            "dominant_actions": " / ".join(f"{ACTION_NAMES[a]} {100 * counts[a] / total:.0f}%" for a in top if counts[a]),
-            "carrying_pct": 100 * float(carrying[m].mean()) if m.any() else 0.0,
-            "key_visible_pct": 100 * float(key_visible[m].mean()) if m.any() else 0.0,
-            "door_visible_pct": 100 * float(door_visible[m].mean()) if m.any() else 0.0,
-            "door_ahead_pct": 100 * float(door_ahead[m].mean()) if m.any() else 0.0,
-            "episode_phase_mean": float(phase[m].mean()) if m.any() else 0.0,
-        })
-    return rows
+def _descriptors(ctx: StageContext, d: dict[str, np.ndarray], labels: np.ndarray, k: int) -> list[dict] | None:
+    """The regimes' descriptors by the env family's plug-in (:mod:`synth.envs.families`: MiniGrid's view,
+    generic ones for gymnasium's envs); None for an env no family takes (BrowserEnv describes its regimes
+    against its ``info`` labels, :mod:`synth.regimes.browser`)."""
+    env_id = ctx.inputs["rollouts"].metrics.get("env_id")
+    try:
+        plugin = env_family(env_id) if env_id else None
+    except ConfigError:
+        return None
+    return None if plugin is None or plugin.descriptors is None else plugin.descriptors(d, labels, k)
 
 
 @stage("regimes", config=RegimesConfig, inputs=("rollouts", "saliency?", "reference?"), version="1", headline="k")
@@ -86,8 +68,9 @@ def run(ctx: StageContext) -> dict:
         arrays["embedding_2d"] = result.embedding[:, :2].astype(np.float32)
     save_npz(ctx.out / "labels.npz", **arrays)
     table = pd.DataFrame(regime_table(result.labels, k, result.silhouette_per_regime))
-    if d["obs"].shape[1:] == (7, 7, 3):  # MiniGrid's egocentric codes; other envs describe regimes elsewhere
-        table = pd.concat([table, pd.DataFrame(descriptors(d, result.labels, k))], axis=1)
+    described = _descriptors(ctx, d, result.labels, k)
+    if described is not None:
+        table = pd.concat([table, pd.DataFrame(described)], axis=1)
     table["regime"] = table["regime"] + 1  # the paper numbers regimes k = 1..K
     table.to_csv(ctx.out / "regimes.csv", index=False)
     if result.sweep is not None:

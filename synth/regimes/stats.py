@@ -2,7 +2,7 @@
 
 Both take any labelling (raw or smoothed, clustering or baseline) in the conventions of
 :mod:`synth.regimes.episodes`. The measured per-regime descriptors of the rollouts (actions, key
-and door visibility) are not here: MiniGrid's are :func:`synth.regimes.stage.descriptors`,
+and door visibility) are not here: MiniGrid's are :func:`synth.envs.minigrid.regime_descriptors`,
 BrowserEnv's :mod:`synth.regimes.browser`.
 """
 

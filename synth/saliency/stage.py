@@ -14,7 +14,10 @@ import numpy as np
 import pandas as pd
 
 from synth.artifacts import load_npz, save_json, save_npz
-from synth.envs.minigrid import make_teacher_env
+from synth.envs.families import env_family
+from synth.envs.minigrid import ACTION_NAMES as ACTIONS
+from synth.envs.minigrid import CHANNELS
+from synth.errors import StageError
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext, short_key
@@ -26,9 +29,6 @@ from synth.saliency.core import (
 from synth.teacher.core import HELD_OUT_SEED, choose_actions, probs_and_hidden, run_episodes, torch_threads
 from synth.nets.sb3 import action_probs
 from synth.teacher.loading import teacher_of
-
-CHANNELS = ("object", "colour", "state")
-ACTIONS = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
 
 
 def _forward(policy):
@@ -44,7 +44,8 @@ def run(ctx: StageContext) -> dict:
 
 
 def _saliency(ctx: StageContext, cfg: SaliencyConfig) -> dict:
-    model, _, _ = teacher_of(ctx)
+    model, teacher_metrics, _ = teacher_of(ctx)
+    plugin = env_family(teacher_metrics["env_id"])  # names of the observation's last axis, and of the actions
     d = load_npz(ctx.inputs["rollouts"].file("rollouts.npz"))
     bar = ctx.progress(total=len(d["obs"]), desc="saliency", unit="frame")
     t0 = time.perf_counter()
@@ -53,22 +54,26 @@ def _saliency(ctx: StageContext, cfg: SaliencyConfig) -> dict:
     seconds = time.perf_counter() - t0
     bar.close()
     save_npz(ctx.out / "saliency.npz", saliency=maps)
-    share = maps.reshape(len(maps), -1, 3).sum(axis=1)
+    # the share of each index of the last axis: MiniGrid's channels, a vector observation's components
+    names = plugin.obs_names or tuple(f"x{i}" for i in range(maps.shape[-1]))
+    share = maps.reshape(len(maps), -1, maps.shape[-1]).sum(axis=1)
     share = share / np.maximum(share.sum(axis=1, keepdims=True), 1e-12)
     rows = _phase_frames(d, cfg.figure_episodes)
-    if rows:
+    if rows and plugin.family == "minigrid":
         _plot_phases(d, maps, rows, ctx.out / "saliency_phases.png")
+    elif rows and maps.ndim == 2:
+        _plot_vector_phases(d, maps, rows, names, plugin.action_names, ctx.out / "saliency_phases.png")
     save_json(ctx.out / "figure_frames.json", [int(r) for r in rows])
     return {"frames": int(len(maps)), "norm": cfg.norm, "seconds": round(seconds, 3),
             "frames_per_s": round(len(maps) / max(seconds, 1e-9), 1),
-            "channel_share": {c: float(share[:, i].mean()) for i, c in enumerate(CHANNELS)},
+            "channel_share": {c: float(share[:, i].mean()) for i, c in enumerate(names)},
             "zero_maps": int((maps.reshape(len(maps), -1).max(axis=1) == 0).sum())}
 
 
 def _phase_frames(d: dict[str, np.ndarray], episodes: int) -> list[int]:
     """Frame indices from different phases of the first successful episodes.
 
-    Where the agent picks something up (``carrying`` changes) the frames are: mid-way
+    Where the agent picks something up (``carrying`` changes, MiniGrid) the frames are: mid-way
     through the phase before, the last frame before the pick-up, the first after it and the
     episode's last frame; otherwise four frames spread over the episode.
     """
@@ -76,7 +81,7 @@ def _phase_frames(d: dict[str, np.ndarray], episodes: int) -> list[int]:
     successes = np.flatnonzero(d["episode_success"])[:episodes]
     for e in successes:
         idx = np.flatnonzero(d["episode_index"] == e)
-        carrying = d["carrying"][idx]
+        carrying = d["carrying"][idx] if "carrying" in d else np.zeros(len(idx))
         changes = np.flatnonzero(np.diff(carrying) != 0)
         if len(changes):
             c = int(changes[0])
@@ -118,6 +123,33 @@ def _plot_phases(d: dict[str, np.ndarray], maps: np.ndarray, rows: list[int], pa
             ax.set_yticks([])
     for c, title in enumerate(["observation", "saliency (sum)", *CHANNELS]):
         axes[0, c].set_title(title, fontsize=8)
+    fig.suptitle("teacher saliency |d pi(a_t|o_t) / d o_t| across episode phases", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_vector_phases(d: dict[str, np.ndarray], maps: np.ndarray, rows: list[int], names: tuple[str, ...],
+                        actions: tuple[str, ...], path: Path) -> None:
+    """The figure for a vector observation: each frame's components beside their saliency, one row a frame."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(rows), 2, figsize=(8, 1.5 * len(rows) + 0.6), squeeze=False)
+    at = np.arange(len(names))
+    for r, i in enumerate(rows):
+        axes[r, 0].bar(at, d["obs"][i], color="grey")
+        axes[r, 1].bar(at, maps[i], color="darkorange")
+        action = int(d["actions"][i])
+        axes[r, 0].set_ylabel(f"ep {d['episode_index'][i]} t={d['step_index'][i]}\n"
+                              f"{actions[action] if action < len(actions) else action}", fontsize=7)
+        for ax in axes[r]:
+            ax.set_xticks(at, names if r == len(rows) - 1 else [""] * len(names), fontsize=7)
+            ax.tick_params(axis="y", labelsize=7)
+    axes[0, 0].set_title("observation", fontsize=8)
+    axes[0, 1].set_title("saliency", fontsize=8)
     fig.suptitle("teacher saliency |d pi(a_t|o_t) / d o_t| across episode phases", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -184,7 +216,11 @@ def _masking(ctx: StageContext, cfg: MaskingConfig) -> dict:
     mode = cfg.mode or teacher_metrics["reference_mode"]
     norm = ctx.inputs["saliency"].manifest["config"]["norm"]
     seeds = [HELD_OUT_SEED + cfg.seed * 10_000 + i for i in range(cfg.episodes)]
-    env = make_teacher_env(env_id, t_max)
+    plugin = env_family(env_id)
+    if cfg.mask_value == "unseen" and plugin.family != "minigrid":
+        raise StageError(f"{ctx.node}: mask_value unseen writes MiniGrid's 'nothing seen' codes; {env_id}'s "
+                         "observations take a number (e.g. mask_value: 0)")
+    env = plugin.make(t_max)
     frame_shape = env.observation_space.shape
     env.close()
     metrics: dict = {"env_id": env_id, "mode": mode, "fraction": cfg.fraction, "mask_value": cfg.mask_value,
@@ -193,9 +229,9 @@ def _masking(ctx: StageContext, cfg: MaskingConfig) -> dict:
     table = []
     for condition in ctx.progress(("unmasked", "top", "random"), desc="masking", unit="condition"):
         rng = np.random.default_rng(cfg.seed)
-        eps = run_episodes(lambda: make_teacher_env(env_id, t_max),
+        eps = run_episodes(plugin.make_fn(t_max),
                            masking_actor(model.policy, condition, cfg, norm, mode, rng), seeds,
-                           n_parallel=cfg.n_parallel)
+                           n_parallel=cfg.n_parallel, success=plugin.success)
         metrics[f"success_{condition}"] = eps.success_rate
         metrics[f"return_{condition}"] = float(eps.episode_return.mean())
         metrics[f"episodes_{condition}"] = int(len(eps.episode_success))

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from synth.errors import ConfigError
+from synth.envs.families import env_family
 from synth.envs.minigrid import resolve_env_id
 from synth.pipeline.config import UNKEYED, check_positive
 from synth.pipeline.cores import env_worker_pays, share_of_cores
@@ -23,26 +24,11 @@ VecEnvKind = Literal["dummy", "subproc"]
 
 
 def check_teacher_env(env_id: str, field_name: str = "env_id") -> str:
-    """The full id of ``env_id`` if the teacher stage can take it (an env of the minigrid package, seen
-    through its 7x7x3 egocentric view: Box observations, Discrete actions), else one ConfigError line
-    naming what it is and what is supported. A gymnasium env is made once to name its spaces."""
-    import gymnasium as gym
-
-    full = resolve_env_id(env_id)
-    entry = gym.spec(full).entry_point
-    entry = entry if isinstance(entry, str) else f"{entry.__module__}.{entry.__qualname__}"
-    if entry.startswith("minigrid."):
-        return full
-    what = f"from {entry.split(':')[0]}"
-    if entry.startswith("gymnasium."):  # cheap to make: name its spaces
-        env = gym.make(full)
-        obs, act = env.observation_space, env.action_space
-        shape = f"{type(obs).__name__}{obs.shape} {obs.dtype}" if isinstance(obs, gym.spaces.Box) else str(obs)
-        what = f"{shape} observations, {act} actions"
-        env.close()
-    raise ConfigError(f"{field_name}: {env_id} ({what}) is not an env the teacher stage takes: it trains MiniGrid "
-                      "envs (MiniGrid-<task>-v0 or <task>, e.g. KeyCorridorS3R1) through their 7x7x3 egocentric "
-                      "view; train a policy graph on any Box/Discrete env with synth.PPO (docs/LIBRARY.md)")
+    """The full id of ``env_id`` if the synthesis stages can take it (an env family takes it,
+    :func:`synth.envs.families.env_family`: a MiniGrid env through its 7x7x3 egocentric view, or one of
+    gymnasium's own envs with a Box observation and a Discrete action space), else one ConfigError line
+    naming what it is and what is supported."""
+    return env_family(env_id, field_name).env_id
 
 
 @dataclass(frozen=True)
@@ -50,7 +36,8 @@ class CurriculumPhase:
     """One phase of the teacher's training: train on ``env_id`` for ``steps`` env steps."""
 
     env_id: str
-    """MiniGrid env trained on in this phase (short ids such as ``KeyCorridorS3R1`` accepted)."""
+    """Env trained on in this phase: a MiniGrid env (short ids such as ``KeyCorridorS3R1`` accepted) or one of
+    gymnasium's own Box/Discrete envs (``CartPole-v1``)."""
     steps: int
     """Environment steps of this phase (summed over the vectorised envs)."""
 
@@ -71,17 +58,19 @@ KEYCORRIDOR_CURRICULUM = (
 
 @dataclass(frozen=True)
 class TeacherConfig:
-    """A PPO teacher (stable-baselines3) on a MiniGrid task's 7x7x3 egocentric image."""
+    """A PPO teacher (stable-baselines3) on a MiniGrid task's 7x7x3 egocentric image, or on the observation of
+    any env an env family takes (:mod:`synth.envs.families`: CartPole's 4-vector with ``architecture: mlp``)."""
 
     env_id: str = "MiniGrid-KeyCorridorS3R3-v0"
-    """Target env: validation, the 200-episode reference and every later stage run on it (a MiniGrid env;
-    one of the curriculum's envs)."""
+    """Target env: validation, the 200-episode reference and every later stage run on it (a MiniGrid env or one
+    of gymnasium's own Box/Discrete envs; one of the curriculum's envs)."""
     curriculum: tuple[CurriculumPhase, ...] = KEYCORRIDOR_CURRICULUM
     """Training phases ``[{env_id, steps}, ...]`` run in order; their steps add up to the budget."""
     t_max: int = 200
     """Episode step limit T_max (Table 5.2), applied to every phase and every evaluation."""
     architecture: Architecture = "cnn"
-    """``cnn``: the paper's conv16 2x2 / conv32 2x2 / fc64; ``mlp``: memoryless fc64 / fc64 (MemoryS13)."""
+    """``cnn``: the paper's conv16 2x2 / conv32 2x2 / fc64 (an image ``(H, W, C)``, MiniGrid's view); ``mlp``:
+    memoryless fc64 / fc64 (MemoryS13, and vector observations such as CartPole's)."""
     load: str | None = None
     """Path of an existing SB3 PPO ``.zip`` to use instead of training (spaces are checked)."""
     n_envs: int = 8
@@ -133,6 +122,10 @@ class TeacherConfig:
 
     def __post_init__(self):
         target = check_teacher_env(self.env_id)
+        shape = env_family(target).observation_shape
+        if self.architecture == "cnn" and len(shape) != 3:
+            raise ConfigError(f"architecture: cnn takes an image observation (H, W, C); {target}'s is "
+                              f"{tuple(shape)}: set architecture mlp")
         if not self.curriculum and self.load is None:
             raise ConfigError("curriculum: needs at least one {env_id, steps} phase (or set `load`)")
         trained = list(dict.fromkeys(resolve_env_id(p.env_id) for p in self.curriculum))

@@ -6,6 +6,8 @@ The teacher sees MiniGrid's 7x7x3 egocentric image (object, colour, state index 
 indexed ``[x, y, channel]`` as MiniGrid encodes it). :class:`synth.envs.minigrid.EgocentricImage` keeps the raw
 integer codes with tight bounds, so SB3 neither transposes nor divides them by 255: the
 policy's input is exactly the observation, and a saliency map has the observation's shape.
+Another env family's env (:mod:`synth.envs.families`: CartPole's 4-vector) is seen as it is, and
+its family says what counts as a successful episode.
 """
 
 from __future__ import annotations
@@ -17,12 +19,11 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 import torch
-from minigrid.core.constants import OBJECT_TO_IDX
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from synth.envs.minigrid import make_teacher_env
+from synth.envs.families import SuccessRule, env_family, positive_end
 
 HIDDEN_DIM = 64
 """Width of the teacher's last hidden layer (the "64-unit layer" stored in D)."""
@@ -149,7 +150,7 @@ ActFn = Callable[[np.ndarray], tuple[np.ndarray, dict[str, np.ndarray]]]
 def run_episodes(env_fn: Callable[[], gym.Env], act: ActFn, seeds: Sequence[int], *,
                  n_parallel: int = 16, min_frames: int | None = None, record: bool = False,
                  probe: Callable[[gym.Env], dict[str, int]] | None = None,
-                 progress: Callable[[int], None] | None = None) -> Episodes:
+                 progress: Callable[[int], None] | None = None, success: SuccessRule = positive_end) -> Episodes:
     """Run episodes side by side, one batched ``act`` call per step.
 
     Args:
@@ -164,8 +165,8 @@ def run_episodes(env_fn: Callable[[], gym.Env], act: ActFn, seeds: Sequence[int]
         probe: ``probe(env) -> {name: int}`` read before each step (privileged env facts, e.g.
             what the agent carries), recorded beside the step.
         progress: Called with the number of frames of each finished episode.
-
-    Success is MiniGrid's: an episode succeeds when it ends with a positive reward.
+        success: ``success(terminated, last_reward, episode_return)``: the env family's rule
+            (:mod:`synth.envs.families`); MiniGrid's by default: the episode ends on a positive reward.
     """
     envs = [env_fn() for _ in range(max(1, min(n_parallel, len(seeds))))]
     slots: list[dict | None] = [None] * len(envs)
@@ -199,7 +200,7 @@ def run_episodes(env_fn: Callable[[], gym.Env], act: ActFn, seeds: Sequence[int]
             slot["len"] += 1
             slot["obs"] = obs
             if terminated or truncated:
-                finished[slot["episode"]] = {**slot, "success": bool(terminated and reward > 0)}
+                finished[slot["episode"]] = {**slot, "success": success(bool(terminated), float(reward), slot["ret"])}
                 frames += slot["len"]
                 if progress is not None:
                     progress(slot["len"])
@@ -240,27 +241,25 @@ def evaluate(policy, env_id: str, t_max: int, episodes: int, mode: str, seed: in
     """Success and return of the teacher over ``episodes`` seeded episodes in one mode.
 
     Episode i is reset with seed ``seed + i``; sampled actions draw from a generator seeded
-    ``seed``, so an evaluation is reproducible.
+    ``seed``, so an evaluation is reproducible. The env and what counts as a success are its family's
+    (:func:`synth.envs.families.env_family`).
     """
     rng = np.random.default_rng(seed)
-    return run_episodes(lambda: make_teacher_env(env_id, t_max), policy_actor(policy, mode, rng),
-                        [seed + i for i in range(episodes)], n_parallel=n_parallel)
+    plugin = env_family(env_id)
+    return run_episodes(plugin.make_fn(t_max), policy_actor(policy, mode, rng),
+                        [seed + i for i in range(episodes)], n_parallel=n_parallel, success=plugin.success)
 
 
-def carried_object(env: gym.Env) -> dict[str, int]:
-    """The object index the agent carries (0 when empty): marks phases such as "has the key"."""
-    carrying = env.unwrapped.carrying
-    return {"carrying": OBJECT_TO_IDX[carrying.type] if carrying is not None else 0}
-
-
-def dataset_arrays(eps: Episodes) -> dict[str, np.ndarray]:
-    """The arrays of ``rollouts.npz`` from recorded episodes (see docs/ARTIFACTS.md)."""
+def dataset_arrays(eps: Episodes, obs_dtype=np.uint8) -> dict[str, np.ndarray]:
+    """The arrays of ``rollouts.npz`` from recorded episodes (see docs/ARTIFACTS.md): observations in the
+    env's ``obs_dtype`` (MiniGrid's uint8 codes, CartPole's float32 state), ``carrying`` where the
+    episodes were probed for it (MiniGrid)."""
     lengths = eps.episode_length
     episode_index = np.repeat(np.arange(len(lengths), dtype=np.int32), lengths)
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     step_index = (np.arange(lengths.sum()) - np.repeat(starts, lengths)).astype(np.int32)
     return {
-        "obs": eps.steps["obs"].astype(np.uint8),
+        "obs": eps.steps["obs"].astype(obs_dtype),
         "actions": eps.steps["actions"].astype(np.int64),
         "rewards": eps.steps["rewards"].astype(np.float32),
         "episode_starts": step_index == 0,
@@ -268,7 +267,7 @@ def dataset_arrays(eps: Episodes) -> dict[str, np.ndarray]:
         "episode_index": episode_index,
         "probs": eps.steps["probs"].astype(np.float32),
         "hidden": eps.steps["hidden"].astype(np.float32),
-        "carrying": eps.steps["carrying"].astype(np.int8),
+        **({"carrying": eps.steps["carrying"].astype(np.int8)} if "carrying" in eps.steps else {}),
         "episode_success": eps.episode_success,
         "episode_return": eps.episode_return,
         "episode_length": lengths,

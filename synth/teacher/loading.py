@@ -9,7 +9,8 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from synth.envs.minigrid import make_teacher_env, resolve_env_id
+from synth.envs.families import env_family
+from synth.envs.minigrid import resolve_env_id
 from synth.errors import ArtifactError, StageError
 from synth.teacher.core import spaces_mismatch
 
@@ -46,7 +47,7 @@ def load_policy(path: str | os.PathLike, env_id: str | None = None, t_max: int =
     except Exception as exc:  # SB3 raises many types for a bad zip
         raise ArtifactError(f"cannot read teacher {path}: {exc}") from exc
     if env_id is not None:
-        env = make_teacher_env(env_id, t_max)
+        env = env_family(env_id).make(t_max)
         problem = spaces_mismatch(model.observation_space, model.action_space,
                                   env.observation_space, env.action_space)
         env.close()

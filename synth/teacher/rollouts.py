@@ -12,11 +12,10 @@ import numpy as np
 import pandas as pd
 
 from synth.artifacts import save_npz
-from synth.envs.minigrid import make_teacher_env
+from synth.envs.families import env_family
 from synth.pipeline.registry import StageContext, stage
 from synth.teacher.config import RolloutsConfig
 from synth.teacher.core import (
-    carried_object,
     dataset_arrays,
     policy_actor,
     run_episodes,
@@ -38,12 +37,13 @@ def _rollouts(ctx: StageContext, cfg: RolloutsConfig) -> dict:
     mode = cfg.mode or teacher_metrics["reference_mode"]
     rng = np.random.default_rng(cfg.seed)
     seeds = [cfg.seed * 1_000_003 + i for i in range(10 * cfg.frames)]
+    plugin = env_family(env_id)  # the env, its success rule and its probe (MiniGrid: what the agent carries)
     bar = ctx.progress(total=cfg.frames, desc="rollouts", unit="frame")
-    eps = run_episodes(lambda: make_teacher_env(env_id, t_max), policy_actor(model.policy, mode, rng, True),
+    eps = run_episodes(plugin.make_fn(t_max), policy_actor(model.policy, mode, rng, True),
                        seeds, n_parallel=cfg.n_parallel, min_frames=cfg.frames, record=True,
-                       probe=carried_object, progress=bar.update)
+                       probe=plugin.probe, progress=bar.update, success=plugin.success)
     bar.close()
-    d = dataset_arrays(eps)
+    d = dataset_arrays(eps, model.observation_space.dtype)
     save_npz(ctx.out / "rollouts.npz", **d)
     pd.DataFrame({"episode": np.arange(len(eps.episode_seed)), "seed": eps.episode_seed,
                   "return": eps.episode_return, "length": eps.episode_length,

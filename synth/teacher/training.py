@@ -36,7 +36,8 @@ from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from synth.artifacts import load_json, load_state_dict, save_json, save_state_dict
-from synth.envs.minigrid import make_teacher_env, resolve_env_id
+from synth.envs.families import env_family
+from synth.envs.minigrid import resolve_env_id
 from synth.teacher.config import TeacherConfig
 from synth.teacher.core import VALIDATION_SEED, PaperCNN, evaluate, policy_kwargs
 from synth.envs.replay import EpisodeReplay, episode_states, restore_episodes
@@ -60,7 +61,8 @@ def vec_env(cfg: TeacherConfig, env_id: str, seed: int):
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     cls = SubprocVecEnv if cfg.vec_env == "subproc" else ForkedVecEnv if cfg.workers() else DummyVecEnv
-    return make_vec_env(make_teacher_env, n_envs=cfg.n_envs, seed=seed, vec_env_cls=cls,
+    maker = env_family(env_id).maker  # MiniGrid: make_teacher_env; gymnasium's envs: gym.make with T_max
+    return make_vec_env(maker, n_envs=cfg.n_envs, seed=seed, vec_env_cls=cls,
                         env_kwargs={"env_id": env_id, "t_max": cfg.t_max}, wrapper_class=EpisodeReplay)
 
 

@@ -14,8 +14,9 @@ from stable_baselines3.common.env_util import make_vec_env
 from synth.errors import ConfigError
 from synth.pipeline.config import build_config
 from synth.teacher.config import TeacherConfig
+from synth.envs.minigrid import make_teacher_env
 from synth.teacher.core import (
-    HIDDEN_DIM, MemorylessMLP, dataset_arrays, PaperCNN, choose_actions, make_teacher_env, policy_actor, policy_kwargs,
+    HIDDEN_DIM, MemorylessMLP, dataset_arrays, PaperCNN, choose_actions, policy_actor, policy_kwargs,
     probs_and_hidden, run_episodes,
 )
 
@@ -84,7 +85,7 @@ def test_run_episodes_keeps_episode_order_and_lengths():
 def test_dataset_arrays_mark_episode_boundaries():
     env_fn = lambda: make_teacher_env("KeyCorridorS3R1", 5)
     policy = PPO("MlpPolicy", make_vec_env(env_fn, 1), policy_kwargs=policy_kwargs("cnn"), device="cpu").policy
-    from synth.teacher.core import carried_object
+    from synth.envs.minigrid import carried_object
 
     eps = run_episodes(env_fn, policy_actor(policy, "sampled", np.random.default_rng(0), True), [0, 1, 2],
                        n_parallel=2, record=True, probe=carried_object)
