@@ -1,4 +1,4 @@
-description: The whole synthesis chain on CartPole-v1, a vector observation (issue 26's "bring your own env") - teacher (SB3 PPO, MLP), rollouts, saliency, masking, regimes, distillation, fine-tuning (3 seeds), evaluation; about 10 minutes on one core.
+description: The whole synthesis chain on CartPole-v1, a vector observation (issue 26's "bring your own env") - teacher (SB3 PPO, MLP), rollouts, saliency, masking, regimes, distillation, fine-tuning (3 seeds), evaluation; 2m52s from scratch at -j 1 on a shared 2-core machine at load 2-3.
 # CartPole-v1 comes through the `gymnasium` env family (synth/envs/families.py): gym.make with
 # max_episode_steps = t_max (500, the id's own limit), an MLP teacher (architecture mlp: fc64 / fc64,
 # linear heads), generic regime descriptors (dominant actions, the regime mean of each of the 4
