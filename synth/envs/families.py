@@ -25,6 +25,12 @@ Registered families (:data:`FAMILIES`, keyed by name, tried in order on the id's
     level Gymnasium calls solved), else MiniGrid's rule; generic descriptors (dominant actions, the mean
     of each observation component, the episode phase).
 
+``vizdoom``
+    ViZDoom basic (``synth/VizdoomBasic-v0``: 4 stacked 84x84 greyscale frames, channel first, 8 button
+    combinations), ``gym.make(id, max_episode_steps=t_max)``, rewards scaled by 0.01
+    (:data:`VIZDOOM_REWARD_SCALE`); success: the kill, which ends the episode on a positive reward
+    (MiniGrid's rule); the other scenarios define no success and are refused.
+
 Anything else (BrowserEnv, a Dict observation, continuous actions, ...) is refused with one
 :class:`~synth.errors.ConfigError` line when the pipeline is loaded. A family of one's own joins with
 :func:`register_family`.
@@ -83,7 +89,9 @@ class EnvPlugin:
     action_names: tuple[str, ...] = field(default=())
     """A name per action."""
     obs_names: tuple[str, ...] = field(default=())
-    """A name per index of the observation's last axis (MiniGrid: object, colour, state)."""
+    """A name per index of the observation's channel axis (MiniGrid: object, colour, state)."""
+    channel_axis: int = -1
+    """The observation's channel axis (-1: the last, MiniGrid's and a vector's; 0: stacked frames first)."""
 
     def make(self, t_max: int) -> gym.Env:
         """The env as the teacher and every later stage see it, its episodes cut at ``t_max`` steps."""
@@ -140,12 +148,13 @@ def env_family(env_id: str, field_name: str = "env_id") -> EnvPlugin:
 
 def _taken() -> str:
     return ("MiniGrid envs (MiniGrid-<task>-v0 or <task>, e.g. KeyCorridorS3R1) through their 7x7x3 egocentric "
-            "view and gymnasium's own envs with a Box observation and a Discrete action space (e.g. CartPole-v1)")
+            "view, gymnasium's own envs with a Box observation and a Discrete action space (e.g. CartPole-v1) and "
+            "ViZDoom basic (synth/VizdoomBasic-v0)")
 
 
 def make_stage_env(env_id: str, t_max: int | None) -> gym.Env:
     """The env a stage runs a student or a teacher on: its family's (:meth:`EnvPlugin.make`, with the family's
-    success rule), or, for an env no family takes (route 2's ViZDoom and Procgen pools),
+    success rule), or, for an env no family takes (route 2's other ViZDoom scenarios and Procgen pools),
     :func:`synth.envs.makers.make_task_env`'s."""
     from synth.envs.makers import make_task_env
 
@@ -226,6 +235,38 @@ def _gymnasium(full: str, field_name: str) -> EnvPlugin:
 
 
 register_family("gymnasium", lambda entry: entry.startswith("gymnasium."), _gymnasium)
+
+
+# -- ViZDoom basic ----------------------------------------------------------------------------------
+
+
+#: ViZDoom basic's rewards (+101 for the kill, -1 a tic, -5 a missed shot) as the chain sees them: scaled by
+#: 0.01, as route 2's ViZDoom pipelines train on them, so that the value head's loss does not swamp PPO's.
+VIZDOOM_REWARD_SCALE = 0.01
+
+
+def _vizdoom_maker(env_id: str, t_max: int) -> gym.Env:
+    env = gym.make(env_id, max_episode_steps=t_max, reward_scale=VIZDOOM_REWARD_SCALE)
+    return SuccessInfo(env, positive_end)
+
+
+def _vizdoom(full: str, field_name: str) -> EnvPlugin:
+    from synth.envs.vizdoom import ACTIONS, BUTTONS, FRAME, STACK, VIZDOOM_IDS
+
+    scenario = VIZDOOM_IDS.get(full)
+    if scenario != "basic":
+        raise ConfigError(f"{field_name}: {full} is not an env the synthesis stages take: of the ViZDoom scenarios "
+                          "only synth/VizdoomBasic-v0 has a success (the kill ends its episode on a positive reward)")
+    names = tuple("+".join(b.lower() for b, on in zip(BUTTONS[scenario], combo) if on) or "noop"
+                  for combo in ACTIONS[scenario])
+    frames = tuple(f"frame t-{STACK - 1 - i}" if i < STACK - 1 else "frame t" for i in range(STACK))
+    return EnvPlugin("vizdoom", full, _vizdoom_maker, (STACK, FRAME, FRAME), len(names),
+                     success_rule="the kill ends the episode (terminated on a positive reward)",
+                     descriptors=generic_descriptors(names, ()), action_names=names, obs_names=frames,
+                     channel_axis=0)
+
+
+register_family("vizdoom", lambda entry: entry.startswith("synth.envs.vizdoom:"), _vizdoom)
 
 
 class SuccessInfo(gym.Wrapper):

@@ -54,9 +54,10 @@ def _saliency(ctx: StageContext, cfg: SaliencyConfig) -> dict:
     seconds = time.perf_counter() - t0
     bar.close()
     save_npz(ctx.out / "saliency.npz", saliency=maps)
-    # the share of each index of the last axis: MiniGrid's channels, a vector observation's components
-    names = plugin.obs_names or tuple(f"x{i}" for i in range(maps.shape[-1]))
-    share = maps.reshape(len(maps), -1, maps.shape[-1]).sum(axis=1)
+    # the share of each index of the channel axis: MiniGrid's channels, a vector's components, stacked frames
+    channels = np.moveaxis(maps, plugin.channel_axis % (maps.ndim - 1) + 1, -1)
+    names = plugin.obs_names or tuple(f"x{i}" for i in range(channels.shape[-1]))
+    share = channels.reshape(len(maps), -1, channels.shape[-1]).sum(axis=1)
     share = share / np.maximum(share.sum(axis=1, keepdims=True), 1e-12)
     rows = _phase_frames(d, cfg.figure_episodes)
     if rows and plugin.family == "minigrid":

@@ -18,7 +18,7 @@ from synth.envs.minigrid import resolve_env_id
 from synth.pipeline.config import UNKEYED, check_positive
 from synth.pipeline.cores import env_worker_pays, share_of_cores
 
-Architecture = Literal["cnn", "mlp"]
+Architecture = Literal["cnn", "mlp", "nature"]
 ActionMode = Literal["sampled", "greedy"]
 VecEnvKind = Literal["dummy", "subproc"]
 
@@ -70,7 +70,8 @@ class TeacherConfig:
     """Episode step limit T_max (Table 5.2), applied to every phase and every evaluation."""
     architecture: Architecture = "cnn"
     """``cnn``: the paper's conv16 2x2 / conv32 2x2 / fc64 (an image ``(H, W, C)``, MiniGrid's view); ``mlp``:
-    memoryless fc64 / fc64 (MemoryS13, and vector observations such as CartPole's)."""
+    memoryless fc64 / fc64 (MemoryS13, and vector observations such as CartPole's); ``nature``: the chapter's
+    pixel CNN (conv 32 8x8 s4 / 64 4x4 s2 / 64 3x3 s1 / fc 256) on channel-first frames (ViZDoom basic)."""
     load: str | None = None
     """Path of an existing SB3 PPO ``.zip`` to use instead of training (spaces are checked)."""
     n_envs: int = 8
@@ -123,9 +124,10 @@ class TeacherConfig:
     def __post_init__(self):
         target = check_teacher_env(self.env_id)
         shape = env_family(target).observation_shape
-        if self.architecture == "cnn" and len(shape) != 3:
-            raise ConfigError(f"architecture: cnn takes an image observation (H, W, C); {target}'s is "
-                              f"{tuple(shape)}: set architecture mlp")
+        if self.architecture in ("cnn", "nature") and len(shape) != 3:
+            layout = "(H, W, C)" if self.architecture == "cnn" else "(C, H, W)"
+            raise ConfigError(f"architecture: {self.architecture} takes an image observation {layout}; {target}'s "
+                              f"is {tuple(shape)}: set architecture mlp")
         if not self.curriculum and self.load is None:
             raise ConfigError("curriculum: needs at least one {env_id, steps} phase (or set `load`)")
         trained = list(dict.fromkeys(resolve_env_id(p.env_id) for p in self.curriculum))

@@ -65,6 +65,24 @@ class MemorylessMLP(BaseFeaturesExtractor):
         return self.net(observations)
 
 
+class NatureCNN(BaseFeaturesExtractor):
+    """The chapter's pixel CNN (Section 5.7) as a teacher's extractor: conv 32 8x8 s4, conv 64 4x4 s2, conv 64
+    3x3 s1, fc 256 (ReLU after each) on channel-first frames in [0, 1], the layer layout of
+    :class:`synth.nets.policy.NatureEncoder` (a router's shared encoder loads it)."""
+
+    def __init__(self, observation_space: spaces.Box, features_dim: int = 256):
+        super().__init__(observation_space, features_dim)
+        self.conv = nn.Sequential(nn.Conv2d(observation_space.shape[0], 32, 8, stride=4), nn.ReLU(),
+                                  nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
+                                  nn.Conv2d(64, 64, 3, stride=1), nn.ReLU(), nn.Flatten())
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, *observation_space.shape)).shape[1]
+        self.fc = nn.Sequential(nn.Linear(flat, features_dim), nn.ReLU())
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.conv(observations))
+
+
 @contextmanager
 def torch_threads(n: int) -> Iterator[None]:
     """Run torch with ``n`` intra-op threads, restoring the previous count afterwards.
@@ -81,8 +99,8 @@ def torch_threads(n: int) -> Iterator[None]:
 
 
 def policy_kwargs(architecture: str) -> dict:
-    """SB3 ``policy_kwargs`` for ``"cnn"`` or ``"mlp"``: our extractor, linear heads on its 64 units."""
-    extractor = {"cnn": PaperCNN, "mlp": MemorylessMLP}[architecture]
+    """SB3 ``policy_kwargs`` for ``"cnn"``, ``"mlp"`` or ``"nature"``: our extractor, linear heads on its units."""
+    extractor = {"cnn": PaperCNN, "mlp": MemorylessMLP, "nature": NatureCNN}[architecture]
     return {"features_extractor_class": extractor, "net_arch": [], "normalize_images": False}
 
 

@@ -78,7 +78,7 @@ def test_success_info_marks_the_last_step_only():
 
 def test_an_env_no_family_takes_is_one_line_and_stages_fall_back_to_make_task_env():
     with pytest.raises(ConfigError, match=rf"^env_id: synthtest/Toy-v0 \(from {re.escape(__name__)}\) is not an "
-                                          r"env the synthesis stages take: they take MiniGrid envs .* and gymnasium's "
+                                          r"env the synthesis stages take: they take MiniGrid envs .*, gymnasium's "
                                           r"own envs with a Box observation and a Discrete action space"):
         env_family("synthtest/Toy-v0")
     assert isinstance(make_stage_env("synthtest/Toy-v0", None).unwrapped, Toy)  # a route 2 pool's env, as before
@@ -114,3 +114,14 @@ def test_generic_descriptors_measure_each_regime():
                      "episode_phase_mean": 0.125},
                     {"dominant_actions": "r 100%", "x_z": pytest.approx(z), "v_z": pytest.approx(z),
                      "episode_phase_mean": 0.625}]
+
+
+def test_vizdoom_basic_gets_its_family_and_the_other_scenarios_are_refused():
+    plugin = env_family("synth/VizdoomBasic-v0")  # built from the module's constants: no engine started
+    assert (plugin.family, plugin.observation_shape, plugin.n_actions) == ("vizdoom", (4, 84, 84), 8)
+    assert plugin.channel_axis == 0 and plugin.obs_names == ("frame t-3", "frame t-2", "frame t-1", "frame t")
+    assert plugin.action_names[:3] == ("noop", "attack", "move_right") and plugin.success is positive_end
+    with pytest.raises(ConfigError, match=r"^env_id: synth/VizdoomDefendTheCenter-v0 is not an env the synthesis "
+                                          r"stages take: of the ViZDoom scenarios only synth/VizdoomBasic-v0 has a "
+                                          r"success"):
+        env_family("synth/VizdoomDefendTheCenter-v0")

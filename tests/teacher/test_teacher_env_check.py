@@ -65,6 +65,12 @@ def test_the_config_checks_themselves():
                                           r"env the synthesis stages take: they take MiniGrid envs"):
         CurriculumPhase("BrowserEnv-v0", 10)
     assert CurriculumPhase("CartPole-v1", 10).env_id == "CartPole-v1"
+    with pytest.raises(ConfigError, match=r"^architecture: nature takes an image observation \(C, H, W\); "
+                                          r"CartPole-v1's is \(4,\): set architecture mlp$"):
+        TeacherConfig(env_id="CartPole-v1", architecture="nature", curriculum=(CurriculumPhase("CartPole-v1", 10),))
+    pixels = TeacherConfig(env_id="synth/VizdoomBasic-v0", architecture="nature",
+                           curriculum=(CurriculumPhase("synth/VizdoomBasic-v0", 10),))
+    assert pixels.architecture == "nature"
     # a curriculum that trains on the target among other envs is fine (S3R1 validated, S3R1 -> S3R3 trained)
     assert TeacherConfig(env_id="KeyCorridorS3R1").env_id == "KeyCorridorS3R1"
     assert TeacherConfig(env_id="KeyCorridorS3R2", load="zoo/x.zip").load  # a loaded teacher trains nothing
