@@ -16,7 +16,7 @@ from synth.envs.families import env_family
 from synth.errors import ConfigError, StageError
 from synth.pipeline.registry import StageContext, report_section, stage, summary
 from synth.pipeline.store import Run
-from synth.report.context import ReportContext, markdown_table, short_key
+from synth.report.context import ReportContext
 from synth.report.paper import paper_entry
 
 
