@@ -1,5 +1,6 @@
-"""The package's rooms import one way (issue #26): no circle between rooms or between modules, and the
-trainer's room (synth/ppo) below the three that train through it (teacher, finetune, routing).
+"""The package's rooms import one way (issue #26): no circle between rooms or between modules, the
+trainer's room (synth/ppo) below the three that train through it (teacher, finetune, routing), and the runner
+(synth/pipeline) below the report, the report below the stage rooms.
 
 Imports are read from the source as the code keys read them (:func:`synth.pipeline.code._imported`):
 those inside functions count, those under ``if TYPE_CHECKING:`` do not. A room is a top-level module
@@ -111,3 +112,23 @@ def test_the_trainer_room_sits_below_the_three_that_train_through_it():
                 todo.append(room)
     assert [user for user in TRAINER_USERS if TRAINER_ROOM not in rooms[user]] == []
     assert below.isdisjoint(TRAINER_USERS), sorted(below)
+
+
+#: Rooms whose modules the report's sections live in; the report must not import them.
+STAGE_ROOMS = ("demo", "teacher", "saliency", "regimes", "distill", "finetune", "routing")
+
+
+def test_pipeline_imports_nothing_of_the_report_and_the_report_no_stage_room():
+    """The runner sits below the report, the report below the stage rooms (they import its context)."""
+    graph = _graph()
+    up = sorted((m, n) for m, names in graph.items() if _room(m) == "pipeline" for n in names if _room(n) == "report")
+    stages = sorted((m, n) for m, names in graph.items() if _room(m) == "report"
+                    for n in names if _room(n) in STAGE_ROOMS)
+    assert up == [] and stages == []
+
+
+def test_no_module_circle_in_the_runner_and_report_rooms():
+    graph = _graph()
+    rooms = {m: {n for n in names if _room(n) in ("pipeline", "report")}
+             for m, names in graph.items() if _room(m) in ("pipeline", "report")}
+    assert _circles(rooms) == []
