@@ -18,11 +18,11 @@ from synth.ppo.agent import executable_graph as build_graph
 from synth.ppo.callbacks import BaseCallback, ProgressBarCallback, ResumeCallback
 from synth.report.context import ReportContext
 from synth.report.replication import replication_section
+from synth.ppo.episodes import EVAL_SEED  # evaluation episodes never reuse training or rollout seeds
 from synth.ppo.pools import load_return_heads
 from synth.envs.families import env_family, make_stage_env
 from synth.errors import ConfigError
 
-EVAL_SEED = 5_000_000  # evaluation episodes never reuse training or rollout seeds
 VALIDATION_EVAL_SEED = 6_000_000  # episodes for choosing settings, disjoint from the reported ones
 #: Parameter counts a student artifact states; every evaluation copies them into its metrics.
 PARAM_FIELDS = ("student_params", "pool_params", "router_params", "router_frozen_params", "match",

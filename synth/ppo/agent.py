@@ -40,15 +40,13 @@ from synth.ppo.callbacks import BaseCallback, ProgressBarCallback, as_callback
 from synth.ppo.config import PPOConfig
 from synth.ppo.trainer import GraphPPO
 from synth.graph import Executor, PolicyGraph, TorchUnit, trace_metrics, two_level_graph
-from synth.ppo.pools import MixturePolicy
-from synth.ppo.pools import RETURN_HEADS_FILE, RoutedPolicy, hard_graph
-from synth.ppo.episodes import episode_metrics, run_episodes
+from synth.ppo.episodes import EVAL_SEED, episode_metrics, run_episodes
+from synth.ppo.pools import RETURN_HEADS_FILE, MixturePolicy, RoutedPolicy, hard_graph
 from synth.envs.makers import make_task_env
 
 ARCHITECTURES = ("cnn", "mlp", "nature")
 METHODS = ("hard", "soft", "topk")
 DEFAULT_K = 6
-EVAL_SEED = 5_000_000  # evaluation episodes never reuse training seeds (as the stages' evaluations)
 CONFIG_FILE, TRAINER_FILE = "ppo.json", "trainer.pt"
 
 
