@@ -45,7 +45,7 @@ def test_an_exception_from_a_signal_handler_mid_step_is_never_lost():
     (numpy/numpy#20596): 1,479 of 2,000 alarms lost in the bare comparison."""
     import signal
 
-    class Alarm(Exception):
+    class Alarm(BaseException):  # like KeyboardInterrupt: no ``except Exception`` on the way may take it
         pass
 
     def raise_alarm(signum, frame):
@@ -53,6 +53,7 @@ def test_an_exception_from_a_signal_handler_mid_step_is_never_lost():
 
     env = make_teacher_env("KeyCorridorS3R1", 50)
     env.reset(seed=0)
+    env.step(0)  # Gymnasium's passive checker looks at the first step only, inside ``except Exception``
     previous = signal.signal(signal.SIGALRM, raise_alarm)
     raised = 0
     try:
