@@ -9,7 +9,7 @@ description: >-
   one of the two tokens). Measured by the `agents_*` nodes: random success is above 0 at level 1 and the scripted
   agent's is 100%, so a learner can be at neither end; L0 hands the agent a focused field (random succeeds most often
   there) and at L2 random is at 0. REDUCED BUDGET for 2 shared CPU cores (a real Chromium steps at tens of steps a
-  second at best): 1,024 env steps per run (2 envs x 128 steps per update, 4 updates, a checkpoint every 2), 3 seeds,
+  second at best): 1,024 env steps per run (2 envs x 128 steps per update, 4 updates, a checkpoint every 2, a curve row every update), 3 seeds,
   10 sampled evaluation episodes; the chapter runs 200k-500k steps per seed with 8 x 256 steps per update, which is
   --set 'route_form*.total_timesteps=200000' --set 'route_form*.n_envs=8' --set 'route_form*.n_steps=256' away.
   `labels_form_*`: per-specialist activation shares on labelled states (text field focused, cursor over submit, page 2
@@ -31,6 +31,7 @@ stages:
     n_steps: 128
     eval_episodes: 0
     checkpoint_every: 2
+    log_every: 1
   route_form_ret:
     <<: *route
     name: "route_form_hardret"

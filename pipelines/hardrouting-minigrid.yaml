@@ -47,7 +47,7 @@ stages:
     t_max: 200
     total_timesteps: 20480
     eval_every: 20480
-    checkpoint_every: 1
+    log_every: 1
   eval_pool: &eval
     stage: route_evaluate
     name: "eval_pool_{method}"
@@ -67,7 +67,7 @@ stages:
   eval_abl_switch: {<<: *eval, name: "eval_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, inputs: {policy: route_abl_switch}, episodes: 30}
   # budget: hard routing alone at 2.5x and 5x the main rows' steps (how far behind the soft MoE it is)
   route_abl_budget: {stage: route, name: "route_pool_hard_{total_timesteps}steps", matrix: {total_timesteps: [51200, 102400], seed: [1, 2, 3]},
-                     method: hard, inputs: {pool: distill}, env_id: MiniGrid-KeyCorridorS3R1-v0, t_max: 200, eval_every: 102400, checkpoint_every: 1}
+                     method: hard, inputs: {pool: distill}, env_id: MiniGrid-KeyCorridorS3R1-v0, t_max: 200, eval_every: 102400, log_every: 1}
   eval_abl_budget: {<<: *eval, name: "eval_pool_hard_{total_timesteps}steps", matrix: {total_timesteps: [51200, 102400], seed: [1, 2, 3]}, inputs: {policy: route_abl_budget}}
   # K: the synthesis route with K forced (regimes.k; the sweep is still recorded), distilled as above
   regimes_k3: {stage: regimes, ks: [2, 3, 4], silhouette_sample: 3000, k: 3}

@@ -19,7 +19,7 @@ stages:
     total_timesteps: 512
     n_steps: 64
     reward_scale: 0.1
-    checkpoint_every: 1
+    log_every: 1
     eval_episodes: 0
   eval_heist: &eval
     stage: route_evaluate

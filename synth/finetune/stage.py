@@ -83,8 +83,8 @@ def finetune(ctx: StageContext) -> dict:
             ctx.inexact_resume("its envs cannot be checkpointed (not MiniGrid): the episodes in flight were "
                                "lost and new ones started")
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, agent.num_updates, agent.num_timesteps)
-    try:  # a curve row and a checkpoint every checkpoint_every updates (the same values in both)
-        agent.learn(cfg.total_timesteps - agent.num_timesteps, log_interval=cfg.checkpoint_every, tb_log_name=ctx.node,
+    try:  # a curve row every curve_every updates, a checkpoint every checkpoint_every
+        agent.learn(cfg.total_timesteps - agent.num_timesteps, log_interval=cfg.curve_every, tb_log_name=ctx.node,
                     callback=[*_success_callbacks(env_id),
                               ProgressBarCallback(lambda total: ctx.progress(total=total, desc="finetune", unit="step")),
                               ResumeCallback(ckpt, cfg.checkpoint_every)])

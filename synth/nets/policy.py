@@ -6,6 +6,8 @@ and return action logits; ``value`` gives the critic used by PPO fine-tuning.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -94,6 +96,44 @@ class PolicyNet(nn.Module):
     def logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.encoder(obs)
         return F.linear(h, self.pi.weight, self.pi.bias), F.linear(h, self.v.weight, self.v.bias).squeeze(-1)
+
+
+def stackable(nets: Sequence[nn.Module]) -> bool:
+    """True when :func:`stacked_logits_and_values` can forward ``nets`` as one: :class:`PolicyNet` nets on
+    :class:`ConvEncoder` (MiniGrid's CNN) with the same layer shapes. Not the pixel ``nature`` CNN: its
+    8x8 and 4x4 kernels run slower grouped than one by one (1.1-1.3x forward and backward, 6 units)."""
+    if not nets or any(type(net) is not PolicyNet or type(net.encoder) is not ConvEncoder for net in nets):
+        return False
+    shapes = {tuple(p.shape for p in net.parameters()) for net in nets}
+    return len(shapes) == 1
+
+
+def stacked_logits_and_values(nets: Sequence[PolicyNet], obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every net's ``logits_and_value`` on every row, as one forward: ``((N, K, A) logits, (N, K) values)``.
+
+    The K nets' convolutions run as one grouped convolution (the input repeated K times along the
+    channels, group ``k`` with net ``k``'s kernels), their linear layers as batched matmuls over
+    the stacked weights; gradients reach each net's own parameters (stacked per call). The same
+    arithmetic as K separate forwards up to float summation order (tests/ppo/test_pools.py). The
+    nets must be :func:`stackable`.
+    """
+    k = len(nets)
+    encoders = [net.encoder for net in nets]
+    h = obs.float().permute(0, 3, 1, 2).repeat(1, k, 1, 1)
+    for j in (0, 2):  # the two 2x2 convolutions
+        weight = torch.cat([enc.conv[j].weight for enc in encoders])
+        bias = torch.cat([enc.conv[j].bias for enc in encoders])
+        h = F.relu(F.conv2d(h, weight, bias, groups=k))
+    h = h.reshape(len(obs), k, -1).transpose(0, 1)  # (K, N, features): net k's flattened (c, h, w)
+
+    def linear(inputs, mods):  # (K, N, in) -> (K, N, out), net k's layer on its slice
+        weight = torch.stack([m.weight for m in mods]).transpose(1, 2)
+        return torch.baddbmm(torch.stack([m.bias for m in mods])[:, None], inputs, weight)
+
+    f = F.relu(linear(h, [enc.fc[0] for enc in encoders]))
+    logits = linear(f, [net.pi for net in nets]).transpose(0, 1)
+    values = linear(f, [net.v for net in nets])[..., 0].transpose(0, 1)
+    return logits, values
 
 
 class RouterNet(nn.Module):

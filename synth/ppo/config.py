@@ -80,6 +80,9 @@ class PPOConfig:
     commitment."""
     checkpoint_every: int = 10
     """Updates between checkpoints (a killed run resumes from the last one)."""
+    log_every: int | None = None
+    """Updates between learning-curve rows (the last update always has one); None: every
+    ``checkpoint_every``, so that each checkpoint has its row."""
     eval_episodes: int = 20
     """Short validation episodes at each checkpoint (sampled actions), for the learning curve."""
     env_workers: int | Literal["auto"] = 0
@@ -103,6 +106,9 @@ class PPOConfig:
             raise ConfigError(f"total_timesteps: expected a value >= 0, got {self.total_timesteps}")
         if self.target_kl is not None and self.target_kl <= 0:
             raise ConfigError(f"target_kl: expected a positive value or null, got {self.target_kl}")
+        if self.log_every is not None and (isinstance(self.log_every, bool) or not isinstance(self.log_every, int)
+                                           or self.log_every < 1):
+            raise ConfigError(f"log_every: expected a positive number of updates or null, got {self.log_every!r}")
         if self.k_min is not None and self.k_min < 1:
             raise ConfigError(f"k_min: expected a positive integer or null, got {self.k_min}")
         if self.env_workers not in (0, 1, "auto"):
@@ -125,6 +131,11 @@ class PPOConfig:
         if self.env_workers == "auto":
             return int(env_worker_pays())
         return int(self.env_workers)
+
+    @property
+    def curve_every(self) -> int:
+        """Updates between learning-curve rows: ``log_every``, else ``checkpoint_every``."""
+        return self.log_every or self.checkpoint_every
 
     @property
     def env_groups(self) -> int:

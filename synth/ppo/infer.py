@@ -69,13 +69,10 @@ class NumpyConvNets:
         return True
 
     def hooked(self) -> bool:
-        """True when a forward hook watches one of the nets or their modules (e.g. route 2's
-        ForwardCounter): the numpy forward would bypass it, so the caller forwards in torch."""
-        from torch.nn.modules import module as torch_module
-
-        if torch_module._global_forward_hooks or torch_module._global_forward_pre_hooks:
-            return True
-        return any(m._forward_hooks or m._forward_pre_hooks for net in self.nets for m in net.modules())
+        """True when a forward hook watches one of the nets or their modules (e.g. a
+        :class:`~synth.ppo.pools.ForwardCounter`): the numpy forward would bypass it, so the caller
+        forwards in torch."""
+        return hooked(self.nets)
 
     def refresh(self) -> None:
         """Take the nets' current weights (call after every change of them, e.g. each update)."""
@@ -163,6 +160,16 @@ class NumpyConvNets:
             for out, layers in zip(outs, self.outs[k]):
                 out[rows] = self._apply(f[rows], layers)
         return outs
+
+
+def hooked(nets: Sequence[nn.Module]) -> bool:
+    """True when a forward hook (global, or on any module of ``nets``) would see their forwards: a
+    fast path that bypasses the modules' calls must then leave them to torch."""
+    from torch.nn.modules import module as torch_module
+
+    if torch_module._global_forward_hooks or torch_module._global_forward_pre_hooks:
+        return True
+    return any(m._forward_hooks or m._forward_pre_hooks for net in nets for m in net.modules())
 
 
 def unit_heads(net: nn.Module) -> list[list[nn.Module]]:

@@ -28,8 +28,9 @@ from synth.artifacts import load_state_dict
 from synth.errors import ArtifactError
 from synth.graph import PolicyGraph, RouterUnit, TorchUnit, two_level_graph
 from synth.graph.returning import ReturnHeadUnit, returning_graph
-from synth.nets.policy import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet, stackable, stacked_logits_and_values
 from synth.nets.student import load_student
+from synth.ppo.infer import hooked
 
 
 def mixture_log_probs(log_weights: torch.Tensor, unit_logits: torch.Tensor) -> torch.Tensor:
@@ -64,19 +65,26 @@ class MixturePolicy(nn.Module):
     one module (``log_softmax(log pi_mix) = log pi_mix``). Top-k forwards each unit only on the
     rows where it is among the k chosen; the router runs on every row.
 
+    Soft MoE forwards its K units as one stacked call where they are conv :class:`PolicyNet` nets of one
+    shape (:func:`~synth.nets.policy.stacked_logits_and_values`), unless ``batched`` is False or a
+    forward hook watches them (a :class:`ForwardCounter` then sees each unit's own call).
+
     Args:
         router: Module with ``forward(obs) -> (N, K)`` routing logits.
         units: K modules with ``logits_and_value(obs) -> ((N, A) logits, (N,) values)``.
         top_k: Number of units evaluated per step, or None for all of them.
+        batched: Soft MoE's stacked forward of the units where they allow it (False: one call per unit).
     """
 
-    def __init__(self, router: nn.Module, units: Sequence[nn.Module], top_k: int | None = None):
+    def __init__(self, router: nn.Module, units: Sequence[nn.Module], top_k: int | None = None,
+                 batched: bool = True):
         super().__init__()
         if top_k is not None and not 1 <= top_k <= len(units):
             raise ValueError(f"top_k: expected 1..{len(units)} (the number of units), got {top_k}")
         self.router = router
         self.units = nn.ModuleList(units)
         self.top_k = top_k
+        self.batched = batched and top_k is None and stackable(units)
 
     def weights(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(indices (N, k), log_weights (N, k))`` of the units mixed at each row (all K for soft MoE)."""
@@ -89,6 +97,10 @@ class MixturePolicy(nn.Module):
     def mix(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(log pi_mix, value, indices, log_weights)``: each unit forwarded once, on its rows only."""
         idx, log_w = self.weights(obs)
+        if self.batched and not hooked(self.units):  # soft MoE: every unit on every row, one call
+            logits, values = stacked_logits_and_values(self.units, obs)
+            mixed = torch.logsumexp(log_w[..., None] + F.log_softmax(logits, dim=-1), dim=1)
+            return mixed, (log_w.exp() * values).sum(1), idx, log_w
         n, k = idx.shape
         logp = values = None
         for unit_i, unit in enumerate(self.units):

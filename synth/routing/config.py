@@ -65,7 +65,8 @@ class RouteConfig(PPOConfig):
     """Cost subtracted from a hard-router call's reward when it picks another unit than the call
     before it in the episode (0: off)."""
     checkpoint_every: int = 5
-    """Updates between checkpoints and learning-curve rows (a killed run resumes from the last one)."""
+    """Updates between checkpoints (a killed run resumes from the last one, redoing at most this many
+    updates); the learning curve's rows come every ``log_every`` updates (None: at each checkpoint)."""
     eval_every: int = 30_720
     """Environment steps between greedy evaluations on the learning curve (the chapter: 30,720)."""
     eval_episodes: int = 3
@@ -79,9 +80,6 @@ class RouteConfig(PPOConfig):
         if self.imitation_coef:
             raise ConfigError(f"imitation_coef: a pool has no teacher to imitate; expected 0, "
                               f"got {self.imitation_coef}")
-        if self.env_workers != 0:
-            raise ConfigError("env_workers: route 2 steps its envs in-process (its forward counter hooks the nets); "
-                              f"expected 0, got {self.env_workers}")
         if self.k is not None and self.k < 1:
             raise ConfigError(f"k: expected a positive integer or null, got {self.k}")
         if self.k is not None and self.method == "topk" and self.top_k > self.k:

@@ -9,7 +9,9 @@
 * ``soft`` / ``topk``: :class:`~synth.routing.core.MixturePolicy` as the trainer's single unit,
   router and units trained end to end by PPO on per-step transitions.
 
-Forward passes are counted in collection (module calls). `route_evaluate` runs the trained policy
+Forward passes are counted where collection forwards them: the trainer's rows per unit and router
+(:attr:`~synth.ppo.trainer.GraphPPO.forwards`, on the numpy fast path as on torch's; the module-hook
+:class:`~synth.ppo.pools.ForwardCounter` is the tests' oracle for them). `route_evaluate` runs the trained policy
 for N episodes and measures return, success, counted forward passes per step, parameters, usage
 entropy, switch rate, call durations and forced returns.
 """
@@ -33,7 +35,7 @@ from synth.pipeline.store import TENSORBOARD_DIR, Run
 from synth.report.context import ReportContext
 from synth.routing.config import RouteConfig, RouteDistillConfig, RouteEvaluateConfig
 from synth.routing.core import fit_router, switch_penalties, usage_router_loss
-from synth.ppo.pools import RETURN_HEADS_FILE, RoutedPolicy, counter_for, load_routed
+from synth.ppo.pools import RETURN_HEADS_FILE, RoutedPolicy, load_routed
 from synth.ppo.episodes import episode_metrics, mixture_states, run_episodes
 from synth.envs.makers import make_task_env
 
@@ -105,9 +107,7 @@ def route(ctx: StageContext) -> dict:
     router, units, meta = _pool(ctx, cfg)
     policy = RoutedPolicy(router, units, cfg.method, cfg.horizon, meta["top_k"], meta)
     agent = _agent(cfg, policy, meta, tensorboard_log=ctx.out / TENSORBOARD_DIR)  # tb/<node>: TensorBoard names it
-    counter = counter_for(router, units)  # its hooks also keep collection on torch's forwards
-    counter.active = False
-    extra = {"rows": dict(counter.rows), "last": {}, "wall_s": 0.0}
+    extra = {"last": {}, "wall_s": 0.0}  # the switching penalty's last choice per env, the training wall clock
     ckpt = ctx.out / ".ckpt" / "state.pt"
     if ckpt.is_file():
         state = load_state_dict(ckpt)
@@ -115,26 +115,20 @@ def route(ctx: StageContext) -> dict:
             ctx.inexact_resume("its envs cannot be checkpointed (not MiniGrid): the episodes in flight were "
                                "lost and new ones started")
         extra = state["extra"]
-        counter.rows = dict(extra["rows"])
         ctx.log.info("%s: resumed at update %d (%d steps)", ctx.node, agent.num_updates, agent.num_timesteps)
 
-    def saved_extra() -> dict:
-        extra["rows"] = dict(counter.rows)
-        return extra
-
     callbacks = [ProgressBarCallback(lambda total: ctx.progress(total=total, desc=f"route {cfg.method}", unit="step")),
-                 _RouteCallback(cfg, counter, extra)]
+                 _RouteCallback(cfg, extra)]
     if cfg.eval_episodes:  # the chapter's periodic greedy episodes, of the policy being trained: with learned
         # returns its return heads end calls (a return where p > 0.5), as in route_evaluate; fixed H has no heads
         callbacks.append(EvalCallback(lambda: make_task_env(meta["env_id"], meta["t_max"]), cfg.eval_every,
                                       cfg.eval_episodes, max_steps=cfg.eval_max_steps, seed=cfg.seed * 1000))
-    callbacks.append(ResumeCallback(ckpt, cfg.checkpoint_every, extra=saved_extra))
-    try:  # a curve row and a checkpoint every checkpoint_every updates
-        agent.learn(cfg.total_timesteps - agent.num_timesteps, callbacks, log_interval=cfg.checkpoint_every,
+    callbacks.append(ResumeCallback(ckpt, cfg.checkpoint_every, extra=lambda: extra))
+    try:  # a curve row every curve_every updates, a checkpoint every checkpoint_every
+        agent.learn(cfg.total_timesteps - agent.num_timesteps, callbacks, log_interval=cfg.curve_every,
                     tb_log_name=ctx.node)
     finally:  # interrupted too: the env stepper child is stopped, not left to its owner's exit
         agent.close()
-        counter.close()
     trainer = agent.trainer
     save_student(ctx.out, router, units, {**meta, "trained_steps": trainer.state.steps, "k_min": trainer.k_min})
     if trainer.return_heads is not None:  # learned returns: route_evaluate runs the heads through the executor
@@ -143,12 +137,12 @@ def route(ctx: StageContext) -> dict:
     curve.to_csv(ctx.out / "curve.csv", index=False)
     _plot_curve(curve, ctx.out / "learning_curve.png", ctx.node)
     last = trainer.state.curve[-1] if trainer.state.curve else {}
-    steps = max(trainer.state.steps, 1)
+    forwards, steps = trainer.forwards, max(trainer.forwards["steps"], 1)  # rows forwarded in collection
     return {"steps": trainer.state.steps, "updates": trainer.state.update, "method": cfg.method,
             "env_id": meta["env_id"], "k": meta["k"], "horizon": cfg.horizon, "top_k": meta["top_k"],
             "pool": meta["pool"], "usage_coef": cfg.usage_coef, "reward_scale": cfg.reward_scale, "switch_penalty": cfg.switch_penalty,
-            "params": policy.params, "expert_fp_per_step": counter.rows["expert"] / steps,
-            "router_fp_per_step": counter.rows["router"] / steps,
+            "params": policy.params, "expert_fp_per_step": forwards["unit"] / steps,
+            "router_fp_per_step": forwards["router"] / steps,
             "train_success_last": last.get("train_success", 0.0), "train_return_last": last.get("train_return", 0.0),
             "train_wall_s": extra["wall_s"], "train_steps_per_s": trainer.state.steps / max(extra["wall_s"], 1e-9),
             **_returns(trainer, cfg)}
@@ -168,19 +162,17 @@ def _returns(trainer, cfg: RouteConfig) -> dict:
 
 
 class _RouteCallback(BaseCallback):
-    """Route 2's part of each update: forwards counted by hooks during collection, the switching penalty
-    on the completed calls' rewards (hard routing), the training wall clock."""
+    """Route 2's part of each update: the switching penalty on the completed calls' rewards (hard
+    routing), the training wall clock."""
 
-    def __init__(self, cfg: RouteConfig, counter, extra: dict):
+    def __init__(self, cfg: RouteConfig, extra: dict):
         super().__init__()
-        self.cfg, self.counter, self.extra = cfg, counter, extra
+        self.cfg, self.extra = cfg, extra
 
     def on_rollout_start(self) -> None:
         self.start = time.perf_counter()
-        self.counter.active = True
 
     def on_rollout_end(self, rollout: dict) -> None:
-        self.counter.active = False
         if self.cfg.method == "hard" and self.cfg.switch_penalty > 0:
             apply_switch_penalty(rollout["calls"], self.extra["last"], self.cfg.switch_penalty)
 

@@ -39,7 +39,12 @@ def test_the_trainer_gets_the_stage_configs_own_values():
 def test_settings_a_stage_cannot_honour_are_refused_in_one_line():
     with pytest.raises(ConfigError, match="no teacher"):
         RouteConfig(imitation_coef=0.1)
-    with pytest.raises(ConfigError, match="env_workers"):
-        RouteConfig(env_workers=1)
+    with pytest.raises(ConfigError, match="log_every"):
+        RouteConfig(log_every=0)
     with pytest.raises(ConfigError, match="browser teacher"):
         BrowserTeacherConfig(env_workers="auto")
+
+
+def test_curve_rows_come_every_log_every_updates_else_at_each_checkpoint():
+    assert (PPOConfig().curve_every, PPOConfig(log_every=1).curve_every) == (10, 1)
+    assert (RouteConfig().curve_every, RouteConfig(checkpoint_every=3, log_every=2).curve_every) == (5, 2)

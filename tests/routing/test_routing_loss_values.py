@@ -243,8 +243,6 @@ def test_route_two_trains_the_router_on_call_rewards_less_the_switching_penalty(
     """The `route` stage's loop with ``switch_penalty`` set: the calls each update trains on carry the
     reward they collected minus the penalty wherever the router switched unit from its previous call in
     the same episode (the previous call possibly in the rollout before)."""
-    from types import SimpleNamespace
-
     from synth.routing.stage import _RouteCallback
 
     cfg = RouteConfig(**{"k": 3, "horizon": 2, "n_envs": 2, "n_steps": 12, "n_epochs": 1, "batch_size": 4096,
@@ -268,8 +266,7 @@ def test_route_two_trains_the_router_on_call_rewards_less_the_switching_penalty(
         return update(buf)
 
     tr.collect, tr.update = spy_collect, spy_update
-    counter = SimpleNamespace(rows={"expert": 0, "router": 0}, active=False)
-    agent.learn(cfg.total_timesteps, _RouteCallback(cfg, counter, {"rows": {}, "last": {}, "wall_s": 0.0}))
+    agent.learn(cfg.total_timesteps, _RouteCallback(cfg, {"last": {}, "wall_s": 0.0}))
     assert len(trained) == 2
     previous, switches = {}, 0
     for calls, rewards in zip(collected, trained):

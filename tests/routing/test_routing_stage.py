@@ -271,13 +271,14 @@ def test_route_resumes_from_its_checkpoint(tmp_path, caplog):
 
     def run(total):
         cfg = RouteConfig(method="hard", env_id=ENV, total_timesteps=total, n_envs=2, n_steps=64, batch_size=64,
-                          checkpoint_every=1, eval_episodes=0, seed=4)
+                          checkpoint_every=2, log_every=1, eval_episodes=0, seed=4)
         return get_stage("route").fn(StageContext(config=cfg, inputs={}, out=tmp_path, node="r", key="k"))
 
-    first = run(256)  # 2 updates, a checkpoint after each
+    first = run(256)  # 2 updates, a curve row after each, a checkpoint after the second
     with caplog.at_level(logging.INFO, logger="synth"):
         second = run(512)  # the same work folder: goes on from update 2
     assert "resumed at update 2" in caplog.text
     assert (first["updates"], second["updates"], second["steps"]) == (2, 4, 512)
     assert list(pd.read_csv(tmp_path / "curve.csv")["update"]) == [1, 2, 3, 4]
     assert second["expert_fp_per_step"] == 1.0  # counters carried over the resume
+    assert 0.1 <= second["router_fp_per_step"] < 0.2  # one router row per call of H=10 (episode starts add some)
