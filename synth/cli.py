@@ -327,7 +327,9 @@ def cmd_receipts_export(args) -> int:
           f"{len(result.unchanged)} unchanged), {result.bytes / 1024:.0f} KiB; {result.left_out} files left out "
           f"(weights, arrays, over {args.max_file_kib} KiB)")
     if result.missing:
-        print(f"not finished, no receipt: {', '.join(result.missing)}")
+        shown = ", ".join(result.missing[:8]) + (f" and {len(result.missing) - 8} more (`synth status` lists them)"
+                                                 if len(result.missing) > 8 else "")
+        print(f"not finished, no receipt ({len(result.missing)}): {shown}")
     if result.pruned:
         print(f"pruned {len(result.pruned)} receipts of superseded keys")
     if result.stale:

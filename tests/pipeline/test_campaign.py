@@ -113,7 +113,7 @@ def test_export_writes_manifests_and_small_outputs_only(tmp_path, cli_env):
     assert synth("run", "toy_scale", "-p", str(path), "-q", env=cli_env).returncode == 0
     r = synth("receipts", "export", "-p", str(path), "--out", str(tmp_path / "receipts"), env=cli_env)
     assert r.returncode == 0, r.stderr
-    assert "2 of 3 nodes (2 written, 0 unchanged)" in r.stdout and "not finished, no receipt: toy_fail" in r.stdout
+    assert "2 of 3 nodes (2 written, 0 unchanged)" in r.stdout and "not finished, no receipt (1): toy_fail" in r.stdout
     root, out = tmp_path / "runs", tmp_path / "receipts"
     for stage in ("toy_count", "toy_scale"):
         (run_dir,) = [p for p in (root / stage).iterdir() if not p.name.startswith(".")]
