@@ -15,17 +15,19 @@ description: >-
 seed: 0
 stages:
   # ---- the synthesis route (pipelines/quick.yaml's nodes, unchanged): teacher -> ... -> distilled graph ----
-  teacher:
+  teacher:  # the quick chain's recipe (Unlock 60k, then S3R1 until a 20-episode validation reaches 95%)
     env_id: MiniGrid-KeyCorridorS3R1-v0
     t_max: 200
     architecture: cnn
     curriculum:
-      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 40000}
+      - {env_id: MiniGrid-Unlock-v0, steps: 60000}
+      - {env_id: MiniGrid-KeyCorridorS3R1-v0, steps: 740000}
+    stop_at_success: 0.95
     n_steps: 512
     ent_coef: 0.01
     n_epochs: 4
     batch_size: 256
-    validate_every: 10000
+    validate_every: 20000
     validate_episodes: 20
     eval_episodes: 50
   rollouts: {frames: 5000}
@@ -42,7 +44,7 @@ stages:
     t_max: 200
     total_timesteps: 20480
     eval_every: 20480
-    checkpoint_every: 1
+    log_every: 1
   eval_return: &eval
     stage: route_evaluate
     name: "eval_ret_h{horizon}_kmin{k_min}"
