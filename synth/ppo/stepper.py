@@ -29,12 +29,15 @@ from synth.envs.replay import EpisodeReplay, replayable
 
 
 class _Arrays:
-    """The step arrays, over anonymous shared memory (seen by a forked child as well)."""
+    """The step arrays, over anonymous shared memory (seen by a forked child as well). ``success``: at an
+    episode's last step, the env's ``info["is_success"]`` (its family's rule, :class:`~synth.envs.families.
+    SuccessInfo`) as 1 or 0, or -1 where the env reports none."""
 
     def __init__(self, n_envs: int, shape: tuple[int, ...], dtype):
         specs = {"actions": ((n_envs,), np.int64), "next_obs": ((n_envs, *shape), dtype),
                  "reset_obs": ((n_envs, *shape), dtype), "rewards": ((n_envs,), np.float64),
-                 "terminated": ((n_envs,), np.bool_), "truncated": ((n_envs,), np.bool_)}
+                 "terminated": ((n_envs,), np.bool_), "truncated": ((n_envs,), np.bool_),
+                 "success": ((n_envs,), np.int8)}
         sizes = {k: int(np.prod(s)) * np.dtype(d).itemsize for k, (s, d) in specs.items()}
         self._mem = mmap.mmap(-1, max(1, sum(-(-n // 64) * 64 for n in sizes.values())))
         offset = 0
@@ -59,8 +62,9 @@ class Stepper:
     def _step(self, lo: int, hi: int) -> None:
         a = self.arrays
         for i in range(lo, hi):
-            a.next_obs[i], a.rewards[i], a.terminated[i], a.truncated[i], _ = self.envs[i].step(int(a.actions[i]))
+            a.next_obs[i], a.rewards[i], a.terminated[i], a.truncated[i], info = self.envs[i].step(int(a.actions[i]))
             if a.terminated[i] or a.truncated[i]:
+                a.success[i] = int(bool(info["is_success"])) if "is_success" in info else -1
                 self._reset(i)
 
     def reset_all(self) -> np.ndarray:

@@ -437,8 +437,9 @@ class GraphPPO(GraphUpdates):
             self._close_calls(i)
             buf["next_obs"][t, i], buf["rewards"][t, i] = next_obs, reward
             buf["terminated"][t, i], buf["dones"][t, i] = terminated, terminated or truncated
-            if terminated or truncated:
-                episodes.append((float(session.trace[0].reward), bool(reward > 0)))
+            if terminated or truncated:  # success by the env's own rule where it has one, else a positive last reward
+                known = int(out.success[i])
+                episodes.append((float(session.trace[0].reward), bool(known) if known >= 0 else reward > 0))
                 next_obs = out.reset_obs[i].copy()
                 self.sessions[i] = self.executor.start(next_obs)
                 self._seen_calls[i] = 0

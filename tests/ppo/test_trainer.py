@@ -306,3 +306,19 @@ def test_envs_that_cannot_be_replayed_resume_with_new_episodes(monkeypatch):
     b = trainer(n_steps=10)
     assert b.load_state_dict(state) is False
     assert all(len(s.stack) == 1 and s.t == 0 for s in b.sessions)  # fresh episodes at the root
+
+
+@pytest.mark.parametrize("workers", [0, 1])
+def test_training_episodes_succeed_by_the_envs_own_rule(workers):
+    """CartPole's success is its return reaching the reward threshold (475: the gymnasium family's rule,
+    reported as ``info["is_success"]``); every CartPole step pays +1, so "a positive last reward", the
+    fallback for envs without a rule (MiniGrid's success), would count every episode. Capped at 40 steps,
+    none can succeed, in-process or through the forked stepper."""
+    from synth.envs.families import make_stage_env
+
+    config = PPOConfig(n_envs=2, n_steps=64, n_epochs=1, batch_size=64, env_workers=workers, imitation_coef=0.0)
+    tr = GraphPPO(None, [PolicyNet("mlp", (4,), 2)], lambda i: make_stage_env("CartPole-v1", 40), config, horizon=1)
+    episodes = tr.collect()["episodes"]
+    tr.close()
+    assert len(episodes) >= 3 and all(ret <= 40 for ret, _ in episodes)
+    assert not any(success for _, success in episodes)
