@@ -62,7 +62,7 @@ stages:
     t_max: 200
     total_timesteps: 30720
     eval_every: 30720
-    checkpoint_every: 1
+    log_every: 1
   eval_kc_pool: &eval
     stage: route_evaluate
     name: "eval_kc_pool_{method}"
