@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# The replication campaign at the chapter's budgets (issue 28, docs/CAMPAIGNS.md): pipelines/replication.yaml
+# as written (no --set), from a worktree of the campaign's tag, decisive rows first, in time boxes.
+#   scripts/campaign-replication.sh run HH:MM [-j N]   go on until HH:MM (the tag's worktree; resumes what is there)
+#   scripts/campaign-replication.sh export             receipts of every finished run -> receipts/replication/
+#   scripts/campaign-replication.sh report             the report from the receipts -> reports/replication-campaign/
+#   scripts/campaign-replication.sh status             what is done, cached, a receipt, or to run
+# Keys follow the code: a later commit that touches a stage's code or config re-keys its runs, so the whole
+# campaign runs on one tag (CAMPAIGN_TAG) and its report is made by that tag's code. The runs root
+# ($SYNTH_RUNS, default /work/runs-replication) survives only on the same machine; on a fresh one the
+# receipts stand for the finished runs and the cheap upstream a node needs is recomputed under the same keys.
+set -euo pipefail
+MAIN=$(cd "$(dirname "$0")/.." && pwd)
+TAG=${CAMPAIGN_TAG:-campaign-replication-1.1}
+TREE=${CAMPAIGN_TREE:-$(dirname "$MAIN")/campaign-replication}
+ROOT=${SYNTH_RUNS:-/work/runs-replication}
+RECEIPTS=$MAIN/receipts/replication
+SYNTH=("$MAIN/.venv/bin/synth")
+# decisive first (Table 5.4's paper-strength rows, 3 full-pipeline seeds), then the sweeps, the strong
+# teacher, the wording ablation and the auxiliary chains
+PHASES=(
+  "evaluate_p_bal validate_p_bal evaluate_p_mono_pr evaluate_p_mono evaluate_p_graph_distilled evaluate_p_mono_pr_distilled
+   evaluate_p_mono_distilled evaluate_p_features evaluate_p_features_distilled evaluate_p_nosmooth evaluate_p_nosmooth_distilled
+   evaluate_p_hmm evaluate_p_mono_teacher"
+  "evaluate_p_hs evaluate_p_k5_hs evaluate_p_ks evaluate_p_own masking_p_munseen masking_p_m0"
+  "evaluate_x evaluate_x_features evaluate_x_nosmooth evaluate_x_mono_pr evaluate_x_graph_distilled
+   evaluate_x_mono_pr_distilled masking_x_munseen masking_x_m0"
+  "teacher_w_defaults teacher_w_ent teacher_w_epochs teacher_w_batch teacher_w_curriculum"
+  "evaluate_fr evaluate_fr_features evaluate_up evaluate_up_hmm evaluate_mem masking_fr_munseen masking_fr_m0
+   masking_up_munseen masking_up_m0 masking_mem_munseen masking_mem_m0"
+)
+
+tree() {  # the tag's worktree, made once; the receipts, once there are any
+  [ -d "$TREE" ] || git -C "$MAIN" worktree add --detach "$TREE" "$TAG" >/dev/null
+  cd "$TREE"
+  export PYTHONPATH=$TREE  # the tag's synth, not the main checkout's (editable install)
+  FROM=()
+  if [ -d "$RECEIPTS" ]; then FROM=(--receipts "$RECEIPTS"); fi
+}
+
+case "${1:-}" in
+  run)
+    until=${2:?usage: $0 run HH:MM [-j N]}; shift 2
+    tree
+    for phase in "${PHASES[@]}"; do  # a phase starts once the one before it has nothing left to run
+      # shellcheck disable=SC2086
+      nice -n 5 "${SYNTH[@]}" -q run -p replication --root "$ROOT" "${FROM[@]}" --until "$until" "${@:--j 2}" $phase \
+        || exit $?
+    done ;;
+  export) tree; exec "${SYNTH[@]}" receipts export -p replication --root "$ROOT" --out "$RECEIPTS" ;;
+  report)
+    tree
+    "${SYNTH[@]}" report -p replication --root "$ROOT" "${FROM[@]}" --out "$ROOT/campaign-report"
+    rm -rf "$MAIN/reports/replication-campaign"
+    cp -r "$ROOT/campaign-report/replication" "$MAIN/reports/replication-campaign"
+    rm -rf "$MAIN/reports/replication-campaign/tb" ;;
+  status) tree; exec "${SYNTH[@]}" status -p replication --root "$ROOT" "${FROM[@]}" ;;
+  *) echo "usage: $0 run HH:MM [-j N] | export | report | status" >&2; exit 2 ;;
+esac
