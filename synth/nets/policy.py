@@ -114,7 +114,7 @@ def stacked_logits_and_values(nets: Sequence[PolicyNet], obs: torch.Tensor) -> t
     The K nets' convolutions run as one grouped convolution (the input repeated K times along the
     channels, group ``k`` with net ``k``'s kernels), their linear layers as batched matmuls over
     the stacked weights; gradients reach each net's own parameters (stacked per call). The same
-    arithmetic as K separate forwards up to float summation order (tests/ppo/test_pools.py). The
+    arithmetic as K separate forwards up to float summation order (tests/routing/test_route_forwards.py). The
     nets must be :func:`stackable`.
     """
     k = len(nets)

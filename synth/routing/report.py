@@ -135,7 +135,8 @@ def routing_section(ctx: ReportContext) -> list[str]:
           "Each row: one configuration, mean ± sample std over its seeds (`_s<seed>` nodes; IQR: interquartile range "
           "over seeds of each seed's mean return). Success and return over each run's evaluation episodes; forward "
           "passes (FP) per env step are counted module calls (rows through each expert's and the router's encoder), "
-          "in evaluation and, in brackets, in training collection (the trainer's counts of the rows it forwards). Train steps/s: the whole training loop "
+          "in evaluation and, in brackets, in training collection (the trainer's counts of the rows it forwards). "
+          "Train steps/s: the whole training loop "
           "(collection and PPO updates) on this machine's shared CPU, with its load at the time.", "",
           "| row | env | method | setting | train steps | success (%) | return | return IQR | expert FP/step "
           "| router FP/step | total FP/step | params | usage entropy | switch rate | mean call (steps) "
