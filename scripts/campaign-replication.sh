@@ -3,6 +3,7 @@
 # as written (no --set), from a worktree of the campaign's tag, decisive rows first, in time boxes.
 #   scripts/campaign-replication.sh run HH:MM [-j N]   go on until HH:MM (the tag's worktree; resumes what is there)
 #   scripts/campaign-replication.sh export             receipts of every finished run -> receipts/replication/
+#                                                      (the teachers' with their weights: the costly upstream)
 #   scripts/campaign-replication.sh report             the report from the receipts -> reports/replication-campaign/
 #   scripts/campaign-replication.sh status             what is done, cached, a receipt, or to run
 # Keys follow the code: a later commit that touches a stage's code or config re-keys its runs, so the whole
@@ -47,7 +48,7 @@ case "${1:-}" in
       nice -n 5 "${SYNTH[@]}" -q run -p replication --root "$ROOT" "${FROM[@]}" --until "$until" "${@:--j 2}" $phase \
         || exit $?
     done ;;
-  export) tree; exec "${SYNTH[@]}" receipts export -p replication --root "$ROOT" --out "$RECEIPTS" ;;
+  export) tree; exec "${SYNTH[@]}" receipts export -p replication --root "$ROOT" --out "$RECEIPTS" --whole teacher ;;
   report)
     tree
     "${SYNTH[@]}" report -p replication --root "$ROOT" "${FROM[@]}" --out "$ROOT/campaign-report"
