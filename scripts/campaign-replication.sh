@@ -31,9 +31,13 @@ PHASES=(
    masking_up_munseen masking_up_m0 masking_mem_munseen masking_mem_m0"
 )
 
-tree() {  # the tag's worktree, made once; the receipts, once there are any
+tree() {  # the tag's worktree (made once, moved to the tag when it is behind); the receipts, once there are any
   [ -d "$TREE" ] || git -C "$MAIN" worktree add --detach "$TREE" "$TAG" >/dev/null
   cd "$TREE"
+  if [ "$(git rev-parse HEAD)" != "$(git rev-parse "$TAG^{commit}")" ]; then
+    git diff --quiet HEAD || { echo "$TREE has uncommitted changes; not moving it to $TAG" >&2; exit 2; }
+    git checkout -q --detach "$TAG"
+  fi
   export PYTHONPATH=$TREE  # the tag's synth, not the main checkout's (editable install)
   FROM=()
   if [ -d "$RECEIPTS" ]; then FROM=(--receipts "$RECEIPTS"); fi
