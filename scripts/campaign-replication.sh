@@ -43,6 +43,7 @@ tree() {  # the tag's worktree (made once, moved to the tag when it is behind); 
   if [ -d "$RECEIPTS" ]; then FROM=(--receipts "$RECEIPTS"); fi
 }
 
+main() {  # one function, parsed whole before it runs: editing this file under a running campaign is safe
 case "${1:-}" in
   run)
     until=${2:?usage: $0 run HH:MM [-j N]}; shift 2
@@ -62,3 +63,6 @@ case "${1:-}" in
   status) tree; exec "${SYNTH[@]}" status -p replication --root "$ROOT" "${FROM[@]}" ;;
   *) echo "usage: $0 run HH:MM [-j N] | export | report | status" >&2; exit 2 ;;
 esac
+}
+main "$@"
+exit $?
