@@ -24,7 +24,6 @@ processes (load 1 + N).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import time
 
@@ -100,8 +99,7 @@ def main() -> None:
                 "route soft, one call per unit (before)": route_trainer("soft", args.k, batched=False, **envs),
                 "route topk (k=2)": route_trainer("topk", args.k, **envs)}
         hooked = rows["route hard, hooked (torch path: before)"]
-        with contextlib.ExitStack() as stack:
-            stack.enter_context(counter_for(hooked.router, hooked.specialists))
+        with counter_for(hooked.router, hooked.specialists):  # its hooks keep that row on torch's forwards
             rounds = []
             start_load = os.getloadavg()[0]
             for _ in range(args.rounds):
