@@ -1,17 +1,22 @@
 description: >-
-  Learned early returns under hard routing (k_min < k_max; Section 5.7's Table 5.10 forced returns and an
-  H / k_min ablation) on MiniGrid KeyCorridorS3R1 over the synthesis route's pool (hardrouting-minigrid's: the
-  quick chain's distilled graph, same nodes, same keys), the same PPO numbers and budget as hardrouting-minigrid
-  (20,480 env steps per run, REDUCED: 2 shared cores; the chapter's 1M is --set 'route_*.total_timesteps=1000000'),
-  3 seeds. Each unit's return head is the shared trainer's (GraphPPO, k_min): from k_min steps into a call it may
-  return, at k_max = H the return is forced. Rows: H=10 with k_min 1 and 5, H=20 with k_min 5; the fixed-commitment
-  reference (k_min = k_max = 10, every completed call forced) is hardrouting-minigrid's route_pool_hard /
-  eval_pool_hard (the rows *_h10_fixed: the same configs, so the same runs). Evaluated
-  by route_evaluate through the executor with each unit's return head (50 sampled episodes per seed, the
-  reference mode, and 50 greedy: a return where its probability exceeds 0.5), so forced returns are counted in
-  evaluation as well as in training. Issue 29's termination objective (rows route_xi_*, route_critic_*,
-  route_centred_*, at the end; not run yet): a deliberation cost xi on the termination advantage, the units'
-  critics bootstrapped from the router's value where a call returns, and the critics' mean gap centred.
+  Learned early returns under hard routing (issue 29; Section 5.7's Table 5.10 forced returns) on two synthesis
+  pools: MiniGrid KeyCorridorS3R1's (the quick chain's distilled graph: pipelines/quick.yaml's nodes, same keys)
+  and UnlockPickup's (pipelines/hardrouting-keycorridor-unlockpickup.yaml's chain over the committed
+  zoo/unlockpickup-seed0 teacher, same keys), each unit under a fresh router, the chapter's PPO numbers (Adam 3e-4,
+  2048 steps per update, minibatch 32, 4 epochs), 3 seeds. Each unit's return head is the shared trainer's
+  (GraphPPO, k_min): from k_min steps into a call it may return, at k_max = H the return is forced. BUDGET: where
+  fixed H=10 has reached its plateau (issue 29's bar), not the chapter's 1M (one --set away: --set
+  'route_*.total_timesteps=1000000'): KeyCorridorS3R1 102,400 steps (fixed H=10 trains at 99-100% success from
+  its first updates on this pool; 102,400 is also where hardrouting-minigrid's budget row reached 99%, and where
+  the return heads' rates had settled in a seed-1 trial), UnlockPickup 61,440 (twice the 30,720 at which fixed
+  H=10 read 91% in reports/hardrouting-keycorridor-unlockpickup). Rows: fixed commitment (k_min = k_max = 10);
+  learned returns with k_min 1 and 5 at H=10 and k_min 5 at H=20 (option-critic's advantage V_router - V_unit,
+  no cost); a deliberation cost xi on that advantage (values here are ~0.3-0.9, so 0.02 is small, 0.1 large);
+  comparable critics (unit_bootstrap: router: a unit's segment bootstraps from the router's value where its call
+  returns, so both critics fit the graph's discounted return), with and without xi; the critics' mean gap centred.
+  Evaluated by route_evaluate through the executor with each unit's return head, 50 sampled episodes per seed
+  (the reference mode) and 50 greedy (a return where its probability exceeds 0.5). Each pool's units alone
+  (evaluate.unit: the unit without its router, 50 episodes, sampled and greedy) say what a return can gain.
 seed: 0
 stages:
   # ---- the synthesis route (pipelines/quick.yaml's nodes, unchanged): teacher -> ... -> distilled graph ----
@@ -34,6 +39,34 @@ stages:
   saliency: {norm: max}
   regimes: {ks: [2, 3, 4], silhouette_sample: 3000}
   distill: {specialist_steps: 800, router_steps: 800}
+  # ---- UnlockPickup: hardrouting-keycorridor-unlockpickup's chain, unchanged (the committed teacher, loaded) ----
+  teacher_up:
+    stage: teacher
+    env_id: MiniGrid-UnlockPickup-v0
+    t_max: 500
+    architecture: cnn
+    curriculum:
+      - {env_id: MiniGrid-Unlock-v0, steps: 500000}
+      - {env_id: MiniGrid-UnlockPickup-v0, steps: 2500000}
+    ent_coef: 0.01
+    n_epochs: 4
+    batch_size: 256
+    load: zoo/unlockpickup-seed0/teacher.zip
+  rollouts_up: {stage: rollouts, frames: 76000, inputs: {teacher: teacher_up}}
+  saliency_up: {stage: saliency, norm: max, inputs: {teacher: teacher_up, rollouts: rollouts_up}}
+  regimes_up: {stage: regimes, feature: saliency, inputs: {rollouts: rollouts_up, saliency: saliency_up}}
+  distill_up: {stage: distill, inputs: {teacher: teacher_up, rollouts: rollouts_up, regimes: regimes_up}}
+  # ---- each pool's units alone (no router): how much of the task one unit solves by itself ----
+  units_alone: &alone
+    stage: evaluate
+    name: "units_alone_u{unit}"
+    matrix: {unit: [0, 1, 2, 3]}
+    inputs: {student: distill, teacher: teacher}
+    episodes: 50
+    mode: sampled
+    strip_frames: 0
+  units_alone_up: {<<: *alone, name: "units_alone_up_u{unit}", inputs: {student: distill_up, teacher: teacher_up}}
+  # ---- KeyCorridorS3R1's pool, 102,400 steps ----
   route_return: &route
     stage: route
     name: "route_ret_h{horizon}_kmin{k_min}"
@@ -42,8 +75,8 @@ stages:
     inputs: {pool: distill}
     env_id: MiniGrid-KeyCorridorS3R1-v0
     t_max: 200
-    total_timesteps: 20480
-    eval_every: 20480
+    total_timesteps: 102400
+    eval_every: 102400
     log_every: 1
   eval_return: &eval
     stage: route_evaluate
@@ -52,47 +85,65 @@ stages:
     inputs: {policy: route_return}
     episodes: 50
     mode: sampled
+  eval_return_greedy: {<<: *eval, name: "eval_ret_h{horizon}_kmin{k_min}_greedy", mode: greedy}
   route_return_h20: {<<: *route, matrix: {horizon: [20], k_min: [5], seed: [1, 2, 3]}}
   eval_return_h20: {<<: *eval, matrix: {horizon: [20], k_min: [5], seed: [1, 2, 3]}, inputs: {policy: route_return_h20}}
-  eval_return_greedy: {<<: *eval, name: "eval_ret_h{horizon}_kmin{k_min}_greedy", mode: greedy}
-  # fixed commitment (k_min = k_max = 10): hardrouting-minigrid's route_pool_hard / eval_pool_hard, same configs, same keys
   route_fixed: {<<: *route, name: "route_ret_h10_fixed", matrix: {seed: [1, 2, 3]}}
   eval_fixed: {<<: *eval, name: "eval_ret_h10_fixed", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_fixed}}
-  # ---- issue 29: the termination objective. Not run yet (2 shared cores); `synth run -p hardrouting-minigrid-return
-  # 'route_xi_*' 'eval_xi_*' 'route_critic_*' 'eval_critic_*' 'route_centred_*' 'eval_centred_*'`. xi: the deliberation
-  # cost, a margin on the termination advantage V_router - V_unit (the return rows' raw advantages; values here are
-  # ~0.3-0.6, so 0.02 is small and 0.1 large); critic: a unit's segment bootstraps from the router's value where its
-  # call returns (unit_bootstrap: router) so both critics fit the graph's discounted return; centred: the rollout's
-  # mean gap over its decision states taken off. Each sampled (the reference) and greedy.
+  eval_fixed_greedy: {<<: *eval, name: "eval_ret_h10_fixed_greedy", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_fixed}, mode: greedy}
   route_xi: &route_xi
     <<: *route
     name: "route_xi_h{horizon}_kmin{k_min}_xi{deliberation_cost}"
-    matrix: {horizon: [10], k_min: [1, 5], deliberation_cost: [0.02, 0.1], seed: [1, 2, 3]}
+    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.02, 0.1], seed: [1, 2, 3]}
   eval_xi: &eval_xi
     <<: *eval
     name: "eval_xi_h{horizon}_kmin{k_min}_xi{deliberation_cost}"
-    matrix: {horizon: [10], k_min: [1, 5], deliberation_cost: [0.02, 0.1], seed: [1, 2, 3]}
+    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.02, 0.1], seed: [1, 2, 3]}
     inputs: {policy: route_xi}
   eval_xi_greedy: {<<: *eval_xi, name: "eval_xi_h{horizon}_kmin{k_min}_xi{deliberation_cost}_greedy", mode: greedy}
-  route_critic:
+  route_critic: &route_critic
     <<: *route_xi
     name: "route_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}"
-    matrix: {horizon: [10], k_min: [1, 5], deliberation_cost: [0.0, 0.02, 0.1], seed: [1, 2, 3]}
+    matrix: {horizon: [10], k_min: [1, 5], deliberation_cost: [0.0], seed: [1, 2, 3]}
     unit_bootstrap: router
   eval_critic: &eval_critic
     <<: *eval
     name: "eval_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}"
-    matrix: {horizon: [10], k_min: [1, 5], deliberation_cost: [0.0, 0.02, 0.1], seed: [1, 2, 3]}
+    matrix: {horizon: [10], k_min: [1, 5], deliberation_cost: [0.0], seed: [1, 2, 3]}
     inputs: {policy: route_critic}
   eval_critic_greedy: {<<: *eval_critic, name: "eval_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}_greedy", mode: greedy}
+  route_critic_xi: {<<: *route_critic, matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.02], seed: [1, 2, 3]}}
+  eval_critic_xi: &eval_critic_xi {<<: *eval_critic, matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.02], seed: [1, 2, 3]},
+                                   inputs: {policy: route_critic_xi}}
+  eval_critic_xi_greedy: {<<: *eval_critic_xi, name: "eval_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}_greedy", mode: greedy}
   route_centred:
     <<: *route_xi
     name: "route_centred_h{horizon}_kmin{k_min}_xi{deliberation_cost}"
-    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.0, 0.02], seed: [1, 2, 3]}
+    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.0], seed: [1, 2, 3]}
     centre_return_gap: true
   eval_centred: &eval_centred
     <<: *eval
     name: "eval_centred_h{horizon}_kmin{k_min}_xi{deliberation_cost}"
-    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.0, 0.02], seed: [1, 2, 3]}
+    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.0], seed: [1, 2, 3]}
     inputs: {policy: route_centred}
   eval_centred_greedy: {<<: *eval_centred, name: "eval_centred_h{horizon}_kmin{k_min}_xi{deliberation_cost}_greedy", mode: greedy}
+  # ---- UnlockPickup's pool, 61,440 steps (t_max 500) ----
+  route_up_fixed: &route_up {<<: *route, name: "route_up_h10_fixed", matrix: {seed: [1, 2, 3]}, inputs: {pool: distill_up},
+                             env_id: MiniGrid-UnlockPickup-v0, t_max: 500, total_timesteps: 61440, eval_every: 61440}
+  eval_up_fixed: &eval_up {<<: *eval, name: "eval_up_h10_fixed", matrix: {seed: [1, 2, 3]}, inputs: {policy: route_up_fixed}}
+  eval_up_fixed_greedy: {<<: *eval_up, name: "eval_up_h10_fixed_greedy", mode: greedy}
+  route_up_return: {<<: *route_up, name: "route_up_ret_h{horizon}_kmin{k_min}", matrix: {horizon: [10], k_min: [5], seed: [1, 2, 3]}}
+  eval_up_return: &eval_up_return {<<: *eval, name: "eval_up_ret_h{horizon}_kmin{k_min}", matrix: {horizon: [10], k_min: [5], seed: [1, 2, 3]},
+                                   inputs: {policy: route_up_return}}
+  eval_up_return_greedy: {<<: *eval_up_return, name: "eval_up_ret_h{horizon}_kmin{k_min}_greedy", mode: greedy}
+  route_up_xi: {<<: *route_up, name: "route_up_xi_h{horizon}_kmin{k_min}_xi{deliberation_cost}",
+                matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.1], seed: [1, 2, 3]}}
+  eval_up_xi: &eval_up_xi {<<: *eval, name: "eval_up_xi_h{horizon}_kmin{k_min}_xi{deliberation_cost}",
+                           matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.1], seed: [1, 2, 3]}, inputs: {policy: route_up_xi}}
+  eval_up_xi_greedy: {<<: *eval_up_xi, name: "eval_up_xi_h{horizon}_kmin{k_min}_xi{deliberation_cost}_greedy", mode: greedy}
+  route_up_critic: {<<: *route_up, name: "route_up_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}", unit_bootstrap: router,
+                    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.0, 0.02], seed: [1, 2, 3]}}
+  eval_up_critic: &eval_up_critic {<<: *eval, name: "eval_up_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}",
+                                   matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.0, 0.02], seed: [1, 2, 3]},
+                                   inputs: {policy: route_up_critic}}
+  eval_up_critic_greedy: {<<: *eval_up_critic, name: "eval_up_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}_greedy", mode: greedy}

@@ -37,8 +37,14 @@ class EvaluateConfig:
     """Frames in the call-trace strip figure (Fig. 5.12 analogue) of the first successful episode."""
     seed: int = 0
     """Seed of the episodes (offset from the training seeds) and of the action sampling."""
+    unit: int | None = None
+    """Evaluate unit ``unit`` of a graph student alone, its router replaced by a root that always calls
+    it (and its return head, if any, dropped): how much of the task one unit solves by itself (a pool
+    whose units each solve it leaves a router, or a learned return, nothing to gain). None: the student."""
 
     def __post_init__(self):
         check_positive(self, "episodes")
+        if self.unit is not None and self.unit < 0:
+            raise ConfigError(f"unit: expected a unit index >= 0 or null, got {self.unit}")
         if self.strip_frames < 0:
             raise ConfigError(f"strip_frames: expected a value >= 0, got {self.strip_frames}")

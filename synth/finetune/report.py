@@ -53,6 +53,7 @@ def _row_line(label: str, r: dict, first: dict, seeds: int) -> str:
     modes = (f"{fmt_mean_std(r['greedy'], 1)} / {fmt_mean_std(r['sampled'], 1)}"
              if r.get("greedy") and r.get("sampled") else dash)
     router = (f"{first.get('router_params', '?')}+{first.get('router_frozen_params', 0)} frozen" if graph
+              else f"unit {first['unit']} alone" if first.get("kind") == "unit"
               else f"matched to {first.get('match', 'pool')}")
     params = (f"{first['student_params']} / {first.get('pool_params', '?')} / {router}" if "student_params" in first else dash)
     return (f"| {label} | {fmt_mean_std(r['return'])} | {fmt_mean_std(r['success_pct'], 1)} | {modes} | "

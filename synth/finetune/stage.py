@@ -131,6 +131,8 @@ def evaluate(ctx: StageContext) -> dict:
     torch.set_num_threads(1)
     router, specialists, meta = load_student(ctx.inputs["student"])
     heads = load_return_heads(ctx.inputs["student"], specialists, meta)  # None unless k_min < horizon
+    if cfg.unit is not None:
+        router, specialists, heads, meta = _one_unit(cfg.unit, specialists, meta)
     mode = meta["reference_mode"] if cfg.mode == "reference" else cfg.mode
     base = (VALIDATION_EVAL_SEED if cfg.split == "validation" else EVAL_SEED) + cfg.seed * 10_000
     graph = build_graph(router, specialists, meta["horizon"], greedy=mode == "greedy", seed=cfg.seed,
@@ -139,7 +141,7 @@ def evaluate(ctx: StageContext) -> dict:
     units = [f"s{i}" for i in range(len(specialists))]
     metrics = trace_metrics(episodes, units)
     metrics.update(mode=mode, kind=meta["kind"], k=meta["k"], horizon=meta["horizon"], split=cfg.split,
-                   success_pct=100 * metrics["success_rate"],
+                   success_pct=100 * metrics["success_rate"], **({"unit": cfg.unit} if cfg.unit is not None else {}),
                    **{f: meta[f] for f in PARAM_FIELDS if f in meta})
     metrics[f"success_pct_{mode}"], metrics[f"return_{mode}"] = metrics["success_pct"], metrics["return_mean"]
     if cfg.both_modes:
@@ -157,6 +159,18 @@ def evaluate(ctx: StageContext) -> dict:
     if cfg.strip_frames and router is not None:
         _call_trace_strip(ctx, graph, meta, base, cfg, episodes)
     return metrics
+
+
+def _one_unit(unit: int, specialists: list, meta: dict) -> tuple[None, list, None, dict]:
+    """``EvaluateConfig.unit``: the student's unit ``unit`` alone (no router, no return head), as a
+    single-unit student of the same env and reference mode."""
+    if meta["kind"] != "graph" or not 0 <= unit < len(specialists):
+        raise ConfigError(f"unit: expected a unit of a graph student (0 <= unit < {len(specialists)}), got {unit} "
+                          f"for a {meta['kind']} student")
+    net = specialists[unit]
+    rest = {f: v for f, v in meta.items() if f not in PARAM_FIELDS}
+    return None, [net], None, {**rest, "kind": "unit", "k": 1, "k_min": None,
+                               "student_params": sum(p.numel() for p in net.parameters())}
 
 
 def _episodes(ctx: StageContext, graph: PolicyGraph, meta: dict, base: int, n: int, desc: str) -> list:

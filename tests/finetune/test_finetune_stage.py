@@ -78,3 +78,49 @@ def test_tensorboard_logs_for_teacher_and_finetune(tiny_runs):
     assert "validation/success" in te.Tags()["scalars"] and "train/approx_kl" in te.Tags()["scalars"]
     listed = [f["path"] for f in runs["finetune"].manifest["files"]]
     assert not any(p.startswith("tb/") for p in listed)  # logs, not hashed artifacts
+
+
+def test_evaluate_one_unit_alone_equals_that_unit_acting_by_hand(tiny_runs):
+    """``evaluate.unit``: unit 1 of the fine-tuned graph alone, greedy, takes the actions its own argmax
+    takes on the same episode seeds (checked step by step by hand here), with no router in its traces;
+    an index outside the graph is refused in one line."""
+    import torch
+
+    from synth.envs.families import make_stage_env
+    from synth.errors import ConfigError
+    from synth.finetune.stage import EVAL_SEED
+    from synth.nets.student import load_student
+    from synth.pipeline.runner import run_pipeline
+
+    pipe, runs = tiny_runs
+    sets = ["evaluate.unit=1", "evaluate.mode=greedy", "evaluate.both_modes=false", "evaluate.strip_frames=0"]
+    one = load_pipeline(str(TINY), sets, root=str(pipe.store.root))
+    run = run_pipeline(one, ["evaluate"], quiet=True)["evaluate"]
+    m = run.metrics
+    _, units, meta = load_student(runs["finetune"])
+    assert (m["kind"], m["unit"], m["k"]) == ("unit", 1, 1)
+    assert m["student_params"] == sum(p.numel() for p in units[1].parameters())
+    env = make_stage_env(meta["env_id"], meta["t_max"])
+    returns, lengths = [], []
+    for i in range(4):
+        obs, _ = env.reset(seed=EVAL_SEED + i)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            with torch.no_grad():
+                logits, _ = units[1].logits_and_value(torch.as_tensor(np.asarray(obs)[None]))
+            obs, reward, terminated, truncated, _ = env.step(int(logits[0].argmax()))
+            total, steps, done = total + float(reward), steps + 1, terminated or truncated
+        returns.append(total)
+        lengths.append(steps)
+    episodes = __import__("pandas").read_csv(run.file("episodes.csv"))
+    assert episodes["length"].tolist() == lengths
+    assert np.allclose(episodes["return"], returns)
+    for ep in load_json(run.file("traces.json")):
+        assert set(ep["acting"]) == {"s0"} and {c["unit"] for c in ep["calls"] if c["caller"] is not None} == {"s0"}
+    from synth.finetune.stage import _one_unit
+
+    router, picked, heads, unit_meta = _one_unit(1, units, meta)
+    assert router is None and heads is None and picked[0] is units[1] and unit_meta["kind"] == "unit"
+    bad = load_pipeline(str(TINY), ["evaluate.unit=7"], root=str(pipe.store.root))
+    with pytest.raises(ConfigError, match=r"unit: expected a unit of a graph student \(0 <= unit < \d\), got 7"):
+        run_pipeline(bad, ["evaluate"], quiet=True)
