@@ -140,9 +140,9 @@ def evaluate(ctx: StageContext) -> dict:
     episodes = _episodes(ctx, graph, meta, base, cfg.episodes, "evaluate")
     units = [f"s{i}" for i in range(len(specialists))]
     metrics = trace_metrics(episodes, units)
+    alone = {"unit": cfg.unit, "env_id": meta["env_id"]} if cfg.unit is not None else {}
     metrics.update(mode=mode, kind=meta["kind"], k=meta["k"], horizon=meta["horizon"], split=cfg.split,
-                   success_pct=100 * metrics["success_rate"], **({"unit": cfg.unit} if cfg.unit is not None else {}),
-                   **{f: meta[f] for f in PARAM_FIELDS if f in meta})
+                   success_pct=100 * metrics["success_rate"], **alone, **{f: meta[f] for f in PARAM_FIELDS if f in meta})
     metrics[f"success_pct_{mode}"], metrics[f"return_{mode}"] = metrics["success_pct"], metrics["return_mean"]
     if cfg.both_modes:
         other = "sampled" if mode == "greedy" else "greedy"

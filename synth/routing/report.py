@@ -221,6 +221,7 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
                       f"{_ms([x['call_duration_mean'] for x in xs], 1)} | {_ms([x['expert_fp_per_step'] for x in xs])} | "
                       f"{len(xs)} | {keys} |")
     md += _termination(order)
+    md += _return_bar(order, evals, runs)
     paper = paper_entry("5.10", "any")
     if paper:
         md += ["", f"Chapter (Table 5.10): forced returns 2.8-9.1% per env, mean {paper.rows['hard (mean)']['forced_pct']}%, "
@@ -228,6 +229,59 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
     md += ["Expert FP per step above 1.0 with learned returns: a step where a unit's head returns spends that unit's "
            "forward on the decision, and the next unit forwards the same state again.", ""]
     return md
+
+
+def _return_bar(order: list[tuple[str, list[Run]]], evals: dict[str, dict[str, list[dict]]],
+                runs: dict[str, Run]) -> list[str]:
+    """Issue #29's bar for each learned-returns row against fixed commitment (k_min = k_max = 10) of the same
+    env, pool and budget, in sampled evaluation (the reference mode): success not below fixed H's (the 95%
+    interval of the difference reaches 0), forced returns at most 10% of the finished calls, the mean call
+    between k_min and k_max; the switch rate beside its bound 1/k_min. Then each pool's units alone."""
+    from synth.report.replication import Row, difference
+
+    def sampled(rs: list[Run]) -> list[dict]:
+        return [x for r in rs for x in evals.get(r.key, {}).get("sampled", [])]
+
+    def row_of(xs: list[dict]) -> Row:
+        return Row("", [x["success_pct"] for x in xs], [x["episodes"] for x in xs], [])
+
+    fixed = {(rs[0].metrics["env_id"], _pool(rs[0].metrics), rs[0].metrics["steps"]): sampled(rs)
+             for _, rs in order if not _learned(rs[0].metrics) and rs[0].metrics["horizon"] == 10 and sampled(rs)}
+    md = ["Issue #29's bar, in sampled evaluation against fixed commitment (k_min = k_max = 10, every completed "
+          "call forced) of the same env, pool and budget: success not below fixed H's (the 95% interval of "
+          "the difference, Welch's t over seeds, reaches 0), forced returns at most 10% of the finished calls, "
+          "the mean call between k_min and k_max. Switch rate: training's last update, its bound 1/k_min.", "",
+          "| row | env | success (%) | fixed H=10 (%) | difference [95%] | not below | forced (%) | ≤ 10% | "
+          "mean call | k_min–k_max | switch rate / bound | meets the bar |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    met = []
+    for row, rs in order:
+        m, xs = rs[0].metrics, sampled(rs)
+        ref = fixed.get((m["env_id"], _pool(m), m["steps"]))
+        if not _learned(m) or not xs or not ref:
+            continue
+        d, lo, hi = difference(row_of(xs), row_of(ref))
+        forced = float(np.mean([x["forced_return_pct"] for x in xs]))
+        call = float(np.mean([x["call_duration_mean"] for x in xs]))
+        curves = [pd.read_csv(r.file("curve.csv")) for r in rs]
+        switch = [float(c["returns/switch_rate"].iloc[-1]) for c in curves if "returns/switch_rate" in c]
+        ok = [hi >= 0, forced <= 10.0, m["k_min"] <= call <= m["horizon"]]
+        if all(ok):
+            met.append(row)
+        yes = lambda b: "yes" if b else "**no**"  # noqa: E731
+        md.append(f"| {row} | {m['env_id']} | {_ms([x['success_pct'] for x in xs], 1)} | "
+                  f"{_ms([x['success_pct'] for x in ref], 1)} | {d:+.1f} [{lo:+.1f}, {hi:+.1f}] | {yes(ok[0])} | "
+                  f"{forced:.1f} | {yes(ok[1])} | {call:.1f} | {yes(ok[2])} | {_ms(switch, 3)} / {1 / m['k_min']:.3f} | "
+                  f"{yes(all(ok))} |")
+    md += ["", (f"Rows that meet the bar: {', '.join(met)}." if met else "No learned-returns row meets the bar."), ""]
+    alone: dict[str, list[str]] = {}
+    for name, run in runs.items():
+        if run.stage == "evaluate" and run.metrics.get("kind") == "unit":
+            alone.setdefault(run.metrics.get("env_id") or "", []).append(
+                f"unit {run.metrics['unit']} {run.metrics['success_pct']:.0f}%")
+    for env, bits in sorted(alone.items()):
+        md.append(f"Each unit of the {env} pool alone (`evaluate.unit`: no router, the unit acting at every "
+                  f"step; sampled): {', '.join(sorted(bits))}.")
+    return md + ([""] if alone else [])
 
 
 def _termination(order: list[tuple[str, list[Run]]]) -> list[str]:

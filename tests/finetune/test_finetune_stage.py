@@ -98,7 +98,7 @@ def test_evaluate_one_unit_alone_equals_that_unit_acting_by_hand(tiny_runs):
     run = run_pipeline(one, ["evaluate"], quiet=True)["evaluate"]
     m = run.metrics
     _, units, meta = load_student(runs["finetune"])
-    assert (m["kind"], m["unit"], m["k"]) == ("unit", 1, 1)
+    assert (m["kind"], m["unit"], m["k"], m["env_id"]) == ("unit", 1, 1, "MiniGrid-KeyCorridorS3R1-v0")
     assert m["student_params"] == sum(p.numel() for p in units[1].parameters())
     env = make_stage_env(meta["env_id"], meta["t_max"])
     returns, lengths = [], []

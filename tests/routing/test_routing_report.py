@@ -47,3 +47,46 @@ def test_termination_diagnostics_table_by_hand(tmp_path):
     assert rows["| route_fixed"] == "| route_fixed | — | — | — | — → — | — | 0.100 | 0.100 | — | — | 1 |"
     first = [line for line in md if line.startswith("| route_ret | ")][0]
     assert "| 50.0 ± 35.4 | 7.0 ± 1.4 |" in first  # forced returns (%), mean call
+
+
+def _eval(name: str, policy: str, metrics: dict):
+    base = {"mode": "sampled", "episodes": 50, "chosen_calls": 0, "forced_calls": 0, "expert_fp_per_step": 1.0}
+    return SimpleNamespace(stage="route_evaluate", metrics={**base, **metrics}, key=name.ljust(12, "0"),
+                           manifest={"inputs": {"policy": {"key": policy.ljust(12, "0")}}})
+
+
+def test_the_bar_against_fixed_commitment_by_hand(tmp_path):
+    """Issue #29's bar. Learned row A (k_min 5): sampled success 96 and 100 against fixed H's 100 and 98:
+    difference -1.0 with Welch's interval (variances 8 and 2 over 2 seeds each: se sqrt(5), df 25/17),
+    which reaches 0; forced returns 4% and 8% (6.0 <= 10), mean calls 6.5 and 7.5 (7.0 within 5-10): it
+    meets the bar. Row B: forced 30% and 40%: it does not. The units-alone line lists each unit's success."""
+    from scipy import stats
+
+    learned = {"horizon": 10, "k_min": 5, "forced_returns_pct": 5.0}
+    curve = {"returns/switch_rate": [0.1, 0.12], "returns/mean_call_steps": [7, 7]}
+    runs = {}
+    for row, forced in (("route_a", (4.0, 8.0)), ("route_b", (30.0, 40.0))):
+        for seed, (success, f, call) in enumerate(zip((96.0, 100.0), forced, (6.5, 7.5)), 1):
+            name = f"{row}_s{seed}"
+            runs[name] = _run(tmp_path, name, learned, {**curve, "returns/switch_rate": [0.1, 0.12 + 0.02 * (seed - 1)]})
+            runs[f"eval_{name}"] = _eval(f"eval_{name}", name, {"method": "hard", "horizon": 10, "k_min": 5,
+                                                                 "success_pct": success, "forced_return_pct": f,
+                                                                 "call_duration_mean": call})
+    for seed, success in ((1, 100.0), (2, 98.0)):
+        name = f"route_fixed_s{seed}"
+        runs[name] = _run(tmp_path, name, {"horizon": 10, "k_min": None, "forced_returns_pct": 100.0},
+                          {"returns/mean_call_steps": [9.5, 9.5]})
+        runs[f"eval_{name}"] = _eval(f"eval_{name}", name, {"method": "hard", "horizon": 10, "success_pct": success,
+                                                             "forced_return_pct": 100.0, "call_duration_mean": 9.6})
+    runs["alone_u1"] = SimpleNamespace(stage="evaluate", key="alone_u1".ljust(12, "0"), manifest={},
+                                       metrics={"kind": "unit", "unit": 1, "env_id": "MiniGrid-KeyCorridorS3R1-v0",
+                                                "success_pct": 96.0})
+    md = _learned_returns(runs)
+    half = stats.t.ppf(0.975, 25 / 17) * np.sqrt(5.0)
+    bar = {line.split(" | ")[0]: line for line in md if line.count(" | ") == 11 and line.startswith("| route_")}
+    assert bar["| route_a"] == (f"| route_a | MiniGrid-KeyCorridorS3R1-v0 | 98.0 ± 2.8 | 99.0 ± 1.4 | -1.0 "
+                                f"[{-1 - half:+.1f}, {-1 + half:+.1f}] | yes | 6.0 | yes | 7.0 | yes | 0.130 ± 0.014 / "
+                                f"0.200 | yes |")
+    assert "| 35.0 | **no** | 7.0 | yes |" in bar["| route_b"] and bar["| route_b"].endswith("| **no** |")
+    assert "Rows that meet the bar: route_a." in md
+    assert any("KeyCorridorS3R1-v0 pool alone" in line and "unit 1 96%" in line for line in md)
