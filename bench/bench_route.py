@@ -8,8 +8,9 @@ whole updates (collect + PPO update) of ``--steps`` env steps. Rows:
   no imitation term;
 * route 2 with the `route` stage's settings (RouteConfig, the chapter's: 8 x 256 steps, minibatch 32,
   usage-threshold penalty), built by the stage's own ``_agent``: ``hard`` on the fast path (the
-  default), ``hard`` watched by the stage's old forward-counter hooks (every forward in torch: the path
-  before issue #27), ``soft`` (the K units as one stacked call), ``soft`` one call per unit (the path
+  default: numpy collection, every unit's minibatch in one grouped call), ``hard`` updating one unit at
+  a time (``unit_update: loop``), ``hard`` watched by the stage's old forward-counter hooks and updating
+  one unit at a time (every forward in torch: the path before issue #27), ``soft`` (the K units as one stacked call), ``soft`` one call per unit (the path
   before), ``topk``;
 * ``hard`` with the fine-tuner's minibatch (256), to tell the method's cost from the chapter's smaller
   minibatches.
@@ -93,7 +94,9 @@ def main() -> None:
         envs = {"n_envs": args.n_envs}
         rows = {"fine-tuner (FinetuneConfig, minibatch 256)": finetune_trainer(args.k, args.n_envs),
                 "route hard (fast path, the default)": route_trainer("hard", args.k, **envs),
-                "route hard, hooked (torch path: before)": route_trainer("hard", args.k, **envs),
+                "route hard, one unit at a time (unit_update loop)": route_trainer("hard", args.k, unit_update="loop",
+                                                                                   **envs),
+                "route hard, hooked (torch path: before)": route_trainer("hard", args.k, unit_update="loop", **envs),
                 "route hard, minibatch 256": route_trainer("hard", args.k, batch_size=256, **envs),
                 "route soft (stacked units, the default)": route_trainer("soft", args.k, **envs),
                 "route soft, one call per unit (before)": route_trainer("soft", args.k, batched=False, **envs),

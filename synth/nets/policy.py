@@ -117,14 +117,29 @@ def stacked_logits_and_values(nets: Sequence[PolicyNet], obs: torch.Tensor) -> t
     arithmetic as K separate forwards up to float summation order (tests/routing/test_route_forwards.py). The
     nets must be :func:`stackable`.
     """
+    return _grouped(nets, obs.float().permute(0, 3, 1, 2).repeat(1, len(nets), 1, 1))
+
+
+def stacked_own_rows(nets: Sequence[PolicyNet], obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Net ``k``'s ``logits_and_value`` on its own rows ``obs[k]``, every net in one forward: ``obs`` is
+    ``(K, N, H, W, C)``, the result ``((K, N, A) logits, (K, N) values)``. The grouped convolution of
+    :func:`stacked_logits_and_values`, with channel block ``k`` of row ``n`` holding ``obs[k, n]`` instead
+    of one row repeated; the same arithmetic as K separate forwards up to float summation order."""
+    k, n, height, width, channels = obs.shape
+    logits, values = _grouped(nets, obs.float().permute(1, 0, 4, 2, 3).reshape(n, k * channels, height, width))
+    return logits.transpose(0, 1), values.transpose(0, 1)
+
+
+def _grouped(nets: Sequence[PolicyNet], h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The K nets on ``(N, K * C, H, W)`` input (channel block ``k`` for net ``k``): ``((N, K, A), (N, K))``."""
     k = len(nets)
     encoders = [net.encoder for net in nets]
-    h = obs.float().permute(0, 3, 1, 2).repeat(1, k, 1, 1)
+    n = len(h)
     for j in (0, 2):  # the two 2x2 convolutions
         weight = torch.cat([enc.conv[j].weight for enc in encoders])
         bias = torch.cat([enc.conv[j].bias for enc in encoders])
         h = F.relu(F.conv2d(h, weight, bias, groups=k))
-    h = h.reshape(len(obs), k, -1).transpose(0, 1)  # (K, N, features): net k's flattened (c, h, w)
+    h = h.reshape(n, k, -1).transpose(0, 1)  # (K, N, features): net k's flattened (c, h, w)
 
     def linear(inputs, mods):  # (K, N, in) -> (K, N, out), net k's layer on its slice
         weight = torch.stack([m.weight for m in mods]).transpose(1, 2)

@@ -96,6 +96,11 @@ class PPOConfig:
     updates at 0.89x of in-process even on an idle machine (bench/results/issue27/finetune_load0.txt)."""
     torch_threads: int = 1
     """torch threads (tiny nets are fastest single-threaded)."""
+    unit_update: Literal["loop", "stacked"] = "loop"
+    """``loop``: each unit's PPO minibatches one unit at a time; ``stacked``: minibatch ``j`` of every unit
+    in one grouped forward and backward (MiniGrid-CNN units of one shape, no return heads, no imitation
+    term; otherwise the loop). The same minibatches, clipping and Adam steps, up to float summation order,
+    in fewer and larger calls (bench/bench_route.py)."""
     seed: int = 0
     """Seed of the envs, the action sampling and the minibatch order."""
 

@@ -150,6 +150,48 @@ def ppo_terms(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor,
 
 
 @dataclass
+class StackedTerms:
+    """:func:`ppo_terms` of K modules at once, one per row of ``(K, N)`` inputs: ``loss`` the sum of the K
+    modules' losses (each one's gradient reaches its own parameters only), the diagnostics per module."""
+
+    loss: torch.Tensor
+    losses: list[float]
+    policy_loss: list[float]
+    value_loss: list[float]
+    entropy: list[float]
+    approx_kl: list[float]
+    clip_fraction: list[float]
+
+
+def stacked_ppo_terms(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor, old_logp: torch.Tensor,
+                      adv: torch.Tensor, returns: torch.Tensor, rows: torch.Tensor, clip_range: float, vf_coef: float,
+                      ent_coef: float) -> StackedTerms:
+    """:func:`ppo_terms` of module ``k`` on its first ``rows[k]`` rows of ``(K, N, ...)`` inputs (the rest
+    padding), its advantages normalised over those rows as :func:`normalise` does (left as they are for a
+    single row); every mean is over a module's own rows. Module ``k``'s terms equal ``ppo_terms`` on its
+    rows alone, up to float summation order."""
+    mask = (torch.arange(logits.shape[1])[None] < rows[:, None]).float()
+    n = rows.float()
+    mean = lambda x: (x * mask).sum(1) / n  # noqa: E731
+    centre = mean(adv)
+    std = (((adv - centre[:, None]) * mask) ** 2).sum(1).div((n - 1).clamp_min(1.0)).sqrt()
+    norm = torch.where((n >= 2)[:, None], (adv - centre[:, None]) / (std[:, None] + 1e-8), adv)
+    logp_all = F.log_softmax(logits, dim=-1)
+    logp = logp_all.gather(2, actions[..., None]).squeeze(2)
+    log_ratio = logp - old_logp
+    ratio = log_ratio.exp()
+    policy = -mean(torch.min(ratio * norm, ratio.clamp(1 - clip_range, 1 + clip_range) * norm))
+    value = mean((values - returns) ** 2)
+    entropy = mean(-(logp_all.exp() * logp_all).sum(-1))
+    losses = policy + vf_coef * value - ent_coef * entropy
+    with torch.no_grad():
+        approx_kl = mean((ratio - 1) - log_ratio)
+        clipped = mean(((ratio - 1).abs() > clip_range).float())
+        table = torch.stack([losses, policy, value, entropy, approx_kl, clipped]).tolist()
+    return StackedTerms(losses.sum(), *table)
+
+
+@dataclass
 class JointTerms(PPOTerms):
     """:class:`PPOTerms` of a unit with a return head, and the head's mean return probability."""
 

@@ -15,7 +15,8 @@ Updates (after every rollout of ``n_envs * n_steps`` steps), maths in :mod:`synt
   ``batch_size``), advantages from unit-local GAE
   (:func:`~synth.ppo.core.segment_gae`: a unit's segment bootstraps from its own value of
   the state it returns in; truncation bootstraps, termination does not), plus
-  ``imitation_coef * KL(pi_teacher || pi_unit)`` on the visited states;
+  ``imitation_coef * KL(pi_teacher || pi_unit)`` on the visited states; with ``unit_update: stacked``
+  every unit's minibatch ``j`` in one grouped forward and backward (the same minibatches and steps);
 * router: PPO-clip on the calls completed in the rollout, call-level GAE with ``gamma**dt``,
   plus ``balance_coef * K * sum_i f_i P_i``;
 * return heads (learned returns, ``k_min < H``): trained with their unit, a return row's advantage
@@ -43,7 +44,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from synth.nets.policy import PolicyNet, RouterNet
+from synth.nets.policy import PolicyNet, RouterNet, stackable
 from synth.ppo.config import PPOConfig
 from synth.ppo.core import bernoulli_logp, sample_categorical
 from synth.ppo.infer import NumpyConvNets, router_heads, unit_heads
@@ -172,6 +173,8 @@ class GraphPPO(GraphUpdates):
                 params[k] += list(head.parameters())
         self.optimizers = [torch.optim.Adam(ps, lr=config.learning_rate, eps=1e-5, fused=True) for ps in params]
         self._params = params
+        #: ``unit_update: stacked`` where the units can be stacked (GraphUpdates._stacked_unit_epoch)
+        self.stacked_units = config.unit_update == "stacked" and stackable(self.specialists)
         #: env stepper processes (0 or 1), ``env_workers`` resolved once, here (``auto``: from the free cores)
         self.env_workers = config.workers()
         self.stepper = make_stepper(env_fn, config.n_envs, config.seed * 1_000_003, self.env_workers)

@@ -11,10 +11,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 from torch import nn
+from torch.optim.adam import adam
 
+from synth.nets.policy import stacked_own_rows
 from synth.ppo.core import (
     balance_loss, call_gae, explained_variance, imitation_kl, joint_ppo_terms, normalise, ppo_terms, segment_ends,
-    segment_gae, step_switch_rate, termination_advantage, usage_shares,
+    segment_gae, stacked_ppo_terms, step_switch_rate, termination_advantage, usage_shares,
 )
 
 if TYPE_CHECKING:
@@ -191,6 +193,8 @@ class GraphUpdates:
         :func:`~synth.ppo.core.ppo_terms`."""
         cfg = self.cfg
         learned = self.learned_returns
+        if self.stacked_units and not learned and steps["teacher"] is None:
+            return self._stacked_unit_epoch(steps, stats, stopped)
         ret = steps["return_rows"] if learned else None
         for k, net in enumerate(self.specialists):
             act_rows = np.flatnonzero(steps["units"] == k)
@@ -246,6 +250,42 @@ class GraphUpdates:
                     stats.add(f"unit{k}/return_prob", t.return_prob)
                 stats.add("loss_units", loss.item())
 
+    def _stacked_unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
+        """:meth:`_unit_epoch` without return heads or imitation (``unit_update: stacked``), every unit's
+        minibatch ``j`` in one grouped forward and backward (:func:`~synth.nets.policy.stacked_own_rows`,
+        :func:`~synth.ppo.core.stacked_ppo_terms`): the same minibatches (each unit's own permutation, drawn
+        in unit order as the loop draws them), each unit's gradient clipped by its own norm and stepped by its
+        own optimizer, so the same arithmetic as the loop up to float summation order."""
+        cfg, bs = self.cfg, self.cfg.batch_size
+        orders = {}
+        for k in range(self.k):
+            rows = np.flatnonzero(steps["units"] == k)
+            if len(rows) and f"unit{k}" not in stopped:
+                orders[k] = rows[self.rng.permutation(len(rows))]
+        for start in range(0, max((len(o) for o in orders.values()), default=0), bs):
+            active = [k for k, o in orders.items() if start < len(o)]
+            sel = [orders[k][start:start + bs] for k in active]
+            n = max(len(s) for s in sel)
+            padded = np.stack([np.pad(s, (0, n - len(s))) for s in sel])  # padding rows: masked out
+            pick = lambda name: torch.as_tensor(steps[name][padded])  # noqa: E731
+            nets = [self.specialists[k] for k in active]
+            logits, values = stacked_own_rows(nets, torch.as_tensor(steps["obs"][padded]))
+            t = stacked_ppo_terms(logits, values, pick("actions"), pick("logp"), pick("adv"), pick("returns"),
+                                  torch.tensor([len(s) for s in sel]), cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+            params = [self._params[k] for k in active]
+            for p in (p for ps in params for p in ps):
+                p.grad = None
+            t.loss.backward()
+            grads = [p.grad for ps in params for p in ps]
+            norms = torch.stack(torch._foreach_norm(grads)).split([len(ps) for ps in params])
+            coefs = [(cfg.max_grad_norm / (torch.linalg.vector_norm(x) + 1e-6)).clamp(max=1.0) for x in norms]
+            torch._foreach_mul_(grads, [c for c, ps in zip(coefs, params) for _ in ps])
+            _adam_together([self.optimizers[k] for k in active])
+            for j, k in enumerate(active):
+                for name in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction"):
+                    stats.add(f"unit{k}/{name}", getattr(t, name)[j])
+                stats.add("loss_units", t.losses[j])
+
     @staticmethod
     def _minibatch(obs: np.ndarray, conv: bool) -> torch.Tensor:
         """A minibatch of observations as a net's input. For a conv net (``conv``) the same
@@ -290,6 +330,26 @@ class GraphUpdates:
             nn.utils.clip_grad_norm_([p for m in modules for p in m.parameters()], self.cfg.max_grad_norm, foreach=True)
         for opt in optimizers:
             opt.step()
+
+
+def _adam_together(optimizers: list[torch.optim.Adam]) -> None:
+    """``opt.step()`` of each optimizer, as one fused Adam call over all their parameters where they share
+    their hyper-parameters and every parameter has its state (each parameter's step reads only its own
+    gradient, moments and step count, so one call over the union is the same arithmetic as one per
+    optimizer, in one call's overhead); otherwise each optimizer's own step."""
+    groups = [g for opt in optimizers for g in opt.param_groups]
+    hyper = {(g["lr"], g["betas"], g["eps"], g["weight_decay"], g["amsgrad"], g["maximize"], g["fused"]) for g in groups}
+    params = [p for g in groups for p in g["params"] if p.grad is not None]  # (the fused kernel counts the steps)
+    states = [opt.state.get(p) for opt in optimizers for g in opt.param_groups for p in g["params"] if p.grad is not None]
+    if len(hyper) != 1 or not next(iter(hyper))[-1] or any(not st for st in states) or next(iter(hyper))[4]:
+        for opt in optimizers:
+            opt.step()
+        return
+    lr, (beta1, beta2), eps, weight_decay, _, maximize, _ = next(iter(hyper))
+    adam(params, [p.grad for p in params], [st["exp_avg"] for st in states],
+                          [st["exp_avg_sq"] for st in states], [], [st["step"] for st in states], fused=True,
+                          amsgrad=False, beta1=beta1, beta2=beta2, lr=lr, weight_decay=weight_decay, eps=eps,
+                          maximize=maximize)
 
 
 class _Stats:

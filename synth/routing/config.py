@@ -46,6 +46,10 @@ class RouteConfig(PPOConfig):
     """Steps per env between updates (8 x 256 = the chapter's 2048 per update)."""
     batch_size: int = 32
     """Minibatch size (steps for units and mixtures, calls for the hard router)."""
+    unit_update: Literal["loop", "stacked"] = "stacked"
+    """Every unit's minibatch in one grouped call where the units allow it (MiniGrid CNN, no return heads):
+    at the chapter's minibatch of 32 the loop's ~300 small optimizer steps per update dominate hard
+    routing's training time (bench/bench_route.py); ``loop`` is the one-unit-at-a-time path."""
     learning_rate: float = 3e-4
     """Adam learning rate (eps 1e-5)."""
     reward_scale: float = 1.0
