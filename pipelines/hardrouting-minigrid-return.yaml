@@ -147,3 +147,26 @@ stages:
                                    matrix: {horizon: [10], k_min: [5], deliberation_cost: [0.0, 0.02], seed: [1, 2, 3]},
                                    inputs: {policy: route_up_critic}}
   eval_up_critic_greedy: {<<: *eval_up_critic, name: "eval_up_critic_h{horizon}_kmin{k_min}_xi{deliberation_cost}_greedy", mode: greedy}
+report:
+  notes:
+    - >-
+      How to read the learned-returns tables against issue 29's bar (success at least fixed H's, forced returns at
+      most 10% of the finished calls, a mean call between k_min and k_max). Fixed commitment is at the pools'
+      ceiling here, and every learned variant is level with it; the bar falls on forced returns, and the tables
+      say why. The units-alone lines: most units of each pool solve the task by themselves, so a call that goes on
+      loses nothing, and there is no state where returning to the router is worth more than continuing. The
+      termination advantage V_router(s) - V_unit(s) - xi then carries no signal but the critics' disagreement.
+      With each unit's own critic (bootstrap own) the router's value sits above the unit's where a head returns
+      and not where it goes on (the two gap columns), so the heads learn to return where the critics disagree, a
+      drift rather than a decision, which moves with the seed. With comparable critics (bootstrap router) the
+      gap falls to about zero at both kinds of state: returning gains nothing, a deliberation cost tips the heads
+      to go on (their return probability falls towards 0), and almost every call ends at k_max, which is
+      fixed commitment again. Neither reaches the bar's share of chosen returns, and on these pools no
+      objective should: returning early only earns its place where the units differ in what they can do, which
+      a pool distilled from one competent teacher does not give (the chapter's units would need to be
+      specialists that fail outside their regime). The switch rate stays under 1/k_min in every row and sits
+      above 1/H wherever heads return early, so the chapter's 1/H bound holds for fixed commitment only.
+    - >-
+      Greedy evaluation is no longer 0% (the earlier report's teacher under its stated 80% had looped greedily):
+      over this pool's competent units the greedy graph mostly succeeds, below sampled on UnlockPickup; greedy
+      returns (a head's probability above 0.5) are rare, so greedy calls run to k_max.

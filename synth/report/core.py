@@ -171,7 +171,7 @@ def _header(ctx: ReportContext) -> list[str]:
     receipts = [n for n, r in ctx.runs.items() if r.receipt is not None]
     source = (f" and the receipts in `{pipe.store.receipts}` ({len(receipts)} of {len(ctx.runs)} runs: manifests and "
               "small outputs)" if receipts else "")
-    md += [f"Generated {ctx.data['generated']} by synth {__version__} from the cached runs under "
+    md += [f"Generated {ctx.data['generated']} by synth {__version__} ({code_commit()}) from the cached runs under "
            f"`{pipe.store.root}`{source}. Every number below is read from a run's manifest; the `key` columns "
            "name the run (`synth inspect KEY`).", ""]
     if missing:
@@ -181,12 +181,29 @@ def _header(ctx: ReportContext) -> list[str]:
     return md + _notes(pipe)
 
 
+def code_commit() -> str:
+    """The git commit of the synth code making the report (``commit 3cc316b7a1e2``, ``+ uncommitted changes``
+    where synth/ or pipelines/ differ from it), so that a report made from a worktree of an older commit
+    (an expensive one, whose runs a later commit re-keys) says which code read its runs."""
+    import subprocess
+
+    tree = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, timeout=30, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(tree), "status", "--porcelain", "--", "synth", "pipelines"],
+                               capture_output=True, text=True, timeout=30, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "not a git checkout"
+    return f"commit {head}" + (" + uncommitted changes" if dirty else "")
+
+
 def _header_across(ctx: ReportContext) -> list[str]:
     names = [p.name for p in ctx.pipes]
     command = "synth report " + " ".join(f"-p {n}" for n in names) + f" --name {ctx.dest.name}"
     roots = sorted({str(p.store.root) for p in ctx.pipes})
     md = [f"# Report `{ctx.dest.name}`: pipelines {', '.join(f'`{n}`' for n in names)}", "",
-          f"Generated {ctx.data['generated']} by synth {__version__} with `{command}` from every run of "
+          f"Generated {ctx.data['generated']} by synth {__version__} ({code_commit()}) with `{command}` from every run of "
           f"these pipelines' nodes under {', '.join(f'`{r}`' for r in roots)} (each config a node was run "
           "with, and runs still in progress). Every number is read from a run's manifest or checkpoint; "
           "the `key` columns name the run (`synth inspect KEY`).", ""]

@@ -213,3 +213,16 @@ def test_cli_end_to_end_teacher_to_report(tmp_path):
     unnamed = subprocess.run([sys.executable, "-m", "synth.cli", "report", "-p", str(TINY), "-p", "other.yaml"],
                              env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert unnamed.returncode == 2 and unnamed.stderr.count("\n") == 1 and "--name NAME" in unnamed.stderr
+
+
+def test_a_report_names_the_commit_of_the_code_that_made_it():
+    import re
+    import subprocess
+    from pathlib import Path
+
+    from synth.report.core import code_commit
+
+    repo = Path(__file__).resolve().parents[2]
+    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    assert re.fullmatch(rf"commit {head}( \+ uncommitted changes)?", code_commit())
