@@ -254,8 +254,9 @@ class GraphUpdates:
         """:meth:`_unit_epoch` without return heads or imitation (``unit_update: stacked``), every unit's
         minibatch ``j`` in one grouped forward and backward (:func:`~synth.nets.policy.stacked_own_rows`,
         :func:`~synth.ppo.core.stacked_ppo_terms`): the same minibatches (each unit's own permutation, drawn
-        in unit order as the loop draws them), each unit's gradient clipped by its own norm and stepped by its
-        own optimizer, so the same arithmetic as the loop up to float summation order."""
+        in unit order as the loop draws them), each unit's gradient clipped by its own norm, the units' Adam
+        steps as one fused call (:func:`_adam_together`), so the same arithmetic as the loop up to float
+        summation order."""
         cfg, bs = self.cfg, self.cfg.batch_size
         orders = {}
         for k in range(self.k):
@@ -338,18 +339,18 @@ def _adam_together(optimizers: list[torch.optim.Adam]) -> None:
     gradient, moments and step count, so one call over the union is the same arithmetic as one per
     optimizer, in one call's overhead); otherwise each optimizer's own step."""
     groups = [g for opt in optimizers for g in opt.param_groups]
-    hyper = {(g["lr"], g["betas"], g["eps"], g["weight_decay"], g["amsgrad"], g["maximize"], g["fused"]) for g in groups}
-    params = [p for g in groups for p in g["params"] if p.grad is not None]  # (the fused kernel counts the steps)
+    keys = ("lr", "betas", "eps", "weight_decay", "amsgrad", "maximize", "fused", "decoupled_weight_decay")
+    hyper = {tuple(g.get(name) for name in keys) for g in groups}
+    params = [p for g in groups for p in g["params"] if p.grad is not None]
     states = [opt.state.get(p) for opt in optimizers for g in opt.param_groups for p in g["params"] if p.grad is not None]
-    if len(hyper) != 1 or not next(iter(hyper))[-1] or any(not st for st in states) or next(iter(hyper))[4]:
+    lr, (beta1, beta2), eps, weight_decay, amsgrad, maximize, fused, decoupled = next(iter(hyper))
+    if len(hyper) != 1 or not fused or amsgrad or decoupled or not all(states):  # the first step makes the state
         for opt in optimizers:
             opt.step()
         return
-    lr, (beta1, beta2), eps, weight_decay, _, maximize, _ = next(iter(hyper))
-    adam(params, [p.grad for p in params], [st["exp_avg"] for st in states],
-                          [st["exp_avg_sq"] for st in states], [], [st["step"] for st in states], fused=True,
-                          amsgrad=False, beta1=beta1, beta2=beta2, lr=lr, weight_decay=weight_decay, eps=eps,
-                          maximize=maximize)
+    adam(params, [p.grad for p in params], [st["exp_avg"] for st in states], [st["exp_avg_sq"] for st in states], [],
+         [st["step"] for st in states], fused=True, amsgrad=False, beta1=beta1, beta2=beta2, lr=lr,
+         weight_decay=weight_decay, eps=eps, maximize=maximize)  # the fused kernel counts the steps itself
 
 
 class _Stats:

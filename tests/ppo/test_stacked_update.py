@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from torch.optim.adam import adam
 
 from synth.nets.policy import PolicyNet, stacked_own_rows
 from synth.ppo.core import ppo_terms, normalise, stacked_ppo_terms
@@ -43,9 +44,14 @@ def test_stacked_own_rows_equal_each_nets_own_forward():
         assert torch.allclose(logits[k], ref_logits, atol=1e-5) and torch.allclose(values[k], ref_values, atol=1e-5)
 
 
-def test_a_stacked_update_moves_every_unit_as_the_loop_does():
+def test_a_stacked_update_moves_every_unit_as_the_loop_does(monkeypatch):
     """Two trainers of one seed collect the same rollout; one update each, the loop and the stacked
-    path: every unit's parameters, the router's and the update's statistics agree to float rounding."""
+    path: every unit's parameters, the router's and the update's statistics agree to float rounding.
+    After the first minibatch (which makes Adam's state) the units step in one fused call."""
+    import synth.ppo.update as update
+
+    calls = []
+    monkeypatch.setattr(update, "adam", lambda params, *a, **kw: calls.append(len(params)) or adam(params, *a, **kw))
     loop, stacked = trainer(k=3), trainer(k=3, unit_update="stacked")
     assert stacked.stacked_units and not loop.stacked_units
     buf_a, buf_b = loop.collect(), stacked.collect()
@@ -60,5 +66,6 @@ def test_a_stacked_update_moves_every_unit_as_the_loop_does():
     assert stats_a.keys() == stats_b.keys()
     for name, value in stats_a.items():
         assert stats_b[name] == pytest.approx(value, rel=1e-4, abs=1e-6, nan_ok=True), name
+    assert calls and max(calls) == sum(len(list(u.parameters())) for u in stacked.specialists)
     loop.close()
     stacked.close()
