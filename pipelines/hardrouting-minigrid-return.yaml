@@ -156,9 +156,11 @@ report:
       say why. The units-alone lines: most units of each pool solve the task by themselves, so a call that goes on
       loses nothing, and there is no state where returning to the router is worth more than continuing. The
       termination advantage V_router(s) - V_unit(s) - xi then carries no signal but the critics' disagreement.
-      With each unit's own critic (bootstrap own) the router's value sits above the unit's where a head returns
-      and not where it goes on (the two gap columns), so the heads learn to return where the critics disagree, a
-      drift rather than a decision, which moves with the seed. With comparable critics (bootstrap router) the
+      With each unit's own critic (bootstrap own) the two critics disagree systematically, and the sign of their
+      disagreement differs between the pools (the two gap columns): on KeyCorridorS3R1 the router's value sits
+      above the unit's where heads return, so they keep returning, a share that moves with the seed; on
+      UnlockPickup it sits below at both kinds of state, so the heads stop returning and calls run to k_max. The
+      heads follow the critics' disagreement, not a value of returning. With comparable critics (bootstrap router) the
       gap falls to about zero at both kinds of state: returning gains nothing, a deliberation cost tips the heads
       to go on (their return probability falls towards 0), and almost every call ends at k_max, which is
       fixed commitment again. Neither reaches the bar's share of chosen returns, and on these pools no
