@@ -196,12 +196,13 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
           "(steps) | eval expert FP/step | seeds | keys |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     order = sorted(groups.items(), key=lambda kv: (kv[1][0].metrics["horizon"], kv[1][0].metrics.get("k_min") or 0, kv[0]))
+    curves = {r.key: pd.read_csv(r.file("curve.csv")) for _, rs in order for r in rs}  # read once, for every table
     for row, rs in order:
         ms = [r.metrics for r in rs]
         m = ms[0]
         calls = []
         for r in rs:
-            curve = pd.read_csv(r.file("curve.csv"))
+            curve = curves[r.key]
             if "returns/mean_call_steps" in curve:
                 calls.append(float(curve["returns/mean_call_steps"].iloc[-1]))
         train = (f"| {row} | {m['env_id']} | {m['k']} | {m['horizon']} | {m.get('k_min') or m['horizon']} | "
@@ -221,8 +222,8 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
                       f"{_ms([x['forced_return_pct'] for x in xs], 1)} | {chosen} / {forced} | "
                       f"{_ms([x['call_duration_mean'] for x in xs], 1)} | {_ms([x['expert_fp_per_step'] for x in xs])} | "
                       f"{len(xs)} | {keys} |")
-    md += _termination(order)
-    md += _return_bar(order, evals, runs)
+    md += _termination(order, curves)
+    md += _return_bar(order, evals, runs, curves)
     paper = paper_entry("5.10", "any")
     if paper:
         md += ["", f"Chapter (Table 5.10): forced returns 2.8-9.1% per env, mean {paper.rows['hard (mean)']['forced_pct']}%, "
@@ -233,7 +234,7 @@ def _learned_returns(runs: dict[str, Run]) -> list[str]:
 
 
 def _return_bar(order: list[tuple[str, list[Run]]], evals: dict[str, dict[str, list[dict]]],
-                runs: dict[str, Run]) -> list[str]:
+                runs: dict[str, Run], curves: dict[str, pd.DataFrame]) -> list[str]:
     """Issue #29's bar for each learned-returns row against fixed commitment (k_min = k_max = 10) of the same
     env, pool and budget, in sampled evaluation (the reference mode): success not below fixed H's (the 95%
     interval of the difference reaches 0), forced returns at most 10% of the finished calls, the mean call
@@ -263,8 +264,7 @@ def _return_bar(order: list[tuple[str, list[Run]]], evals: dict[str, dict[str, l
         d, lo, hi = difference(row_of(xs), row_of(ref))
         forced = float(np.mean([x["forced_return_pct"] for x in xs]))
         call = float(np.mean([x["call_duration_mean"] for x in xs]))
-        curves = [pd.read_csv(r.file("curve.csv")) for r in rs]
-        switch = [float(c["returns/switch_rate"].iloc[-1]) for c in curves if "returns/switch_rate" in c]
+        switch = [float(curves[r.key]["returns/switch_rate"].iloc[-1]) for r in rs if "returns/switch_rate" in curves[r.key]]
         ok = [hi >= 0, forced <= 10.0, m["k_min"] <= call <= m["horizon"]]
         if all(ok):
             met.append(row)
@@ -275,7 +275,7 @@ def _return_bar(order: list[tuple[str, list[Run]]], evals: dict[str, dict[str, l
                   f"{yes(all(ok))} |")
     md += ["", (f"Rows that meet the bar: {', '.join(met)}." if met else "No learned-returns row meets the bar."), ""]
     alone: dict[str, list[str]] = {}
-    for name, run in runs.items():
+    for run in runs.values():
         if run.stage == "evaluate" and run.metrics.get("kind") == "unit":
             alone.setdefault(run.metrics.get("env_id") or "", []).append(
                 f"unit {run.metrics['unit']} {run.metrics['success_pct']:.0f}%")
@@ -285,7 +285,7 @@ def _return_bar(order: list[tuple[str, list[Run]]], evals: dict[str, dict[str, l
     return md + ([""] if alone else [])
 
 
-def _termination(order: list[tuple[str, list[Run]]]) -> list[str]:
+def _termination(order: list[tuple[str, list[Run]]], curves: dict[str, pd.DataFrame]) -> list[str]:
     """The termination objective in training, per row (mean ± std over seeds of each run's curve.csv): the
     heads' return probability at the first and last update, the last update's switch rate beside its bounds
     and the critics' gap at the return and go-on states (forced returns and the mean call: the table above)."""
@@ -300,8 +300,8 @@ def _termination(order: list[tuple[str, list[Run]]]) -> list[str]:
           "gap at returns (last) | gap at go-ons (last) | seeds |",
           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for row, rs in order:
-        m, curves = rs[0].metrics, [pd.read_csv(r.file("curve.csv")) for r in rs]
-        col = lambda name, at=-1: [float(c[name].iloc[at]) for c in curves  # noqa: E731
+        m, frames = rs[0].metrics, [curves[r.key] for r in rs]
+        col = lambda name, at=-1: [float(c[name].iloc[at]) for c in frames  # noqa: E731
                                    if name in c and len(c) and not np.isnan(c[name].iloc[at])]
         k_min = m.get("k_min") or m["horizon"]
         learned = _learned(m)
