@@ -125,30 +125,64 @@ def stacked_own_rows(nets: Sequence[PolicyNet], obs: torch.Tensor) -> tuple[torc
     ``(K, N, H, W, C)``, the result ``((K, N, A) logits, (K, N) values)``. The grouped convolution of
     :func:`stacked_logits_and_values`, with channel block ``k`` of row ``n`` holding ``obs[k, n]`` instead
     of one row repeated; the same arithmetic as K separate forwards up to float summation order."""
-    k, n, height, width, channels = obs.shape
-    logits, values = _grouped(nets, obs.float().permute(1, 0, 4, 2, 3).reshape(n, k * channels, height, width))
+    logits, values = _grouped(nets, _own_blocks(obs))
     return logits.transpose(0, 1), values.transpose(0, 1)
+
+
+def stacked_own_rows_and_router(nets: Sequence[PolicyNet], router: RouterNet, obs: torch.Tensor
+                                ) -> tuple[tuple[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
+    """:func:`stacked_own_rows` of ``nets`` on ``obs[:K]`` and the router's ``logits_and_value`` on its
+    rows ``obs[K]``, in one forward: the router's encoder joins the units' grouped convolutions and
+    batched fully connected layer as block ``K``, its own heads follow. ``obs`` is ``(K + 1, N, H, W, C)``
+    (``K >= 1``); the router must be :func:`stackable_router` with the nets. The same arithmetic as
+    separate forwards up to float summation order."""
+    k = len(nets)
+    f = _grouped_features([*(net.encoder for net in nets), router.encoder], _own_blocks(obs))
+    units = f[:k]
+    logits, values = _linear(units, [net.pi for net in nets]), _linear(units, [net.v for net in nets])[..., 0]
+    return (logits, values), (router.head(f[k]), router.v(f[k]).squeeze(-1))
+
+
+def stackable_router(router: nn.Module, nets: Sequence[nn.Module]) -> bool:
+    """True when :func:`stacked_own_rows_and_router` can forward ``router`` with ``nets``: the nets are
+    :func:`stackable`, the router is a :class:`RouterNet` on a trainable :class:`ConvEncoder` of the
+    units' encoder's layer shapes."""
+    if not stackable(nets) or type(router) is not RouterNet or type(router.encoder) is not ConvEncoder:
+        return False
+    shapes = lambda enc: [p.shape for p in enc.parameters()]  # noqa: E731
+    return not router.shared_encoder and shapes(router.encoder) == shapes(nets[0].encoder)
+
+
+def _own_blocks(obs: torch.Tensor) -> torch.Tensor:
+    """``(K, N, H, W, C)`` rows as the grouped convolutions' ``(N, K * C, H, W)`` input (block ``k``: ``obs[k]``)."""
+    k, n, height, width, channels = obs.shape
+    return obs.float().permute(1, 0, 4, 2, 3).reshape(n, k * channels, height, width)
 
 
 def _grouped(nets: Sequence[PolicyNet], h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The K nets on ``(N, K * C, H, W)`` input (channel block ``k`` for net ``k``): ``((N, K, A), (N, K))``."""
-    k = len(nets)
-    encoders = [net.encoder for net in nets]
-    n = len(h)
+    f = _grouped_features([net.encoder for net in nets], h)
+    logits = _linear(f, [net.pi for net in nets]).transpose(0, 1)
+    values = _linear(f, [net.v for net in nets])[..., 0].transpose(0, 1)
+    return logits, values
+
+
+def _grouped_features(encoders: Sequence[ConvEncoder], h: torch.Tensor) -> torch.Tensor:
+    """The K conv encoders on ``(N, K * C, H, W)`` input (channel block ``k`` for encoder ``k``): their
+    features ``(K, N, hidden)``, the two 2x2 convolutions grouped, the fully connected layer batched."""
+    k, n = len(encoders), len(h)
     for j in (0, 2):  # the two 2x2 convolutions
         weight = torch.cat([enc.conv[j].weight for enc in encoders])
         bias = torch.cat([enc.conv[j].bias for enc in encoders])
         h = F.relu(F.conv2d(h, weight, bias, groups=k))
-    h = h.reshape(n, k, -1).transpose(0, 1)  # (K, N, features): net k's flattened (c, h, w)
+    h = h.reshape(n, k, -1).transpose(0, 1)  # (K, N, features): encoder k's flattened (c, h, w)
+    return F.relu(_linear(h, [enc.fc[0] for enc in encoders]))
 
-    def linear(inputs, mods):  # (K, N, in) -> (K, N, out), net k's layer on its slice
-        weight = torch.stack([m.weight for m in mods]).transpose(1, 2)
-        return torch.baddbmm(torch.stack([m.bias for m in mods])[:, None], inputs, weight)
 
-    f = F.relu(linear(h, [enc.fc[0] for enc in encoders]))
-    logits = linear(f, [net.pi for net in nets]).transpose(0, 1)
-    values = linear(f, [net.v for net in nets])[..., 0].transpose(0, 1)
-    return logits, values
+def _linear(inputs: torch.Tensor, mods: Sequence[nn.Linear]) -> torch.Tensor:
+    """``(K, N, in) -> (K, N, out)``: linear layer ``k`` on slice ``k``, as one batched matmul."""
+    weight = torch.stack([m.weight for m in mods]).transpose(1, 2)
+    return torch.baddbmm(torch.stack([m.bias for m in mods])[:, None], inputs, weight)
 
 
 class RouterNet(nn.Module):

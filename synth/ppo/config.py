@@ -99,8 +99,9 @@ class PPOConfig:
     unit_update: Literal["loop", "stacked"] = "loop"
     """``loop``: each unit's PPO minibatches one unit at a time; ``stacked``: minibatch ``j`` of every unit
     in one grouped forward and backward (MiniGrid-CNN units of one shape, no return heads, no imitation
-    term; otherwise the loop). The same minibatches, clipping and Adam steps, up to float summation order,
-    in fewer and larger calls (bench/bench_route.py)."""
+    term; otherwise the loop), and the router's minibatch ``j`` in the same call where its encoder has the
+    units' shape and is its own (not ``shared_encoder``). The same minibatches, clipping and Adam steps, up
+    to float summation order, in fewer and larger calls (bench/bench_route.py)."""
     seed: int = 0
     """Seed of the envs, the action sampling and the minibatch order."""
 

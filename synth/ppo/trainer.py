@@ -44,7 +44,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from synth.nets.policy import PolicyNet, RouterNet, stackable
+from synth.nets.policy import PolicyNet, RouterNet, stackable, stackable_router
 from synth.ppo.config import PPOConfig
 from synth.ppo.core import bernoulli_logp, sample_categorical
 from synth.ppo.infer import NumpyConvNets, router_heads, unit_heads
@@ -175,6 +175,8 @@ class GraphPPO(GraphUpdates):
         self._params = params
         #: ``unit_update: stacked`` where the units can be stacked (GraphUpdates._stacked_unit_epoch)
         self.stacked_units = config.unit_update == "stacked" and stackable(self.specialists)
+        #: the router's minibatches folded into the stacked units' (GraphUpdates._stacked_unit_epoch)
+        self.stacked_router = self.stacked_units and router is not None and stackable_router(router, self.specialists)
         #: env stepper processes (0 or 1), ``env_workers`` resolved once, here (``auto``: from the free cores)
         self.env_workers = config.workers()
         self.stepper = make_stepper(env_fn, config.n_envs, config.seed * 1_000_003, self.env_workers)

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 from torch.optim.adam import adam
 
-from synth.nets.policy import stacked_own_rows
+from synth.nets.policy import stacked_own_rows, stacked_own_rows_and_router
 from synth.ppo.core import (
     balance_loss, call_gae, explained_variance, imitation_kl, joint_ppo_terms, normalise, ppo_terms, segment_ends,
     segment_gae, stacked_ppo_terms, step_switch_rate, termination_advantage, usage_shares,
@@ -120,10 +120,15 @@ class GraphUpdates:
             for k, share in enumerate(usage_shares(route["choices"], self.k)):
                 stats.set(f"router/usage{k}", float(share))
         stopped: set[str] = set()
+        stacked = self.stacked_units and not self.learned_returns and steps["teacher"] is None
         for _ in range(self.cfg.n_epochs):
             epoch = _Stats()
-            self._unit_epoch(steps, epoch, stopped)
-            if route is not None and "router" not in stopped:
+            router_on = route is not None and "router" not in stopped
+            if stacked:  # with the router's minibatches folded in where it stacks with the units
+                self._stacked_unit_epoch(steps, epoch, stopped, route if router_on and self.stacked_router else None)
+            else:
+                self._unit_epoch(steps, epoch, stopped)
+            if router_on and not (stacked and self.stacked_router):
                 self._router_epoch(route, epoch)
             stats.absorb(epoch)
             if self.cfg.target_kl is not None:
@@ -193,8 +198,6 @@ class GraphUpdates:
         :func:`~synth.ppo.core.ppo_terms`."""
         cfg = self.cfg
         learned = self.learned_returns
-        if self.stacked_units and not learned and steps["teacher"] is None:
-            return self._stacked_unit_epoch(steps, stats, stopped)
         ret = steps["return_rows"] if learned else None
         for k, net in enumerate(self.specialists):
             act_rows = np.flatnonzero(steps["units"] == k)
@@ -250,42 +253,66 @@ class GraphUpdates:
                     stats.add(f"unit{k}/return_prob", t.return_prob)
                 stats.add("loss_units", loss.item())
 
-    def _stacked_unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str]) -> None:
+    def _stacked_unit_epoch(self, steps: dict, stats: _Stats, stopped: set[str], route: dict | None = None) -> None:
         """:meth:`_unit_epoch` without return heads or imitation (``unit_update: stacked``), every unit's
         minibatch ``j`` in one grouped forward and backward (:func:`~synth.nets.policy.stacked_own_rows`,
         :func:`~synth.ppo.core.stacked_ppo_terms`): the same minibatches (each unit's own permutation, drawn
         in unit order as the loop draws them), each unit's gradient clipped by its own norm, the units' Adam
         steps as one fused call (:func:`_adam_together`), so the same arithmetic as the loop up to float
-        summation order."""
+        summation order. With ``route`` (the router's calls, a router that :func:`~synth.nets.policy.stackable_router`)
+        this is :meth:`_router_epoch` too: its permutation drawn after the units' (as the loop draws it), its
+        minibatch ``j`` a block of the same forward and backward, its loss :meth:`_router_loss`, clipped by its
+        own norm, stepped in the same fused call. The router's and the units' losses share no parameter, so
+        the order of their steps within an epoch changes nothing."""
         cfg, bs = self.cfg, self.cfg.batch_size
         orders = {}
         for k in range(self.k):
             rows = np.flatnonzero(steps["units"] == k)
             if len(rows) and f"unit{k}" not in stopped:
                 orders[k] = rows[self.rng.permutation(len(rows))]
-        for start in range(0, max((len(o) for o in orders.values()), default=0), bs):
+        calls = self.rng.permutation(len(route["obs"])) if route is not None else np.zeros(0, np.int64)
+        for start in range(0, max([len(calls), *(len(o) for o in orders.values())]), bs):
             active = [k for k, o in orders.items() if start < len(o)]
+            idx = calls[start:start + bs]
+            if not active:  # the router's last minibatches, past every unit's
+                self._router_minibatch(route, idx, stats)
+                continue
             sel = [orders[k][start:start + bs] for k in active]
-            n = max(len(s) for s in sel)
+            n = max(len(idx), *(len(s) for s in sel))
             padded = np.stack([np.pad(s, (0, n - len(s))) for s in sel])  # padding rows: masked out
             pick = lambda name: torch.as_tensor(steps[name][padded])  # noqa: E731
             nets = [self.specialists[k] for k in active]
-            logits, values = stacked_own_rows(nets, torch.as_tensor(steps["obs"][padded]))
+            obs = steps["obs"][padded]
+            if len(idx):
+                (logits, values), (r_logits, r_values) = stacked_own_rows_and_router(
+                    nets, self.router, torch.as_tensor(np.concatenate([obs, route["obs"][np.pad(idx, (0, n - len(idx)))][None]])))
+            else:
+                logits, values = stacked_own_rows(nets, torch.as_tensor(obs))
             t = stacked_ppo_terms(logits, values, pick("actions"), pick("logp"), pick("adv"), pick("returns"),
                                   torch.tensor([len(s) for s in sel]), cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
-            params = [self._params[k] for k in active]
-            for p in (p for ps in params for p in ps):
-                p.grad = None
-            t.loss.backward()
-            grads = [p.grad for ps in params for p in ps]
-            norms = torch.stack(torch._foreach_norm(grads)).split([len(ps) for ps in params])
-            coefs = [(cfg.max_grad_norm / (torch.linalg.vector_norm(x) + 1e-6)).clamp(max=1.0) for x in norms]
-            torch._foreach_mul_(grads, [c for c, ps in zip(coefs, params) for _ in ps])
-            _adam_together([self.optimizers[k] for k in active])
+            loss = t.loss
+            modules = active + ([self.k] if len(idx) else [])  # the router's parameters and optimizer: index K
+            if len(idx):
+                loss = loss + self._router_loss(route, idx, r_logits[:len(idx)], r_values[:len(idx)], stats)
+            self._step_together(loss, modules)
             for j, k in enumerate(active):
                 for name in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction"):
                     stats.add(f"unit{k}/{name}", getattr(t, name)[j])
                 stats.add("loss_units", t.losses[j])
+
+    def _step_together(self, loss: torch.Tensor, modules: list[int]) -> None:
+        """One backward of ``loss`` (a sum of losses of disjoint ``modules``, indices into the trainer's
+        parameter groups and optimizers), each module's gradient clipped by its own norm, their Adam steps
+        as one fused call (:func:`_adam_together`)."""
+        params = [self._params[m] for m in modules]
+        for p in (p for ps in params for p in ps):
+            p.grad = None
+        loss.backward()
+        grads = [p.grad for ps in params for p in ps]
+        norms = torch.stack(torch._foreach_norm(grads)).split([len(ps) for ps in params])
+        coefs = [(self.cfg.max_grad_norm / (torch.linalg.vector_norm(x) + 1e-6)).clamp(max=1.0) for x in norms]
+        torch._foreach_mul_(grads, [c for c, ps in zip(coefs, params) for _ in ps])
+        _adam_together([self.optimizers[m] for m in modules])
 
     @staticmethod
     def _minibatch(obs: np.ndarray, conv: bool) -> torch.Tensor:
@@ -300,26 +327,35 @@ class GraphUpdates:
         return x
 
     def _router_epoch(self, route: dict, stats: _Stats) -> None:
-        cfg = self.cfg
+        """One PPO epoch of the router over the rollout's completed calls, in minibatches."""
         order = self.rng.permutation(len(route["obs"]))
-        for start in range(0, len(order), cfg.batch_size):
-            idx = order[start:start + cfg.batch_size]
-            choices = torch.as_tensor(route["choices"][idx])
-            logits, values = self.router.logits_and_value(self._minibatch(route["obs"][idx], self._conv_router))
-            t = ppo_terms(logits, values, choices, torch.as_tensor(route["logp"][idx]),
-                          normalise(torch.as_tensor(route["adv"][idx])), torch.as_tensor(route["returns"][idx]),
-                          cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
-            probs = t.logp_all.exp()
-            balance = balance_loss(choices, probs, self.k)
-            loss = t.loss + cfg.balance_coef * balance
-            if self.router_loss is not None:
-                extra = self.router_loss(probs, choices)
-                loss = loss + extra
-                stats.add("router_extra_loss", extra.item())
-            self._step(loss, [self.router], self.optimizers[self.k:])
-            stats.add_terms("router", t)
-            stats.add("loss_router", loss.item())
-            stats.add("balance", balance.item())
+        for start in range(0, len(order), self.cfg.batch_size):
+            self._router_minibatch(route, order[start:start + self.cfg.batch_size], stats)
+
+    def _router_minibatch(self, route: dict, idx: np.ndarray, stats: _Stats) -> None:
+        logits, values = self.router.logits_and_value(self._minibatch(route["obs"][idx], self._conv_router))
+        self._step(self._router_loss(route, idx, logits, values, stats), [self.router], self.optimizers[self.k:])
+
+    def _router_loss(self, route: dict, idx: np.ndarray, logits: torch.Tensor, values: torch.Tensor,
+                     stats: _Stats) -> torch.Tensor:
+        """The router's loss on the calls ``idx`` from its ``logits`` and ``values`` there: PPO's, the load
+        balance term and the trainer's ``router_loss``; its diagnostics go to ``stats``."""
+        cfg = self.cfg
+        choices = torch.as_tensor(route["choices"][idx])
+        t = ppo_terms(logits, values, choices, torch.as_tensor(route["logp"][idx]),
+                      normalise(torch.as_tensor(route["adv"][idx])), torch.as_tensor(route["returns"][idx]),
+                      cfg.clip_range, cfg.vf_coef, cfg.ent_coef)
+        probs = t.logp_all.exp()
+        balance = balance_loss(choices, probs, self.k)
+        loss = t.loss + cfg.balance_coef * balance
+        if self.router_loss is not None:
+            extra = self.router_loss(probs, choices)
+            loss = loss + extra
+            stats.add("router_extra_loss", extra.item())
+        stats.add_terms("router", t)
+        stats.add("loss_router", loss.item())
+        stats.add("balance", balance.item())
+        return loss
 
     def _step(self, loss: torch.Tensor, modules: list[nn.Module], optimizers: list) -> None:
         for opt in optimizers:

@@ -15,8 +15,9 @@ ENV, SHAPE = "MiniGrid-KeyCorridorS3R1-v0", (7, 7, 3)
 def trainer(k=3, horizon=4, t_max=30, n_envs=3, n_steps=20, fast_paths=True, **cfg):
     torch.manual_seed(0)
     cfg.setdefault("env_workers", 0)
+    cfg.setdefault("batch_size", 32)
     config = PPOConfig(total_timesteps=n_envs * n_steps * 4, n_envs=n_envs, n_steps=n_steps,
-                            imitation_coef=0.0, batch_size=32, **cfg)
+                            imitation_coef=0.0, **cfg)
     units = [PolicyNet("cnn", SHAPE, 7) for _ in range(k)]
     return GraphPPO(RouterNet("cnn", SHAPE, k), units, lambda i: make_teacher_env(ENV, t_max), config, horizon,
                     fast_paths=fast_paths)
