@@ -12,7 +12,7 @@
 # receipts stand for the finished runs and the cheap upstream a node needs is recomputed under the same keys.
 set -euo pipefail
 MAIN=$(cd "$(dirname "$0")/.." && pwd)
-TAG=${CAMPAIGN_TAG:-campaign-replication-1.5}
+TAG=${CAMPAIGN_TAG:-campaign-replication-1.6}
 TREE=${CAMPAIGN_TREE:-$(dirname "$MAIN")/campaign-replication}
 ROOT=${SYNTH_RUNS:-/work/runs-replication}
 RECEIPTS=$MAIN/receipts/replication
