@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# Long campaigns at the chapter's budgets (issue 28, docs/CAMPAIGNS.md): one pipeline, from a worktree of the
+# campaign's tag, in phases (decisive rows first), in time boxes, with committed receipts.
+#   scripts/campaign.sh NAME run HH:MM [-j N]   go on until HH:MM (the tag's worktree; resumes what is there)
+#   scripts/campaign.sh NAME export             receipts of every finished run -> receipts/NAME/
+#   scripts/campaign.sh NAME report             the report from the runs root and receipts -> reports/NAME-campaign/
+#   scripts/campaign.sh NAME status             what is done, cached, a receipt, or to run
+# NAME: replication (pipelines/replication.yaml as written) or routing (Section 5.7 on MiniGrid:
+# pipelines/hardrouting-keycorridor-unlockpickup.yaml at the chapter's 1M steps per run).
+# Keys follow the code: a later commit that touches a stage's code or config re-keys its runs, so a campaign
+# runs on one tag ($CAMPAIGN_TAG overrides the default) and its report is made by that tag's code. The runs
+# root ($SYNTH_RUNS, default /work/runs-NAME) survives only on the same machine; on a fresh one the receipts
+# stand for the finished runs and the cheap upstream a node needs is recomputed under the same keys.
+set -euo pipefail
+MAIN=$(cd "$(dirname "$0")/.." && pwd)
+NAME=${1:?usage: $0 replication|routing run HH:MM [-j N] | export | report | status}; shift
+SETS=()   # --set overrides that define the campaign (the same on every command: they enter the keys)
+WHOLE=()  # stages whose receipts carry their weights (the costly upstream)
+case "$NAME" in
+  replication)
+    TAG=${CAMPAIGN_TAG:-campaign-replication-1.6}; PIPELINE=replication; WHOLE=(--whole teacher)
+    # decisive first (Table 5.4's paper-strength rows, 3 full-pipeline seeds), then the sweeps, the strong
+    # teacher, the wording ablation and the auxiliary chains
+    PHASES=(
+      "evaluate_p_bal validate_p_bal evaluate_p_mono_pr evaluate_p_mono evaluate_p_graph_distilled evaluate_p_mono_pr_distilled
+       evaluate_p_mono_distilled evaluate_p_features evaluate_p_features_distilled evaluate_p_nosmooth evaluate_p_nosmooth_distilled
+       evaluate_p_hmm evaluate_p_mono_teacher"
+      "evaluate_p_hs evaluate_p_k5_hs evaluate_p_ks evaluate_p_own masking_p_munseen masking_p_m0"
+      "evaluate_x evaluate_x_features evaluate_x_nosmooth evaluate_x_mono_pr evaluate_x_graph_distilled
+       evaluate_x_mono_pr_distilled masking_x_munseen masking_x_m0"
+      "teacher_w_defaults teacher_w_ent teacher_w_epochs teacher_w_batch teacher_w_curriculum"
+      "evaluate_fr evaluate_fr_features evaluate_up evaluate_up_hmm evaluate_mem masking_fr_munseen masking_fr_m0
+       masking_up_munseen masking_up_m0 masking_mem_munseen masking_mem_m0"
+    ) ;;
+  routing)
+    # Tables 5.8-5.10 on MiniGrid: hard routing, soft MoE and soft top-2, 3 seeds, 1M env steps per run (the
+    # chapter's budget; the pipeline as written runs 30,720), over the synthesis pools first, then fresh units
+    TAG=${CAMPAIGN_TAG:-campaign-routing-1}; PIPELINE=hardrouting-keycorridor-unlockpickup
+    SETS=(--set 'route_*.total_timesteps=1000000')
+    PHASES=("evaluate_kc_distilled evaluate_up_distilled eval_kc_pool eval_up_pool" "eval_kc_fresh eval_up_fresh") ;;
+  *) echo "unknown campaign $NAME: expected replication or routing" >&2; exit 2 ;;
+esac
+TREE=${CAMPAIGN_TREE:-$(dirname "$MAIN")/campaign-$NAME}
+ROOT=${SYNTH_RUNS:-/work/runs-$NAME}
+RECEIPTS=$MAIN/receipts/$NAME
+SYNTH=("$MAIN/.venv/bin/synth")
+
+tree() {  # the tag's worktree (made once, moved to the tag when it is behind); the receipts, once there are any
+  [ -d "$TREE" ] || git -C "$MAIN" worktree add --detach "$TREE" "$TAG" >/dev/null
+  cd "$TREE"
+  if [ "$(git rev-parse HEAD)" != "$(git rev-parse "$TAG^{commit}")" ]; then
+    git diff --quiet HEAD || { echo "$TREE has uncommitted changes; not moving it to $TAG" >&2; exit 2; }
+    git checkout -q --detach "$TAG"
+  fi
+  export PYTHONPATH=$TREE  # the tag's synth, not the main checkout's (editable install)
+  FROM=()
+  if [ -d "$RECEIPTS" ]; then FROM=(--receipts "$RECEIPTS"); fi
+}
+
+main() {  # one function, parsed whole before it runs: editing this file under a running campaign is safe
+case "${1:-}" in
+  run)
+    until=${2:?usage: $0 $NAME run HH:MM [-j N]}; shift 2
+    tree
+    for phase in "${PHASES[@]}"; do  # a phase starts once the one before it has nothing left to run
+      # shellcheck disable=SC2086
+      nice -n 5 "${SYNTH[@]}" -q run -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --until "$until" \
+        "${@:--j 2}" $phase || exit $?
+    done ;;
+  export) tree; exec "${SYNTH[@]}" receipts export -p "$PIPELINE" --root "$ROOT" "${SETS[@]}" --out "$RECEIPTS" "${WHOLE[@]}" ;;
+  report)
+    tree
+    "${SYNTH[@]}" report -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --out "$ROOT/campaign-report"
+    rm -rf "$MAIN/reports/$NAME-campaign"
+    cp -r "$ROOT/campaign-report/$PIPELINE" "$MAIN/reports/$NAME-campaign"
+    rm -rf "$MAIN/reports/$NAME-campaign/tb" ;;
+  status) tree; exec "${SYNTH[@]}" status -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" ;;
+  *) echo "usage: $0 $NAME run HH:MM [-j N] | export | report | status" >&2; exit 2 ;;
+esac
+}
+main "$@"
+exit $?
