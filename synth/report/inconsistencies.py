@@ -48,6 +48,15 @@ def _numbers(cells: list[str]) -> list[float]:
 
 def inconsistencies_section() -> list[str]:
     """Markdown: the four inconsistencies of Section 5.7's tables, the chapter's numbers beside ours."""
+    items = inconsistencies()
+    return ["## The chapter's internal inconsistencies, and the reading the code took", "",
+            *(f"{i}. {text}" for i, text in enumerate(items, 1)), ""]
+
+
+def inconsistencies() -> list[str]:
+    """The four inconsistencies, each a markdown paragraph: mean call above k_max, forced returns below
+    100% with k_min = k_max, usage entropy below its band's floor (the three the routing tables meet), and
+    the parameter count of the stated CNN."""
     t10, t9 = paper_entry("5.10", "any"), paper_entry("5.9", "any")
     per_env = [e for e in (paper_entry("5.10", env) for env in paper_envs("5.10")) if e is not None]
     calls = _numbers([e.rows["hard"]["call_duration"] for e in per_env])
@@ -56,26 +65,25 @@ def inconsistencies_section() -> list[str]:
     unit, graph = stated_cnn_params()
     floor = band_entropy_floor()
     return [
-        "## The chapter's internal inconsistencies, and the reading the code took", "",
-        f"1. **Mean call above k_max.** Table 5.10 gives hard routing's mean call as {min(calls):.1f}-{max(calls):.1f} "
+        f"**Mean call above k_max.** Table 5.10 gives hard routing's mean call as {min(calls):.1f}-{max(calls):.1f} "
         f"steps (mean {t10.rows['hard (mean)']['call_duration']}) at k_min = k_max = H = {H}, where no call can last "
         f"more than H steps. Reading: the executor ends every call at k_max; the mean call is at most H (the last "
         "call of an episode is cut short), and is reported as measured.",
-        f"2. **Forced returns below 100% with k_min = k_max.** Table 5.10's forced returns are {min(forced):.1f}-"
+        f"**Forced returns below 100% with k_min = k_max.** Table 5.10's forced returns are {min(forced):.1f}-"
         f"{max(forced):.1f}% (mean {t10.rows['hard (mean)']['forced_pct']}%), but with k_min = k_max every call that "
         "its episode does not end is forced. Reading: fixed commitment reports 100%; the chapter's figures need a "
         "learned return decision between the bounds, which the code offers as `k_min < horizon` (a return head per "
         "unit, issue #29) and reports separately.",
-        f"3. **Usage entropy below the floor of its own band.** With K={K} and every unit's usage held in "
+        f"**Usage entropy below the floor of its own band.** With K={K} and every unit's usage held in "
         f"[{BAND[0]:.2f}, {BAND[1]:.2f}] by the usage-threshold penalty, the usage entropy is at least "
         f"{floor:.3f} nats (as many shares at the top of the band as fit, one remainder, the rest at its bottom: computed); Table 5.10 "
         f"gives {min(entropies):.2f}-{max(entropies):.2f} (mean {t10.rows['hard (mean)']['usage_entropy']}). "
         "Reading: the band is enforced as stated (a penalty, not a constraint), so hard routing's entropy is "
         "reported as measured; a value under the floor means the band was violated, and the routing tables say so.",
-        f"4. **{t9.rows['hard']['params_m']}M parameters for its stated CNN.** Table 5.9 gives "
+        f"**{t9.rows['hard']['params_m']}M parameters for its stated CNN.** Table 5.9 gives "
         f"{t9.rows['hard']['params_m']}M parameters for each method at K={K}; the stated CNN (conv 32 8x8 s4, "
         f"conv 64 4x4 s2, conv 64 3x3 s1, linear 256) on ViZDoom's {'x'.join(map(str, VIZDOOM_OBS))} frames has "
         f"{unit:,} parameters per unit with its heads, {graph:,} ({graph / 1e6:.2f}M) for {K} units and a router "
         "with its own encoder (counted from the nets the code builds). Reading: the code builds the stated "
-        "architecture and counts its parameters; no width is scaled up to reach the chapter's figure.", ""]
+        "architecture and counts its parameters; no width is scaled up to reach the chapter's figure."]
 

@@ -15,7 +15,7 @@ import pandas as pd
 
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext
-from synth.report.inconsistencies import band_entropy_floor
+from synth.report.inconsistencies import BAND, inconsistencies
 from synth.report.paper import paper_entry
 
 DEFAULT_K = 6
@@ -401,20 +401,14 @@ def _notes(rows: dict[str, list[Run]]) -> list[str]:
     hard = [r.metrics for runs in rows.values() for r in runs if r.metrics["method"] == "hard"]
     if not hard:
         return []
-    return ["**Reading the routing columns.** With `k_min = k_max = H` (the chapter's primary setting, and every "
-            "row of these tables but the learned-returns table's) every call that does not end with "
-            "its episode is force-returned, so forced returns are 100% of the finished calls and Table 5.10's "
-            "2.8-9.1% cannot hold as written; they need `k_min < k_max` with a learned return decision. For the same "
-            "reason a call lasts H steps except the last of each episode, so the mean call is at most H, not 10.4-11.0. "
-            "Router FP per step exceeds 1/H because every episode starts with a call and its last call is cut "
-            "short (short episodes push it towards 1/length). Under soft routing, usage entropy is that of the mean "
-            "mixture weights and the switch rate counts changes of the highest-weighted unit per step; soft routing "
-            "has no calls. The usage band itself bounds the usage entropy of a hard router's training distribution: "
-            f"with every unit's usage in [0.10, 0.40] and K=6 it is at least {band_entropy_floor(DEFAULT_K):.3f} nats "
-            "(usage 0.4, 0.2 and four at 0.1), so the chapter's 0.85 ± 0.14 for hard routing is only reachable "
-            "with the penalty's band violated. Greedy evaluation (argmax routing) can sit below that floor: the band "
-            "constrains the router's mean probabilities, not its argmax. With K=2 or 3 (a small synthesis pool) "
-            "the band is infeasible (K × 0.40 < 1), so the penalty never vanishes.", ""]
+    return ["**Reading the routing columns.** Router FP per step exceeds 1/H because every episode starts with a "
+            "call and its last call is cut short (short episodes push it towards 1/length). Under soft routing, usage "
+            "entropy is that of the mean mixture weights and the switch rate counts changes of the highest-weighted "
+            "unit per step; soft routing has no calls. Greedy evaluation (argmax routing) can sit below the usage "
+            "band's entropy floor: the band constrains the router's mean probabilities, not its argmax. With K=2 or "
+            f"3 (a small synthesis pool) the band is infeasible (K × {BAND[1]:.2f} < 1), so the penalty never "
+            "vanishes. Three of the chapter's routing numbers cannot hold as written (synth/report/inconsistencies.py):",
+            "", *(f"- {text}" for text in inconsistencies()[:3]), ""]
 
 
 def _defaults(rows: dict[str, list[Run]]) -> dict[tuple[str, str], dict[str, list[dict]]]:

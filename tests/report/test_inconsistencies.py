@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from synth.report.inconsistencies import band_entropy_floor, inconsistencies_section, stated_cnn_params
+from synth.report.inconsistencies import band_entropy_floor, inconsistencies, inconsistencies_section, stated_cnn_params
 
 
 def test_usage_band_bounds_the_usage_entropy():
@@ -26,3 +26,18 @@ def test_the_section_reads_the_chapter_from_paper_yaml():
     assert "forced returns are 2.8-9.1% (mean 5.6%)" in text
     assert f"at least {band_entropy_floor(6):.3f} nats" in text and "gives 0.72-0.94 (mean 0.85)" in text
     assert f"{stated_cnn_params(6)[1]:,}" in text and "74.2M parameters" in text
+
+
+def test_the_routing_report_reads_the_same_three_routing_inconsistencies():
+    """The routing tables' notes state the chapter's three routing inconsistencies from this module (no
+    number typed there), and not the parameter count, which is not a routing column."""
+    from types import SimpleNamespace
+
+    from synth.routing.report import _notes
+
+    text = "\n".join(inconsistencies_section())
+    assert "1. **Mean call above k_max.**" in text and "4. **74.2M parameters" in text
+    notes = "\n".join(_notes({"row": [SimpleNamespace(metrics={"method": "hard"})]}))
+    for item in inconsistencies()[:3]:
+        assert f"- {item}" in notes
+    assert "74.2M" not in notes and "K × 0.40 < 1" in notes
