@@ -3,12 +3,14 @@ description: >-
   (T_max 500): hard routing (H=10, usage-threshold penalty) vs soft MoE vs soft top-2, trained end to end
   with PPO at the chapter's hyperparameters (Adam 3e-4, 2048 steps per update, minibatch 32, 4 epochs), over
   two pools each: the synthesis route's (the distilled graph's K specialists, each under a fresh router) and
-  K=6 fresh units; 3 seeds. The KeyCorridorS3R3 synthesis pool is pipelines/keycorridor.yaml's weak chain
+  K=6 fresh units; 3 seeds; and Table 5.11's hard-routing ablations (H 5 and 20, lambda_ac 0, switching penalty
+  0.05 over each synthesis pool; K 3 and 9 over fresh units), 3 seeds. The KeyCorridorS3R3 synthesis pool is pipelines/keycorridor.yaml's weak chain
   (the committed teacher of the paper's strength, zoo/keycorridor-s3r3-weak-seed0: the same nodes and configs,
   so the same keys as reports/keycorridor); the UnlockPickup pool is the same chain over the committed
   zoo/unlockpickup-seed0 teacher (pipelines/unlockpickup.yaml's teacher, rollouts and saliency configs).
   REDUCED BUDGET: 30,720 env steps per run (15 updates: the chapter's evaluation interval), so that the 36
-  runs fit one shared core in about an hour; the chapter's 1M is one --set away
+  main runs fit one shared core in about an hour (the 36 ablation runs are hard routing's, the cheapest);
+  the chapter's 1M is one --set away (scripts/campaign.sh routing runs it)
   (--set 'route_*.total_timesteps=1000000'). Final evaluation: 50 episodes per seed with sampled actions and
   routing decisions (the teachers' reference mode).
 seed: 0
@@ -76,6 +78,28 @@ stages:
   eval_up_pool: {<<: *eval, name: "eval_up_pool_{method}", inputs: {policy: route_up_pool}}
   route_up_fresh: {<<: *route, name: "route_up_fresh_{method}", inputs: {}, env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
   eval_up_fresh: {<<: *eval, name: "eval_up_fresh_{method}", inputs: {policy: route_up_fresh}}
+  # ---- Table 5.11 layout: hard-routing ablations, 3 seeds: H, lambda_ac and the switching penalty over each
+  # synthesis pool, K over fresh units (K=6 is the main fresh row) ----
+  route_kc_abl_h: {<<: *route, name: "route_kc_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, method: hard}
+  eval_kc_abl_h: {<<: *eval, name: "eval_kc_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, inputs: {policy: route_kc_abl_h}}
+  route_kc_abl_ac: {<<: *route, name: "route_kc_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, method: hard}
+  eval_kc_abl_ac: {<<: *eval, name: "eval_kc_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, inputs: {policy: route_kc_abl_ac}}
+  route_kc_abl_switch: {<<: *route, name: "route_kc_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, method: hard}
+  eval_kc_abl_switch: {<<: *eval, name: "eval_kc_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, inputs: {policy: route_kc_abl_switch}}
+  route_kc_abl_k: {<<: *route, name: "route_kc_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, method: hard, inputs: {}}
+  eval_kc_abl_k: {<<: *eval, name: "eval_kc_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, inputs: {policy: route_kc_abl_k}}
+  route_up_abl_h: {<<: *route, name: "route_up_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, method: hard,
+                   inputs: {pool: distill_up}, env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
+  eval_up_abl_h: {<<: *eval, name: "eval_up_pool_hard_h{horizon}", matrix: {horizon: [5, 20], seed: [1, 2, 3]}, inputs: {policy: route_up_abl_h}}
+  route_up_abl_ac: {<<: *route, name: "route_up_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, method: hard,
+                    inputs: {pool: distill_up}, env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
+  eval_up_abl_ac: {<<: *eval, name: "eval_up_pool_hard_ac{usage_coef}", matrix: {usage_coef: [0.0], seed: [1, 2, 3]}, inputs: {policy: route_up_abl_ac}}
+  route_up_abl_switch: {<<: *route, name: "route_up_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]},
+                        method: hard, inputs: {pool: distill_up}, env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
+  eval_up_abl_switch: {<<: *eval, name: "eval_up_pool_hard_switch{switch_penalty}", matrix: {switch_penalty: [0.05], seed: [1, 2, 3]}, inputs: {policy: route_up_abl_switch}}
+  route_up_abl_k: {<<: *route, name: "route_up_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, method: hard, inputs: {},
+                   env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
+  eval_up_abl_k: {<<: *eval, name: "eval_up_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, inputs: {policy: route_up_abl_k}}
 report:
   notes:
     - >-
