@@ -88,6 +88,8 @@ def figures(ctx: ReportContext, node: str, run: Run) -> list[str]:
             fig = ctx.figure(run, fig_name, node)
             if fig:
                 md += [f"![{title}]({fig})", ""]
+        if md:  # a receipt (a fresh clone's report): no labels to redraw from
+            md += ["The run's own figures (its receipt holds no labels to redraw them from).", ""]
         return md
     labels = load_npz(run.file("labels.npz"))
     if "embedding_2d" in labels:

@@ -135,3 +135,22 @@ def test_a_report_from_receipts_alone_counts_their_runs_as_run(tiny_runs, tmp_pa
     row = lambda text: text.split("| graph level |")[1].split("\n")[0]  # noqa: E731
     assert "interim" not in row(verdicts["runs"]) and "not run" not in row(verdicts["runs"])
     assert row(verdicts["receipts"]) == row(verdicts["runs"])
+    # the figures a receipt cannot redraw (no arrays) are the runs' own, and the report says so
+    reports = {where: (tmp_path / where / "tiny" / "REPORT.md").read_text() for where in verdicts}
+    said = "its receipt holds no labels"  # the regimes figures (tiny's saliency draws none)
+    assert said in reports["receipts"] and said not in reports["runs"]
+
+
+@pytest.mark.parametrize("held, said", [({"saliency.npz", "figure_frames.json"}, False), ({"figure_frames.json"}, True)])
+def test_the_saliency_section_says_when_it_shows_a_receipts_own_figure(held, said):
+    """A run whose maps are there but whose rollouts input is not is drawn from its own PNG either way; the
+    note names the receipt's case only (its maps missing)."""
+    from types import SimpleNamespace
+
+    from synth.saliency.report import saliency_section
+
+    run = SimpleNamespace(held=held, manifest={"inputs": {}})
+    ctx = SimpleNamespace(nodes=lambda stage: ["sal"], runs={"sal": run}, figure=lambda r, name, node: f"{node}_{name}")
+    text = "\n".join(saliency_section(ctx))
+    assert "![saliency](sal_saliency_phases.png)" in text
+    assert ("its receipt holds no maps" in text) == said
