@@ -101,6 +101,27 @@ stages:
                    env_id: MiniGrid-UnlockPickup-v0, t_max: 500}
   eval_up_abl_k: {<<: *eval, name: "eval_up_fresh_hard_k{k}", matrix: {k: [3, 9], seed: [1, 2, 3]}, inputs: {policy: route_up_abl_k}}
 report:
+  replication:
+    section: "5.7"
+    # the chapter's budget (1M env steps per run, Table 5.2); the file's own 30,720 is the reduced one
+    budgets: ["route_*.total_timesteps=1000000"]
+    claims:
+      - {claim: "KeyCorridorS3R3, synthesis pool: hard routing's return as a share of soft MoE's", kind: ratio, paper: 94.3, paper_text: "94.3% (Conclusion; Table 5.8 over its envs)", rows: ["route:eval_kc_pool_hard", "route:eval_kc_pool_soft"]}
+      - {claim: "KeyCorridorS3R3, K=6 fresh units: hard routing's return as a share of soft MoE's", kind: ratio, paper: 94.3, paper_text: "94.3% (Conclusion; Table 5.8 over its envs)", rows: ["route:eval_kc_fresh_hard", "route:eval_kc_fresh_soft"]}
+      - {claim: "UnlockPickup, synthesis pool: hard routing's return as a share of soft MoE's", kind: ratio, paper: 94.3, paper_text: "94.3% (Conclusion; Table 5.8 over its envs)", rows: ["route:eval_up_pool_hard", "route:eval_up_pool_soft"]}
+      - {claim: "UnlockPickup, K=6 fresh units: hard routing's return as a share of soft MoE's", kind: ratio, paper: 94.3, paper_text: "94.3% (Conclusion; Table 5.8 over its envs)", rows: ["route:eval_up_fresh_hard", "route:eval_up_fresh_soft"]}
+      - {claim: "KeyCorridorS3R3, synthesis pool: lambda_ac=0 keeps this share of the default's return", kind: ratio, paper: 77.0, paper_text: "77% (degrades performance by 23%, Table 5.11)", rows: ["route:eval_kc_pool_hard_ac0p0", "route:eval_kc_pool_hard"]}
+      - {claim: "KeyCorridorS3R3, synthesis pool: lambda_ac=0's usage entropy collapses", kind: level, paper: 0.34, paper_text: "0.34 ± 0.21 (Table 5.11)", rows: ["route:eval_kc_pool_hard_ac0p0:usage_entropy"]}
+      - {claim: "UnlockPickup, synthesis pool: lambda_ac=0 keeps this share of the default's return", kind: ratio, paper: 77.0, paper_text: "77% (degrades performance by 23%, Table 5.11)", rows: ["route:eval_up_pool_hard_ac0p0", "route:eval_up_pool_hard"]}
+      - {claim: "UnlockPickup, synthesis pool: lambda_ac=0's usage entropy collapses", kind: level, paper: 0.34, paper_text: "0.34 ± 0.21 (Table 5.11)", rows: ["route:eval_up_pool_hard_ac0p0:usage_entropy"]}
+      - {claim: "KeyCorridorS3R3, fresh units: K=6 returns more than K=3", kind: direction, paper: 1, paper_text: "79.4 vs 74.2 (Table 5.11)", rows: ["route:eval_kc_fresh_hard", "route:eval_kc_fresh_hard_k3"]}
+      - {claim: "KeyCorridorS3R3, fresh units: K=9 returns less than K=6 (diminishing returns)", kind: direction, paper: -1, paper_text: "76.8 vs 79.4 (Table 5.11)", rows: ["route:eval_kc_fresh_hard_k9", "route:eval_kc_fresh_hard"]}
+      - {claim: "UnlockPickup, fresh units: K=6 returns more than K=3", kind: direction, paper: 1, paper_text: "79.4 vs 74.2 (Table 5.11)", rows: ["route:eval_up_fresh_hard", "route:eval_up_fresh_hard_k3"]}
+      - {claim: "UnlockPickup, fresh units: K=9 returns less than K=6 (diminishing returns)", kind: direction, paper: -1, paper_text: "76.8 vs 79.4 (Table 5.11)", rows: ["route:eval_up_fresh_hard_k9", "route:eval_up_fresh_hard"]}
+      - {claim: "KeyCorridorS3R3, synthesis pool: H=10 returns more than H=5", kind: direction, paper: 1, paper_text: "68.1 vs 65.3 (Table 5.11)", rows: ["route:eval_kc_pool_hard", "route:eval_kc_pool_hard_h5"]}
+      - {claim: "KeyCorridorS3R3, synthesis pool: H=10 returns more than H=20", kind: direction, paper: 1, paper_text: "68.1 vs 63.7 (Table 5.11)", rows: ["route:eval_kc_pool_hard", "route:eval_kc_pool_hard_h20"]}
+      - {claim: "UnlockPickup, synthesis pool: H=10 returns more than H=5", kind: direction, paper: 1, paper_text: "68.1 vs 65.3 (Table 5.11)", rows: ["route:eval_up_pool_hard", "route:eval_up_pool_hard_h5"]}
+      - {claim: "UnlockPickup, synthesis pool: H=10 returns more than H=20", kind: direction, paper: 1, paper_text: "68.1 vs 63.7 (Table 5.11)", rows: ["route:eval_up_pool_hard", "route:eval_up_pool_hard_h20"]}
   notes:
     - >-
       Each synthesis pool keeps its K (the silhouette's pick), so its soft MoE forwards K experts per step; the

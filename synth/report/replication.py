@@ -14,7 +14,12 @@ Row references in a claim:
   ``teacher:NODE:reached``: only the teachers whose stopping rule fired;
 * ``masking:NODE:CONDITION``: masking nodes, success ``unmasked`` / ``top`` / ``random``;
 * ``regimes:NODE``: regimes nodes, the K they selected (for ``kind: select``);
-* ``select:NAME``: the row a ``selections`` entry chose on validation episodes.
+* ``select:NAME``: the row a ``selections`` entry chose on validation episodes;
+* ``route:NAME`` / ``route:NAME:METRIC``: route_evaluate rows (Section 5.7), each seed's mean return
+  (``return_mean``) or another of its metrics (``usage_entropy``, ``success_pct``).
+
+``budgets`` (a list of ``--set`` strings) states the chapter's budgets of a pipeline written at reduced ones:
+a row counts as run at the chapter's budgets when its nodes ran under the keys of the pipeline with them.
 
 Intervals: over seeds (n >= 2) the 95% t-interval of the mean (differences: Welch); with one seed
 the 95% Wilson interval of the success over its episodes (differences: the normal interval of
@@ -49,6 +54,9 @@ RULES = [
     "**direction** (the chapter states a sign only, e.g. \"slightly exceeds\"): *holds* if the interval of the "
     "difference excludes 0 on that side, *reversed* if on the other, else *not reproduced*.",
     "**measure** (the chapter gives no number): ours only, no verdict.",
+    "**ratio** (the chapter gives a as c% of b): our 100 mean(a) / mean(b) with its 95% interval (the delta "
+    "method over seeds, Welch's degrees of freedom); *holds* if c lies in it, else *not reproduced*. A row of "
+    "returns over one seed has no interval: no verdict.",
 ]
 
 
@@ -61,6 +69,9 @@ class Row:
     episodes: list[int] = field(default_factory=list)
     nodes: list[str] = field(default_factory=list)
     evidence: list[str] = field(default_factory=list)
+    unit: str = "%"
+    """``%``: a success rate (one seed has Wilson's interval over its episodes); empty: a return or another
+    value (intervals over seeds only)."""
 
     @property
     def n(self) -> int:
@@ -71,6 +82,8 @@ class Row:
         if self.n >= 2:
             s = seed_stats(self.values)
             return s["mean"], s["ci95_low"], s["ci95_high"]
+        if self.unit != "%":
+            return self.values[0], math.nan, math.nan
         p, n = self.values[0] / 100, max(self.episodes[0], 1)
         z = 1.959964
         centre = (p + z * z / (2 * n)) / (1 + z * z / n)
@@ -80,7 +93,31 @@ class Row:
     def text(self) -> str:
         mean, lo, hi = self.interval()
         how = "seeds" if self.n >= 2 else f"seed, {self.episodes[0]} episodes"
+        if self.unit != "%":
+            return (f"{mean:.3f} [{lo:.3f}, {hi:.3f}] (n={self.n} {how})" if self.n >= 2
+                    else f"{mean:.3f} (n=1 {how}: no interval)")
         return f"{mean:.1f}% [{lo:.1f}, {hi:.1f}] (n={self.n} {how})"
+
+
+def ratio(a: Row, b: Row) -> tuple[float, float, float]:
+    """100 mean(a) / mean(b) with its 95% interval: the delta method over seeds (each mean's relative
+    variance, Welch-Satterthwaite degrees of freedom); NaN bounds unless both rows have two or more seeds.
+
+    >>> [round(x, 1) for x in ratio(Row("h", [0.9, 1.0, 1.1], unit=""), Row("s", [1.0, 1.0, 1.0], unit=""))]
+    [100.0, 75.2, 124.8]
+    """
+    from scipy import stats
+
+    ma, mb = statistics.fmean(a.values), statistics.fmean(b.values)
+    r = 100 * ma / mb
+    if a.n < 2 or b.n < 2 or ma == 0:
+        return r, math.nan, math.nan
+    va, vb = statistics.variance(a.values) / (a.n * ma * ma), statistics.variance(b.values) / (b.n * mb * mb)
+    if va + vb == 0:
+        return r, r, r
+    dof = (va + vb) ** 2 / ((va ** 2 / (a.n - 1)) + (vb ** 2 / (b.n - 1)))
+    half = float(stats.t.ppf(0.975, dof)) * abs(r) * math.sqrt(va + vb)
+    return r, r - half, r + half
 
 
 def difference(a: Row, b: Row) -> tuple[float, float, float]:
@@ -102,6 +139,8 @@ def difference(a: Row, b: Row) -> tuple[float, float, float]:
     from scipy import stats
 
     d = statistics.fmean(a.values) - statistics.fmean(b.values)
+    if any(r.unit != "%" and r.n < 2 for r in (a, b)):  # a return over one seed: no spread to measure
+        return d, math.nan, math.nan
 
     def proportion_var(row: Row) -> float:  # Agresti-Caffo, in percent squared
         n = sum(row.episodes)
@@ -123,6 +162,12 @@ def difference(a: Row, b: Row) -> tuple[float, float, float]:
         return d, d - half, d + half
     half = 1.959964 * math.sqrt(proportion_var(a) + proportion_var(b))
     return d, d - half, d + half
+
+
+def _signed(d: float, lo: float, hi: float, unit: str) -> str:
+    """A difference with its interval: one decimal for percentages, three for returns (none without one)."""
+    digits = 1 if unit == "%" else 3
+    return f"{d:+.{digits}f}" + ("" if math.isnan(lo) else f" [{lo:+.{digits}f}, {hi:+.{digits}f}]")
 
 
 def verdict_compare(paper_d: float, d: float, lo: float, hi: float) -> str:
@@ -201,7 +246,26 @@ class Reader:
             return self.masking(node, cond)
         if kind == "regimes":
             return self.regimes(rest)
+        if kind == "route":
+            node, _, metric = rest.partition(":")
+            return self.route(node, metric or "return_mean")
         raise ValueError(f"replication: unknown row reference {ref!r}")
+
+    def route(self, base: str, metric: str) -> Row:
+        """Route-2 evaluation rows (``route_evaluate`` nodes ``BASE_s<seed>``): each seed's ``metric``."""
+        row = Row(f"route:{base}" + ("" if metric == "return_mean" else f":{metric}"),
+                  unit="%" if metric.endswith("_pct") else "")
+        for node in self._seeds(base, "route_evaluate"):
+            m = self.ctx.runs[node].metrics
+            row.values.append(float(m[metric]))
+            row.episodes.append(int(m.get("episodes", 0)))
+            row.nodes.append(node)
+        if row.n:
+            m = self.ctx.runs[row.nodes[0]].metrics
+            row.evidence.append(f"{m.get('method')}, K={m.get('k')}, H={m.get('horizon')}, trained "
+                                f"{'/'.join(sorted({str(self.ctx.runs[n].metrics.get('trained_steps')) for n in row.nodes}))} "
+                                f"steps, {m.get('mode')} evaluation")
+        return row
 
     def evaluate(self, base: str, mode: str | None = None) -> Row:
         row = Row(base)
@@ -329,18 +393,26 @@ def _budget(node, pipe) -> float:
         return float(5 * c["specialist_steps"] + c["router_steps"])
     if stage == "monolithic":
         return float(c["steps"])
-    if stage == "finetune":
+    if stage in ("finetune", "route"):
         return float(c["total_timesteps"])
+    if stage == "route_evaluate":
+        return float(c["episodes"])
     if stage == "evaluate":
         return float(c["episodes"] * (2 if c.get("both_modes", True) else 1))
     return 1.0
 
 
 def _unit(node) -> str:
+    """The unit of a node's work; route 2's steps by method (a soft MoE step forwards every unit)."""
     c = node.config_dict
     return {"teacher": "episodes" if c.get("load") else "steps", "rollouts": "frames", "saliency": "frames",
             "regimes": "frames", "masking": "episodes", "distill": "steps", "monolithic": "steps",
-            "finetune": "steps", "evaluate": "episodes"}.get(node.spec.name, "runs")
+            "finetune": "steps", "evaluate": "episodes", "route": f"{c.get('method')} steps",
+            "route_evaluate": "episodes"}.get(node.spec.name, "runs")
+
+
+def _per_1000(unit: str) -> bool:
+    return unit.endswith(("steps", "frames"))
 
 
 class Costs:
@@ -407,20 +479,24 @@ def replication_section(ctx: ReportContext) -> list[str]:
         return []
     from synth.pipeline.runner import load_pipeline
 
-    # the pipeline at its own budgets, over the same runs root and receipts: a run a receipt stands for
+    # the pipeline at the chapter's budgets (its own, or its `budgets` overrides), over the same runs root and
+    # receipts: a run a receipt stands for
     # counts as run (a fresh clone's report reads the committed receipts alone)
     receipts = ctx.pipe.store.receipts
-    full = load_pipeline(str(ctx.pipe.path), root=str(ctx.pipe.store.root), receipts=str(receipts) if receipts else None)
+    full = load_pipeline(str(ctx.pipe.path), list(spec.get("budgets") or []), root=str(ctx.pipe.store.root),
+                         receipts=str(receipts) if receipts else None)
     reader, costs = Reader(ctx, spec), Costs(ctx, full)
-    md = ["## Replication verdicts (Section 5.6)", "",
-          "One row per claim of Section 5.6: the chapter's number, ours with its 95% interval and n, the verdict "
-          "by the rules below, and the evidence. Rows not run give what they cost at this pipeline's own budgets "
-          "(the chapter's), from the measured rates below; `synth run ... -p replication --executor ray --address "
-          "ADDRESS` runs them on a cluster.", "", "Verdict rules:", ""]
+    section = str(spec.get("section", "5.6"))
+    md = [f"## Replication verdicts (Section {section})", "",
+          f"One row per claim of Section {section}: the chapter's number, ours with its 95% interval and n, the verdict "
+          "by the rules below, and the evidence. Rows not run give what they cost at the chapter's budgets"
+          + (f" (`{' '.join('--set ' + b for b in spec['budgets'])}` on this pipeline)" if spec.get("budgets") else
+             " (this pipeline's own)") + f", from the measured rates below; `synth run ... -p {ctx.pipe.name} "
+          "--executor ray --address ADDRESS` runs them on a cluster.", "", "Verdict rules:", ""]
     md += [f"- {r}" for r in RULES] + [""]
-    if ctx.pipe.overrides:
-        md += ["Budgets of the runs read here are reduced by the overrides in the header; each row states its "
-               "fine-tuning steps and episodes. A verdict at a reduced budget is a verdict on that budget.", ""]
+    if any(ctx.pipe.key(n) != full.key(n) for n in full.nodes if n in ctx.pipe.nodes):
+        md += ["Budgets of the runs read here are not the chapter's (the overrides in the header); each row states "
+               "its steps and episodes. A verdict at a reduced budget is a verdict on that budget.", ""]
     md += ["| claim | chapter | ours | verdict | evidence |", "|---|---|---|---|---|"]
     data = []
     for claim in spec.get("claims", []):
@@ -433,12 +509,12 @@ def replication_section(ctx: ReportContext) -> list[str]:
     every = [n for n in full.nodes if not costs.done(n)]
     md += [f"Everything not run at the pipeline's budgets (runs at reduced budgets do not count): {costs.text(every)}.", "",
            "Measured rates (median seconds per unit over the runs read here; teacher training also over the zoo "
-           "teachers' manifests): " + "; ".join(f"{s} {u}: {r * (1000 if u in ('steps', 'frames') else 1):.3g} s per "
-                                                f"{'1000 ' if u in ('steps', 'frames') else ''}{u[:-1]} (n={costs.samples[(s, u)]})"
+           "teachers' manifests): " + "; ".join(f"{s} {u}: {r * (1000 if _per_1000(u) else 1):.3g} s per "
+                                                f"{'1000 ' if _per_1000(u) else ''}{u[:-1]} (n={costs.samples[(s, u)]})"
                                                 for (s, u), r in sorted(costs.rate.items())) + ".", ""]
     ctx.data["replication"] = data
     md += inconsistencies_section()
-    text = "\n".join(["# Replication of Section 5.6", "", f"Generated by `synth report -p {ctx.pipe.name}` "
+    text = "\n".join([f"# Replication of Section {section}", "", f"Generated by `synth report -p {ctx.pipe.name}` "
                       f"{ctx.data.get('generated', '')}; overrides: "
                       f"`{' '.join('--set ' + o for o in ctx.pipe.overrides) or 'none'}`.", "", *md[2:]])
     ctx.save_figure("REPLICATION.md", lambda path: path.write_text(text + "\n"))
@@ -457,13 +533,13 @@ def _claim(claim: dict, reader: Reader, costs: Costs) -> tuple[str, dict]:
         return f"| {claim['claim']} | {paper} | {ours} | — | {'; '.join(notes)} |", {**record, "not_run": missing}
     if kind == "level":
         mean, lo, hi = rows[0].interval()
-        verdict = verdict_level(float(claim["paper"]), lo, hi, mean)
+        verdict = "—" if math.isnan(lo) else verdict_level(float(claim["paper"]), lo, hi, mean)
         ours = rows[0].text()
     elif kind == "compare":
         a, b = rows
         d, lo, hi = difference(a, b)
-        verdict = verdict_compare(float(claim["paper"]), d, lo, hi)
-        ours = f"{a.text()} vs {b.text()}: {d:+.1f} [{lo:+.1f}, {hi:+.1f}]"
+        verdict = "—" if math.isnan(lo) else verdict_compare(float(claim["paper"]), d, lo, hi)
+        ours = f"{a.text()} vs {b.text()}: {_signed(d, lo, hi, a.unit)}"
     elif kind == "destructive":
         unmasked, top, rand = rows
         losses = [difference(unmasked, r) for r in (top, rand)]
@@ -476,11 +552,17 @@ def _claim(claim: dict, reader: Reader, costs: Costs) -> tuple[str, dict]:
         a, b = rows
         d, lo, hi = difference(a, b)
         sign = float(claim["paper"])
-        verdict = ("not reproduced" if lo <= 0 <= hi else "holds" if (d > 0) == (sign > 0) else "reversed")
-        ours = f"{a.text()} vs {b.text()}: {d:+.1f} [{lo:+.1f}, {hi:+.1f}]"
+        verdict = ("—" if math.isnan(lo) else "not reproduced" if lo <= 0 <= hi
+                   else "holds" if (d > 0) == (sign > 0) else "reversed")
+        ours = f"{a.text()} vs {b.text()}: {_signed(d, lo, hi, a.unit)}"
     elif kind == "measure":
         verdict = "—"
         ours = rows[0].text()
+    elif kind == "ratio":
+        a, b = rows
+        r, lo, hi = ratio(a, b)
+        verdict = "—" if math.isnan(lo) else verdict_level(float(claim["paper"]), lo, hi, r)
+        ours = f"{a.text()} vs {b.text()}: {r:.1f}%" + ("" if math.isnan(lo) else f" [{lo:.1f}, {hi:.1f}]")
     elif kind == "select":
         ks = [int(v) for v in rows[0].values]
         verdict = "holds" if all(k == int(claim["paper"]) for k in ks) else "not reproduced"
@@ -498,7 +580,8 @@ def _claim(claim: dict, reader: Reader, costs: Costs) -> tuple[str, dict]:
         ours += f"; at the chapter's budgets and seeds: not run, {costs.text(missing)}"
         record["not_run_full"] = missing
         # never a plain verdict on part of the evidence: at reduced budgets, or before every seed has run
-        qualifier = ("at the reduced budgets of the overrides" if reader.ctx.pipe.overrides
+        reduced = any(reader.ctx.runs[n].key != costs.full.key(n) for r in rows for n in r.nodes if n in costs.full.nodes)
+        qualifier = ("at reduced budgets: its runs are not the chapter-budget pipeline's" if reduced
                      else "interim: not every seed or stage of the row has run at the chapter's budgets")
         shown = f"{verdict} ({qualifier})" if verdict != "—" else verdict
         record["verdict_qualifier"] = qualifier

@@ -92,25 +92,65 @@ def test_a_teacher_whose_stopping_rule_never_fired_is_left_out_of_the_reached_ro
     assert reached.nodes == ["t_s0", "t_s1"] and any("t_s2: left out" in e for e in reached.evidence)
 
 
-@pytest.mark.parametrize("overrides, qualifier", [((), "interim"), (("finetune_*.total_timesteps=50000",), "reduced")])
-def test_a_verdict_on_part_of_the_evidence_is_never_plain(overrides, qualifier):
+@pytest.mark.parametrize("ran_key, qualifier", [("0123456789abcdef", "interim"), ("fedcba9876543210", "reduced")])
+def test_a_verdict_on_part_of_the_evidence_is_never_plain(ran_key, qualifier):
     """A row some of whose seeds or stages have not run at the chapter's budgets says so in the verdict
-    column (reduced budgets, or an interim verdict); with every node run the verdict stands alone, in bold."""
+    column: "reduced" where its runs' keys are not those of the chapter-budget pipeline's nodes (another
+    budget), "interim" where they are (seeds or stages still to run); with every node run the verdict
+    stands alone, in bold."""
     from types import SimpleNamespace
 
     from synth.report.replication import Row, _claim
 
-    run = SimpleNamespace(key="0123456789abcdef")
+    run = SimpleNamespace(key=ran_key)
     row = Row("evaluate_g", values=[30.0, 27.0], episodes=[200, 200], nodes=["evaluate_g_s0", "evaluate_g_s1"])
-    ctx = SimpleNamespace(runs={"evaluate_g_s0": run, "evaluate_g_s1": run}, pipe=SimpleNamespace(overrides=overrides))
+    ctx = SimpleNamespace(runs={"evaluate_g_s0": run, "evaluate_g_s1": run}, pipe=SimpleNamespace(overrides=()))
     reader = SimpleNamespace(row=lambda ref, mode=None: row, spec={}, ctx=ctx)
     claim = {"claim": "graph level", "kind": "level", "paper": 28.5, "paper_text": "28.5%", "rows": ["evaluate_g"]}
+    full = SimpleNamespace(nodes={"evaluate_g_s0": None, "evaluate_g_s1": None}, key=lambda node: "0123456789abcdef")
     for missing, plain in ((["evaluate_g_s3"], False), ([], True)):
-        costs = SimpleNamespace(missing=lambda bases, m=missing: m, text=lambda nodes: "0.1 CPU h (1 stage runs)")
+        costs = SimpleNamespace(missing=lambda bases, m=missing: m, text=lambda nodes: "0.1 CPU h (1 stage runs)", full=full)
         line, record = _claim(claim, reader, costs)
         verdict_cell = line.split(" | ")[3]
         assert record["verdict"] == "holds"
         assert verdict_cell == "**holds**" if plain else (verdict_cell.startswith("holds (") and qualifier in verdict_cell)
+
+
+def test_route_rows_and_the_ratio_claim_by_hand():
+    """``route:NAME[:METRIC]`` reads route_evaluate seeds; a ratio claim is 100 mean(a)/mean(b) with the
+    delta-method interval worked out here; one seed of returns has no interval and no verdict."""
+    from types import SimpleNamespace
+
+    from scipy import stats
+
+    from synth.report.replication import Reader, _claim
+
+    def ev(ret, entropy):
+        return SimpleNamespace(stage="route_evaluate", key="k" * 16, manifest={}, metrics={
+            "return_mean": ret, "usage_entropy": entropy, "episodes": 50, "method": "hard", "k": 6, "horizon": 10,
+            "trained_steps": 1000, "mode": "sampled"})
+    runs = {"eval_h_s1": ev(0.5, 1.0), "eval_h_s2": ev(0.6, 1.2), "eval_h_s3": ev(0.7, 1.4),
+            "eval_s_s1": ev(0.8, 1.7), "eval_s_s2": ev(0.8, 1.7), "eval_s_s3": ev(0.9, 1.7), "eval_one_s1": ev(0.4, 0.3)}
+    ctx = SimpleNamespace(runs=runs, pipe=SimpleNamespace(overrides=()))
+    reader = Reader(ctx, {})
+    hard, ent = reader.row("route:eval_h"), reader.row("route:eval_h:usage_entropy")
+    assert hard.values == pytest.approx([0.5, 0.6, 0.7]) and ent.values == pytest.approx([1.0, 1.2, 1.4]) and hard.unit == ""
+    ma, mb = 0.6, (0.8 + 0.8 + 0.9) / 3
+    va, vb = 0.01 / (3 * ma ** 2), (0.1 ** 2 / 3) / (3 * mb ** 2)  # sample variances 0.01 and 0.00333
+    dof = (va + vb) ** 2 / (va ** 2 / 2 + vb ** 2 / 2)
+    r = 100 * ma / mb
+    half = stats.t.ppf(0.975, dof) * r * (va + vb) ** 0.5
+    full = SimpleNamespace(nodes={}, key=lambda node: "")
+    costs = SimpleNamespace(missing=lambda bases: [], text=lambda nodes: "", full=full)
+    claim = {"claim": "hard vs soft", "kind": "ratio", "paper": 94.3, "paper_text": "94.3%", "rows": ["route:eval_h", "route:eval_s"]}
+    line, record = _claim(claim, reader, costs)
+    assert f"{r:.1f}% [{r - half:.1f}, {r + half:.1f}]" in record["ours"]
+    assert record["verdict"] == ("holds" if r - half <= 94.3 <= r + half else "not reproduced (ours lower)")
+    one = {**claim, "rows": ["route:eval_one", "route:eval_s"]}
+    assert _claim(one, reader, costs)[1]["verdict"] == "—"
+    level = {"claim": "entropy", "kind": "level", "paper": 0.34, "rows": ["route:eval_one:usage_entropy"]}
+    line, record = _claim(level, reader, costs)
+    assert record["verdict"] == "—" and "no interval" in record["ours"]
 
 
 def test_a_report_from_receipts_alone_counts_their_runs_as_run(tiny_runs, tmp_path):
