@@ -25,12 +25,11 @@ case "$NAME" in
       "evaluate_p_bal validate_p_bal evaluate_p_mono_pr evaluate_p_mono evaluate_p_graph_distilled evaluate_p_mono_pr_distilled
        evaluate_p_mono_distilled evaluate_p_features evaluate_p_features_distilled evaluate_p_nosmooth evaluate_p_nosmooth_distilled
        evaluate_p_hmm evaluate_p_mono_teacher"
-      "evaluate_p_hs evaluate_p_k5_hs evaluate_p_ks evaluate_p_own masking_p_munseen masking_p_m0"
+      "evaluate_p_hs evaluate_p_k5_hs evaluate_p_ks evaluate_p_own masking_p"
       "evaluate_x evaluate_x_features evaluate_x_nosmooth evaluate_x_mono_pr evaluate_x_graph_distilled
-       evaluate_x_mono_pr_distilled masking_x_munseen masking_x_m0"
+       evaluate_x_mono_pr_distilled masking_x"
       "teacher_w_defaults teacher_w_ent teacher_w_epochs teacher_w_batch teacher_w_curriculum"
-      "evaluate_fr evaluate_fr_features evaluate_up evaluate_up_hmm evaluate_mem masking_fr_munseen masking_fr_m0
-       masking_up_munseen masking_up_m0 masking_mem_munseen masking_mem_m0"
+      "evaluate_fr evaluate_fr_features evaluate_up evaluate_up_hmm evaluate_mem masking_fr masking_up masking_mem"
     ) ;;
   routing)
     # Tables 5.8-5.10 on MiniGrid: hard routing, soft MoE and soft top-2, 3 seeds, 1M env steps per run (the
