@@ -59,7 +59,8 @@ tree() {  # the tag's worktree (made once, moved to the tag when it is behind); 
   if [ -d "$RECEIPTS" ]; then FROM=(--receipts "$RECEIPTS"); fi
 }
 
-main() {  # one function, parsed whole before it runs: editing this file under a running campaign is safe
+main() {  # one function, parsed whole before it runs, and the call and exit on one line after it: bash reads
+  # nothing of this file once a campaign runs, so editing it under a running campaign is safe
 case "${1:-}" in
   run)
     until=${2:?usage: $0 $NAME run HH:MM [-j N]}; shift 2
@@ -80,5 +81,4 @@ case "${1:-}" in
   *) echo "usage: $0 $NAME run HH:MM [-j N] | export | report | status" >&2; exit 2 ;;
 esac
 }
-main "$@"
-exit $?
+main "$@"; exit $?  # one line: bash has read it whole before main runs, so it never reads on after main returns
