@@ -1,6 +1,8 @@
-"""The verdict table of the replication study (issue 16): one row per claim of Section 5.6.
+"""The verdict table of the replication study (issue 16): one row per claim of a section of the chapter
+(Section 5.6 by default; ``section: "5.7"`` for route 2's).
 
-A pipeline opts in with ``report.replication`` (``pipelines/replication.yaml``): its ``claims``
+A pipeline opts in with ``report.replication`` (``pipelines/replication.yaml``,
+``pipelines/hardrouting-keycorridor-unlockpickup.yaml``): its ``claims``
 (what the chapter says, its number, the rows of ours that test it) and ``selections`` (a setting
 chosen on validation episodes). Every number of ours is read from the runs ``synth report`` found
 (``ctx.runs``); a claim whose rows have no run says "not run" and what it costs at the
