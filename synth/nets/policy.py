@@ -125,8 +125,7 @@ def stacked_own_rows(nets: Sequence[PolicyNet], obs: torch.Tensor) -> tuple[torc
     ``(K, N, H, W, C)``, the result ``((K, N, A) logits, (K, N) values)``. The grouped convolution of
     :func:`stacked_logits_and_values`, with channel block ``k`` of row ``n`` holding ``obs[k, n]`` instead
     of one row repeated; the same arithmetic as K separate forwards up to float summation order."""
-    logits, values = _grouped(nets, _own_blocks(obs))
-    return logits.transpose(0, 1), values.transpose(0, 1)
+    return _unit_heads(_grouped_features([net.encoder for net in nets], _own_blocks(obs)), nets)
 
 
 def stacked_own_rows_and_router(nets: Sequence[PolicyNet], router: RouterNet, obs: torch.Tensor
@@ -138,9 +137,7 @@ def stacked_own_rows_and_router(nets: Sequence[PolicyNet], router: RouterNet, ob
     separate forwards up to float summation order."""
     k = len(nets)
     f = _grouped_features([*(net.encoder for net in nets), router.encoder], _own_blocks(obs))
-    units = f[:k]
-    logits, values = _linear(units, [net.pi for net in nets]), _linear(units, [net.v for net in nets])[..., 0]
-    return (logits, values), (router.head(f[k]), router.v(f[k]).squeeze(-1))
+    return _unit_heads(f[:k], nets), (router.head(f[k]), router.v(f[k]).squeeze(-1))
 
 
 def stackable_router(router: nn.Module, nets: Sequence[nn.Module]) -> bool:
@@ -161,10 +158,13 @@ def _own_blocks(obs: torch.Tensor) -> torch.Tensor:
 
 def _grouped(nets: Sequence[PolicyNet], h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The K nets on ``(N, K * C, H, W)`` input (channel block ``k`` for net ``k``): ``((N, K, A), (N, K))``."""
-    f = _grouped_features([net.encoder for net in nets], h)
-    logits = _linear(f, [net.pi for net in nets]).transpose(0, 1)
-    values = _linear(f, [net.v for net in nets])[..., 0].transpose(0, 1)
-    return logits, values
+    logits, values = _unit_heads(_grouped_features([net.encoder for net in nets], h), nets)
+    return logits.transpose(0, 1), values.transpose(0, 1)
+
+
+def _unit_heads(f: torch.Tensor, nets: Sequence[PolicyNet]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Net ``k``'s policy and value heads on its features ``f[k]``: ``((K, N, A) logits, (K, N) values)``."""
+    return _linear(f, [net.pi for net in nets]), _linear(f, [net.v for net in nets])[..., 0]
 
 
 def _grouped_features(encoders: Sequence[ConvEncoder], h: torch.Tensor) -> torch.Tensor:

@@ -482,8 +482,7 @@ def replication_section(ctx: ReportContext) -> list[str]:
     from synth.pipeline.runner import load_pipeline
 
     # the pipeline at the chapter's budgets (its own, or its `budgets` overrides), over the same runs root and
-    # receipts: a run a receipt stands for
-    # counts as run (a fresh clone's report reads the committed receipts alone)
+    # receipts: a run a receipt stands for counts as run (a fresh clone's report reads the committed receipts alone)
     receipts = ctx.pipe.store.receipts
     full = load_pipeline(str(ctx.pipe.path), list(spec.get("budgets") or []), root=str(ctx.pipe.store.root),
                          receipts=str(receipts) if receipts else None)
