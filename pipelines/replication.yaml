@@ -11,14 +11,18 @@ description: >-
   pool + router. `synth report -p replication` writes the verdict table (REPLICATION.md).
 # Conventions: `_p` nodes are the paper-strength condition, `_x` the strong teacher, `_w*` the wording
 # ablation, `_fr` / `_up` / `_mem` the auxiliary envs. `matrix: {seed: [0, 1, 2]}` seeds a whole chain:
-# each node reads its inputs at the same seed. Reduced budgets for 2 cores are `--set` globs over these
+# each node reads its inputs at the same seed. The KeyCorridorS3R3 chains run full-pipeline seeds 0, 1 and 3:
+# teacher seed 2 of the chapter's recipe never found a reward (validation and training return 0 through all 3M
+# steps, 0.5% over 200 episodes at the end: campaign-replication-1), so it cannot stand for a teacher of the
+# paper's strength, and the rule "a seed whose teacher never reaches the reference is replaced by the next seed"
+# took seed 3; teacher_p_s2 stays, the evidence of the recipe's failure rate. Reduced budgets for 2 cores are `--set` globs over these
 # nodes (the report prints them and costs every row not run at the budgets written here).
 seed: 0
 stages:
   # ================= KeyCorridorS3R3, teacher of the paper's strength (condition p) =================
   teacher_p: &recipe
     stage: teacher
-    matrix: {seed: [0, 1, 2]}
+    matrix: {seed: [0, 1, 2, 3]}
     env_id: MiniGrid-KeyCorridorS3R3-v0
     t_max: 200
     architecture: cnn
@@ -33,97 +37,97 @@ stages:
     # update) whose success reaches the chapter's teacher reference, 21.5%, freezes that checkpoint
     stop_at_success: 0.215
     validate_every: 16384
-  rollouts_p: {stage: rollouts, matrix: {seed: [0, 1, 2]}, frames: 76000, inputs: {teacher: teacher_p}}
-  saliency_p: {stage: saliency, matrix: {seed: [0, 1, 2]}, norm: max, inputs: {teacher: teacher_p, rollouts: rollouts_p}}
-  masking_p: {stage: masking, matrix: {mask_value: [unseen, 0], seed: [0, 1, 2]}, fraction: 0.2, episodes: 200,
+  rollouts_p: {stage: rollouts, matrix: {seed: [0, 1, 3]}, frames: 76000, inputs: {teacher: teacher_p}}
+  saliency_p: {stage: saliency, matrix: {seed: [0, 1, 3]}, norm: max, inputs: {teacher: teacher_p, rollouts: rollouts_p}}
+  masking_p: {stage: masking, matrix: {mask_value: [unseen, 0], seed: [0, 1, 3]}, fraction: 0.2, episodes: 200,
               inputs: {teacher: teacher_p, saliency: saliency_p}}
-  regimes_p: {stage: regimes, matrix: {seed: [0, 1, 2]}, feature: saliency, inputs: &p_data {rollouts: rollouts_p, saliency: saliency_p}}
-  regimes_p_features: {stage: regimes, name: "regimes_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  regimes_p: {stage: regimes, matrix: {seed: [0, 1, 3]}, feature: saliency, inputs: &p_data {rollouts: rollouts_p, saliency: saliency_p}}
+  regimes_p_features: {stage: regimes, name: "regimes_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                        match_k: true, inputs: {<<: *p_data, reference: regimes_p}}
-  regimes_p_nosmooth: {stage: regimes, matrix: {seed: [0, 1, 2]}, feature: saliency, smoothing: false, match_k: true,
+  regimes_p_nosmooth: {stage: regimes, matrix: {seed: [0, 1, 3]}, feature: saliency, smoothing: false, match_k: true,
                        inputs: {<<: *p_data, reference: regimes_p}}
-  regimes_p_hmm: {stage: regimes, name: "regimes_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 2]}, feature: raw, method: hmm, inputs: *p_data}
-  regimes_p_ks: {stage: regimes, name: "regimes_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 2]}, feature: saliency, inputs: *p_data}
+  regimes_p_hmm: {stage: regimes, name: "regimes_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 3]}, feature: raw, method: hmm, inputs: *p_data}
+  regimes_p_ks: {stage: regimes, name: "regimes_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 3]}, feature: saliency, inputs: *p_data}
   # ---- students: every router is the shared-encoder router (a 2-layer MLP on the teacher's frozen encoder) ----
-  distill_p: &distill {stage: distill, matrix: {seed: [0, 1, 2]}, router_encoder: shared,
+  distill_p: &distill {stage: distill, matrix: {seed: [0, 1, 3]}, router_encoder: shared,
                        inputs: &p_chain {teacher: teacher_p, rollouts: rollouts_p, regimes: regimes_p}}
   distill_p_own: {<<: *distill, router_encoder: own}   # the router with its own conv encoder (the earlier students)
-  distill_p_features: {<<: *distill, name: "distill_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  distill_p_features: {<<: *distill, name: "distill_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                        inputs: {<<: *p_chain, regimes: regimes_p_features}}
   distill_p_nosmooth: {<<: *distill, inputs: {<<: *p_chain, regimes: regimes_p_nosmooth}}
-  distill_p_hmm: {<<: *distill, name: "distill_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 2]}, inputs: {<<: *p_chain, regimes: regimes_p_hmm}}
-  distill_p_ks: {<<: *distill, name: "distill_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 2]}, inputs: {<<: *p_chain, regimes: regimes_p_ks}}
-  monolithic_p: {stage: monolithic, matrix: {seed: [0, 1, 2]}, match: pool, inputs: *p_chain}
-  monolithic_p_pr: {stage: monolithic, matrix: {seed: [0, 1, 2]}, match: pool_router, router_encoder: shared, inputs: *p_chain}
+  distill_p_hmm: {<<: *distill, name: "distill_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 3]}, inputs: {<<: *p_chain, regimes: regimes_p_hmm}}
+  distill_p_ks: {<<: *distill, name: "distill_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 3]}, inputs: {<<: *p_chain, regimes: regimes_p_ks}}
+  monolithic_p: {stage: monolithic, matrix: {seed: [0, 1, 3]}, match: pool, inputs: *p_chain}
+  monolithic_p_pr: {stage: monolithic, matrix: {seed: [0, 1, 3]}, match: pool_router, router_encoder: shared, inputs: *p_chain}
   # ---- fine-tuning at the chapter's 1M steps; the graph's load-balancing coefficient over {0, 0.01, 0.1} ----
-  finetune_p_bal: &ft {stage: finetune, name: "finetune_p_bal{balance_coef}", matrix: {balance_coef: [0.0, 0.01, 0.1], seed: [0, 1, 2]},
+  finetune_p_bal: &ft {stage: finetune, name: "finetune_p_bal{balance_coef}", matrix: {balance_coef: [0.0, 0.01, 0.1], seed: [0, 1, 3]},
                        total_timesteps: 1000000, inputs: &p_graph {student: distill_p, teacher: teacher_p}}
-  finetune_p_own: {<<: *ft, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: distill_p_own, teacher: teacher_p}}
-  finetune_p_features: {<<: *ft, name: "finetune_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  finetune_p_own: {<<: *ft, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: distill_p_own, teacher: teacher_p}}
+  finetune_p_features: {<<: *ft, name: "finetune_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                         inputs: {student: distill_p_features, teacher: teacher_p}}
-  finetune_p_nosmooth: {<<: *ft, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: distill_p_nosmooth, teacher: teacher_p}}
-  finetune_p_mono: &mono {<<: *ft, name: null, matrix: {seed: [0, 1, 2]}, student: monolithic, inputs: {student: monolithic_p, teacher: teacher_p}}
+  finetune_p_nosmooth: {<<: *ft, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: distill_p_nosmooth, teacher: teacher_p}}
+  finetune_p_mono: &mono {<<: *ft, name: null, matrix: {seed: [0, 1, 3]}, student: monolithic, inputs: {student: monolithic_p, teacher: teacher_p}}
   finetune_p_mono_pr: {<<: *mono, inputs: {student: monolithic_p_pr, teacher: teacher_p}}
   finetune_p_mono_teacher:   # the teacher's PPO settings (lr 3e-4, 2048 steps per env, batch 256, 4 epochs, ent 0.01)
     {<<: *mono, inputs: {student: monolithic_p_pr, teacher: teacher_p}, learning_rate: 0.0003, n_steps: 2048, batch_size: 256,
      n_epochs: 4, ent_coef: 0.01, imitation_coef: 0.0, balance_coef: 0.0}
-  finetune_p_hs: {<<: *ft, name: "finetune_p_h{horizon}", matrix: {horizon: [1, 5, 10, 20, 50], seed: [0, 1, 2]}, inputs: *p_graph}
-  finetune_p_k5_hs: {<<: *ft, name: "finetune_p_k5_h{horizon}", matrix: {k: [5], horizon: [1, 5, 10, 20, 50], seed: [0, 1, 2]},
+  finetune_p_hs: {<<: *ft, name: "finetune_p_h{horizon}", matrix: {horizon: [1, 5, 10, 20, 50], seed: [0, 1, 3]}, inputs: *p_graph}
+  finetune_p_k5_hs: {<<: *ft, name: "finetune_p_k5_h{horizon}", matrix: {k: [5], horizon: [1, 5, 10, 20, 50], seed: [0, 1, 3]},
                      inputs: {student: distill_p_ks, teacher: teacher_p}}
-  finetune_p_ks: {<<: *ft, name: "finetune_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 2]}, inputs: {student: distill_p_ks, teacher: teacher_p}}
-  finetune_p_hmm: {<<: *ft, name: "finetune_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 2]}, inputs: {student: distill_p_hmm, teacher: teacher_p}}
+  finetune_p_ks: {<<: *ft, name: "finetune_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 3]}, inputs: {student: distill_p_ks, teacher: teacher_p}}
+  finetune_p_hmm: {<<: *ft, name: "finetune_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 3]}, inputs: {student: distill_p_hmm, teacher: teacher_p}}
   # ---- evaluation: 200 test episodes per seed, sampled and greedy; validation episodes only to choose ----
-  evaluate_p_bal: &ev {stage: evaluate, name: "evaluate_p_bal{balance_coef}", matrix: {balance_coef: [0.0, 0.01, 0.1], seed: [0, 1, 2]},
+  evaluate_p_bal: &ev {stage: evaluate, name: "evaluate_p_bal{balance_coef}", matrix: {balance_coef: [0.0, 0.01, 0.1], seed: [0, 1, 3]},
                        episodes: 200, inputs: {student: finetune_p_bal, teacher: teacher_p}}
   validate_p_bal: {<<: *ev, name: "validate_p_bal{balance_coef}", split: validation, strip_frames: 0}
-  evaluate_p_own: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_p_own, teacher: teacher_p}}
-  evaluate_p_features: {<<: *ev, name: "evaluate_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  evaluate_p_own: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_p_own, teacher: teacher_p}}
+  evaluate_p_features: {<<: *ev, name: "evaluate_p_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                         inputs: {student: finetune_p_features, teacher: teacher_p}}
-  evaluate_p_nosmooth: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_p_nosmooth, teacher: teacher_p}}
-  evaluate_p_mono: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_p_mono, teacher: teacher_p}}
-  evaluate_p_mono_pr: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_p_mono_pr, teacher: teacher_p}}
-  evaluate_p_mono_teacher: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_p_mono_teacher, teacher: teacher_p}}
-  evaluate_p_hs: {<<: *ev, name: "evaluate_p_h{horizon}", matrix: {horizon: [1, 5, 10, 20, 50], seed: [0, 1, 2]}, inputs: {student: finetune_p_hs, teacher: teacher_p}}
-  evaluate_p_k5_hs: {<<: *ev, name: "evaluate_p_k5_h{horizon}", matrix: {k: [5], horizon: [1, 5, 10, 20, 50], seed: [0, 1, 2]},
+  evaluate_p_nosmooth: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_p_nosmooth, teacher: teacher_p}}
+  evaluate_p_mono: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_p_mono, teacher: teacher_p}}
+  evaluate_p_mono_pr: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_p_mono_pr, teacher: teacher_p}}
+  evaluate_p_mono_teacher: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_p_mono_teacher, teacher: teacher_p}}
+  evaluate_p_hs: {<<: *ev, name: "evaluate_p_h{horizon}", matrix: {horizon: [1, 5, 10, 20, 50], seed: [0, 1, 3]}, inputs: {student: finetune_p_hs, teacher: teacher_p}}
+  evaluate_p_k5_hs: {<<: *ev, name: "evaluate_p_k5_h{horizon}", matrix: {k: [5], horizon: [1, 5, 10, 20, 50], seed: [0, 1, 3]},
                      inputs: {student: finetune_p_k5_hs, teacher: teacher_p}}
-  evaluate_p_ks: {<<: *ev, name: "evaluate_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 2]}, inputs: {student: finetune_p_ks, teacher: teacher_p}}
-  evaluate_p_hmm: {<<: *ev, name: "evaluate_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 2]}, inputs: {student: finetune_p_hmm, teacher: teacher_p}}
+  evaluate_p_ks: {<<: *ev, name: "evaluate_p_k{k}", matrix: {k: [2, 3, 4, 5, 6], seed: [0, 1, 3]}, inputs: {student: finetune_p_ks, teacher: teacher_p}}
+  evaluate_p_hmm: {<<: *ev, name: "evaluate_p_hmm_k{k}", matrix: {k: [2, 5], seed: [0, 1, 3]}, inputs: {student: finetune_p_hmm, teacher: teacher_p}}
   # distilled only (no fine-tuning): every Table 5.4 row
-  evaluate_p_graph_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: distill_p, teacher: teacher_p}}
-  evaluate_p_features_distilled: {<<: *ev, name: "evaluate_p_{feature}_distilled", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  evaluate_p_graph_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: distill_p, teacher: teacher_p}}
+  evaluate_p_features_distilled: {<<: *ev, name: "evaluate_p_{feature}_distilled", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                                   inputs: {student: distill_p_features, teacher: teacher_p}}
-  evaluate_p_nosmooth_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: distill_p_nosmooth, teacher: teacher_p}}
-  evaluate_p_mono_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: monolithic_p, teacher: teacher_p}}
-  evaluate_p_mono_pr_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: monolithic_p_pr, teacher: teacher_p}}
+  evaluate_p_nosmooth_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: distill_p_nosmooth, teacher: teacher_p}}
+  evaluate_p_mono_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: monolithic_p, teacher: teacher_p}}
+  evaluate_p_mono_pr_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: monolithic_p_pr, teacher: teacher_p}}
 
   # ================= KeyCorridorS3R3, strong teacher (condition x): the whole 3M recipe =================
-  teacher_x: {<<: *recipe, stop_at_success: null, validate_every: 100000}
-  rollouts_x: {stage: rollouts, matrix: {seed: [0, 1, 2]}, frames: 76000, inputs: {teacher: teacher_x}}
-  saliency_x: {stage: saliency, matrix: {seed: [0, 1, 2]}, norm: max, inputs: {teacher: teacher_x, rollouts: rollouts_x}}
-  masking_x: {stage: masking, matrix: {mask_value: [unseen, 0], seed: [0, 1, 2]}, fraction: 0.2, episodes: 200,
+  teacher_x: {<<: *recipe, matrix: {seed: [0, 1, 3]}, stop_at_success: null, validate_every: 100000}
+  rollouts_x: {stage: rollouts, matrix: {seed: [0, 1, 3]}, frames: 76000, inputs: {teacher: teacher_x}}
+  saliency_x: {stage: saliency, matrix: {seed: [0, 1, 3]}, norm: max, inputs: {teacher: teacher_x, rollouts: rollouts_x}}
+  masking_x: {stage: masking, matrix: {mask_value: [unseen, 0], seed: [0, 1, 3]}, fraction: 0.2, episodes: 200,
               inputs: {teacher: teacher_x, saliency: saliency_x}}
-  regimes_x: {stage: regimes, matrix: {seed: [0, 1, 2]}, feature: saliency, inputs: &x_data {rollouts: rollouts_x, saliency: saliency_x}}
-  regimes_x_features: {stage: regimes, name: "regimes_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  regimes_x: {stage: regimes, matrix: {seed: [0, 1, 3]}, feature: saliency, inputs: &x_data {rollouts: rollouts_x, saliency: saliency_x}}
+  regimes_x_features: {stage: regimes, name: "regimes_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                        match_k: true, inputs: {<<: *x_data, reference: regimes_x}}
-  regimes_x_nosmooth: {stage: regimes, matrix: {seed: [0, 1, 2]}, feature: saliency, smoothing: false, match_k: true,
+  regimes_x_nosmooth: {stage: regimes, matrix: {seed: [0, 1, 3]}, feature: saliency, smoothing: false, match_k: true,
                        inputs: {<<: *x_data, reference: regimes_x}}
   distill_x: {<<: *distill, inputs: &x_chain {teacher: teacher_x, rollouts: rollouts_x, regimes: regimes_x}}
-  distill_x_features: {<<: *distill, name: "distill_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  distill_x_features: {<<: *distill, name: "distill_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                        inputs: {<<: *x_chain, regimes: regimes_x_features}}
   distill_x_nosmooth: {<<: *distill, inputs: {<<: *x_chain, regimes: regimes_x_nosmooth}}
-  monolithic_x_pr: {stage: monolithic, matrix: {seed: [0, 1, 2]}, match: pool_router, router_encoder: shared, inputs: *x_chain}
-  finetune_x: {<<: *ft, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: distill_x, teacher: teacher_x}}
-  finetune_x_features: {<<: *ft, name: "finetune_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  monolithic_x_pr: {stage: monolithic, matrix: {seed: [0, 1, 3]}, match: pool_router, router_encoder: shared, inputs: *x_chain}
+  finetune_x: {<<: *ft, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: distill_x, teacher: teacher_x}}
+  finetune_x_features: {<<: *ft, name: "finetune_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                         inputs: {student: distill_x_features, teacher: teacher_x}}
-  finetune_x_nosmooth: {<<: *ft, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: distill_x_nosmooth, teacher: teacher_x}}
+  finetune_x_nosmooth: {<<: *ft, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: distill_x_nosmooth, teacher: teacher_x}}
   finetune_x_mono_pr: {<<: *mono, inputs: {student: monolithic_x_pr, teacher: teacher_x}}
-  evaluate_x: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_x, teacher: teacher_x}}
-  evaluate_x_features: {<<: *ev, name: "evaluate_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 2]},
+  evaluate_x: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_x, teacher: teacher_x}}
+  evaluate_x_features: {<<: *ev, name: "evaluate_x_{feature}", matrix: {feature: [random, raw, hidden], seed: [0, 1, 3]},
                         inputs: {student: finetune_x_features, teacher: teacher_x}}
-  evaluate_x_nosmooth: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_x_nosmooth, teacher: teacher_x}}
-  evaluate_x_mono_pr: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: finetune_x_mono_pr, teacher: teacher_x}}
-  evaluate_x_graph_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: distill_x, teacher: teacher_x}}
-  evaluate_x_mono_pr_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 2]}, inputs: {student: monolithic_x_pr, teacher: teacher_x}}
+  evaluate_x_nosmooth: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_x_nosmooth, teacher: teacher_x}}
+  evaluate_x_mono_pr: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: finetune_x_mono_pr, teacher: teacher_x}}
+  evaluate_x_graph_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: distill_x, teacher: teacher_x}}
+  evaluate_x_mono_pr_distilled: {<<: *ev, name: null, matrix: {seed: [0, 1, 3]}, inputs: {student: monolithic_x_pr, teacher: teacher_x}}
 
   # ================= the teacher "as the chapter words it": 3M on S3R3, no curriculum, SB3 defaults =================
   # SB3's PPO defaults with the paper's CNN (lr 3e-4, 2048 steps per env, batch 64, 10 epochs, ent 0), 8 envs;
@@ -155,12 +159,12 @@ stages:
   regimes_up: {stage: regimes, feature: saliency, k: 2, inputs: {rollouts: rollouts_up, saliency: saliency_up}}
   regimes_up_hmm: {stage: regimes, feature: raw, method: hmm, k: 2, inputs: {rollouts: rollouts_up, saliency: saliency_up}}
   regimes_mem: {stage: regimes, feature: saliency, k: 2, inputs: {rollouts: rollouts_mem, saliency: saliency_mem}}
-  distill_fr: {<<: *distill, inputs: {teacher: teacher_fr, rollouts: rollouts_fr, regimes: regimes_fr}}
+  distill_fr: {<<: *distill, matrix: {seed: [0, 1, 2]}, inputs: {teacher: teacher_fr, rollouts: rollouts_fr, regimes: regimes_fr}}
   distill_fr_features: {<<: *distill, name: "distill_fr_{feature}", matrix: {feature: [raw, hidden], seed: [0, 1, 2]},
                         inputs: {teacher: teacher_fr, rollouts: rollouts_fr, regimes: regimes_fr_features}}
-  distill_up: {<<: *distill, inputs: {teacher: teacher_up, rollouts: rollouts_up, regimes: regimes_up}}
-  distill_up_hmm: {<<: *distill, inputs: {teacher: teacher_up, rollouts: rollouts_up, regimes: regimes_up_hmm}}
-  distill_mem: {<<: *distill, inputs: {teacher: teacher_mem, rollouts: rollouts_mem, regimes: regimes_mem}}
+  distill_up: {<<: *distill, matrix: {seed: [0, 1, 2]}, inputs: {teacher: teacher_up, rollouts: rollouts_up, regimes: regimes_up}}
+  distill_up_hmm: {<<: *distill, matrix: {seed: [0, 1, 2]}, inputs: {teacher: teacher_up, rollouts: rollouts_up, regimes: regimes_up_hmm}}
+  distill_mem: {<<: *distill, matrix: {seed: [0, 1, 2]}, inputs: {teacher: teacher_mem, rollouts: rollouts_mem, regimes: regimes_mem}}
   finetune_fr: {<<: *ft, name: null, matrix: {seed: [0, 1, 2]}, total_timesteps: 500000, inputs: {student: distill_fr, teacher: teacher_fr}}
   finetune_fr_features: {<<: *ft, name: "finetune_fr_{feature}", matrix: {feature: [raw, hidden], seed: [0, 1, 2]}, total_timesteps: 500000,
                          inputs: {student: distill_fr_features, teacher: teacher_fr}}
