@@ -11,6 +11,7 @@ Row references in a claim:
 * ``NAME``: an evaluate row (the nodes ``NAME``, ``NAME_s0``, ``NAME_s1``, ... are its seeds), its
   success in the reference mode (``mode: greedy|sampled`` picks another);
 * ``teacher:NODE``: teacher nodes (``NODE``, ``NODE_s<seed>``), the 200-episode reference success;
+  ``teacher:NODE:reached``: only the teachers whose stopping rule fired;
 * ``masking:NODE:CONDITION``: masking nodes, success ``unmasked`` / ``top`` / ``random``;
 * ``regimes:NODE``: regimes nodes, the K they selected (for ``kind: select``);
 * ``select:NAME``: the row a ``selections`` entry chose on validation episodes.
@@ -192,7 +193,8 @@ class Reader:
         if kind == "select":
             return self.evaluate(self.chosen[rest], mode) if rest in self.chosen else Row(ref)
         if kind == "teacher":
-            return self.teacher(rest)
+            node, _, which = rest.partition(":")
+            return self.teacher(node, reached=which == "reached")
         if kind == "masking":
             node, _, cond = rest.partition(":")
             return self.masking(node, cond)
@@ -260,10 +262,17 @@ class Reader:
         student = self.ctx.runs.get(ref.get("node", ""))
         return int(student.metrics.get("steps", 0)) if student is not None and student.stage == "finetune" else 0
 
-    def teacher(self, base: str) -> Row:
-        row = Row(f"teacher:{base}")
+    def teacher(self, base: str, reached: bool = False) -> Row:
+        """The teachers' 200-episode reference success; ``reached`` (``teacher:NODE:reached``): only those
+        whose stopping rule fired (frozen at the reference), the others named in the evidence."""
+        row = Row(f"teacher:{base}" + (":reached" if reached else ""))
         for node in self._seeds(base, "teacher"):
             m = self.ctx.runs[node].metrics
+            if reached and self.ctx.runs[node].manifest["config"].get("stop_at_success") is not None \
+                    and m.get("stopped_at") is None:
+                row.evidence.append(f"{node}: left out, its stopping rule never fired in {m.get('total_timesteps')} "
+                                    f"steps (sampled {100 * m.get('success_sampled', 0):.1f}%)")
+                continue
             ref = m.get("reference_mode", "sampled")
             row.values.append(100 * float(m[f"success_{ref}"]))
             row.episodes.append(int(m.get("eval_episodes") or self.ctx.runs[node].manifest["config"]["eval_episodes"]))

@@ -71,3 +71,21 @@ def test_replication_section_reads_the_runs_and_writes_replication_md(tiny_runs,
     assert f"{graph['pool_params']}" in verdicts  # the parameter counts are the row's evidence
     assert "| nothing |" in verdicts and "not run" in verdicts.split("| nothing |")[1].split("\n")[0]
     assert runs["evaluate"].key[:12] in verdicts
+
+
+def test_a_teacher_whose_stopping_rule_never_fired_is_left_out_of_the_reached_row():
+    """``teacher:NODE:reached`` averages the teachers frozen at the reference by the stopping rule; a seed
+    that trained its whole budget without reaching it is named in the evidence, not averaged."""
+    from types import SimpleNamespace
+
+    from synth.report.replication import Reader
+
+    def teacher(success, stopped_at):
+        return SimpleNamespace(stage="teacher", manifest={"config": {"stop_at_success": 0.215, "eval_episodes": 200}},
+                               metrics={"success_sampled": success, "success_greedy": 0.0, "stopped_at": stopped_at,
+                                        "reference_mode": "sampled", "eval_episodes": 200, "total_timesteps": 3000})
+    runs = {"t_s0": teacher(0.2, 1000), "t_s1": teacher(0.3, 2000), "t_s2": teacher(0.005, None)}
+    reader = Reader(SimpleNamespace(runs=runs), {})
+    every, reached = reader.row("teacher:t"), reader.row("teacher:t:reached")
+    assert every.values == pytest.approx([20.0, 30.0, 0.5]) and reached.values == pytest.approx([20.0, 30.0])
+    assert reached.nodes == ["t_s0", "t_s1"] and any("t_s2: left out" in e for e in reached.evidence)
