@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from synth.errors import ConfigError, StageError, SynthError
+from synth.errors import ConfigError, StageError, SynthError, did_you_mean
 
 log = logging.getLogger(__name__)
 
@@ -320,8 +320,13 @@ def cmd_receipts_export(args) -> int:
     pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
     if args.max_file_kib < 1:
         raise ConfigError(f"--max-file-kib expects a positive size in KiB, got {args.max_file_kib}")
+    stages = {n.spec.name for n in pipe.nodes.values()}
+    for name in args.whole:
+        if name not in stages:
+            raise ConfigError(f"--whole names a stage of the pipeline's nodes ({', '.join(sorted(stages))}), "
+                              f"got {name!r}{did_you_mean(name, stages)}")
     out = args.out or _read_pipeline_file(find_pipeline(args.pipeline)).get("receipts") or f"receipts/{pipe.name}"
-    result = export_receipts(pipe, out, max_bytes=args.max_file_kib * 1024, prune=args.prune)
+    result = export_receipts(pipe, out, max_bytes=args.max_file_kib * 1024, prune=args.prune, whole=tuple(args.whole))
     done = len(result.written) + len(result.unchanged)
     print(f"receipts of {pipe.name} in {result.out}: {done} of {len(pipe.nodes)} nodes ({len(result.written)} written, "
           f"{len(result.unchanged)} unchanged), {result.bytes / 1024:.0f} KiB; {result.left_out} files left out "
@@ -433,6 +438,9 @@ def _add_report_parsers(sub) -> None:
     e.add_argument("--max-file-kib", type=int, default=1024, metavar="KIB",
                    help="largest file a receipt holds, in KiB (default 1024); larger ones are listed, not copied")
     e.add_argument("--prune", action="store_true", help="remove the folder's receipts of keys no node has now")
+    e.add_argument("--whole", action="append", default=[], metavar="STAGE",
+                   help="export every file of this stage's runs, weights too (at most 8 MiB a file), so that a fresh "
+                   "machine reads them instead of recomputing them; repeatable (e.g. --whole teacher)")
     e.set_defaults(fn=cmd_receipts_export)
 
 

@@ -5,7 +5,9 @@ The runs root does not survive a change of machine; the repository does. ``synth
 key, the run's ``manifest.json`` (verbatim: it still vouches for itself with its seal) and its
 small outputs: files whose suffix is in :data:`SMALL_SUFFIXES` and whose size is at most the cap
 (:data:`DEFAULT_MAX_FILE_BYTES`, ``--max-file-kib``). Weights and arrays (``.zip``, ``.pt``,
-``.npz``, ...) never go in. Beside them ``receipt.json`` lists the files held and why each other
+``.npz``, ...) go in only for the stages named ``whole`` (``--whole teacher``: every file of their runs,
+weights too, each at most :data:`WHOLE_MAX_FILE_BYTES`), whose runs a fresh machine then reads instead of
+recomputing them. Beside them ``receipt.json`` lists the files held and why each other
 one was left out. The folder is laid out as a runs root (``<stage>/<key16>/``), so a store reads
 it as is (:class:`synth.pipeline.store.Store` ``receipts=``): ``synth report``, ``status``,
 ``inspect`` and ``run`` take ``--receipts receipts/P`` (or the pipeline's ``receipts:`` key).
@@ -36,14 +38,17 @@ if TYPE_CHECKING:
 SMALL_SUFFIXES = (".json", ".csv", ".tsv", ".md", ".txt", ".png", ".svg", ".yaml")
 #: Largest file a receipt holds by default (bytes): 1 MiB.
 DEFAULT_MAX_FILE_BYTES = 1 << 20
+#: Largest file of a ``whole`` stage's run a receipt holds (bytes): 8 MiB.
+WHOLE_MAX_FILE_BYTES = 8 << 20
 #: The receipts folder's index: pipeline, export time, commit, and each node's key and files.
 INDEX = "index.json"
 #: Version of the receipt layout (``receipt.json``'s ``format``).
 FORMAT = 1
 
 
-def why_left_out(path: str, size: int, max_bytes: int) -> str | None:
-    """Why a run's file is not a small output (None when it goes into the receipt).
+def why_left_out(path: str, size: int, max_bytes: int, whole: bool = False) -> str | None:
+    """Why a run's file is not a small output (None when it goes into the receipt); ``whole``: any file
+    up to :data:`WHOLE_MAX_FILE_BYTES` goes in.
 
     >>> why_left_out("metrics.json", 10, 1024), why_left_out("teacher.zip", 10, 1024)
     (None, 'not a small output (.zip: weights or arrays)')
@@ -51,6 +56,8 @@ def why_left_out(path: str, size: int, max_bytes: int) -> str | None:
     'over the cap (4096 B > 1024 B)'
     """
     suffix = Path(path).suffix.lower()
+    if whole:
+        return None if size <= WHOLE_MAX_FILE_BYTES else f"over the cap ({size} B > {WHOLE_MAX_FILE_BYTES} B)"
     if suffix not in SMALL_SUFFIXES:
         return f"not a small output ({suffix or 'no suffix'}: weights or arrays)"
     if size > max_bytes:
@@ -79,8 +86,10 @@ class Export:
     """Files of current runs left out (weights, arrays, files over the cap)."""
 
 
-def export_run(run: Run, dest: Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES) -> tuple[bool, int, int]:
+def export_run(run: Run, dest: Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES,
+               whole: bool = False) -> tuple[bool, int, int]:
     """Write ``run``'s receipt into ``dest`` (its ``<stage>/<key16>`` folder); return (changed, bytes, left out).
+    ``whole``: every file, weights too (:func:`why_left_out`).
 
     A receipt already there with the same manifest and files is left as is (an export is incremental);
     one that differs is replaced whole. A run that is itself a receipt is copied with what it holds.
@@ -92,7 +101,7 @@ def export_run(run: Run, dest: Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES) ->
     held = set(run.receipt.get("included", [])) if run.receipt is not None else None
     included, omitted, size = [], {}, 0
     for entry in run.manifest.get("files", []):
-        why = why_left_out(entry["path"], entry["size"], max_bytes)
+        why = why_left_out(entry["path"], entry["size"], max_bytes, whole)
         if why is None and held is not None and entry["path"] not in held:
             why = (run.receipt or {}).get("omitted", {}).get(entry["path"], "not in the receipt it came from")
         if why is None:
@@ -136,7 +145,7 @@ def _same(dest: Path, run: Run, receipt: dict[str, Any]) -> bool:
 
 
 def export_receipts(pipe: Pipeline, out: str | Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES,
-                    prune: bool = False) -> Export:
+                    prune: bool = False, whole: tuple[str, ...] = ()) -> Export:
     """Export the receipt of every node of ``pipe`` with a finished run of its current key into ``out``.
 
     Args:
@@ -144,6 +153,7 @@ def export_receipts(pipe: Pipeline, out: str | Path, max_bytes: int = DEFAULT_MA
         out: The receipts folder (``receipts/<pipeline>`` by convention; committed).
         max_bytes: Largest file a receipt holds.
         prune: Remove the receipts in ``out`` of keys no node of the pipeline has now (superseded runs).
+        whole: Stages whose runs are exported with every file, weights too (expensive to recompute).
 
     Returns:
         What was written, found unchanged, missing, pruned or left stale; ``out/index.json`` lists each node's key.
@@ -165,7 +175,7 @@ def export_receipts(pipe: Pipeline, out: str | Path, max_bytes: int = DEFAULT_MA
             changed, size, left = False, sum(f["size"] for f in run.manifest["files"] if f["path"] not in run.omitted), \
                 len(run.omitted)
         else:
-            changed, size, left = export_run(run, dest, max_bytes)
+            changed, size, left = export_run(run, dest, max_bytes, whole=n.spec.name in whole)
         (result.written if changed else result.unchanged)[name] = run.key
         result.bytes += size
         result.left_out += left

@@ -179,6 +179,28 @@ def test_receipts_stand_for_runs_and_what_needs_weights_is_recomputed_equal(tmp_
     assert scale["key"] == before["key"] and scale["files"] == before["files"]
 
 
+def test_a_whole_stages_receipts_carry_its_weights_and_nothing_upstream_is_recomputed(tmp_path, cli_env):
+    """``--whole toy_count``: its receipt holds counts.npz too, so on a fresh root toy_scale (which reads it)
+    runs on the receipt alone; a stage name that is not the pipeline's is one line."""
+    path = toy(tmp_path, "  toy_count: {n: 5}\n  toy_scale: {factor: 3}\n")
+    assert synth("run", "all", "-p", str(path), "-q", env=cli_env).returncode == 0
+    out = tmp_path / "receipts"
+    bad = synth("receipts", "export", "-p", str(path), "--out", str(out), "--whole", "toy_cont", env=cli_env)
+    assert bad.returncode == 2 and "--whole names a stage" in bad.stderr and "toy_count" in bad.stderr, bad.stderr
+    r = synth("receipts", "export", "-p", str(path), "--out", str(out), "--whole", "toy_count", env=cli_env)
+    assert r.returncode == 0 and "1 files left out" in r.stdout, r.stdout  # toy_scale's array only
+    (dest,) = (out / "toy_count").iterdir()
+    assert load_json(dest / RECEIPT)["included"] == ["counts.npz"] and (dest / "counts.npz").is_file()
+    shutil.rmtree(out / "toy_scale")
+    shutil.move(tmp_path / "runs", tmp_path / "runs.orig")
+    plan = synth("run", "all", "-p", str(path), "--receipts", str(out), "--dry-run", env=cli_env).stdout
+    assert "would run" in plan and "toy_scale" in plan and "lacks" not in plan, plan
+    assert synth("run", "all", "-p", str(path), "--receipts", str(out), "-q", env=cli_env).returncode == 0
+    assert not manifests(tmp_path / "runs", "toy_count") and len(manifests(tmp_path / "runs", "toy_scale")) == 1
+    (scale,), (before,) = manifests(tmp_path / "runs", "toy_scale"), manifests(tmp_path / "runs.orig", "toy_scale")
+    assert scale["key"] == before["key"] and scale["files"] == before["files"]
+
+
 def test_a_recomputed_run_that_differs_from_its_receipt_is_said_loudly(tmp_path, cli_env):
     path, keys, out, _ = _run_export_wipe(tmp_path, cli_env, "  toy_count: {n: 5}\n  toy_scale: {factor: 3}\n")
     shutil.rmtree(out / "toy_scale")
