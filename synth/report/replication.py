@@ -488,9 +488,14 @@ def _claim(claim: dict, reader: Reader, costs: Costs) -> tuple[str, dict]:
     keys = sorted({reader.ctx.runs[n].key[:12] for r in rows for n in r.nodes})
     notes.append("keys " + " ".join(f"`{k}`" for k in keys))
     missing = costs.missing(_bases(refs, reader.spec.get("selections") or {}))
+    shown = f"**{verdict}**" if verdict != "—" else verdict
     if missing:
         ours += f"; at the chapter's budgets and seeds: not run, {costs.text(missing)}"
         record["not_run_full"] = missing
+        # never a plain verdict on part of the evidence: at reduced budgets, or before every seed has run
+        qualifier = ("at the reduced budgets of the overrides" if reader.ctx.pipe.overrides
+                     else "interim: not every seed or stage of the row has run at the chapter's budgets")
+        shown = f"{verdict} ({qualifier})" if verdict != "—" else verdict
+        record["verdict_qualifier"] = qualifier
     record.update(verdict=verdict, ours=ours)
-    shown = f"**{verdict}**" if verdict != "—" else verdict
     return f"| {claim['claim']} | {paper} | {ours} | {shown} | {'; '.join(notes)} |", record

@@ -89,3 +89,24 @@ def test_a_teacher_whose_stopping_rule_never_fired_is_left_out_of_the_reached_ro
     every, reached = reader.row("teacher:t"), reader.row("teacher:t:reached")
     assert every.values == pytest.approx([20.0, 30.0, 0.5]) and reached.values == pytest.approx([20.0, 30.0])
     assert reached.nodes == ["t_s0", "t_s1"] and any("t_s2: left out" in e for e in reached.evidence)
+
+
+@pytest.mark.parametrize("overrides, qualifier", [((), "interim"), (("finetune_*.total_timesteps=50000",), "reduced")])
+def test_a_verdict_on_part_of_the_evidence_is_never_plain(overrides, qualifier):
+    """A row some of whose seeds or stages have not run at the chapter's budgets says so in the verdict
+    column (reduced budgets, or an interim verdict); with every node run the verdict stands alone, in bold."""
+    from types import SimpleNamespace
+
+    from synth.report.replication import Row, _claim
+
+    run = SimpleNamespace(key="0123456789abcdef")
+    row = Row("evaluate_g", values=[30.0, 27.0], episodes=[200, 200], nodes=["evaluate_g_s0", "evaluate_g_s1"])
+    ctx = SimpleNamespace(runs={"evaluate_g_s0": run, "evaluate_g_s1": run}, pipe=SimpleNamespace(overrides=overrides))
+    reader = SimpleNamespace(row=lambda ref, mode=None: row, spec={}, ctx=ctx)
+    claim = {"claim": "graph level", "kind": "level", "paper": 28.5, "paper_text": "28.5%", "rows": ["evaluate_g"]}
+    for missing, plain in ((["evaluate_g_s3"], False), ([], True)):
+        costs = SimpleNamespace(missing=lambda bases, m=missing: m, text=lambda nodes: "0.1 CPU h (1 stage runs)")
+        line, record = _claim(claim, reader, costs)
+        verdict_cell = line.split(" | ")[3]
+        assert record["verdict"] == "holds"
+        assert verdict_cell == "**holds**" if plain else (verdict_cell.startswith("holds (") and qualifier in verdict_cell)
