@@ -65,6 +65,11 @@ def paper_tables() -> list[str]:
     return list(_tables())
 
 
+def paper_envs(table: str) -> list[str]:
+    """The envs ``table`` gives numbers for, in the chapter's order (``any``, its summary row, left out)."""
+    return [env for env in (_tables().get(str(table), {}).get("envs") or {}) if env != "any"]
+
+
 def paper_entry(table: str, env_id: str | None) -> PaperEntry | None:
     """The chapter's numbers of ``table`` on ``env_id``; None where the chapter has none for that env.
 

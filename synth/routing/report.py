@@ -15,6 +15,7 @@ import pandas as pd
 
 from synth.pipeline.store import Run
 from synth.report.context import ReportContext
+from synth.report.inconsistencies import band_entropy_floor
 from synth.report.paper import paper_entry
 
 DEFAULT_K = 6
@@ -354,21 +355,11 @@ def _notes(rows: dict[str, list[Run]]) -> list[str]:
             "short (short episodes push it towards 1/length). Under soft routing, usage entropy is that of the mean "
             "mixture weights and the switch rate counts changes of the highest-weighted unit per step; soft routing "
             "has no calls. The usage band itself bounds the usage entropy of a hard router's training distribution: "
-            f"with every unit's usage in [0.10, 0.40] and K=6 it is at least {_band_entropy_floor():.3f} nats "
+            f"with every unit's usage in [0.10, 0.40] and K=6 it is at least {band_entropy_floor(DEFAULT_K):.3f} nats "
             "(usage 0.4, 0.2 and four at 0.1), so the chapter's 0.85 ± 0.14 for hard routing is only reachable "
             "with the penalty's band violated. Greedy evaluation (argmax routing) can sit below that floor: the band "
             "constrains the router's mean probabilities, not its argmax. With K=2 or 3 (a small synthesis pool) "
             "the band is infeasible (K × 0.40 < 1), so the penalty never vanishes.", ""]
-
-
-def _band_entropy_floor(k: int = DEFAULT_K, low: float = 0.10, high: float = 0.40) -> float:
-    """Least entropy of a usage vector with every share in ``[low, high]`` (a vertex of that polytope:
-    as many shares at ``high`` as fit, one remainder, the rest at ``low``)."""
-    from synth.graph import usage_entropy
-
-    n_high = int((1 - k * low) // (high - low))
-    rest = 1 - n_high * high - (k - n_high - 1) * low
-    return usage_entropy([high] * n_high + [rest] + [low] * (k - n_high - 1))
 
 
 def _defaults(rows: dict[str, list[Run]]) -> dict[tuple[str, str], dict[str, list[dict]]]:

@@ -71,6 +71,7 @@ def test_replication_section_reads_the_runs_and_writes_replication_md(tiny_runs,
     assert f"{graph['pool_params']}" in verdicts  # the parameter counts are the row's evidence
     assert "| nothing |" in verdicts and "not run" in verdicts.split("| nothing |")[1].split("\n")[0]
     assert runs["evaluate"].key[:12] in verdicts
+    assert verdicts.count("## The chapter's internal inconsistencies") == 1 and "4. **74.2M parameters" in verdicts
 
 
 def test_a_teacher_whose_stopping_rule_never_fired_is_left_out_of_the_reached_row():

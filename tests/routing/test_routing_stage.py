@@ -12,7 +12,6 @@ from synth.pipeline.runner import load_pipeline, run_pipeline
 from synth.routing.config import RouteConfig
 from synth.ppo.episodes import EVAL_SEED
 from synth.envs.makers import make_task_env
-from synth.routing.report import _band_entropy_floor
 from synth.routing.stage import apply_switch_penalty
 
 ENV, EPISODES = "Empty-5x5", 30
@@ -223,11 +222,6 @@ def test_reward_scale_scales_training_rewards_and_is_checked():
         env.close()
     assert rewards[1.0] == [-4.0] * 3  # frame_skip 4
     assert rewards[0.01] == pytest.approx([-0.04] * 3)
-
-
-def test_usage_band_bounds_the_usage_entropy():
-    assert _band_entropy_floor(6) == pytest.approx(-(0.4 * np.log(0.4) + 0.2 * np.log(0.2) + 4 * 0.1 * np.log(0.1)))
-    assert _band_entropy_floor(3) == pytest.approx(-(2 * 0.4 * np.log(0.4) + 0.2 * np.log(0.2)))
 
 
 @pytest.mark.slow
