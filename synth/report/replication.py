@@ -407,7 +407,10 @@ def replication_section(ctx: ReportContext) -> list[str]:
         return []
     from synth.pipeline.runner import load_pipeline
 
-    full = load_pipeline(str(ctx.pipe.path), root=str(ctx.pipe.store.root))
+    # the pipeline at its own budgets, over the same runs root and receipts: a run a receipt stands for
+    # counts as run (a fresh clone's report reads the committed receipts alone)
+    receipts = ctx.pipe.store.receipts
+    full = load_pipeline(str(ctx.pipe.path), root=str(ctx.pipe.store.root), receipts=str(receipts) if receipts else None)
     reader, costs = Reader(ctx, spec), Costs(ctx, full)
     md = ["## Replication verdicts (Section 5.6)", "",
           "One row per claim of Section 5.6: the chapter's number, ours with its 95% interval and n, the verdict "

@@ -94,7 +94,11 @@ def saliency_section(ctx: ReportContext) -> list[str]:
     """Each saliency node's figure: observations beside their saliency across episode phases."""
     md: list[str] = []
     for node in ctx.nodes("saliency"):
-        fig = figure(ctx, node, ctx.runs[node])
+        run = ctx.runs[node]
+        fig = figure(ctx, node, run)
         if fig:
             md += [f"## Saliency `{node}` (Fig. 5.9 analogue)", "", f"![saliency]({fig})", ""]
+            if "saliency.npz" not in run.held:  # a receipt (a fresh clone's report): no maps to redraw from
+                md += ["The run's own figure (its receipt holds no maps to redraw it from, so no shared colour "
+                       "scale or colourbars).", ""]
     return md

@@ -111,3 +111,27 @@ def test_a_verdict_on_part_of_the_evidence_is_never_plain(overrides, qualifier):
         verdict_cell = line.split(" | ")[3]
         assert record["verdict"] == "holds"
         assert verdict_cell == "**holds**" if plain else (verdict_cell.startswith("holds (") and qualifier in verdict_cell)
+
+
+def test_a_report_from_receipts_alone_counts_their_runs_as_run(tiny_runs, tmp_path):
+    """A fresh clone has the committed receipts and an empty runs root: every node a receipt stands for
+    has run at the pipeline's budgets, so a verdict over them stands alone (no "interim", nothing "not
+    run"), as it does from the runs root that made them."""
+    from synth.pipeline.receipts import export_receipts
+    from synth.pipeline.runner import load_pipeline
+    from synth.report.core import build_report
+
+    pipe, _ = tiny_runs
+    export_receipts(pipe, tmp_path / "receipts")
+    claims = {"claims": [{"claim": "graph level", "kind": "level", "paper": 28.5, "paper_text": "28.5%",
+                          "rows": ["evaluate"]}]}
+    verdicts = {}
+    for where, (root, receipts) in {"runs": (pipe.store.root, None),
+                                    "receipts": (tmp_path / "empty", tmp_path / "receipts")}.items():
+        p = load_pipeline(str(pipe.path), root=str(root), receipts=str(receipts) if receipts else None)
+        p.report = {**p.report, "replication": claims}
+        build_report(p, tmp_path / where)
+        verdicts[where] = (tmp_path / where / "tiny" / "REPLICATION.md").read_text()
+    row = lambda text: text.split("| graph level |")[1].split("\n")[0]  # noqa: E731
+    assert "interim" not in row(verdicts["runs"]) and "not run" not in row(verdicts["runs"])
+    assert row(verdicts["receipts"]) == row(verdicts["runs"])
