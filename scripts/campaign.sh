@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # Long campaigns at the chapter's budgets (issue 28, docs/CAMPAIGNS.md): one pipeline, from a worktree of the
 # campaign's tag, in phases (decisive rows first), in time boxes, with committed receipts.
-#   scripts/campaign.sh NAME run HH:MM [-j N]   go on until HH:MM (the tag's worktree; resumes what is there)
+#   scripts/campaign.sh NAME run HH:MM [-j N]   go on until HH:MM (the commit's worktree; resumes what is there)
 #   scripts/campaign.sh NAME export             receipts of every finished run -> receipts/NAME/
 #   scripts/campaign.sh NAME report             the report from the runs root and receipts -> reports/NAME-campaign/
 #   scripts/campaign.sh NAME status             what is done, cached, a receipt, or to run
 # NAME: replication (pipelines/replication.yaml as written) or routing (Section 5.7 on MiniGrid:
 # pipelines/hardrouting-keycorridor-unlockpickup.yaml at the chapter's 1M steps per run).
 # Keys follow the code: a later commit that touches a stage's code or config re-keys its runs, so a campaign
-# runs on one tag ($CAMPAIGN_TAG overrides the default) and its report is made by that tag's code. The runs
+# runs on one commit ($CAMPAIGN_COMMIT overrides the default) and its report is made by that commit's code. The
+# commit is named by its hash, and main reaches it (a campaign branch is merged into main with -s ours): a fresh
+# clone of main has no tags and no other branches. $CAMPAIGN_PHASES (e.g. "3 5") runs only those phases. The runs
 # root ($SYNTH_RUNS, default /work/runs-NAME) survives only on the same machine; on a fresh one the receipts
 # stand for the finished runs and the cheap upstream a node needs is recomputed under the same keys.
 set -euo pipefail
@@ -18,7 +20,8 @@ SETS=()   # --set overrides that define the campaign (the same on every command:
 WHOLE=()  # stages whose receipts carry their weights (the costly upstream)
 case "$NAME" in
   replication)
-    TAG=${CAMPAIGN_TAG:-campaign-replication-1.6}; PIPELINE=replication; WHOLE=(--whole teacher)
+    COMMIT=${CAMPAIGN_COMMIT:-ed55f6b}; PIPELINE=replication;  # campaign-replication-1.6
+    WHOLE=(--whole teacher)
     # decisive first (Table 5.4's paper-strength rows, 3 full-pipeline seeds), then the sweeps, the strong
     # teacher, the wording ablation and the auxiliary chains
     PHASES=(
@@ -35,7 +38,7 @@ case "$NAME" in
     # Tables 5.8-5.10 on MiniGrid: hard routing, soft MoE and soft top-2, 3 seeds, 1M env steps per run (the
     # chapter's budget; the pipeline as written runs 30,720), over the synthesis pools first, then fresh units,
     # then Table 5.11's hard-routing ablations (H, lambda_ac, switching penalty over each pool; K over fresh units)
-    TAG=${CAMPAIGN_TAG:-campaign-routing-3}; PIPELINE=hardrouting-keycorridor-unlockpickup
+    COMMIT=${CAMPAIGN_COMMIT:-40435a1}; PIPELINE=hardrouting-keycorridor-unlockpickup  # campaign-routing-3
     SETS=(--set 'route_*.total_timesteps=1000000')
     PHASES=("evaluate_kc_distilled evaluate_up_distilled eval_kc_pool eval_up_pool" "eval_kc_fresh eval_up_fresh"
             "eval_kc_abl_h eval_kc_abl_ac eval_kc_abl_switch eval_up_abl_h eval_up_abl_ac eval_up_abl_switch
@@ -47,12 +50,14 @@ ROOT=${SYNTH_RUNS:-/work/runs-$NAME}
 RECEIPTS=$MAIN/receipts/$NAME
 SYNTH=("$MAIN/.venv/bin/synth")
 
-tree() {  # the tag's worktree (made once, moved to the tag when it is behind); the receipts, once there are any
-  [ -d "$TREE" ] || git -C "$MAIN" worktree add --detach "$TREE" "$TAG" >/dev/null
+tree() {  # the commit's worktree (made once, moved to the commit when it is elsewhere); the receipts, once there are any
+  git -C "$MAIN" cat-file -e "$COMMIT^{commit}" 2>/dev/null \
+    || { echo "campaign $NAME: commit $COMMIT is not in this clone (main must reach it: docs/CAMPAIGNS.md)" >&2; exit 2; }
+  [ -d "$TREE" ] || git -C "$MAIN" worktree add --detach "$TREE" "$COMMIT" >/dev/null
   cd "$TREE"
-  if [ "$(git rev-parse HEAD)" != "$(git rev-parse "$TAG^{commit}")" ]; then
-    git diff --quiet HEAD || { echo "$TREE has uncommitted changes; not moving it to $TAG" >&2; exit 2; }
-    git checkout -q --detach "$TAG"
+  if [ "$(git rev-parse HEAD)" != "$(git rev-parse "$COMMIT^{commit}")" ]; then
+    git diff --quiet HEAD || { echo "$TREE has uncommitted changes; not moving it to $COMMIT" >&2; exit 2; }
+    git checkout -q --detach "$COMMIT"
   fi
   export PYTHONPATH=$TREE  # the tag's synth, not the main checkout's (editable install)
   FROM=()
@@ -65,7 +70,13 @@ case "${1:-}" in
   run)
     until=${2:?usage: $0 $NAME run HH:MM [-j N]}; shift 2
     tree
-    for phase in "${PHASES[@]}"; do  # a phase starts once the one before it has nothing left to run
+    local picked=() i
+    for i in ${CAMPAIGN_PHASES:-$(seq ${#PHASES[@]})}; do
+      [[ $i =~ ^[0-9]+$ && $i -ge 1 && $i -le ${#PHASES[@]} ]] \
+        || { echo "CAMPAIGN_PHASES: no phase $i (1-${#PHASES[@]})" >&2; exit 2; }
+      picked+=("${PHASES[$((i - 1))]}")
+    done
+    for phase in "${picked[@]}"; do  # a phase starts once the one before it has nothing left to run
       # shellcheck disable=SC2086
       nice -n 5 "${SYNTH[@]}" -q run -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --until "$until" \
         "${@:--j 2}" $phase || exit $?

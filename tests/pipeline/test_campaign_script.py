@@ -4,7 +4,11 @@ A phase that names no node stops the runner the moment the phase before it is do
 campaign, with nobody watching), so the names are checked here, against the pipelines as they are.
 """
 
+import json
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -39,3 +43,48 @@ def test_every_phase_names_nodes_of_its_pipeline(name, tmp_path):
     pipe = load_pipeline(pipeline, sets, root=str(tmp_path))
     for phase in phases:
         assert pipe.targets(phase), phase  # raises ConfigError on a name the pipeline lacks
+
+
+REPO = SCRIPT.parents[1]
+#: Recomputes, with the code on PYTHONPATH, the key of every node a receipts index holds; prints the differing.
+KEYS = """
+import json, sys
+from synth import numerics
+numerics.apply()
+from synth.pipeline.runner import load_pipeline
+index = json.load(open(sys.argv[1]))
+pipe = load_pipeline(index["pipeline"], list(index.get("overrides") or []), root=sys.argv[2])
+print(json.dumps(sorted(n for n, rec in index["nodes"].items() if pipe.key(n) != rec["key"])))
+"""
+
+
+def campaign_commits() -> dict[str, str]:
+    """name -> the commit its ``COMMIT=${CAMPAIGN_COMMIT:-...}`` default names."""
+    text = SCRIPT.read_text()
+    block = text[text.index('case "$NAME" in'):text.index("esac")]
+    return dict(re.findall(r"^  (\w+)\)\n.*?COMMIT=\$\{CAMPAIGN_COMMIT:-([0-9a-f]+)\}", block, re.M | re.S))
+
+
+def git(*args: str) -> str:
+    return subprocess.run(["git", "-C", str(REPO), *args], capture_output=True, text=True, check=True).stdout
+
+
+@pytest.mark.parametrize("name", ["replication", "routing"])
+def test_main_reaches_each_campaign_commit_and_its_code_keys_the_receipts(name, tmp_path):
+    """A fresh clone of main has no tags and no side branches: the campaign's commit must be an ancestor
+    of HEAD (the replication campaign's first 1.6 lived on a branch only and was lost), and its code must
+    compute the keys its committed receipts carry, or the receipts stand for nothing a fresh machine runs."""
+    commit = campaign_commits()[name]
+    assert subprocess.run(["git", "-C", str(REPO), "merge-base", "--is-ancestor", commit, "HEAD"]).returncode == 0, \
+        f"main does not reach campaign {name}'s commit {commit}"
+    tree = tmp_path / "tree"
+    tree.mkdir()
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit, "synth", "pipelines", "zoo"], capture_output=True,
+                             check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+    index = REPO / "receipts" / name / "index.json"
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, "-c", KEYS, str(index), str(tmp_path / "runs")], capture_output=True,
+                         text=True, env=env, cwd=tree, check=True).stdout
+    assert json.loads(out) == [], f"campaign {name}: commit {commit}'s code keys these receipts otherwise"
+    assert len(json.loads(index.read_text())["nodes"]) > 0
