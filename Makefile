@@ -25,7 +25,7 @@ PROCGEN := procgen2 gym3 gym cffi pycparser imageio
 procgen:  ## Procgen heist/coinrun: procgen2 and gym3 installed without their stale pins
 	$(BIN)/pip install -q --no-deps -c constraints.txt $(PROCGEN)
 
-system:  ## Debian packages for the real-component tests (Chromium, Xvfb, pcmanfm)
+system:  ## Debian packages for the real-component tests (Chromium, Xvfb, pcmanfm, qemu-user)
 	bash scripts/install-system.sh
 
 # Two stages at a time (-j 2: the same bytes as -j 1). The report goes to runs/reports/quick/

@@ -6,7 +6,7 @@ Measures, on the same vectorised KeyCorridorS3R3 envs (T_max 200):
 * PPO variants: SB3 PPO with the paper's CNN, env steps/s over whole updates (rollout
   collection + optimisation), for SB3's defaults and for the teacher's defaults;
 * ``--compare``: the teacher's own PPO (:class:`synth.teacher.training.TeacherPPO`: lean
-  collection and update, foreach Adam; bit-identical to SB3) in-process and at its default (a
+  collection and update, fused Adam; bit-identical to SB3 collecting with oneDNN off) in-process and at its default (a
   :class:`synth.teacher.vec_env.ForkedVecEnv`: a forked worker steps half the envs), also with
   ``channels_first=True`` (channels-first minibatches, float-rounding-level changes), against SB3's
   PPO on the same settings, each round's PPO updates interleaved with its raw chunks.

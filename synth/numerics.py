@@ -1,20 +1,33 @@
 """Numerics profiles: one declared set of code paths, threads and determinism switches per process.
 
 The same stage, config, inputs and code give the same bytes only if the floating-point kernels
-that run are the same. On x86-64 three libraries choose their kernels from the CPU they find:
+that run are the same. On x86-64 five libraries choose their kernels from the CPU they find:
 
 - ATen (torch's own vectorised ops: activations, reductions, Adam's foreach updates) dispatches
   to ``DEFAULT``, ``AVX2`` or ``AVX512`` builds of each kernel (``ATEN_CPU_CAPABILITY``);
 - oneDNN (torch's convolutions on CPU) JIT-compiles ``avx2`` or ``avx512_core`` kernels whose
   blocking, and so whose order of summation, follows the vector width (``ONEDNN_MAX_CPU_ISA``);
-- MKL (torch's GEMMs: every ``nn.Linear``) picks a code path by CPU and thread count
-  (``MKL_CBWR``, "conditional numerical reproducibility");
+- MKL (torch's GEMMs, every ``nn.Linear``, and its VML functions behind ``torch.sqrt``, ``exp`` and
+  ``log`` on CPU) picks a code path by CPU vendor, ISA and thread count (``MKL_CBWR``, "conditional
+  numerical reproducibility"): its ISA branches (``AVX2``, ``AVX512``) are honoured on Intel CPUs only,
+  other vendors' CPUs take MKL's own dispatch whatever the variable says; only ``COMPATIBLE`` is one
+  code path on every x86-64 CPU (``,STRICT``: whatever the arrays' alignment);
 - OpenBLAS in numpy/scipy (PCA, least squares, K-means' distance GEMMs) picks a core type at
-  load time (``OPENBLAS_CORETYPE``),
+  load time (``OPENBLAS_CORETYPE``);
+- numpy's own SIMD loops (float64 ``exp``/``log``, ``power``) take AVX-512 variants where the CPU has
+  them (``NPY_DISABLE_CPU_FEATURES`` switches them off),
 
 and all of them split reductions across however many threads the machine offers. A profile pins
 each of these, so that a run keyed under it computes the same numbers on any x86-64 machine
-whose CPU has the profile's ISA. The profile's name and settings are part of every cache key
+whose CPU has the profile's ISA, whatever its vendor. Two things are the code's part, not the
+profile's: every Adam is ``fused=True`` (its CPU kernel takes the square root with the exact
+vector instruction; the per-tensor and ``foreach`` steps call ``torch.sqrt``, i.e. MKL's VML, which
+rounds otherwise on AMD than on Intel), and no training path calls ``torch.sqrt`` itself
+(:func:`synth.ppo.core.stacked_ppo_terms` takes its norm-based form). ``tests/test_numerics.py``
+checks the tiny chain's bytes under an emulated Intel CPU (``qemu-x86_64 -cpu Haswell``) against the
+machine's own: MKL and numpy read the emulated CPUID (GenuineIntel, AVX2), and since qemu computes the
+approximate instructions (``rcpps``, ``rsqrtps``) exactly where real CPUs of each vendor approximate
+them their own way, equal bytes also say that none of those reaches a result. The profile's name and settings are part of every cache key
 (:func:`synth.pipeline.store.compute_key`), and each manifest records the profile with what the
 process actually ran (:func:`observed`) and the machine (:func:`machine_info`).
 
@@ -45,6 +58,8 @@ DEFAULT_PROFILE = "avx2"
 #: MKL and OpenBLAS. One thread makes every reduction's order independent of the machine's
 #: core count; the stages' nets are tiny, and their torch threads are a config field anyway.
 _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+#: numpy's dispatch groups above AVX2 (numpy 2.4's names), for ``NPY_DISABLE_CPU_FEATURES``
+NPY_AVX512 = "X86_V4 AVX512_ICL AVX512_SPR"
 
 
 @dataclass(frozen=True)
@@ -84,22 +99,24 @@ class NumericsProfile:
 PROFILES: dict[str, NumericsProfile] = {p.name: p for p in (
     NumericsProfile(
         "avx2",
-        "AVX2 code paths everywhere (ATen avx2, oneDNN AVX2, MKL CNR AVX2 strict, OpenBLAS Haswell), one thread",
-        {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_CBWR": "AVX2,STRICT",
-         "OPENBLAS_CORETYPE": "Haswell"},
+        "AVX2 code paths on any vendor's CPU (ATen avx2, oneDNN AVX2, MKL CNR compatible strict, OpenBLAS Haswell, "
+        "numpy without AVX-512), one thread",
+        {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_CBWR": "COMPATIBLE,STRICT",
+         "OPENBLAS_CORETYPE": "Haswell", "NPY_DISABLE_CPU_FEATURES": NPY_AVX512},
         requires=("avx2", "fma"),
     ),
     NumericsProfile(
         "baseline",
-        "pre-AVX code paths (ATen default, oneDNN SSE4.1, MKL CNR compatible, OpenBLAS Nehalem), one thread",
+        "pre-AVX code paths (ATen default, oneDNN SSE4.1, MKL CNR compatible, OpenBLAS Nehalem, numpy SSE), one thread",
         {"ATEN_CPU_CAPABILITY": "default", "ONEDNN_MAX_CPU_ISA": "SSE41", "MKL_CBWR": "COMPATIBLE",
-         "OPENBLAS_CORETYPE": "Nehalem"},
+         "OPENBLAS_CORETYPE": "Nehalem", "NPY_DISABLE_CPU_FEATURES": f"X86_V3 {NPY_AVX512}"},
         requires=("sse4_1",),
     ),
     NumericsProfile(
         "native",
         "each library's own choice for this CPU (fastest; the same bytes only on the same kind of CPU), one thread",
-        {"ATEN_CPU_CAPABILITY": "", "ONEDNN_MAX_CPU_ISA": "", "MKL_CBWR": "", "OPENBLAS_CORETYPE": ""},
+        {"ATEN_CPU_CAPABILITY": "", "ONEDNN_MAX_CPU_ISA": "", "MKL_CBWR": "", "OPENBLAS_CORETYPE": "",
+         "NPY_DISABLE_CPU_FEATURES": ""},
     ),
 )}
 
@@ -176,7 +193,8 @@ def observed() -> dict[str, Any]:
 
         out.update(aten_capability=torch.backends.cpu.get_cpu_capability(), torch_threads=torch.get_num_threads(),
                    deterministic=torch.are_deterministic_algorithms_enabled())
-    out.update({var: os.environ.get(var) for var in ("ONEDNN_MAX_CPU_ISA", "MKL_CBWR", *_THREAD_VARS)})
+    out.update({var: os.environ.get(var) for var in ("ONEDNN_MAX_CPU_ISA", "MKL_CBWR", "NPY_DISABLE_CPU_FEATURES",
+                                                     *_THREAD_VARS)})
     if "numpy" in sys.modules:
         out.update(_openblas_info())
     return out
@@ -233,8 +251,8 @@ def machine_info() -> dict[str, Any]:
     except OSError:
         pass
     isa = sorted(f for f in cpu_flags() if f.startswith(("avx", "sse", "fma", "amx")))
-    # the vendor matters on its own: MKL's reproducible (CNR) AVX2 branch is Intel's; on other vendors
-    # MKL falls back to its AUTO branch, so a GEMM may round otherwise there (see README, Numerics)
+    # the vendor matters on its own: MKL honours its ISA branches (CNR AVX2, AVX512) on Intel CPUs only, so a
+    # profile that names one rounds otherwise on other vendors' (the default names COMPATIBLE: README, Numerics)
     return {"cpu_model": fields.get("model name", ""), "cpu_vendor": fields.get("vendor_id", ""), "isa": isa,
             "builds": {**_torch_builds(), **{
         k: v for k, v in _openblas_info().items() if k == "openblas_version"}}}

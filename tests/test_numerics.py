@@ -37,7 +37,8 @@ def test_apply_sets_every_variable_and_the_check_sees_a_changed_one(monkeypatch)
         assert os.environ.get(var) == value  # the suite runs under the default profile (tests/conftest.py)
     seen = numerics.check(profile)
     assert seen["aten_capability"] == "AVX2" and seen["openblas_coretype"] == "Haswell"
-    assert seen["MKL_CBWR"] == "AVX2,STRICT" and seen["OMP_NUM_THREADS"] == "1" and seen["deterministic"] is True
+    assert seen["MKL_CBWR"] == "COMPATIBLE,STRICT" and seen["NPY_DISABLE_CPU_FEATURES"] == numerics.NPY_AVX512
+    assert seen["OMP_NUM_THREADS"] == "1" and seen["deterministic"] is True
     monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE")
     with pytest.raises(ConfigError, match=r"not under numerics profile avx2: ONEDNN_MAX_CPU_ISA='AVX512_CORE' \(profile: 'AVX2'\)"):
         numerics.check(profile)
@@ -113,3 +114,23 @@ def test_the_tiny_chain_gives_the_same_bytes_whatever_code_path_the_machine_woul
     teacher_run = next(r for r in plain if r.startswith("teacher/"))
     assert baseline_run != teacher_run
     assert baseline_files["teacher.zip"] != plain[teacher_run]["teacher.zip"]
+
+
+@pytest.mark.slow
+def test_the_tiny_chain_gives_the_same_bytes_on_an_emulated_intel_cpu(tmp_path):
+    """One key, one result across CPU vendors: the tiny chain (teacher to fine-tuning) run on this machine
+    and again under ``qemu-x86_64 -cpu Haswell`` (Debian's qemu-user: an emulated CPU whose CPUID says
+    GenuineIntel, AVX2 and no AVX-512, so MKL takes its Intel branches and numpy its AVX2 loops) gives
+    byte-identical artifacts. Under the profile's former MKL branch (AVX2,STRICT, which MKL honours on
+    Intel CPUs only) the tiny teacher alone differed between an AMD EPYC and the emulated CPU."""
+    _synth(tmp_path / "here", "run", "finetune")
+    env = {k: v for k, v in os.environ.items() if k not in numerics.PROFILES["avx2"].environment()
+           and k != numerics.PROFILE_VAR}
+    out = subprocess.run(["qemu-x86_64", "-cpu", "Haswell", sys.executable, "-m", "synth.cli", "--quiet", "run",
+                          "finetune", "-p", str(TINY), "--root", str(tmp_path / "emulated")],
+                         capture_output=True, text=True, env=env, timeout=1800)
+    assert out.returncode == 0, out.stderr[-2000:]
+    here, emulated = _file_tables(tmp_path / "here"), _file_tables(tmp_path / "emulated")
+    assert sorted(here) == sorted(emulated) and len(here) == 6
+    for run, files in here.items():
+        assert files == emulated[run], run

@@ -174,7 +174,11 @@ def stacked_ppo_terms(logits: torch.Tensor, values: torch.Tensor, actions: torch
     n = rows.float()
     mean = lambda x: (x * mask).sum(1) / n  # noqa: E731
     centre = mean(adv)
-    std = (((adv - centre[:, None]) * mask) ** 2).sum(1).div((n - 1).clamp_min(1.0)).sqrt()
+    # sqrt(sum of squares / (n - 1)) as a ratio of two norms: the norm kernel's scalar square root is exact,
+    # torch.sqrt (MKL's VML) rounds otherwise on AMD than on Intel CPUs (synth/numerics.py); mask[:, 1:]
+    # holds n - 1 ones, so its norm is sqrt(n - 1)
+    spread = torch.linalg.vector_norm((adv - centre[:, None]) * mask, dim=1)
+    std = spread / torch.linalg.vector_norm(mask[:, 1:], dim=1).clamp_min(1.0)
     norm = torch.where((n >= 2)[:, None], (adv - centre[:, None]) / (std[:, None] + 1e-8), adv)
     logp_all = F.log_softmax(logits, dim=-1)
     logp = logp_all.gather(2, actions[..., None]).squeeze(2)

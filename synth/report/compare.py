@@ -105,13 +105,13 @@ class Comparison:
                 f"({self.reference}): {shown}{more}; {keys}{self._vendors()}")
 
     def _vendors(self) -> str:
-        """Where the two reports' runs were made on CPUs of other vendors: the known cause, named."""
+        """Where the two reports' runs were made on CPUs of other vendors: named, with what it means."""
         mine, theirs = ({m.split(":", 1)[0] for m in side} for side in self.machines)
         if not mine or not theirs or mine == theirs:
             return ""
         return (f"; the reference ran on {', '.join(self.machines[1])} and this report on {', '.join(self.machines[0])}: "
-                "MKL's reproducible AVX2 branch (MKL_CBWR) is Intel's, other vendors' CPUs take MKL's own dispatch, "
-                "so matrix products may round otherwise there (README, Numerics)")
+                "under the same keys the numerics profile should give the same bytes on both vendors' CPUs, so a "
+                "difference there is a numerics bug (README, Numerics; `synth inspect KEY` names what each run ran)")
 
 
 def read_numbers(folder: str | Path) -> dict:

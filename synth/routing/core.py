@@ -75,7 +75,7 @@ def fit_router(router: nn.Module, obs: torch.Tensor, targets: torch.Tensor, epoc
                learning_rate: float, seed: int) -> float:
     """Train ``router`` by cross-entropy to pick ``targets`` at ``obs``; returns the final accuracy."""
     gen = torch.Generator().manual_seed(seed)
-    opt = torch.optim.Adam(router.parameters(), lr=learning_rate, eps=1e-5)
+    opt = torch.optim.Adam(router.parameters(), lr=learning_rate, eps=1e-5, fused=True)
     for _ in range(epochs):
         order = torch.randperm(len(obs), generator=gen)
         for start in range(0, len(obs), batch_size):

@@ -99,9 +99,11 @@ def torch_threads(n: int) -> Iterator[None]:
 
 
 def policy_kwargs(architecture: str) -> dict:
-    """SB3 ``policy_kwargs`` for ``"cnn"``, ``"mlp"`` or ``"nature"``: our extractor, linear heads on its units."""
+    """SB3 ``policy_kwargs`` for ``"cnn"``, ``"mlp"`` or ``"nature"``: our extractor, linear heads on its units,
+    and SB3's Adam (its ``eps=1e-5``) on the fused step, which rounds alike on every vendor's CPU (synth/numerics.py)."""
     extractor = {"cnn": PaperCNN, "mlp": MemorylessMLP, "nature": NatureCNN}[architecture]
-    return {"features_extractor_class": extractor, "net_arch": [], "normalize_images": False}
+    return {"features_extractor_class": extractor, "net_arch": [], "normalize_images": False,
+            "optimizer_kwargs": {"eps": 1e-5, "fused": True}}
 
 
 def spaces_mismatch(model_obs: spaces.Space, model_act: spaces.Space, env_obs: spaces.Space,

@@ -79,11 +79,13 @@ class ChannelsFirstRolloutBuffer(RolloutBuffer):
 
 class TeacherPPO(PPO):
     """SB3's PPO with a lean rollout collection: the same samples, parameters and logs as SB3's PPO at
-    a seed (tests/teacher/test_teacher_ppo.py), at less cost per vector step.
+    a seed with oneDNN off while it collects (tests/teacher/test_teacher_ppo.py), at less cost per vector step.
 
     * oneDNN off while collecting: the policy is forwarded on one row per env (8 by default), where
       oneDNN's set-up costs more than the convolution itself (8 rows, loaded 2-core machine: 11.1 ms
-      per forward with it, 5.2 ms without). The minibatch updates keep it.
+      per forward with it, 5.2 ms without). The minibatch updates keep it. A convolution is then
+      ATen's im2col and an MKL GEMM, which under MKL's COMPATIBLE branch (the default profile's,
+      synth/numerics.py) rounds otherwise than oneDNN's kernel: plain SB3 collects other values.
     * For a categorical policy (the teacher's), :meth:`_collect_lean` replaces SB3's per-step
       ``policy(obs)``: features, logits and value by the policy's own modules, the action drawn by
       the same ``torch.multinomial`` call on the same probabilities that SB3's ``Categorical``
@@ -93,8 +95,11 @@ class TeacherPPO(PPO):
       one, gSDE, separate extractors) runs SB3's loop unchanged.
     * A plain DummyVecEnv is stepped by :func:`_vec_step`: SB3's ``step_wait`` without the deep copy
       of the info dicts.
-    * Adam's multi-tensor (``foreach``) step in the updates: the same arithmetic as the per-tensor
-      loop SB3's default gets on CPU (identical parameters, tested), in fewer ops.
+    * Adam's fused step in the updates (:func:`synth.teacher.core.policy_kwargs` asks SB3 for it, and
+      :meth:`_fuse_adam` switches a loaded model's optimizer to it): its CPU kernel takes the exact
+      vector square root, where the per-tensor and ``foreach`` steps go through MKL's VML, which rounds
+      otherwise on AMD than on Intel CPUs (synth/numerics.py). Bit-identical to SB3's PPO built with
+      the same ``policy_kwargs`` (tested).
     * ``channels_first=True`` (off by default; the paper's CNN only): update minibatches laid out
       channels-first in memory (:class:`ChannelsFirstRolloutBuffer`), so that the CNN's permute is
       contiguous and oneDNN's convolutions run faster (256 rows, forward + backward: 8.4 -> 6.5 ms on
@@ -116,10 +121,15 @@ class TeacherPPO(PPO):
         ex = self.policy.mlp_extractor  # the teacher's net_arch=[]: the identity, skipped by _heads
         self._identity_extractor = all(isinstance(m, torch.nn.Sequential) and len(m) == 0
                                        for m in (ex.policy_net, ex.value_net))
+        self._fuse_adam()
+
+    def _fuse_adam(self) -> None:
+        """Every Adam group on the fused step (a loaded zip's or checkpoint's groups keep their own
+        settings, so this runs again before each update)."""
         optimizer = self.policy.optimizer
         if isinstance(optimizer, torch.optim.Adam):
             for group in optimizer.param_groups:
-                group["foreach"] = True
+                group["foreach"], group["fused"] = False, True
 
     def _features(self, obs: torch.Tensor) -> torch.Tensor:
         """``policy.extract_features(obs)``; for :class:`PaperCNN` its forward's functional ops."""
@@ -159,6 +169,7 @@ class TeacherPPO(PPO):
         """SB3's ``PPO.train``, minibatch for minibatch (the same losses, clipping, early stop on
         ``target_kl``, logged scalars), with :meth:`_evaluate_actions` for a categorical policy. Any
         other policy trains by SB3's own ``train``."""
+        self._fuse_adam()
         if not self._lean_applies():
             return super().train()
         policy = self.policy

@@ -59,15 +59,15 @@ def test_compare_equal_different_and_missing(tiny_runs, tmp_path):
 
 
 def test_numbers_that_differ_on_another_vendors_cpu_name_the_cause():
-    """A reference made on an AMD CPU and numbers made on an Intel one: the line says why they may differ;
+    """A reference made on an AMD CPU and numbers made on an Intel one: the line names both and what it means;
     two Intel machines (or an unrecorded reference) add nothing."""
     amd, intel = ["AuthenticAMD: AMD EPYC 7B13"], ["GenuineIntel: Intel(R) Xeon(R) Processor @ 2.60GHz"]
     mine = {"numbers": {"t | a | SR": "14.0"}, "keys": {"teacher": "k"}, "machines": intel}
     line = compare(mine, {"numbers": {"t | a | SR": "12.0"}, "keys": {"teacher": "k"}, "machines": amd}, "ref").line()
     assert line.endswith("; the reference ran on AuthenticAMD: AMD EPYC 7B13 and this report on GenuineIntel: "
-                         "Intel(R) Xeon(R) Processor @ 2.60GHz: MKL's reproducible AVX2 branch (MKL_CBWR) is "
-                         "Intel's, other vendors' CPUs take MKL's own dispatch, so matrix products may round "
-                         "otherwise there (README, Numerics)")
+                         "Intel(R) Xeon(R) Processor @ 2.60GHz: under the same keys the numerics profile should "
+                         "give the same bytes on both vendors' CPUs, so a difference there is a numerics bug "
+                         "(README, Numerics; `synth inspect KEY` names what each run ran)")
     for theirs in (intel, []):
         line = compare(mine, {"numbers": {"t | a | SR": "12.0"}, "keys": {"teacher": "k"}, "machines": theirs},
                        "ref").line()

@@ -294,7 +294,7 @@ def test_route_distill_fits_the_router_by_cross_entropy_to_its_targets(monkeypat
         def forward(self, obs):
             return self.bias.expand(len(obs), 3)
 
-    monkeypatch.setattr(torch.optim, "Adam", lambda params, lr, eps: torch.optim.SGD(params, lr=lr))
+    monkeypatch.setattr(torch.optim, "Adam", lambda params, lr, eps, fused: torch.optim.SGD(params, lr=lr))
     router = BiasRouter()
     accuracy = fit_router(router, torch.zeros(4, 1), torch.tensor([0, 0, 1, 2]), epochs=1, batch_size=4,
                           learning_rate=1.0, seed=0)

@@ -13,6 +13,19 @@ from synth.teacher.training import TeacherPPO
 from synth.teacher.vec_env import ForkedVecEnv
 
 
+class SB3PPO(PPO):
+    """SB3's PPO as it is, but for oneDNN off while collecting, as TeacherPPO collects: with oneDNN off a
+    convolution is ATen's im2col and an MKL GEMM, whose rounding under the default profile's MKL branch
+    (COMPATIBLE, synth/numerics.py) is not oneDNN's (under MKL's AVX2 branch the two had coincided)."""
+
+    def collect_rollouts(self, *args, **kwargs):
+        previous, torch.backends.mkldnn.enabled = torch.backends.mkldnn.enabled, False
+        try:
+            return super().collect_rollouts(*args, **kwargs)
+        finally:
+            torch.backends.mkldnn.enabled = previous
+
+
 def model(cls, architecture, vec_env_cls=DummyVecEnv, **kwargs):
     # t_max 24: episodes are cut by the time limit inside the rollouts (SB3's timeout bootstrap)
     env = make_vec_env(make_teacher_env, n_envs=3, seed=0, vec_env_cls=vec_env_cls,
@@ -36,7 +49,7 @@ def train_twice(cls, architecture, **kwargs):
 def test_channels_first_minibatches_change_only_float_rounding():
     """channels_first=True: the CNN's minibatches laid out channels-first, the same tensors, so the
     same first rollout and parameters to float rounding (bit-identical without it, the test below)."""
-    (b_sb3, p_sb3, _), (b_ours, p_ours, m) = train_twice(PPO, "cnn"), train_twice(TeacherPPO, "cnn", channels_first=True)
+    (b_sb3, p_sb3, _), (b_ours, p_ours, m) = train_twice(SB3PPO, "cnn"), train_twice(TeacherPPO, "cnn", channels_first=True)
     assert type(m.rollout_buffer).__name__ == "ChannelsFirstRolloutBuffer"
     obs = m.rollout_buffer._get_samples(np.arange(8)).observations
     assert obs.shape == (8, 7, 7, 3) and obs.permute(0, 3, 1, 2).is_contiguous()
@@ -51,7 +64,7 @@ def test_teacher_ppo_trains_exactly_as_sb3_ppo(architecture):
     """The default (channels_first=False): bit-identical to SB3's PPO (its own collection and update,
     in-process and with the envs split over a forked worker), the same logged training scalars."""
     runs = []
-    for cls, vec_env_cls in ((PPO, DummyVecEnv), (TeacherPPO, DummyVecEnv), (TeacherPPO, ForkedVecEnv)):
+    for cls, vec_env_cls in ((SB3PPO, DummyVecEnv), (TeacherPPO, DummyVecEnv), (TeacherPPO, ForkedVecEnv)):
         m = model(cls, architecture, vec_env_cls)
         if cls is TeacherPPO:
             assert m._lean_applies()
