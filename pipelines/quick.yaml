@@ -6,11 +6,15 @@ description: The whole synthesis chain on KeyCorridorS3R1 at small budgets (a fe
 # at 205k (avx2) and 246k (baseline). KeyCorridor's reward is sparse: at most 400k steps one seed of
 # the six (baseline, seed 2) had not found the ball, nor did one of six under other recipes tried
 # (reports/quick-teacher-seeds/TABLE.md). The old 40k-step S3R1 teacher gave 8-44% depending on the
-# CPU's code paths. The fine-tuned rows run 3 fine-tuning seeds (_s0.._s2) on one teacher,
-# distillation and router.
+# CPU's code paths. Under the vendor-neutral avx2 profile (MKL COMPATIBLE,STRICT, fused Adam: 2026-12-24)
+# teacher seed 0 never found the ball in 800k steps (2% sampled) while seeds 1-3 stopped at the rule
+# (reports/quick-teacher-seeds/TABLE-vendor-neutral.md), so the main job's teacher takes seed 1, the
+# lowest seed that reaches it; the rest of the chain keeps seed 0. The fine-tuned rows run 3
+# fine-tuning seeds (_s0.._s2) on one teacher, distillation and router.
 seed: 0
 stages:
   teacher:
+    seed: 1
     env_id: MiniGrid-KeyCorridorS3R1-v0
     t_max: 200
     architecture: cnn
