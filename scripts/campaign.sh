@@ -81,7 +81,9 @@ case "${1:-}" in
       nice -n 5 "${SYNTH[@]}" -q run -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --until "$until" \
         "${@:--j 2}" $phase || exit $?
     done ;;
-  export) tree; exec "${SYNTH[@]}" receipts export -p "$PIPELINE" --root "$ROOT" "${SETS[@]}" --out "$RECEIPTS" "${WHOLE[@]}" ;;
+  export)  # the receipts stand for their runs, so a fresh machine's export keeps the earlier sessions' nodes
+    tree; exec "${SYNTH[@]}" receipts export -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --out "$RECEIPTS" \
+      "${WHOLE[@]}" ;;
   report)
     tree
     "${SYNTH[@]}" report -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --out "$ROOT/campaign-report"
