@@ -27,9 +27,10 @@ rounds otherwise on AMD than on Intel), and no training path calls ``torch.sqrt`
 checks the tiny chain's bytes under an emulated Intel CPU (``qemu-x86_64 -cpu Haswell``) against the
 machine's own: MKL and numpy read the emulated CPUID (GenuineIntel, AVX2), and since qemu computes the
 approximate instructions (``rcpps``, ``rsqrtps``) exactly where real CPUs of each vendor approximate
-them their own way, equal bytes also say that none of those reaches a result. The profile's name and settings are part of every cache key
-(:func:`synth.pipeline.store.compute_key`), and each manifest records the profile with what the
-process actually ran (:func:`observed`) and the machine (:func:`machine_info`).
+them their own way, equal bytes also say that none of those reaches a result. The profile's name and
+settings are part of every cache key (:func:`synth.pipeline.store.compute_key`), and each manifest
+records the profile with what the process actually ran (:func:`observed`) and the machine
+(:func:`machine_info`).
 
 The environment variables are read by the libraries lazily or at load: OpenBLAS when numpy is
 first imported, the others at their first kernel call. :func:`apply` therefore runs first thing

@@ -74,12 +74,12 @@ def test_the_cli_refuses_an_unknown_profile_in_one_line(tmp_path):
         "synth: error: unknown numerics profile `fast`. Profiles: avx2, baseline, native"]
 
 
-def _synth(root, *args, env_extra=None):
+def _synth(root, *args, env_extra=None, emulator=()):
     env = {k: v for k, v in os.environ.items() if k not in numerics.PROFILES["avx2"].environment()
            and k != numerics.PROFILE_VAR}
     env.update(env_extra or {})
-    out = subprocess.run([sys.executable, "-m", "synth.cli", "--quiet", *args, "-p", str(TINY), "--root", str(root)],
-                         capture_output=True, text=True, env=env, timeout=1800)
+    out = subprocess.run([*emulator, sys.executable, "-m", "synth.cli", "--quiet", *args, "-p", str(TINY), "--root",
+                          str(root)], capture_output=True, text=True, env=env, timeout=1800)
     assert out.returncode == 0, out.stderr
     return out
 
@@ -124,12 +124,7 @@ def test_the_tiny_chain_gives_the_same_bytes_on_an_emulated_intel_cpu(tmp_path):
     byte-identical artifacts. Under the profile's former MKL branch (AVX2,STRICT, which MKL honours on
     Intel CPUs only) the tiny teacher alone differed between an AMD EPYC and the emulated CPU."""
     _synth(tmp_path / "here", "run", "finetune")
-    env = {k: v for k, v in os.environ.items() if k not in numerics.PROFILES["avx2"].environment()
-           and k != numerics.PROFILE_VAR}
-    out = subprocess.run(["qemu-x86_64", "-cpu", "Haswell", sys.executable, "-m", "synth.cli", "--quiet", "run",
-                          "finetune", "-p", str(TINY), "--root", str(tmp_path / "emulated")],
-                         capture_output=True, text=True, env=env, timeout=1800)
-    assert out.returncode == 0, out.stderr[-2000:]
+    _synth(tmp_path / "emulated", "run", "finetune", emulator=("qemu-x86_64", "-cpu", "Haswell"))
     here, emulated = _file_tables(tmp_path / "here"), _file_tables(tmp_path / "emulated")
     assert sorted(here) == sorted(emulated) and len(here) == 6
     for run, files in here.items():

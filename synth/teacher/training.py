@@ -121,11 +121,10 @@ class TeacherPPO(PPO):
         ex = self.policy.mlp_extractor  # the teacher's net_arch=[]: the identity, skipped by _heads
         self._identity_extractor = all(isinstance(m, torch.nn.Sequential) and len(m) == 0
                                        for m in (ex.policy_net, ex.value_net))
-        self._fuse_adam()
 
     def _fuse_adam(self) -> None:
-        """Every Adam group on the fused step (a loaded zip's or checkpoint's groups keep their own
-        settings, so this runs again before each update)."""
+        """Every Adam group on the fused step, before each update (a loaded zip's or checkpoint's groups
+        come with their own settings)."""
         optimizer = self.policy.optimizer
         if isinstance(optimizer, torch.optim.Adam):
             for group in optimizer.param_groups:

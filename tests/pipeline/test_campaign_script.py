@@ -65,10 +65,6 @@ def campaign_commits() -> dict[str, str]:
     return dict(re.findall(r"^  (\w+)\)\n.*?COMMIT=\$\{CAMPAIGN_COMMIT:-([0-9a-f]+)\}", block, re.M | re.S))
 
 
-def git(*args: str) -> str:
-    return subprocess.run(["git", "-C", str(REPO), *args], capture_output=True, text=True, check=True).stdout
-
-
 @pytest.mark.parametrize("name", ["replication", "routing"])
 def test_main_reaches_each_campaign_commit_and_its_code_keys_the_receipts(name, tmp_path):
     """A fresh clone of main has no tags and no side branches: the campaign's commit must be an ancestor
@@ -79,8 +75,8 @@ def test_main_reaches_each_campaign_commit_and_its_code_keys_the_receipts(name, 
         f"main does not reach campaign {name}'s commit {commit}"
     tree = tmp_path / "tree"
     tree.mkdir()
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit, "synth", "pipelines", "zoo"], capture_output=True,
-                             check=True).stdout
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit, "synth", "pipelines", "zoo"],
+                             capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
     index = REPO / "receipts" / name / "index.json"
     env = {**os.environ, "PYTHONPATH": str(tree)}

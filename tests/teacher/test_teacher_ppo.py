@@ -49,7 +49,8 @@ def train_twice(cls, architecture, **kwargs):
 def test_channels_first_minibatches_change_only_float_rounding():
     """channels_first=True: the CNN's minibatches laid out channels-first, the same tensors, so the
     same first rollout and parameters to float rounding (bit-identical without it, the test below)."""
-    (b_sb3, p_sb3, _), (b_ours, p_ours, m) = train_twice(SB3PPO, "cnn"), train_twice(TeacherPPO, "cnn", channels_first=True)
+    (b_sb3, p_sb3, _) = train_twice(SB3PPO, "cnn")
+    (b_ours, p_ours, m) = train_twice(TeacherPPO, "cnn", channels_first=True)
     assert type(m.rollout_buffer).__name__ == "ChannelsFirstRolloutBuffer"
     obs = m.rollout_buffer._get_samples(np.arange(8)).observations
     assert obs.shape == (8, 7, 7, 3) and obs.permute(0, 3, 1, 2).is_contiguous()
