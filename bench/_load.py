@@ -40,6 +40,8 @@ def cpu_model() -> str:
 
 
 def machine(n_beside: int) -> str:
-    """The CPU, the cores and the load, for a header line."""
+    """The CPU, the cores, the load and the numerics profile, for a header line."""
+    profile = os.environ.get("SYNTH_NUMERICS")
+    numerics = f"numerics profile {profile}" if profile else "native numerics (no profile: bench/profiled.py sets one)"
     return (f"{cpu_model()}, {len(os.sched_getaffinity(0))} usable cores, {n_beside} CPU-bound process(es) beside, "
-            "load average %.2f %.2f %.2f" % os.getloadavg())
+            "load average %.2f %.2f %.2f, " % os.getloadavg() + numerics)

@@ -5,10 +5,11 @@ Prints env steps/s for (1) the raw vectorised KeyCorridorS3R3 envs with random a
 call-and-return bookkeeping), and (3) GraphPPO (collection + update) on a K=5 graph, with its
 fast paths (the default: collection's forwards in numpy, update minibatches laid out channels-first)
 and without (``fast_paths=False``: torch forwards per unit, plain minibatches, the path before), the
-envs stepped in this process (``env_workers=0``) or in a forked stepper process that overlaps with
-the nets' forwards on a second core (``env_workers=1``; the default ``auto`` forwards the same two env
+envs stepped in this process (``env_workers=0``, the stage's default) or in a forked stepper process that
+overlaps with the nets' forwards on a second core (``env_workers=1``; ``auto`` forwards the same two env
 groups as 1 and steps them in a forked process where a second core is free when it starts, else in
-this process: the header names which; ``--beside N`` adds N CPU-bound processes), and the ratios of (2) and (3) to (1). Every GraphPPO measurement is paired with a raw chunk measured just
+this process: the header names which; ``--beside N`` adds N CPU-bound processes), and the ratios of (2)
+and (3) to (1). Every GraphPPO measurement is paired with a raw chunk measured just
 before it (its ratio is to that chunk), so a change of machine load hits both.
 
     python bench/bench_finetune.py [--rounds 5] [--steps 4096] [--k 5] [--out FILE]
@@ -113,12 +114,12 @@ def main() -> None:
     args = parser.parse_args()
     with tee_output(args.out), beside(args.beside):
         torch.set_num_threads(1)
-        auto = FinetuneConfig().workers()  # as a stage starting now resolves it
+        auto = FinetuneConfig(env_workers="auto").workers()  # as a stage starting now resolves auto
         print(f"{machine(args.beside)}; env_workers auto resolves to {auto} "
               f"({cores.SHARE_ENV}={os.environ.get(cores.SHARE_ENV, 'unset')})")
         variants = {  # name -> (env_workers, fast_paths)
-            f"fast paths, env_workers=auto (the default: two env groups, stepper {auto})": ("auto", True),
-            "fast paths, env_workers=0": (0, True), "reference path, env_workers=0": (0, False),
+            f"fast paths, env_workers=auto (two env groups, stepper {auto})": ("auto", True),
+            "fast paths, env_workers=0 (the default)": (0, True), "reference path, env_workers=0": (0, False),
             "fast paths, env_workers=1": (1, True), "reference path, env_workers=1": (1, False)}
         if args.fast_only:
             variants = {name: v for name, v in variants.items() if v[1]}
@@ -146,7 +147,7 @@ def main() -> None:
         print(f"{ENV}, {args.n_envs} envs, K={args.k}, H=10, {args.steps} steps per measurement, "
               f"median of {args.rounds} interleaved rounds, torch threads 1, "
               f"load average (1 min) {load:.2f} at the start, {os.getloadavg()[0]:.2f} at the end")
-        print(f"the default env_workers=auto resolved to {auto} at the start ({machine(args.beside)})")
+        print(f"env_workers=auto resolved to {auto} at the start ({machine(args.beside)})")
         print(f"{'raw env, random actions':<56} {med[0]:8.0f} steps/s   1.00")
         print(f"{'executor, random units':<56} {med[1]:8.0f} steps/s   {rat[0]:.2f} of raw")
         for j, name in enumerate(trainers):
@@ -156,7 +157,7 @@ def main() -> None:
         in_process = [name for name in trainers if variants[name][0] == 0]
         print("collect + update over raw in CPU time of this process (in-process stepping only; less "
               "sensitive to other load): " + ", ".join(f"{name.split(',')[0]} {r:.2f}" for name, r in zip(in_process, cpu_rat)))
-        forwards = trainers["fast paths, env_workers=0"].forwards
+        forwards = trainers["fast paths, env_workers=0 (the default)"].forwards
         print(f"forward rows per env step in collection: units {forwards['unit'] / forwards['steps']:.2f}, "
               f"router {forwards['router'] / forwards['steps']:.3f}")
         for trainer in trainers.values():
