@@ -314,7 +314,7 @@ def cmd_clean(args) -> int:
 
 
 def cmd_receipts_export(args) -> int:
-    from synth.pipeline.receipts import export_receipts
+    from synth.pipeline.receipts import INDEX, export_receipts
     from synth.pipeline.runner import _read_pipeline_file, find_pipeline, load_pipeline
 
     pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
@@ -326,6 +326,10 @@ def cmd_receipts_export(args) -> int:
             raise ConfigError(f"--whole names a stage of the pipeline's nodes ({', '.join(sorted(stages))}), "
                               f"got {name!r}{did_you_mean(name, stages)}")
     out = args.out or _read_pipeline_file(find_pipeline(args.pipeline)).get("receipts") or f"receipts/{pipe.name}"
+    if args.receipts is None and (Path(out) / INDEX).is_file():
+        # the folder's receipts stand for their runs, as --receipts would make them: else an export from a fresh
+        # runs root would count their nodes as not finished and rewrite the index without them
+        pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=str(out))
     result = export_receipts(pipe, out, max_bytes=args.max_file_kib * 1024, prune=args.prune, whole=tuple(args.whole))
     done = len(result.written) + len(result.unchanged)
     print(f"receipts of {pipe.name} in {result.out}: {done} of {len(pipe.nodes)} nodes ({len(result.written)} written, "
@@ -436,7 +440,8 @@ def _add_report_parsers(sub) -> None:
                         "tables and figures of every node with a finished run (no weights, no arrays)")
     _common(e)
     e.add_argument("--out", metavar="DIR", help="receipts folder (default: the pipeline's `receipts`, else "
-                   "receipts/<pipeline>)")
+                   "receipts/<pipeline>); the receipts already there stand for their runs (as --receipts DIR would), "
+                   "so an export from a fresh runs root keeps them")
     e.add_argument("--max-file-kib", type=int, default=1024, metavar="KIB",
                    help="largest file a receipt holds, in KiB (default 1024); larger ones are listed, not copied")
     e.add_argument("--prune", action="store_true", help="remove the folder's receipts of keys no node has now")

@@ -179,6 +179,21 @@ def test_receipts_stand_for_runs_and_what_needs_weights_is_recomputed_equal(tmp_
     assert scale["key"] == before["key"] and scale["files"] == before["files"]
 
 
+def test_an_export_from_a_fresh_root_keeps_the_receipts_already_in_its_folder(tmp_path, cli_env):
+    """A fresh machine's export (an empty runs root, no --receipts) into the committed folder: the receipts
+    there stand for their runs, so the index still lists every node and none is called stale or unfinished."""
+    path, keys, out, _ = _run_export_wipe(tmp_path, cli_env, "  toy_count: {n: 5}\n  toy_scale: {factor: 3}\n")
+    before = load_json(out / "index.json")["nodes"]
+    r = synth("receipts", "export", "-p", str(path), "--out", str(out), env=cli_env)
+    assert r.returncode == 0, r.stderr
+    assert "2 of 2 nodes (0 written, 2 unchanged)" in r.stdout and "stale" not in r.stdout, r.stdout
+    assert "not finished" not in r.stdout and "no node has now" not in r.stdout, r.stdout
+    index = load_json(out / "index.json")
+    assert {name: node["key"] for name, node in index["nodes"].items()} == keys and index["missing"] == []
+    assert {name: node["metrics"] for name, node in index["nodes"].items()} == {
+        name: node["metrics"] for name, node in before.items()}
+
+
 def test_a_whole_stages_receipts_carry_its_weights_and_nothing_upstream_is_recomputed(tmp_path, cli_env):
     """``--whole toy_count``: its receipt holds counts.npz too, so on a fresh root toy_scale (which reads it)
     runs on the receipt alone; a stage name that is not the pipeline's is one line."""
