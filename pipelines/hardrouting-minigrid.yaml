@@ -21,6 +21,7 @@ seed: 0
 stages:
   # ---- the synthesis route (pipelines/quick.yaml's nodes, unchanged): teacher -> ... -> distilled graph ----
   teacher:  # the quick chain's recipe (Unlock 60k, then S3R1 until a 20-episode validation reaches 95%)
+    seed: 1  # as quick's: under the vendor-neutral profile seed 0 never finds the ball (pipelines/quick.yaml)
     env_id: MiniGrid-KeyCorridorS3R1-v0
     t_max: 200
     architecture: cnn

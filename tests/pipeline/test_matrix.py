@@ -104,3 +104,13 @@ def test_run_targets_a_matrix_by_its_name_or_nodes_by_a_glob(tmp_path, capsys):
     assert main(["run", "scale_shared", "-p", str(tmp_path / "grid.yaml"), "--root", str(tmp_path / "runs"), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "would run  shared_x1" in out and "would run  shared_x2" in out and "count_n2_s0" not in out
+
+
+@pytest.mark.parametrize("name", ["hardrouting-minigrid", "hardrouting-minigrid-return"])
+def test_pipelines_built_on_the_quick_chain_share_its_keys(name):
+    """Their descriptions say they reuse pipelines/quick.yaml's synthesis route with the same keys; a change
+    to quick's chain (its teacher's seed) must reach them, or they train on another teacher than they say."""
+    quick = load_pipeline("quick", root="/nonexistent")
+    pipe = load_pipeline(name, root="/nonexistent")
+    for node in ("teacher", "rollouts", "saliency", "regimes", "distill"):
+        assert pipe.key(node) == quick.key(node), f"{name}: {node}"
