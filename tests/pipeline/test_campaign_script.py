@@ -65,22 +65,47 @@ def campaign_commits() -> dict[str, str]:
     return dict(re.findall(r"^  (\w+)\)\n.*?COMMIT=\$\{CAMPAIGN_COMMIT:-([0-9a-f]+)\}", block, re.M | re.S))
 
 
+def _keys_differing(commit: str, index: Path, tmp_path: Path) -> list[str]:
+    """The nodes of a receipts ``index`` whose key ``commit``'s code (git archive into a temp dir) computes otherwise."""
+    tree = tmp_path / "tree"
+    tree.mkdir(parents=True)
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit, "synth", "pipelines", "zoo"],
+                             capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, "-c", KEYS, str(index), str(tmp_path / "runs")], capture_output=True,
+                         text=True, env=env, cwd=tree, check=True).stdout
+    return json.loads(out)
+
+
 @pytest.mark.parametrize("name", ["replication", "routing"])
 def test_main_reaches_each_campaign_commit_and_its_code_keys_the_receipts(name, tmp_path):
     """A fresh clone of main has no tags and no side branches: the campaign's commit must be an ancestor
     of HEAD (the replication campaign's first 1.6 lived on a branch only and was lost), and its code must
-    compute the keys its committed receipts carry, or the receipts stand for nothing a fresh machine runs."""
+    compute the keys its committed receipts carry, or the receipts stand for nothing a fresh machine runs.
+    A campaign moved to a new commit starts with no receipts: its commit's code must then load its pipeline
+    with the campaign's overrides."""
     commit = campaign_commits()[name]
     assert subprocess.run(["git", "-C", str(REPO), "merge-base", "--is-ancestor", commit, "HEAD"]).returncode == 0, \
         f"main does not reach campaign {name}'s commit {commit}"
-    tree = tmp_path / "tree"
-    tree.mkdir()
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", commit, "synth", "pipelines", "zoo"],
-                             capture_output=True, check=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
     index = REPO / "receipts" / name / "index.json"
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, "-c", KEYS, str(index), str(tmp_path / "runs")], capture_output=True,
-                         text=True, env=env, cwd=tree, check=True).stdout
-    assert json.loads(out) == [], f"campaign {name}: commit {commit}'s code keys these receipts otherwise"
+    if not index.exists():
+        pipeline, sets, _ = campaigns()[name]
+        index = tmp_path / "index.json"
+        index.write_text(json.dumps({"pipeline": pipeline, "overrides": sets, "nodes": {}}))
+        assert _keys_differing(commit, index, tmp_path) == []
+        return
+    assert _keys_differing(commit, index, tmp_path) == [], f"campaign {name}: commit {commit}'s code keys these receipts otherwise"
     assert len(json.loads(index.read_text())["nodes"]) > 0
+
+
+def test_archived_receipts_keep_the_keys_of_the_commit_that_made_them(tmp_path):
+    """receipts/archive/NAME-COMMIT holds a campaign's receipts from before it moved to another commit (the
+    report made from them names that commit): that commit's code computes every one of their keys."""
+    folders = sorted((REPO / "receipts" / "archive").glob("*-*"))
+    assert folders, "receipts/archive holds the routing campaign's receipts of 40435a1"
+    for folder in folders:
+        commit = folder.name.rsplit("-", 1)[1]
+        index = folder / "index.json"
+        assert json.loads(index.read_text())["commit"].startswith(commit), folder
+        assert _keys_differing(commit, index, tmp_path / folder.name) == [], folder
