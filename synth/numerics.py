@@ -55,6 +55,18 @@ PROFILE_VAR = "SYNTH_NUMERICS"
 #: The profile every run uses unless told otherwise.
 DEFAULT_PROFILE = "avx2"
 
+#: Keyword arguments of every ``torch.optim.Adam`` synth trains with (:func:`adam`; SB3's teacher takes them in its
+#: ``optimizer_kwargs``): the fused step, whose square root rounds alike on every vendor's CPU (the docstring above).
+ADAM_STEP: dict[str, Any] = {"fused": True}
+
+
+def adam(params, lr: float, eps: float = 1e-8):
+    """``torch.optim.Adam(params, lr, eps)`` on the fused step (:data:`ADAM_STEP`): the only Adam synth builds."""
+    import torch  # not at import: this module is read before numpy and torch load (:func:`apply`)
+
+    return torch.optim.Adam(params, lr=lr, eps=eps, **ADAM_STEP)
+
+
 #: Thread-count variables pinned by every profile: OpenMP (torch, scikit-learn's K-means),
 #: MKL and OpenBLAS. One thread makes every reduction's order independent of the machine's
 #: core count; the stages' nets are tiny, and their torch threads are a config field anyway.

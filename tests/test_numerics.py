@@ -44,6 +44,26 @@ def test_apply_sets_every_variable_and_the_check_sees_a_changed_one(monkeypatch)
         numerics.check(profile)
 
 
+def test_every_adam_synth_builds_takes_the_fused_step():
+    """Adam's per-tensor and foreach steps call torch.sqrt (MKL's VML), which rounds otherwise on AMD than on
+    Intel CPUs; only the fused step is vendor-neutral. So synth builds its Adams through numerics.adam alone
+    (the teacher's SB3 Adam through policy_kwargs), and no module constructs torch.optim.Adam itself."""
+    import re
+    from pathlib import Path
+
+    import torch
+
+    from synth.teacher.core import policy_kwargs
+
+    root = Path(numerics.__file__).parent
+    built = [f"{path.relative_to(root)}:{n}" for path in sorted(root.rglob("*.py")) if path.name != "numerics.py"
+             for n, line in enumerate(path.read_text().splitlines(), 1) if re.search(r"\bAdam\(", line)]
+    assert built == [], f"torch.optim.Adam built outside numerics.adam: {built}"
+    opt = numerics.adam([torch.nn.Parameter(torch.ones(3))], lr=0.1, eps=1e-5)
+    assert [(g["fused"], g["foreach"], g["eps"], g["lr"]) for g in opt.param_groups] == [(True, None, 1e-5, 0.1)]
+    assert policy_kwargs("cnn")["optimizer_kwargs"] == {"eps": 1e-5, "fused": True}
+
+
 def test_a_process_that_loaded_torch_under_another_path_is_refused():
     """torch imported (and a kernel run) before the profile: the stage would compute on the wrong path."""
     script = ("import os; os.environ['ATEN_CPU_CAPABILITY'] = 'default'\n"

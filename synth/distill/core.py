@@ -13,6 +13,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from synth import numerics
 from synth.nets.policy import PolicyNet, RouterNet
 
 
@@ -50,7 +51,7 @@ def _fit(net: torch.nn.Module, n: int, loss_of, steps: int, batch_size: int, lr:
     """Adam on ``loss_of(index_tensor)`` over ``steps`` minibatches drawn uniformly with replacement."""
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
-    opt = torch.optim.Adam(net.parameters(), lr=lr, fused=True)  # fused: synth/numerics.py
+    opt = numerics.adam(net.parameters(), lr=lr)
     losses = []
     for idx in _batches(n, batch_size, steps, rng):
         loss = loss_of(torch.as_tensor(idx))

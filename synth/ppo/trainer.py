@@ -44,6 +44,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from synth import numerics
 from synth.nets.policy import PolicyNet, RouterNet, stackable, stackable_router
 from synth.ppo.config import PPOConfig
 from synth.ppo.core import bernoulli_logp, sample_categorical
@@ -171,7 +172,7 @@ class GraphPPO(GraphUpdates):
                     head.bias.fill_(float(np.log(p0 / (1 - p0))))
             for k, head in enumerate(self.return_heads):
                 params[k] += list(head.parameters())
-        self.optimizers = [torch.optim.Adam(ps, lr=config.learning_rate, eps=1e-5, fused=True) for ps in params]
+        self.optimizers = [numerics.adam(ps, lr=config.learning_rate, eps=1e-5) for ps in params]
         self._params = params
         #: ``unit_update: stacked`` where the units can be stacked (GraphUpdates._stacked_unit_epoch)
         self.stacked_units = config.unit_update == "stacked" and stackable(self.specialists)

@@ -18,6 +18,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from synth import numerics
+
 
 def usage_penalty(usage: torch.Tensor, min_usage: float = 0.10, max_usage: float = 0.40,
                   underuse_weight: float = 5.0, overuse_weight: float = 10.0, coef: float = 5.0) -> torch.Tensor:
@@ -75,7 +77,7 @@ def fit_router(router: nn.Module, obs: torch.Tensor, targets: torch.Tensor, epoc
                learning_rate: float, seed: int) -> float:
     """Train ``router`` by cross-entropy to pick ``targets`` at ``obs``; returns the final accuracy."""
     gen = torch.Generator().manual_seed(seed)
-    opt = torch.optim.Adam(router.parameters(), lr=learning_rate, eps=1e-5, fused=True)
+    opt = numerics.adam(router.parameters(), lr=learning_rate, eps=1e-5)
     for _ in range(epochs):
         order = torch.randperm(len(obs), generator=gen)
         for start in range(0, len(obs), batch_size):

@@ -20,6 +20,7 @@ import pandas as pd
 import torch
 import torch.nn.functional as F
 
+from synth import numerics
 from synth.artifacts import save_json, save_npz
 from synth.nets.student import load_student, save_student
 from synth.nets.policy import PolicyNet
@@ -92,7 +93,7 @@ def behaviour_clone(net: PolicyNet, obs: np.ndarray, actions: np.ndarray, epochs
     """Cross-entropy of ``net``'s action logits on (obs, action) pairs; returns the final training accuracy.
     uint8 frames are scaled to [0, 1] a minibatch at a time (the aggregated DAgger data stays small)."""
     gen = torch.Generator().manual_seed(seed)
-    opt = torch.optim.Adam(net.parameters(), lr=lr, fused=True)
+    opt = numerics.adam(net.parameters(), lr=lr)
     x, y = torch.as_tensor(obs), torch.as_tensor(actions)
 
     def frames(idx):

@@ -23,6 +23,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from synth import numerics
 from synth.envs.families import SuccessRule, env_family, positive_end
 
 HIDDEN_DIM = 64
@@ -103,7 +104,7 @@ def policy_kwargs(architecture: str) -> dict:
     and SB3's Adam (its ``eps=1e-5``) on the fused step, which rounds alike on every vendor's CPU (synth/numerics.py)."""
     extractor = {"cnn": PaperCNN, "mlp": MemorylessMLP, "nature": NatureCNN}[architecture]
     return {"features_extractor_class": extractor, "net_arch": [], "normalize_images": False,
-            "optimizer_kwargs": {"eps": 1e-5, "fused": True}}
+            "optimizer_kwargs": {"eps": 1e-5, **numerics.ADAM_STEP}}
 
 
 def spaces_mismatch(model_obs: spaces.Space, model_act: spaces.Space, env_obs: spaces.Space,

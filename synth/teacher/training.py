@@ -35,6 +35,7 @@ from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from synth import numerics
 from synth.artifacts import load_json, load_state_dict, save_json, save_state_dict
 from synth.envs.families import env_family
 from synth.envs.minigrid import resolve_env_id
@@ -128,7 +129,7 @@ class TeacherPPO(PPO):
         optimizer = self.policy.optimizer
         if isinstance(optimizer, torch.optim.Adam):
             for group in optimizer.param_groups:
-                group["foreach"], group["fused"] = False, True
+                group.update(foreach=False, **numerics.ADAM_STEP)
 
     def _features(self, obs: torch.Tensor) -> torch.Tensor:
         """``policy.extract_features(obs)``; for :class:`PaperCNN` its forward's functional ops."""
