@@ -40,7 +40,7 @@ case "$NAME" in
     # then Table 5.11's hard-routing ablations (H, lambda_ac, switching penalty over each pool; K over fresh units)
     # campaign-routing-4: the vendor-neutral numerics (b8759b3), so every machine computes the same bytes; the
     # 18 receipts of campaign-routing-3 (40435a1, Intel only) are in receipts/archive/routing-40435a1
-    COMMIT=${CAMPAIGN_COMMIT:-f0baa97}; PIPELINE=hardrouting-keycorridor-unlockpickup
+    COMMIT=${CAMPAIGN_COMMIT:-12c2be8}; PIPELINE=hardrouting-keycorridor-unlockpickup
     SETS=(--set 'route_*.total_timesteps=1000000')
     PHASES=("evaluate_kc_distilled evaluate_up_distilled eval_kc_pool eval_up_pool" "eval_kc_fresh eval_up_fresh"
             "eval_kc_abl_h eval_kc_abl_ac eval_kc_abl_switch eval_up_abl_h eval_up_abl_ac eval_up_abl_switch
