@@ -64,9 +64,13 @@ def worker(profile: str, iters: int) -> None:
     print(json.dumps(out))
 
 
-def measure(profile: str, iters: int) -> dict[str, float]:
+def measure(profile: str, iters: int, against: str) -> dict[str, float]:
+    """One worker's timings, in a process whose environment holds none of the profiles' variables (the worker
+    applies ``profile`` itself, or nothing for ``native``)."""
+    from synth import numerics
+
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    for var in ("SYNTH_NUMERICS", "MKL_CBWR", "ONEDNN_MAX_CPU_ISA", "ATEN_CPU_CAPABILITY"):
+    for var in [numerics.PROFILE_VAR, *numerics.get_profile(against).environment()]:
         env.pop(var, None)
     done = subprocess.run([sys.executable, __file__, "--worker", profile, "--iters", str(iters)], env=env,
                           capture_output=True, text=True, check=True)
@@ -86,7 +90,8 @@ def main() -> None:
         return
     with tee_output(args.out):
         print(machine(0))
-        rounds = [{name: measure(name, args.iters) for name in ("native", args.profile)} for _ in range(args.reps)]
+        rounds = [{name: measure(name, args.iters, args.profile) for name in ("native", args.profile)}
+                  for _ in range(args.reps)]
         print(f"forward + backward, one torch thread, {args.iters} calls per kernel, median of {args.reps} "
               f"interleaved rounds (fresh processes); load average (1 min) {os.getloadavg()[0]:.2f} at the end")
         for kernel in KERNELS:
