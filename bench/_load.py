@@ -13,6 +13,8 @@ import platform
 import subprocess
 import sys
 
+from synth import numerics  # loads neither numpy nor torch
+
 
 @contextlib.contextmanager
 def beside(n: int):
@@ -41,7 +43,7 @@ def cpu_model() -> str:
 
 def machine(n_beside: int) -> str:
     """The CPU, the cores, the load and the numerics profile, for a header line."""
-    profile = os.environ.get("SYNTH_NUMERICS")
-    numerics = f"numerics profile {profile}" if profile else "native numerics (no profile: bench/profiled.py sets one)"
+    profile = os.environ.get(numerics.PROFILE_VAR)
+    paths = f"numerics profile {profile}" if profile else "native numerics (no profile: bench/profiled.py sets one)"
     return (f"{cpu_model()}, {len(os.sched_getaffinity(0))} usable cores, {n_beside} CPU-bound process(es) beside, "
-            "load average %.2f %.2f %.2f, " % os.getloadavg() + numerics)
+            "load average %.2f %.2f %.2f, " % os.getloadavg() + paths)

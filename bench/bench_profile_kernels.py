@@ -20,7 +20,7 @@ import os
 import subprocess
 import sys
 
-import numpy as np
+from synth import numerics  # loads neither numpy nor torch: the worker applies its profile first
 
 from _load import machine  # bench/_load.py, beside this script
 from _provenance import tee_output
@@ -31,8 +31,6 @@ KERNELS = ("linear", "bmm", "conv", "grouped conv")
 def worker(profile: str, iters: int) -> None:
     """Print one JSON line: each kernel's microseconds per forward + backward."""
     if profile != "native":
-        from synth import numerics
-
         numerics.apply(profile)
     import time
 
@@ -66,12 +64,9 @@ def worker(profile: str, iters: int) -> None:
 
 def measure(profile: str, iters: int, against: str) -> dict[str, float]:
     """One worker's timings, in a process whose environment holds none of the profiles' variables (the worker
-    applies ``profile`` itself, or nothing for ``native``)."""
-    from synth import numerics
-
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    for var in [numerics.PROFILE_VAR, *numerics.get_profile(against).environment()]:
-        env.pop(var, None)
+    applies ``profile`` itself, or nothing for ``native``: one torch thread either way)."""
+    env = {var: value for var, value in os.environ.items()
+           if var != numerics.PROFILE_VAR and var not in numerics.get_profile(against).environment()}
     done = subprocess.run([sys.executable, __file__, "--worker", profile, "--iters", str(iters)], env=env,
                           capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -88,6 +83,8 @@ def main() -> None:
     if args.worker:
         worker(args.worker, args.iters)
         return
+    import numpy as np
+
     with tee_output(args.out):
         print(machine(0))
         rounds = [{name: measure(name, args.iters, args.profile) for name in ("native", args.profile)}

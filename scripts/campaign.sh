@@ -83,7 +83,8 @@ case "${1:-}" in
       nice -n 5 "${SYNTH[@]}" -q run -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --until "$until" \
         "${@:--j 2}" $phase || exit $?
     done ;;
-  export)  # the receipts stand for their runs, so a fresh machine's export keeps the earlier sessions' nodes
+  export)  # the receipts stand for their runs, so a fresh machine's export keeps the earlier sessions' nodes (synth
+    # does so by itself since b94933a; the campaigns' commits may predate it, so they are passed here)
     tree; exec "${SYNTH[@]}" receipts export -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --out "$RECEIPTS" \
       "${WHOLE[@]}" ;;
   report)

@@ -317,7 +317,12 @@ def cmd_receipts_export(args) -> int:
     from synth.pipeline.receipts import INDEX, export_receipts
     from synth.pipeline.runner import _read_pipeline_file, find_pipeline, load_pipeline
 
-    pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=args.receipts)
+    path = find_pipeline(args.pipeline)
+    out = args.out or _read_pipeline_file(path).get("receipts") or f"receipts/{path.stem}"
+    # the folder's receipts stand for their runs (as --receipts would make them): else an export from a fresh
+    # runs root would count their nodes as not finished and rewrite the index without them
+    receipts = args.receipts or (str(out) if (Path(out) / INDEX).is_file() else None)
+    pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=receipts)
     if args.max_file_kib < 1:
         raise ConfigError(f"--max-file-kib expects a positive size in KiB, got {args.max_file_kib}")
     stages = {n.spec.name for n in pipe.nodes.values()}
@@ -325,11 +330,6 @@ def cmd_receipts_export(args) -> int:
         if name not in stages:
             raise ConfigError(f"--whole names a stage of the pipeline's nodes ({', '.join(sorted(stages))}), "
                               f"got {name!r}{did_you_mean(name, stages)}")
-    out = args.out or _read_pipeline_file(find_pipeline(args.pipeline)).get("receipts") or f"receipts/{pipe.name}"
-    if args.receipts is None and (Path(out) / INDEX).is_file():
-        # the folder's receipts stand for their runs, as --receipts would make them: else an export from a fresh
-        # runs root would count their nodes as not finished and rewrite the index without them
-        pipe = load_pipeline(args.pipeline, args.overrides, args.root, receipts=str(out))
     result = export_receipts(pipe, out, max_bytes=args.max_file_kib * 1024, prune=args.prune, whole=tuple(args.whole))
     done = len(result.written) + len(result.unchanged)
     print(f"receipts of {pipe.name} in {result.out}: {done} of {len(pipe.nodes)} nodes ({len(result.written)} written, "
