@@ -22,6 +22,9 @@ case "$NAME" in
   replication)
     COMMIT=${CAMPAIGN_COMMIT:-ed55f6b}; PIPELINE=replication;  # campaign-replication-1.6
     WHOLE=(--whole teacher)
+    # its commit's avx2 profile asks MKL for its AVX2 branch, which MKL grants on Intel CPUs only: elsewhere
+    # MKL is told it runs on one (mkl_shim), and computes the Intel machine's bytes (docs/CAMPAIGNS.md)
+    VENDOR_BOUND=1
     # decisive first (Table 5.4's paper-strength rows, 3 full-pipeline seeds), then the sweeps, the strong
     # teacher, the wording ablation and the auxiliary chains
     PHASES=(
@@ -52,6 +55,17 @@ ROOT=${SYNTH_RUNS:-/work/runs-$NAME}
 RECEIPTS=$MAIN/receipts/$NAME
 SYNTH=("$MAIN/.venv/bin/synth")
 
+mkl_shim() {  # a vendor-bound campaign on a CPU that is not Intel's: scripts/mkl_intel_shim.c preloaded into synth
+  # and every process it starts ($CAMPAIGN_MKL_SHIM=0: not, for a run begun without it, to finish as it began)
+  [ -n "${VENDOR_BOUND:-}" ] && [ "${CAMPAIGN_MKL_SHIM:-1}" != 0 ] || return 0
+  grep -qm1 GenuineIntel /proc/cpuinfo && return 0
+  local src=$MAIN/scripts/mkl_intel_shim.c shim=$MAIN/.venv/lib/synth-mkl-intel-shim.so
+  [ "$shim" -nt "$src" ] || cc -shared -fPIC -O2 -o "$shim" "$src" \
+    || { echo "campaign $NAME: could not build $shim from $src (cc)" >&2; exit 2; }
+  export LD_PRELOAD=$shim${LD_PRELOAD:+:$LD_PRELOAD}
+  echo "campaign $NAME: not an Intel CPU; MKL is told it is one (LD_PRELOAD=$shim), as the campaign's profile needs" >&2
+}
+
 tree() {  # the commit's worktree (made once, moved to the commit when it is elsewhere); the receipts, once there are any
   git -C "$MAIN" cat-file -e "$COMMIT^{commit}" 2>/dev/null \
     || { echo "campaign $NAME: commit $COMMIT is not in this clone (main must reach it: docs/CAMPAIGNS.md)" >&2; exit 2; }
@@ -71,7 +85,7 @@ main() {  # one function, parsed whole before it runs, and the call and exit on 
 case "${1:-}" in
   run)
     until=${2:?usage: $0 $NAME run HH:MM [-j N]}; shift 2
-    tree
+    tree; mkl_shim
     local picked=() i
     for i in ${CAMPAIGN_PHASES:-$(seq ${#PHASES[@]})}; do
       [[ $i =~ ^[0-9]+$ && $i -ge 1 && $i -le ${#PHASES[@]} ]] \

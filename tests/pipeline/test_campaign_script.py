@@ -18,12 +18,17 @@ from synth.pipeline.runner import load_pipeline
 SCRIPT = Path(__file__).parents[2] / "scripts" / "campaign.sh"
 
 
-def campaigns() -> dict[str, tuple[str, list[str], list[list[str]]]]:
-    """name -> (pipeline, --set overrides, phases) read from the script's ``case`` block."""
+def entries() -> dict[str, str]:
+    """name -> the body of the campaign's entry in the script's ``case`` block."""
     text = SCRIPT.read_text()
     block = text[text.index('case "$NAME" in'):text.index("esac")]
+    return dict(re.findall(r"^  (\w+)\)\n(.*?);;", block, re.M | re.S))
+
+
+def campaigns() -> dict[str, tuple[str, list[str], list[list[str]]]]:
+    """name -> (pipeline, --set overrides, phases) read from the script's ``case`` block."""
     out = {}
-    for name, body in re.findall(r"^  (\w+)\)\n(.*?);;", block, re.M | re.S):
+    for name, body in entries().items():
         pipeline = re.search(r"PIPELINE=([\w.-]+)", body).group(1)
         sets = re.findall(r"--set '([^']+)'", body)
         phases = re.search(r"PHASES=\((.*)\)", body, re.S).group(1)
@@ -109,3 +114,26 @@ def test_archived_receipts_keep_the_keys_of_the_commit_that_made_them(tmp_path):
         index = folder / "index.json"
         assert json.loads(index.read_text())["commit"].startswith(commit), folder
         assert _keys_differing(commit, index, tmp_path / folder.name) == [], folder
+
+
+#: MKL's conditional-reproducibility branch for ``MKL_CBWR=AVX2,STRICT`` (the replication campaign's profile), read
+#: from torch's linked-in MKL: ``MKL_CBWR_AVX2`` (10, mkl_cbwr.h) where MKL grants it; on an AMD CPU it grants
+#: ``MKL_CBWR_COMPATIBLE`` (2) instead and dispatches by itself.
+BRANCH = """
+import ctypes, os, torch
+lib = ctypes.CDLL(os.path.join(os.path.dirname(torch.__file__), "lib", "libtorch_cpu.so"))
+print(lib.mkl_serv_cbwr_get(1))
+"""
+
+
+def test_the_mkl_shim_gets_the_avx2_branch_granted_on_any_vendor(tmp_path):
+    """scripts/mkl_intel_shim.c, built and preloaded as campaign.sh does, makes MKL grant the AVX2 branch, so a
+    vendor-bound campaign computes on an AMD CPU what it computes on an Intel one (docs/CAMPAIGNS.md)."""
+    assert "VENDOR_BOUND=1" in entries()["replication"] and "VENDOR_BOUND" not in entries()["routing"]
+    shim = tmp_path / "shim.so"
+    subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-o", str(shim), str(REPO / "scripts" / "mkl_intel_shim.c")],
+                   check=True)
+    env = {**os.environ, "MKL_CBWR": "AVX2,STRICT", "LD_PRELOAD": str(shim)}
+    out = subprocess.run([sys.executable, "-c", BRANCH], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["10"], out.stdout + out.stderr
+
