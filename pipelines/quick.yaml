@@ -9,7 +9,8 @@ description: The whole synthesis chain on KeyCorridorS3R1 at small budgets (a fe
 # CPU's code paths. Under the vendor-neutral avx2 profile (MKL COMPATIBLE,STRICT, fused Adam: 2026-12-24)
 # teacher seed 0 never found the ball in 800k steps (2% sampled) while seeds 1-3 stopped at the rule
 # (reports/quick-teacher-seeds/TABLE-vendor-neutral.md), so the main job's teacher takes seed 1, the
-# lowest seed that reaches it; the rest of the chain keeps seed 0. The fine-tuned rows run 3
+# lowest seed that reaches it; the rest of the chain keeps seed 0. Under the profile's MKL AVX2 branch with
+# the vendor shim (2026-12-24, eighth session) seed 1 stops at the rule after 163,840 steps (98% sampled). The fine-tuned rows run 3
 # fine-tuning seeds (_s0.._s2) on one teacher, distillation and router.
 seed: 0
 stages:

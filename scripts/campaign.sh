@@ -55,13 +55,14 @@ ROOT=${SYNTH_RUNS:-/work/runs-$NAME}
 RECEIPTS=$MAIN/receipts/$NAME
 SYNTH=("$MAIN/.venv/bin/synth")
 
-mkl_shim() {  # a vendor-bound campaign on a CPU that is not Intel's: scripts/mkl_intel_shim.c preloaded into synth
-  # and every process it starts ($CAMPAIGN_MKL_SHIM=0: not, for a run begun without it, to finish as it began)
+mkl_shim() {  # a vendor-bound campaign on a CPU that is not Intel's: main's MKL vendor shim (synth/mkl_intel_shim.c,
+  # built by main's synth.numerics) preloaded into synth and every process it starts, as main's default profile
+  # loads it ($CAMPAIGN_MKL_SHIM=0: not, for a run begun without it, to finish as it began)
   [ -n "${VENDOR_BOUND:-}" ] && [ "${CAMPAIGN_MKL_SHIM:-1}" != 0 ] || return 0
   grep -qm1 GenuineIntel /proc/cpuinfo && return 0
-  local src=$MAIN/scripts/mkl_intel_shim.c shim=$MAIN/.venv/lib/synth-mkl-intel-shim.so
-  [ "$shim" -nt "$src" ] || cc -shared -fPIC -O2 -o "$shim" "$src" \
-    || { echo "campaign $NAME: could not build $shim from $src (cc)" >&2; exit 2; }
+  local shim
+  shim=$(PYTHONPATH=$MAIN "$MAIN/.venv/bin/python" -c 'from synth import numerics; print(numerics.mkl_shim_path())') \
+    || exit 2
   export LD_PRELOAD=$shim${LD_PRELOAD:+:$LD_PRELOAD}
   echo "campaign $NAME: not an Intel CPU; MKL is told it is one (LD_PRELOAD=$shim), as the campaign's profile needs" >&2
 }

@@ -9,9 +9,11 @@ that run are the same. On x86-64 five libraries choose their kernels from the CP
   blocking, and so whose order of summation, follows the vector width (``ONEDNN_MAX_CPU_ISA``);
 - MKL (torch's GEMMs, every ``nn.Linear``, and its VML functions behind ``torch.sqrt``, ``exp`` and
   ``log`` on CPU) picks a code path by CPU vendor, ISA and thread count (``MKL_CBWR``, "conditional
-  numerical reproducibility"): its ISA branches (``AVX2``, ``AVX512``) are honoured on Intel CPUs only,
-  other vendors' CPUs take MKL's own dispatch whatever the variable says; only ``COMPATIBLE`` is one
-  code path on every x86-64 CPU (``,STRICT``: whatever the arrays' alignment);
+  numerical reproducibility"; ``,STRICT``: whatever the arrays' alignment): it grants its ISA branches
+  (``AVX2``, ``AVX512``) on Intel CPUs only and takes its own dispatch on other vendors' whatever the
+  variable says, unless its vendor check is answered "Intel" (:func:`load_mkl_shim`: then an AMD CPU
+  runs the Intel machine's AVX2 code); ``COMPATIBLE`` is one code path everywhere, at 2-3x the time
+  of a small GEMM;
 - OpenBLAS in numpy/scipy (PCA, least squares, K-means' distance GEMMs) picks a core type at
   load time (``OPENBLAS_CORETYPE``);
 - numpy's own SIMD loops (float64 ``exp``/``log``, ``power``) take AVX-512 variants where the CPU has
@@ -19,7 +21,8 @@ that run are the same. On x86-64 five libraries choose their kernels from the CP
 
 and all of them split reductions across however many threads the machine offers. A profile pins
 each of these, so that a run keyed under it computes the same numbers on any x86-64 machine
-whose CPU has the profile's ISA, whatever its vendor. Two things are the code's part, not the
+whose CPU has the profile's ISA, whatever its vendor (the default's MKL branch by way of the shim:
+``mkl_intel``). Two things are the code's part, not the
 profile's: every Adam is ``fused=True`` (its CPU kernel takes the square root with the exact
 vector instruction; the per-tensor and ``foreach`` steps call ``torch.sqrt``, i.e. MKL's VML, which
 rounds otherwise on AMD than on Intel), and no training path calls ``torch.sqrt`` itself
@@ -88,6 +91,8 @@ class NumericsProfile:
             stage stays its config's ``torch_threads``.
         deterministic: ``torch.use_deterministic_algorithms`` for every stage.
         requires: CPU flags (``/proc/cpuinfo`` names) without which the profile cannot run.
+        mkl_intel: On a CPU that is not Intel's, MKL's vendor check is answered "Intel" (:func:`load_mkl_shim`),
+            so that it grants the ``MKL_CBWR`` branch the profile names there too.
     """
 
     name: str
@@ -96,11 +101,12 @@ class NumericsProfile:
     threads: int = 1
     deterministic: bool = True
     requires: tuple[str, ...] = ()
+    mkl_intel: bool = False
 
     def key_payload(self) -> dict[str, Any]:
         """What of the profile enters a cache key: everything that changes the numbers."""
         return {"name": self.name, "env": dict(sorted(self.env.items())), "threads": self.threads,
-                "deterministic": self.deterministic}
+                "deterministic": self.deterministic, "mkl_intel": self.mkl_intel}
 
     def environment(self) -> dict[str, str | None]:
         """Every variable :func:`apply` sets (None: removed), thread counts included."""
@@ -112,11 +118,11 @@ class NumericsProfile:
 PROFILES: dict[str, NumericsProfile] = {p.name: p for p in (
     NumericsProfile(
         "avx2",
-        "AVX2 code paths on any vendor's CPU (ATen avx2, oneDNN AVX2, MKL CNR compatible strict, OpenBLAS Haswell, "
-        "numpy without AVX-512), one thread",
-        {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_CBWR": "COMPATIBLE,STRICT",
+        "AVX2 code paths on any vendor's CPU (ATen avx2, oneDNN AVX2, MKL CNR AVX2 strict with its vendor check "
+        "answered Intel, OpenBLAS Haswell, numpy without AVX-512), one thread",
+        {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_CBWR": "AVX2,STRICT",
          "OPENBLAS_CORETYPE": "Haswell", "NPY_DISABLE_CPU_FEATURES": NPY_AVX512},
-        requires=("avx2", "fma"),
+        requires=("avx2", "fma"), mkl_intel=True,
     ),
     NumericsProfile(
         "baseline",
@@ -149,16 +155,29 @@ def get_profile(name: str | None = None) -> NumericsProfile:
     return PROFILES[name]
 
 
-def cpu_flags() -> set[str]:
-    """The CPU's feature flags as ``/proc/cpuinfo`` names them (empty where it cannot be read)."""
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields of ``/proc/cpuinfo`` (empty where it cannot be read)."""
+    fields: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo") as handle:
             for line in handle:
-                if line.startswith("flags"):
-                    return set(line.split(":", 1)[1].split())
+                if not line.strip():
+                    break
+                name, _, value = line.partition(":")
+                fields.setdefault(name.strip(), value.strip())
     except OSError:
         pass
-    return set()
+    return fields
+
+
+def cpu_flags() -> set[str]:
+    """The CPU's feature flags as ``/proc/cpuinfo`` names them (empty where it cannot be read)."""
+    return set(_cpuinfo().get("flags", "").split())
+
+
+def cpu_vendor() -> str:
+    """``vendor_id`` of ``/proc/cpuinfo`` (GenuineIntel, AuthenticAMD, ...; empty where it cannot be read)."""
+    return _cpuinfo().get("vendor_id", "")
 
 
 def apply(name: str | None = None) -> NumericsProfile:
@@ -181,7 +200,94 @@ def apply(name: str | None = None) -> NumericsProfile:
         else:
             os.environ[var] = value
     os.environ[PROFILE_VAR] = profile.name
+    if profile.mkl_intel:
+        load_mkl_shim()
+    else:  # not in the processes this one starts (this one keeps a shim it was started with)
+        _preload(None)
     return profile
+
+
+#: MKL's branch numbers (``mkl_cbwr.h``) as ``MKL_CBWR`` names them.
+MKL_BRANCHES = {1: "OFF", 2: "AUTO", 3: "COMPATIBLE", 4: "SSE2", 6: "SSSE3", 7: "SSE4_1", 8: "SSE4_2", 9: "AVX",
+                10: "AVX2", 11: "AVX512_MIC", 12: "AVX512", 13: "AVX512_MIC_E1", 14: "AVX512_E1"}
+SHIM_SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "mkl_intel_shim.c")
+
+
+def mkl_shim_path() -> str:
+    """The built :data:`SHIM_SOURCE` (``synth/mkl_intel_shim.c``), compiled with ``$CC`` (default ``cc``) once per
+    source into ``$SYNTH_CACHE`` (default ``~/.cache/synth``) and reused.
+
+    Raises:
+        ConfigError: it cannot be built (no C compiler), in one line.
+    """
+    import hashlib
+    import subprocess
+
+    with open(SHIM_SOURCE, "rb") as handle:
+        digest = hashlib.sha256(handle.read()).hexdigest()[:12]
+    folder = os.environ.get("SYNTH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "synth")
+    path = os.path.join(folder, f"mkl-intel-shim-{digest}.so")
+    if os.path.exists(path):
+        return path
+    os.makedirs(folder, exist_ok=True)
+    part = f"{path}.{os.getpid()}.part"  # processes starting at once each build their own, one rename wins
+    compiler = os.environ.get("CC") or "cc"
+    try:
+        done = subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", part, SHIM_SOURCE], capture_output=True,
+                              text=True, timeout=120)
+        why = (done.stderr.strip().splitlines() or ["failed"])[-1] if done.returncode else None
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        why = str(exc)
+    if why is not None:
+        raise ConfigError(f"numerics: could not build MKL's vendor shim ({compiler} {SHIM_SOURCE}: {why}); the "
+                          "profile needs a C compiler once on a CPU that is not Intel's (install gcc, or set CC), "
+                          "or run with --numerics native")
+    os.replace(part, path)
+    return path
+
+
+def _preload(shim: str | None) -> None:
+    """``$LD_PRELOAD`` with ``shim`` first (None: without any shim), the other libraries it names kept."""
+    kept = [p for p in os.environ.get("LD_PRELOAD", "").split(":")
+            if p and not os.path.basename(p).startswith("mkl-intel-shim-")]
+    paths = [shim, *kept] if shim else kept
+    if paths:
+        os.environ["LD_PRELOAD"] = ":".join(paths)
+    else:
+        os.environ.pop("LD_PRELOAD", None)
+
+
+def load_mkl_shim() -> str | None:
+    """Answer MKL's vendor check "Intel" in this process and every process it starts, on a CPU that is not
+    Intel's (on an Intel CPU nothing: MKL grants its branches by itself); returns the shim's path, or None.
+
+    The shim (:data:`SHIM_SOURCE`) defines the two functions MKL asks; loaded into the global scope before torch
+    (``ctypes`` with ``RTLD_GLOBAL``) its definitions answer libtorch_cpu's calls, and ``$LD_PRELOAD`` does the
+    same for children. After torch has loaded it comes too late: :func:`check` then names the branch MKL granted.
+    On the AMD EPYC this makes MKL's ``AVX2,STRICT`` branch compute an Intel Xeon's bytes (docs/CAMPAIGNS.md).
+    """
+    if cpu_vendor() in ("GenuineIntel", ""):
+        return None
+    import ctypes
+
+    path = mkl_shim_path()
+    ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    _preload(path)
+    return path
+
+
+def mkl_branch() -> str | None:
+    """The ``MKL_CBWR`` branch MKL grants this process (``mkl_serv_cbwr_get``), None where torch has no MKL."""
+    import ctypes
+
+    import torch
+
+    try:
+        lib = ctypes.CDLL(os.path.join(os.path.dirname(torch.__file__), "lib", "libtorch_cpu.so"))
+        number = lib.mkl_serv_cbwr_get(1)
+    except (OSError, AttributeError):
+        return None
+    return MKL_BRANCHES.get(number, str(number))
 
 
 def _openblas_info() -> dict[str, Any]:
@@ -205,7 +311,7 @@ def observed() -> dict[str, Any]:
         import torch
 
         out.update(aten_capability=torch.backends.cpu.get_cpu_capability(), torch_threads=torch.get_num_threads(),
-                   deterministic=torch.are_deterministic_algorithms_enabled())
+                   deterministic=torch.are_deterministic_algorithms_enabled(), mkl_branch=mkl_branch())
     out.update({var: os.environ.get(var) for var in ("ONEDNN_MAX_CPU_ISA", "MKL_CBWR", "NPY_DISABLE_CPU_FEATURES",
                                                      *_THREAD_VARS)})
     if "numpy" in sys.modules:
@@ -232,6 +338,9 @@ def check(profile: NumericsProfile) -> dict[str, Any]:
     seen = _openblas_info().get("openblas_coretype")
     if coretype and seen and seen.lower() != coretype.lower():
         wrong.append(f"OpenBLAS runs {seen} kernels (profile: {coretype})")
+    branch, granted = (profile.env.get("MKL_CBWR") or "").split(",")[0], mkl_branch()
+    if branch and granted and granted != branch:
+        wrong.append(f"MKL grants its {granted} branch (profile: {branch})")
     if wrong:
         raise ConfigError(f"this process is not under numerics profile {profile.name}: {'; '.join(wrong)}; start it "
                           "through `synth`, or call synth.numerics.apply() before importing numpy and torch")
@@ -255,17 +364,10 @@ def _torch_builds() -> dict[str, str]:
 
 def machine_info() -> dict[str, Any]:
     """The CPU model, its vector ISA flags and the numeric libraries' builds, for the manifest."""
-    fields = {}
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                name, _, value = line.partition(":")
-                fields.setdefault(name.strip(), value.strip())
-    except OSError:
-        pass
+    fields = _cpuinfo()
     isa = sorted(f for f in cpu_flags() if f.startswith(("avx", "sse", "fma", "amx")))
-    # the vendor matters on its own: MKL honours its ISA branches (CNR AVX2, AVX512) on Intel CPUs only, so a
-    # profile that names one rounds otherwise on other vendors' (the default names COMPATIBLE: README, Numerics)
+    # the vendor matters on its own: MKL grants its ISA branches (CNR AVX2, AVX512) on Intel CPUs only, unless
+    # its vendor check is answered (load_mkl_shim: the default profile does; README, Numerics)
     return {"cpu_model": fields.get("model name", ""), "cpu_vendor": fields.get("vendor_id", ""), "isa": isa,
             "builds": {**_torch_builds(), **{
         k: v for k, v in _openblas_info().items() if k == "openblas_version"}}}

@@ -37,7 +37,8 @@ def test_apply_sets_every_variable_and_the_check_sees_a_changed_one(monkeypatch)
         assert os.environ.get(var) == value  # the suite runs under the default profile (tests/conftest.py)
     seen = numerics.check(profile)
     assert seen["aten_capability"] == "AVX2" and seen["openblas_coretype"] == "Haswell"
-    assert seen["MKL_CBWR"] == "COMPATIBLE,STRICT" and seen["NPY_DISABLE_CPU_FEATURES"] == numerics.NPY_AVX512
+    assert seen["MKL_CBWR"] == "AVX2,STRICT" and seen["NPY_DISABLE_CPU_FEATURES"] == numerics.NPY_AVX512
+    assert seen["mkl_branch"] == "AVX2"  # granted on any vendor's CPU (the shim where it is not Intel's)
     assert seen["OMP_NUM_THREADS"] == "1" and seen["deterministic"] is True
     monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE")
     with pytest.raises(ConfigError, match=r"not under numerics profile avx2: ONEDNN_MAX_CPU_ISA='AVX512_CORE' \(profile: 'AVX2'\)"):
@@ -149,3 +150,32 @@ def test_the_tiny_chain_gives_the_same_bytes_on_an_emulated_intel_cpu(tmp_path):
     assert sorted(here) == sorted(emulated) and len(here) == 6
     for run, files in here.items():
         assert files == emulated[run], run
+
+
+def test_the_mkl_shim_is_built_once_and_its_build_error_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path / "cache"))
+    shim = numerics.mkl_shim_path()
+    assert os.path.basename(shim).startswith("mkl-intel-shim-") and os.path.getsize(shim) > 0
+    stamp = os.stat(shim).st_mtime_ns
+    assert numerics.mkl_shim_path() == shim and os.stat(shim).st_mtime_ns == stamp
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path / "other"))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    with pytest.raises(ConfigError, match=r"could not build MKL's vendor shim .*needs a C compiler once") as err:
+        numerics.mkl_shim_path()
+    assert "\n" not in str(err.value)
+
+
+def test_a_profile_without_the_shim_keeps_it_from_the_processes_it_starts(monkeypatch):
+    """MKL told "Intel" under ``native`` would not be the library's own choice: apply() drops the shim from
+    $LD_PRELOAD for children (keeping any other library there) and puts it back under the default."""
+    monkeypatch.setenv("LD_PRELOAD", "/usr/lib/other.so")
+    try:
+        numerics.apply("native")
+        assert os.environ["LD_PRELOAD"] == "/usr/lib/other.so"
+        numerics.apply("avx2")
+        preload = os.environ["LD_PRELOAD"].split(":")
+        assert preload[-1] == "/usr/lib/other.so"
+        if numerics.cpu_vendor() != "GenuineIntel":
+            assert len(preload) == 2 and os.path.basename(preload[0]).startswith("mkl-intel-shim-")
+    finally:
+        numerics.apply("avx2")

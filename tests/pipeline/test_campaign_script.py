@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from synth import numerics
 from synth.pipeline.runner import load_pipeline
 
 SCRIPT = Path(__file__).parents[2] / "scripts" / "campaign.sh"
@@ -117,8 +118,8 @@ def test_archived_receipts_keep_the_keys_of_the_commit_that_made_them(tmp_path):
 
 
 #: MKL's conditional-reproducibility branch for ``MKL_CBWR=AVX2,STRICT`` (the replication campaign's profile), read
-#: from torch's linked-in MKL: ``MKL_CBWR_AVX2`` (10, mkl_cbwr.h) where MKL grants it; on an AMD CPU it grants
-#: ``MKL_CBWR_COMPATIBLE`` (2) instead and dispatches by itself.
+#: from torch's linked-in MKL: ``MKL_CBWR_AVX2`` (10, mkl_cbwr.h) where MKL grants it; on an AMD CPU it reports
+#: ``MKL_CBWR_AUTO`` (2) instead: its own dispatch.
 BRANCH = """
 import ctypes, os, torch
 lib = ctypes.CDLL(os.path.join(os.path.dirname(torch.__file__), "lib", "libtorch_cpu.so"))
@@ -126,14 +127,15 @@ print(lib.mkl_serv_cbwr_get(1))
 """
 
 
-def test_the_mkl_shim_gets_the_avx2_branch_granted_on_any_vendor(tmp_path):
-    """scripts/mkl_intel_shim.c, built and preloaded as campaign.sh does, makes MKL grant the AVX2 branch, so a
-    vendor-bound campaign computes on an AMD CPU what it computes on an Intel one (docs/CAMPAIGNS.md)."""
+def test_the_mkl_shim_preloaded_gets_the_avx2_branch_granted_on_any_vendor(tmp_path, monkeypatch):
+    """The replication campaign's commit predates the shim: campaign.sh preloads main's (synth/mkl_intel_shim.c,
+    built by numerics.mkl_shim_path) into its processes, and MKL grants them the AVX2 branch of their profile, so
+    the campaign computes on an AMD CPU what it computes on an Intel one (docs/CAMPAIGNS.md)."""
     assert "VENDOR_BOUND=1" in entries()["replication"] and "VENDOR_BOUND" not in entries()["routing"]
-    shim = tmp_path / "shim.so"
-    subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-o", str(shim), str(REPO / "scripts" / "mkl_intel_shim.c")],
-                   check=True)
-    env = {**os.environ, "MKL_CBWR": "AVX2,STRICT", "LD_PRELOAD": str(shim)}
+    assert "numerics.mkl_shim_path()" in SCRIPT.read_text()
+    monkeypatch.setenv("SYNTH_CACHE", str(tmp_path))
+    shim = numerics.mkl_shim_path()
+    assert shim.startswith(str(tmp_path)) and numerics.mkl_shim_path() == shim  # built once, then reused
+    env = {**os.environ, "MKL_CBWR": "AVX2,STRICT", "LD_PRELOAD": shim}
     out = subprocess.run([sys.executable, "-c", BRANCH], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["10"], out.stdout + out.stderr
-
