@@ -61,8 +61,8 @@ mkl_shim() {  # a vendor-bound campaign on a CPU that is not Intel's: main's MKL
   [ -n "${VENDOR_BOUND:-}" ] && [ "${CAMPAIGN_MKL_SHIM:-1}" != 0 ] || return 0
   grep -qm1 GenuineIntel /proc/cpuinfo && return 0
   local shim
-  shim=$(PYTHONPATH=$MAIN "$MAIN/.venv/bin/python" -c 'from synth import numerics; print(numerics.mkl_shim_path())') \
-    || exit 2
+  shim=$(cd "$MAIN" && PYTHONPATH=$MAIN .venv/bin/python -c 'from synth import numerics; print(numerics.mkl_shim_path())') \
+    || exit 2  # main's synth, not the worktree's (python -c puts the working directory first on its path)
   export LD_PRELOAD=$shim${LD_PRELOAD:+:$LD_PRELOAD}
   echo "campaign $NAME: not an Intel CPU; MKL is told it is one (LD_PRELOAD=$shim), as the campaign's profile needs" >&2
 }
