@@ -83,6 +83,7 @@ def test_the_manifest_records_the_profile_and_the_machine(tiny_runs):
     assert record["settings"] == numerics.PROFILES["avx2"].key_payload()
     assert record["observed"]["aten_capability"] == "AVX2"
     assert record["observed"]["torch_threads"] == 1
+    assert record["observed"]["mkl_branch"] == "AVX2"  # granted in the stage's own process too (the shim inherited)
     assert "avx2" in record["isa"] and record["cpu_model"]
     assert record["builds"]["torch"].startswith("2.") and record["builds"]["onednn"].startswith("v")
 
