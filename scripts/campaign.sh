@@ -59,10 +59,11 @@ mkl_shim() {  # a vendor-bound campaign on a CPU that is not Intel's: main's MKL
   # built by main's synth.numerics) preloaded into synth and every process it starts, as main's default profile
   # loads it ($CAMPAIGN_MKL_SHIM=0: not, for a run begun without it, to finish as it began)
   [ -n "${VENDOR_BOUND:-}" ] && [ "${CAMPAIGN_MKL_SHIM:-1}" != 0 ] || return 0
-  grep -qm1 GenuineIntel /proc/cpuinfo && return 0
-  local shim
-  shim=$(cd "$MAIN" && PYTHONPATH=$MAIN .venv/bin/python -c 'from synth import numerics; print(numerics.mkl_shim_path())') \
-    || exit 2  # main's synth, not the worktree's (python -c puts the working directory first on its path)
+  local shim  # main's synth decides (nothing on an Intel CPU), not the worktree's: python -c puts the working
+  # directory first on its path
+  shim=$(cd "$MAIN" && PYTHONPATH=$MAIN .venv/bin/python -c 'from synth import numerics; print(numerics.load_mkl_shim() or "")') \
+    || exit 2
+  [ -n "$shim" ] || return 0
   export LD_PRELOAD=$shim${LD_PRELOAD:+:$LD_PRELOAD}
   echo "campaign $NAME: not an Intel CPU; MKL is told it is one (LD_PRELOAD=$shim), as the campaign's profile needs" >&2
 }

@@ -190,8 +190,9 @@ def apply(name: str | None = None) -> NumericsProfile:
         ConfigError: the profile is unknown, or this CPU lacks what it needs.
     """
     profile = get_profile(name)
-    missing = [flag for flag in profile.requires if flag not in cpu_flags()]
-    if missing and cpu_flags():
+    flags = cpu_flags()
+    missing = [flag for flag in profile.requires if flag not in flags]
+    if missing and flags:
         raise ConfigError(f"numerics profile {profile.name} needs CPU flags {', '.join(missing)}, which this CPU "
                           f"lacks; use --numerics baseline (the same bytes on any x86-64 CPU)")
     for var, value in profile.environment().items():
@@ -211,6 +212,7 @@ def apply(name: str | None = None) -> NumericsProfile:
 MKL_BRANCHES = {1: "OFF", 2: "AUTO", 3: "COMPATIBLE", 4: "SSE2", 6: "SSSE3", 7: "SSE4_1", 8: "SSE4_2", 9: "AVX",
                 10: "AVX2", 11: "AVX512_MIC", 12: "AVX512", 13: "AVX512_MIC_E1", 14: "AVX512_E1"}
 SHIM_SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "mkl_intel_shim.c")
+_SHIM_PREFIX = "mkl-intel-shim-"  # the built shims' file names: this, the source's digest, .so
 
 
 def mkl_shim_path() -> str:
@@ -226,7 +228,7 @@ def mkl_shim_path() -> str:
     with open(SHIM_SOURCE, "rb") as handle:
         digest = hashlib.sha256(handle.read()).hexdigest()[:12]
     folder = os.environ.get("SYNTH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "synth")
-    path = os.path.join(folder, f"mkl-intel-shim-{digest}.so")
+    path = os.path.join(folder, f"{_SHIM_PREFIX}{digest}.so")
     if os.path.exists(path):
         return path
     os.makedirs(folder, exist_ok=True)
@@ -249,7 +251,7 @@ def mkl_shim_path() -> str:
 def _preload(shim: str | None) -> None:
     """``$LD_PRELOAD`` with ``shim`` first (None: without any shim), the other libraries it names kept."""
     kept = [p for p in os.environ.get("LD_PRELOAD", "").split(":")
-            if p and not os.path.basename(p).startswith("mkl-intel-shim-")]
+            if p and not os.path.basename(p).startswith(_SHIM_PREFIX)]
     paths = [shim, *kept] if shim else kept
     if paths:
         os.environ["LD_PRELOAD"] = ":".join(paths)
@@ -365,7 +367,7 @@ def _torch_builds() -> dict[str, str]:
 def machine_info() -> dict[str, Any]:
     """The CPU model, its vector ISA flags and the numeric libraries' builds, for the manifest."""
     fields = _cpuinfo()
-    isa = sorted(f for f in cpu_flags() if f.startswith(("avx", "sse", "fma", "amx")))
+    isa = sorted(f for f in fields.get("flags", "").split() if f.startswith(("avx", "sse", "fma", "amx")))
     # the vendor matters on its own: MKL grants its ISA branches (CNR AVX2, AVX512) on Intel CPUs only, unless
     # its vendor check is answered (load_mkl_shim: the default profile does; README, Numerics)
     return {"cpu_model": fields.get("model name", ""), "cpu_vendor": fields.get("vendor_id", ""), "isa": isa,

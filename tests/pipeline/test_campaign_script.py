@@ -132,7 +132,7 @@ def test_the_mkl_shim_preloaded_gets_the_avx2_branch_granted_on_any_vendor(tmp_p
     built by numerics.mkl_shim_path) into its processes, and MKL grants them the AVX2 branch of their profile, so
     the campaign computes on an AMD CPU what it computes on an Intel one (docs/CAMPAIGNS.md)."""
     assert "VENDOR_BOUND=1" in entries()["replication"] and "VENDOR_BOUND" not in entries()["routing"]
-    assert "numerics.mkl_shim_path()" in SCRIPT.read_text()
+    assert "numerics.load_mkl_shim()" in SCRIPT.read_text()
     monkeypatch.setenv("SYNTH_CACHE", str(tmp_path))
     shim = numerics.mkl_shim_path()
     assert shim.startswith(str(tmp_path)) and numerics.mkl_shim_path() == shim  # built once, then reused
