@@ -93,13 +93,22 @@ class RayExecutor:
             self._started = True
         self._remote = ray.remote(max_retries=max_retries)(_task)
         self._pending: set = set()
+        self._cpus = 0  # the cluster's CPUs when last asked (slots)
+
+    def slots(self) -> int:
+        """The cluster's CPUs (asked again each time: a cluster may grow or shrink)."""
+        self._cpus = max(int(self.ray.cluster_resources().get("CPU", 1)), 1)
+        return self._cpus
+
+    def cost(self, num_cpus: int) -> int:
+        """The CPUs a node's task reserves: its ``num_cpus``, never more than the cluster has."""
+        return min(num_cpus, self._cpus or self.slots())
 
     def submit(self, job, num_cpus: int):
         from dataclasses import replace
 
         job = replace(job, root=str(Path(job.root).resolve()), pipeline=_absolute(job.pipeline))
-        total = int(self.ray.cluster_resources().get("CPU", num_cpus))
-        ref = self._remote.options(num_cpus=min(num_cpus, max(total, 1))).remote(job)  # never more than there is
+        ref = self._remote.options(num_cpus=self.cost(num_cpus)).remote(job)  # never more than there is
         self._pending.add(ref)
         return ref
 

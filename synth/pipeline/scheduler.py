@@ -9,6 +9,10 @@ checkpoint of a resumable stage, a released lock. Executors:
 - ``local``: N worker processes (multiprocessing ``spawn``, each imports synth once);
 - ``ray``: each stage a Ray task reserving the stage's ``num_cpus`` (:mod:`synth.pipeline.ray_executor`).
 
+A node is handed to the executor only when it has room for it (a free worker; on Ray, free CPUs of the
+cluster), so a node said to be running is running, its elapsed time is its own, and the time box is
+asked whether it fits when it would start, not when it joined a queue.
+
 A failed stage stops its dependants only; the others run on, and the run ends naming it.
 """
 
@@ -114,8 +118,17 @@ class LocalExecutor:
 
     def __init__(self, jobs: int, modules: tuple[str, ...]):
         ctx = multiprocessing.get_context("spawn")
+        self.jobs = jobs
         self.pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
                                            initargs=(modules, scheduler_share(jobs), os.getpid()))
+
+    def slots(self) -> int:
+        """How many nodes run at once: one per worker process."""
+        return self.jobs
+
+    def cost(self, num_cpus: int) -> int:
+        """Slots a node takes: a worker, whatever its ``num_cpus``."""
+        return 1
 
     def submit(self, job: NodeJob, num_cpus: int):
         return self.pool.submit(run_node, job)
@@ -274,7 +287,9 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
     states = sched.states
     root = str(pipe.store.root)
     receipts = str(pipe.store.receipts) if pipe.store.receipts is not None else None
+    busy: dict[Any, int] = {}  # handle -> the slots its node holds
     while True:
+        room = _slots(executor) - sum(busy.values())
         for name, st in states.items():
             if st.state != "waiting":
                 continue
@@ -284,19 +299,26 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
             elif any(u in ("stopped", "not started") for u in ups):
                 st.state, st.error = "not started", "an input did not finish in the time box"
             elif all(u in ("done", "cached", "receipt") for u in ups):
+                node = pipe.nodes[name]
+                cpus = node.spec.cpus(node.config)
+                cost = _cost(executor, cpus)
+                if busy and cost > room:
+                    continue  # no free worker: it stays waiting, and is asked again (and timed) when one is
                 if deadline is not None:
                     ok, why = fits(pipe, name, deadline)
                     if not ok:
                         st.state, st.error = "not started", why
                         continue
                 job = NodeJob(str(pipe.path), tuple(pipe.overrides), root, name, name in force, modules, receipts)
-                node = pipe.nodes[name]
-                handles[executor.submit(job, node.spec.cpus(node.config))] = name
+                handle = executor.submit(job, cpus)
+                handles[handle], busy[handle] = name, cost
+                room -= cost
                 st.state, st.started = "running", time.time()
         _show(display, sched)
         if not handles:
             return
         for handle in executor.wait(list(handles), timeout=1.0):
+            busy.pop(handle, None)
             st = states[handles.pop(handle)]
             st.ended = time.time()
             try:
@@ -319,6 +341,17 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
             if check and not check.get("equal"):
                 st.receipt_differs = True
                 st.error = f"DIFFERS from its receipt: {', '.join(check['differing'][:3])}"
+
+
+def _slots(executor) -> float:
+    """What ``executor`` runs at once (an executor without ``slots``: everything it is given)."""
+    slots = getattr(executor, "slots", None)
+    return float("inf") if slots is None else slots()
+
+
+def _cost(executor, num_cpus: int) -> int:
+    cost = getattr(executor, "cost", None)
+    return 1 if cost is None else cost(num_cpus)
 
 
 def _show(display, sched: Schedule) -> None:

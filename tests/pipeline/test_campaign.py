@@ -78,6 +78,22 @@ def test_a_declared_estimate_keeps_a_node_from_starting(tmp_path, cli_env):
     assert r.returncode == 2 and "estimates.toy_count: expected a duration" in r.stderr, r.stderr
 
 
+def test_a_node_queued_behind_another_is_timed_when_it_would_start(tmp_path, cli_env):
+    # -j 1, two ready stages declared at 12 s each in a 30 s box: both fit at the start, but the first runs
+    # 20 s, so when the worker is free the second no longer fits and is not started (handed to the pool at
+    # the start, as it once was, it would have started late and been stopped at the deadline)
+    path = tmp_path / "toy.yaml"
+    path.write_text("seed: 0\nestimates: {'toy_*': 12s}\nstages:\n  toy_a: {stage: toy_count, n: 100, sleep: 0.2}\n"
+                    "  toy_b: {stage: toy_count, n: 3, seed: 1}\n")
+    r = synth("run", "all", "-p", str(path), "--budget", "30s", "-j", "1", env=cli_env)
+    assert r.returncode == EXIT_TIME_BOX, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    # toy_b's reason: its 12 s no longer fit, or (toy_a slowed past the box by a busy machine) the box had ended
+    assert "1 not started (toy_b: " in last, last
+    status = json.loads(synth("status", "-p", str(path), "--json", env=cli_env).stdout)
+    assert {n["node"]: n["state"] for n in status["nodes"]}["toy_b"] == "missing"  # never started, no work folder
+
+
 def test_the_deadline_stops_a_resumable_stage_and_the_next_run_resumes_it_exactly(tmp_path, cli_env):
     body = "  toy_count: {n: 400, sleep: 0.05}\n  toy_scale: {factor: 3}\n"
     path = toy(tmp_path, body)

@@ -47,8 +47,29 @@ def test_two_workers_make_the_same_keys_and_files_as_one(tmp_path):
     assert file_table(one) == file_table(two)
     assert sched.states["scale_n3_s1"].headline == "total=9"
     assert any(sum(v == "running" for v in states.values()) >= 2 for states in seen)  # ready stages ran side by side
+    assert max(sum(v == "running" for v in states.values()) for states in seen) == 2  # never more than the workers
     again = run_scheduled(two, None, jobs=2)
     assert {s.state for s in again.states.values()} == {"cached"}
+
+
+def test_one_worker_has_one_node_running_and_times_each_by_itself(tmp_path):
+    # four ready stages on one worker: the others wait (are not handed to the pool's queue), so "running"
+    # is one at a time and each one's elapsed time is its own run, not its wait behind the others
+    (tmp_path / "grid.yaml").write_text(GRID.replace("n: [2, 3]", "n: [6, 7]") .replace(
+        "count: {stage: toy_count,", "count: {stage: toy_count, sleep: 0.3,"))
+    pipe = load_pipeline(str(tmp_path / "grid.yaml"), root=str(tmp_path / "runs"))
+    seen = []
+    sched = run_scheduled(pipe, None, jobs=1, display=lambda states: seen.append({n: s.state for n, s in states.items()}))
+    assert {s.state for s in sched.states.values()} == {"done"}
+    assert max(sum(v == "running" for v in states.values()) for states in seen) == 1
+    assert any(list(states.values()).count("waiting") >= 3 and "running" in states.values() for states in seen)
+    counts = [s for s in sched.states.values() if s.stage == "toy_count"]
+    first, last = min(s.started for s in counts), max(s.ended for s in counts)
+    for s in counts:  # a stage of n counts sleeps 0.3 n s; in the pool's queue it would be timed from the start
+        took = s.ended - s.started
+        assert took < 0.75 * (last - first), (s.node, took, last - first)
+        run = pipe.store.get("toy_count", pipe.key(s.node))
+        assert took >= run.manifest["duration_s"]
 
 
 def test_failed_stage_stops_its_dependants_only(tmp_path, cli_env):
