@@ -138,9 +138,9 @@ def test_sigterm_stops_all_workers_and_stages_resume(tmp_path, cli_env):
 
 
 def test_sigterm_starts_no_queued_stage(tmp_path, cli_env):
-    # -j 2 with five ready stages: the process pool has already handed a third one to a busy worker;
-    # after SIGTERM that worker must exit once its stage has unwound, not go on to the queued one (which
-    # would checkpoint its first step at once: it sleeps nowhere)
+    # -j 2 with five ready stages: two run, three wait; after SIGTERM no worker may go on to a waiting one
+    # (it would checkpoint its first step at once: it sleeps nowhere). Once the process pool's own queue
+    # held them (the pool could hand a third to a busy worker); now the scheduler holds them back
     (tmp_path / "queue.yaml").write_text("".join(f"  c{i}: {{stage: toy_hold, n: 20, hold: {tmp_path / 'never'}, "
                                                  f"hold_at: 5, seed: {i}}}\n" for i in range(5))
                                          .join(["stages:\n", ""]))
