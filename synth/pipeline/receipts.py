@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from synth.artifacts import save_json, sha256_file
+from synth.artifacts import load_json, save_json, sha256_file
 from synth.errors import ArtifactError
 from synth.pipeline.store import KEY_DIR_LEN, MANIFEST, RECEIPT, Run, source_commit
 
@@ -92,7 +92,10 @@ def export_run(run: Run, dest: Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES,
     ``whole``: every file, weights too (:func:`why_left_out`).
 
     A receipt already there with the same manifest and files is left as is (an export is incremental);
-    one that differs is replaced whole. A run that is itself a receipt is copied with what it holds.
+    one that differs is replaced whole. A run that recomputed the receipt's run and found every file
+    equal (``receipt_check``) keeps the receipt's manifest, the first run's (its machine, its time), and is
+    listed in ``receipt.json``'s ``recomputed``; files it adds (``whole``) are the same bytes. A run that is
+    itself a receipt is copied with what it holds.
     """
     problems = run.verify()
     if problems:
@@ -111,12 +114,17 @@ def export_run(run: Run, dest: Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES,
             omitted[entry["path"]] = why
     receipt = {"format": FORMAT, "stage": run.stage, "node": run.manifest.get("node"), "key": run.key,
                "max_file_bytes": max_bytes, "included": included, "omitted": omitted}
-    if _same(dest, run, receipt):
+    manifest = run.path / MANIFEST
+    first = _first_run(dest, run)
+    if first is not None:  # an equal recomputation of this receipt's run: the receipt keeps the first run's
+        manifest = dest / MANIFEST  # manifest (where and when its numbers were made) and notes this one
+        receipt["recomputed"] = _recomputations(first, run)
+    if _same(dest, run, receipt, manifest):
         return False, size, len(omitted)
     tmp = dest.with_name(f".tmp-{dest.name}")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    shutil.copyfile(run.path / MANIFEST, tmp / MANIFEST)
+    shutil.copyfile(manifest, tmp / MANIFEST)
     for rel in included:
         (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(run.path / rel, tmp / rel)
@@ -127,13 +135,38 @@ def export_run(run: Run, dest: Path, max_bytes: int = DEFAULT_MAX_FILE_BYTES,
     return True, size, len(omitted)
 
 
-def _same(dest: Path, run: Run, receipt: dict[str, Any]) -> bool:
-    """True when ``dest`` already holds this receipt: the same manifest bytes, file list and files."""
-    from synth.artifacts import load_json
+def _first_run(dest: Path, run: Run) -> dict[str, Any] | None:
+    """The receipt.json of the receipt in ``dest`` when ``run`` recomputed that receipt's run and found
+    every file equal (its manifest's ``receipt_check``), else None: ``run`` replaces the receipt."""
+    check = run.manifest.get("receipt_check") or {}
+    if not check.get("equal") or check.get("receipt") != run.key or run.path.resolve() == dest.resolve():
+        return None
+    try:
+        theirs, receipt = load_json(dest / MANIFEST), load_json(dest / RECEIPT)
+    except (ArtifactError, OSError):
+        return None
+    mine = {f["path"]: f["sha256"] for f in run.manifest.get("files", [])}
+    if theirs.get("key") != run.key or {f["path"]: f["sha256"] for f in theirs.get("files", [])} != mine:
+        return None
+    return receipt
 
+
+def _recomputations(receipt: dict[str, Any], run: Run) -> list[dict[str, Any]]:
+    """The receipt's list of equal recomputations of its run, with ``run`` (once)."""
+    numerics = run.manifest.get("numerics") or {}
+    entry = {"finished": run.manifest.get("finished"), "cpu_model": numerics.get("cpu_model"),
+             "cpu_vendor": numerics.get("cpu_vendor"), "checked": run.manifest["receipt_check"].get("checked"),
+             "equal": True}
+    done = list(receipt.get("recomputed", []))
+    return done if entry in done else [*done, entry]
+
+
+def _same(dest: Path, run: Run, receipt: dict[str, Any], manifest: Path) -> bool:
+    """True when ``dest`` already holds this receipt: the manifest bytes of ``manifest``, the same file
+    list and files."""
     if not (dest / MANIFEST).is_file() or not (dest / RECEIPT).is_file():
         return False
-    if sha256_file(dest / MANIFEST) != sha256_file(run.path / MANIFEST):
+    if sha256_file(dest / MANIFEST) != sha256_file(manifest):
         return False
     try:
         if load_json(dest / RECEIPT) != receipt:
@@ -180,8 +213,9 @@ def export_receipts(pipe: Pipeline, out: str | Path, max_bytes: int = DEFAULT_MA
         result.bytes += size
         result.left_out += left
         current.add((n.spec.name, run.key[:KEY_DIR_LEN]))
-        index[name] = {"stage": n.spec.name, "key": run.key, "finished": run.manifest.get("finished"),
-                       "duration_s": run.manifest.get("duration_total_s", run.manifest.get("duration_s")),
+        kept = load_json(dest / MANIFEST) if (dest / MANIFEST).is_file() else run.manifest  # the receipt's run
+        index[name] = {"stage": n.spec.name, "key": run.key, "finished": kept.get("finished"),
+                       "duration_s": kept.get("duration_total_s", kept.get("duration_s")),
                        "metrics": {k: v for k, v in run.metrics.items() if isinstance(v, (int, float, str, bool))}}
     stages = {n.spec.name for n in pipe.nodes.values()}
     for stage in sorted(stages):

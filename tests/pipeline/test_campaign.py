@@ -193,6 +193,21 @@ def test_receipts_stand_for_runs_and_what_needs_weights_is_recomputed_equal(tmp_
     (scale,) = manifests(tmp_path / "runs", "toy_scale")
     (before,) = manifests(original, "toy_scale")
     assert scale["key"] == before["key"] and scale["files"] == before["files"]
+    # exported again: toy_count's receipt keeps the first run's manifest (its machine and time) and
+    # lists the equal recomputation; a third export changes nothing
+    (mpath,) = (out / "toy_count").glob(f"*/{MANIFEST}")
+    first = mpath.read_bytes()
+    assert count["finished"] != load_json(mpath)["finished"] or count["started"] != load_json(mpath)["started"]
+    export = ("receipts", "export", "-p", str(path), "--receipts", str(out), "--out", str(out))
+    r = synth(*export, env=env)
+    assert r.returncode == 0 and "(2 written, 0 unchanged)" in r.stdout, r.stdout
+    assert mpath.read_bytes() == first
+    assert load_json(mpath.parent / RECEIPT)["recomputed"] == [
+        {"finished": count["finished"], "cpu_model": count["numerics"]["cpu_model"],
+         "cpu_vendor": count["numerics"]["cpu_vendor"], "checked": 1, "equal": True}]
+    assert load_json(out / "index.json")["nodes"]["toy_count"]["finished"] == load_json(mpath)["finished"]
+    r = synth(*export, env=env)
+    assert r.returncode == 0 and "(0 written, 2 unchanged)" in r.stdout, r.stdout
 
 
 def test_an_export_from_a_fresh_root_keeps_the_receipts_already_in_its_folder(tmp_path, cli_env):
