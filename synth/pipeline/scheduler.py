@@ -289,7 +289,7 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
     receipts = str(pipe.store.receipts) if pipe.store.receipts is not None else None
     busy: dict[Any, int] = {}  # handle -> the slots its node holds
     while True:
-        room = _slots(executor) - sum(busy.values())
+        room = executor.slots() - sum(busy.values())
         for name, st in states.items():
             if st.state != "waiting":
                 continue
@@ -301,7 +301,7 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
             elif all(u in ("done", "cached", "receipt") for u in ups):
                 node = pipe.nodes[name]
                 cpus = node.spec.cpus(node.config)
-                cost = _cost(executor, cpus)
+                cost = executor.cost(cpus)
                 if busy and cost > room:
                     continue  # no free worker: it stays waiting, and is asked again (and timed) when one is
                 if deadline is not None:
@@ -341,17 +341,6 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
             if check and not check.get("equal"):
                 st.receipt_differs = True
                 st.error = f"DIFFERS from its receipt: {', '.join(check['differing'][:3])}"
-
-
-def _slots(executor) -> float:
-    """What ``executor`` runs at once (an executor without ``slots``: everything it is given)."""
-    slots = getattr(executor, "slots", None)
-    return float("inf") if slots is None else slots()
-
-
-def _cost(executor, num_cpus: int) -> int:
-    cost = getattr(executor, "cost", None)
-    return 1 if cost is None else cost(num_cpus)
 
 
 def _show(display, sched: Schedule) -> None:
