@@ -3,7 +3,8 @@
 # campaign's tag, in phases (decisive rows first), in time boxes, with committed receipts.
 #   scripts/campaign.sh NAME run HH:MM [-j N]   go on until HH:MM (the commit's worktree; resumes what is there)
 #   scripts/campaign.sh NAME export             receipts of every finished run -> receipts/NAME/
-#   scripts/campaign.sh NAME report             the report from the runs root and receipts -> reports/NAME-campaign/
+#   scripts/campaign.sh NAME report             the report from the runs root and receipts -> reports/replication/
+#                                               (the replication campaign) or reports/routing-campaign/
 #   scripts/campaign.sh NAME status             what is done, cached, a receipt, or to run
 # NAME: replication (pipelines/replication.yaml as written) or routing (Section 5.7 on MiniGrid:
 # pipelines/hardrouting-keycorridor-unlockpickup.yaml at the chapter's 1M steps per run).
@@ -21,6 +22,7 @@ WHOLE=()  # stages whose receipts carry their weights (the costly upstream)
 case "$NAME" in
   replication)
     COMMIT=${CAMPAIGN_COMMIT:-ed55f6b}; PIPELINE=replication;  # campaign-replication-1.6
+    REPORT=replication  # the chapter's budgets' report is reports/replication/ (the 1/20 one: replication-2core)
     WHOLE=(--whole teacher)
     # its commit's avx2 profile asks MKL for its AVX2 branch, which MKL grants on Intel CPUs only: elsewhere
     # MKL is told it runs on one (mkl_shim), and computes the Intel machine's bytes (docs/CAMPAIGNS.md)
@@ -44,6 +46,7 @@ case "$NAME" in
     # campaign-routing-4: the vendor-neutral numerics (b8759b3), so every machine computes the same bytes; the
     # 18 receipts of campaign-routing-3 (40435a1, Intel only) are in receipts/archive/routing-40435a1
     COMMIT=${CAMPAIGN_COMMIT:-12c2be8}; PIPELINE=hardrouting-keycorridor-unlockpickup
+    REPORT=routing-campaign  # reports/hardrouting-keycorridor-unlockpickup/ holds the pipeline's own budgets
     SETS=(--set 'route_*.total_timesteps=1000000')
     PHASES=("evaluate_kc_distilled evaluate_up_distilled eval_kc_pool eval_up_pool" "eval_kc_fresh eval_up_fresh"
             "eval_kc_abl_h eval_kc_abl_ac eval_kc_abl_switch eval_up_abl_h eval_up_abl_ac eval_up_abl_switch
@@ -106,9 +109,22 @@ case "${1:-}" in
   report)
     tree
     "${SYNTH[@]}" report -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --out "$ROOT/campaign-report"
-    rm -rf "$MAIN/reports/$NAME-campaign"
-    cp -r "$ROOT/campaign-report/$PIPELINE" "$MAIN/reports/$NAME-campaign"
-    rm -rf "$MAIN/reports/$NAME-campaign/tb" ;;
+    local dest=$MAIN/reports/$REPORT
+    rm -rf "$dest"
+    cp -r "$ROOT/campaign-report/$PIPELINE" "$dest"
+    rm -rf "$dest/tb"
+    # which code made it, from what: the report is the campaign commit's, not main's
+    "$MAIN/.venv/bin/python" - "$RECEIPTS/index.json" "$NAME" "$COMMIT" > "$dest/CAMPAIGN.md" <<'PY'
+import json, sys
+from pathlib import Path
+index, name, commit = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+meta = json.loads(index.read_text()) if index.exists() else {}
+got = f"{len(meta['nodes'])} receipts exported {meta['exported']} by commit {meta['commit'][:7]}" if meta else "no receipts"
+print(f"# Campaign `{name}`\n\nMade by `scripts/campaign.sh {name} report` with the code of the campaign's commit "
+      f"{commit} (not main's), from its runs root and `receipts/{name}/` ({got}). docs/CAMPAIGNS.md says how to "
+      "resume or regenerate it.")
+PY
+    ;;
   status) tree; exec "${SYNTH[@]}" status -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" ;;
   *) echo "usage: $0 $NAME run HH:MM [-j N] | export | report | status" >&2; exit 2 ;;
 esac

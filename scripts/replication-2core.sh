@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The reduced-budget rows of pipelines/replication.yaml that fit 2 shared cores (issue 16), and their report.
 #   scripts/replication-2core.sh run [NODE...]   run the default targets below (or the NODEs given)
-#   scripts/replication-2core.sh report          synth report with the same overrides (reports/replication/)
+#   scripts/replication-2core.sh report          synth report with the same overrides (reports/replication-2core/;
+#                                                reports/replication/ is the chapter's budgets': scripts/campaign.sh)
 # The pipeline file holds the chapter's budgets; these --set globs shrink them (the report prints them and
 # costs every row not run at the pipeline's own budgets). Seed 0 of each KeyCorridor condition loads the
 # committed zoo teacher instead of training one (zoo/*/manifest.json: the teacher stage at 3M steps, and
@@ -30,6 +31,9 @@ TARGETS=(
 )
 case "${1:-}" in
   run) shift; exec .venv/bin/synth run "${@:-${TARGETS[@]}}" -p replication --root "$ROOT" "${SETS[@]}" --quiet ;;
-  report) exec .venv/bin/synth report -p replication --root "$ROOT" "${SETS[@]}" --out reports ;;
+  report) .venv/bin/synth report -p replication --root "$ROOT" "${SETS[@]}" --out "$ROOT/report-2core"
+    rm -rf reports/replication-2core
+    cp -r "$ROOT/report-2core/replication" reports/replication-2core
+    rm -rf reports/replication-2core/tb ;;
   *) echo "usage: $0 run [NODE...] | report" >&2; exit 2 ;;
 esac
