@@ -194,3 +194,21 @@ def test_the_saliency_section_says_when_it_shows_a_receipts_own_figure(held, sai
     text = "\n".join(saliency_section(ctx))
     assert "![saliency](sal_saliency_phases.png)" in text
     assert ("its receipt holds no maps" in text) == said
+
+
+PIPELINES = sorted((__import__("pathlib").Path(__file__).parents[2] / "pipelines").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", [p for p in PIPELINES if "replication:" in p.read_text()], ids=lambda p: p.stem)
+def test_every_claim_reads_nodes_its_pipeline_has(path, tmp_path):
+    """A claim row naming no node (a typo, a renamed matrix) would read "not run" for ever, costing nothing:
+    every row of every pipeline's ``report.replication`` names a node of its pipeline, by its seed-less base."""
+    from synth.pipeline.runner import load_pipeline
+    from synth.report.replication import SEEDED, _bases
+
+    pipe = load_pipeline(str(path), root=str(tmp_path))
+    spec = pipe.report["replication"]
+    have = {SEEDED.match(n)["row"] for n in pipe.nodes}
+    for claim in spec["claims"]:
+        for base in _bases(claim["rows"], spec.get("selections") or {}):
+            assert base in have, f"{path.name}: claim {claim['claim']!r} reads {base!r}, which names no node"

@@ -20,6 +20,11 @@ PIPELINE = """\
 seed: 3
 stages:
 {nodes}
+report:
+  replication:
+    section: "5.7"
+    claims:
+      - {{claim: "hard vs soft", kind: ratio, paper: 94.3, paper_text: "94.3%", rows: ["route:eval_hard", "route:eval_soft"]}}
 """
 
 
@@ -106,6 +111,8 @@ def test_route_writes_curve_tensorboard_and_report(routed, tmp_path):
     # Table 5.8-5.10 layouts with the chapter's numbers from paper.yaml (Table 5.9 is per method, any env)
     assert "| Empty-5x5 | fresh | Hard routing | 1.00 |" in report and "1.00 / 0.10 / 1.10 / 74.2" in report
     assert "Routing behaviour (Table 5.10 layout" in report and "calls at H (%)" in report
+    # a routing-only pipeline (no `evaluate` node) has its report.replication verdicts, once
+    assert report.count("## Replication verdicts (Section 5.7)") == 1 and "| hard vs soft | 94.3% |" in report
 
 
 @pytest.mark.slow
