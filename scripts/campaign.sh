@@ -4,10 +4,11 @@
 #   scripts/campaign.sh NAME run HH:MM [-j N]   go on until HH:MM (the commit's worktree; resumes what is there)
 #   scripts/campaign.sh NAME export             receipts of every finished run -> receipts/NAME/
 #   scripts/campaign.sh NAME report             the report from the runs root and receipts -> reports/replication/
-#                                               (the replication campaign) or reports/routing-campaign/
+#                                               (the replication campaign) or reports/NAME-campaign/
 #   scripts/campaign.sh NAME status             what is done, cached, a receipt, or to run
-# NAME: replication (pipelines/replication.yaml as written) or routing (Section 5.7 on MiniGrid:
-# pipelines/hardrouting-keycorridor-unlockpickup.yaml at the chapter's 1M steps per run).
+# NAME: replication (pipelines/replication.yaml as written), routing (Section 5.7 on MiniGrid:
+# pipelines/hardrouting-keycorridor-unlockpickup.yaml at the chapter's 1M steps per run) or vizdoom (Section 5.7
+# on ViZDoom basic: pipelines/hardrouting-vizdoom-basic.yaml at 102,400 steps per run).
 # Keys follow the code: a later commit that touches a stage's code or config re-keys its runs, so a campaign
 # runs on one commit ($CAMPAIGN_COMMIT overrides the default) and its report is made by that commit's code. The
 # commit is named by its hash, and main reaches it (a campaign branch is merged into main with -s ours): a fresh
@@ -16,7 +17,7 @@
 # stand for the finished runs and the cheap upstream a node needs is recomputed under the same keys.
 set -euo pipefail
 MAIN=$(cd "$(dirname "$0")/.." && pwd)
-NAME=${1:?usage: $0 replication|routing run HH:MM [-j N] | export | report | status}; shift
+NAME=${1:?usage: $0 replication|routing|vizdoom run HH:MM [-j N] | export | report | status}; shift
 SETS=()   # --set overrides that define the campaign (the same on every command: they enter the keys)
 WHOLE=()  # stages whose receipts carry their weights (the costly upstream)
 case "$NAME" in
@@ -51,7 +52,17 @@ case "$NAME" in
     PHASES=("evaluate_kc_distilled evaluate_up_distilled eval_kc_pool eval_up_pool" "eval_kc_fresh eval_up_fresh"
             "eval_kc_abl_h eval_kc_abl_ac eval_kc_abl_switch eval_up_abl_h eval_up_abl_ac eval_up_abl_switch
              eval_kc_abl_k eval_up_abl_k") ;;
-  *) echo "unknown campaign $NAME: expected replication or routing" >&2; exit 2 ;;
+  vizdoom)
+    # Section 5.7 on ViZDoom basic (issue 28, item 4): the three methods, 3 seeds, at 102,400 env steps per run,
+    # the budget read off reports/hardrouting-vizdoom-basic's learning curves (hard routing still rising at
+    # 40,960; docs/CAMPAIGNS.md); the chapter's 1M is about 71 CPU h here. One seed of the three methods per phase.
+    COMMIT=${CAMPAIGN_COMMIT:-46bef8d}; PIPELINE=hardrouting-vizdoom-basic
+    REPORT=vizdoom-campaign
+    SETS=(--set 'route_*.total_timesteps=102400')
+    PHASES=("eval_basic_long_hard_s1 eval_basic_long_soft_s1 eval_basic_long_topk_s1"
+            "eval_basic_long_hard_s2 eval_basic_long_soft_s2 eval_basic_long_topk_s2"
+            "eval_basic_long_hard_s3 eval_basic_long_soft_s3 eval_basic_long_topk_s3") ;;
+  *) echo "unknown campaign $NAME: expected replication, routing or vizdoom" >&2; exit 2 ;;
 esac
 TREE=${CAMPAIGN_TREE:-$(dirname "$MAIN")/campaign-$NAME}
 ROOT=${SYNTH_RUNS:-/work/runs-$NAME}

@@ -37,13 +37,13 @@ def campaigns() -> dict[str, tuple[str, list[str], list[list[str]]]]:
     return out
 
 
-def test_the_script_defines_both_campaigns():
+def test_the_script_defines_every_campaign():
     found = campaigns()
-    assert set(found) == {"replication", "routing"}
+    assert set(found) == {"replication", "routing", "vizdoom"}
     assert all(phases and all(phases) for _, _, phases in found.values())
 
 
-@pytest.mark.parametrize("name", ["replication", "routing"])
+@pytest.mark.parametrize("name", ["replication", "routing", "vizdoom"])
 def test_every_phase_names_nodes_of_its_pipeline(name, tmp_path):
     pipeline, sets, phases = campaigns()[name]
     pipe = load_pipeline(pipeline, sets, root=str(tmp_path))
@@ -84,7 +84,7 @@ def _keys_differing(commit: str, index: Path, tmp_path: Path) -> list[str]:
     return json.loads(out)
 
 
-@pytest.mark.parametrize("name", ["replication", "routing"])
+@pytest.mark.parametrize("name", ["replication", "routing", "vizdoom"])
 def test_main_reaches_each_campaign_commit_and_its_code_keys_the_receipts(name, tmp_path):
     """A fresh clone of main has no tags and no side branches: the campaign's commit must be an ancestor
     of HEAD (the replication campaign's first 1.6 lived on a branch only and was lost), and its code must
