@@ -58,8 +58,8 @@ def test_an_exception_from_a_signal_handler_mid_step_is_never_lost():
     raised = 0
     try:
         for trial in range(300):
-            signal.setitimer(signal.ITIMER_REAL, 0.0002)
-            try:
+            try:  # the timer is set inside: on a busy machine 0.2 ms can pass before setitimer returns
+                signal.setitimer(signal.ITIMER_REAL, 0.0002)
                 for _ in range(5000):  # ~0.3 s of steps: the alarm fires within the first few
                     _, _, terminated, truncated, _ = env.step(np.int64(trial % 6))
                     if terminated or truncated:
