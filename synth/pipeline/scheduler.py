@@ -270,9 +270,8 @@ def run_scheduled(pipe, targets: list[str] | None, *, jobs: int = 2, force: list
         return sched
     modules = tuple(dict.fromkeys(pipe.nodes[n].spec.module for n in needed))
     executor = executor or LocalExecutor(jobs, modules)
-    handles: dict[Any, str] = {}
     try:
-        _loop(pipe, sched, executor, handles, modules, force, display, deadline)
+        _loop(pipe, sched, executor, modules, force, display, deadline)
     except BaseException:
         executor.shutdown(cancel=True)
         raise
@@ -280,16 +279,16 @@ def run_scheduled(pipe, targets: list[str] | None, *, jobs: int = 2, force: list
     return sched
 
 
-def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force, display,
+def _loop(pipe, sched: Schedule, executor, modules: tuple, force, display,
           deadline: float | None = None) -> None:
     from synth.pipeline.timebox import fits
 
     states = sched.states
     root = str(pipe.store.root)
     receipts = str(pipe.store.receipts) if pipe.store.receipts is not None else None
-    busy: dict[Any, int] = {}  # handle -> the slots its node holds
+    running: dict[Any, tuple[str, int]] = {}  # handle -> its node, and the slots the node holds
     while True:
-        room = executor.slots() - sum(busy.values())
+        room = executor.slots() - sum(cost for _, cost in running.values())
         for name, st in states.items():
             if st.state != "waiting":
                 continue
@@ -302,7 +301,7 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
                 node = pipe.nodes[name]
                 cpus = node.spec.cpus(node.config)
                 cost = executor.cost(cpus)
-                if busy and cost > room:
+                if running and cost > room:
                     continue  # no free worker: it stays waiting, and is asked again (and timed) when one is
                 if deadline is not None:
                     ok, why = fits(pipe, name, deadline)
@@ -311,15 +310,14 @@ def _loop(pipe, sched: Schedule, executor, handles: dict, modules: tuple, force,
                         continue
                 job = NodeJob(str(pipe.path), tuple(pipe.overrides), root, name, name in force, modules, receipts)
                 handle = executor.submit(job, cpus)
-                handles[handle], busy[handle] = name, cost
+                running[handle] = name, cost
                 room -= cost
                 st.state, st.started = "running", time.time()
         _show(display, sched)
-        if not handles:
+        if not running:
             return
-        for handle in executor.wait(list(handles), timeout=1.0):
-            busy.pop(handle, None)
-            st = states[handles.pop(handle)]
+        for handle in executor.wait(list(running), timeout=1.0):
+            st = states[running.pop(handle)[0]]
             st.ended = time.time()
             try:
                 out = executor.result(handle)
