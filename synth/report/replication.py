@@ -103,7 +103,8 @@ class Row:
 
 def ratio(a: Row, b: Row) -> tuple[float, float, float]:
     """100 mean(a) / mean(b) with its 95% interval: the delta method over seeds (each mean's relative
-    variance, Welch-Satterthwaite degrees of freedom); NaN bounds unless both rows have two or more seeds.
+    variance, Welch-Satterthwaite degrees of freedom); NaN bounds unless both rows have two or more seeds, and
+    all NaN when mean(b) is 0 (no ratio: e.g. a soft MoE that never reached the goal).
 
     >>> [round(x, 1) for x in ratio(Row("h", [0.9, 1.0, 1.1], unit=""), Row("s", [1.0, 1.0, 1.0], unit=""))]
     [100.0, 75.2, 124.8]
@@ -111,6 +112,8 @@ def ratio(a: Row, b: Row) -> tuple[float, float, float]:
     from scipy import stats
 
     ma, mb = statistics.fmean(a.values), statistics.fmean(b.values)
+    if mb == 0:
+        return math.nan, math.nan, math.nan
     r = 100 * ma / mb
     if a.n < 2 or b.n < 2 or ma == 0:
         return r, math.nan, math.nan
@@ -563,7 +566,8 @@ def _claim(claim: dict, reader: Reader, costs: Costs) -> tuple[str, dict]:
         a, b = rows
         r, lo, hi = ratio(a, b)
         verdict = "—" if math.isnan(lo) else verdict_level(float(claim["paper"]), lo, hi, r)
-        ours = f"{a.text()} vs {b.text()}: {r:.1f}%" + ("" if math.isnan(lo) else f" [{lo:.1f}, {hi:.1f}]")
+        ours = f"{a.text()} vs {b.text()}: " + ("no ratio (the second's mean is 0)" if math.isnan(r) else f"{r:.1f}%"
+                                                 + ("" if math.isnan(lo) else f" [{lo:.1f}, {hi:.1f}]"))
     elif kind == "select":
         ks = [int(v) for v in rows[0].values]
         verdict = "holds" if all(k == int(claim["paper"]) for k in ks) else "not reproduced"

@@ -130,7 +130,8 @@ def test_route_rows_and_the_ratio_claim_by_hand():
             "return_mean": ret, "usage_entropy": entropy, "episodes": 50, "method": "hard", "k": 6, "horizon": 10,
             "trained_steps": 1000, "mode": "sampled"})
     runs = {"eval_h_s1": ev(0.5, 1.0), "eval_h_s2": ev(0.6, 1.2), "eval_h_s3": ev(0.7, 1.4),
-            "eval_s_s1": ev(0.8, 1.7), "eval_s_s2": ev(0.8, 1.7), "eval_s_s3": ev(0.9, 1.7), "eval_one_s1": ev(0.4, 0.3)}
+            "eval_s_s1": ev(0.8, 1.7), "eval_s_s2": ev(0.8, 1.7), "eval_s_s3": ev(0.9, 1.7), "eval_one_s1": ev(0.4, 0.3),
+            "eval_z_s1": ev(0.0, 0.0), "eval_z_s2": ev(0.0, 0.0)}
     ctx = SimpleNamespace(runs=runs, pipe=SimpleNamespace(overrides=()))
     reader = Reader(ctx, {})
     hard, ent = reader.row("route:eval_h"), reader.row("route:eval_h:usage_entropy")
@@ -148,6 +149,9 @@ def test_route_rows_and_the_ratio_claim_by_hand():
     assert record["verdict"] == ("holds" if r - half <= 94.3 <= r + half else "not reproduced (ours lower)")
     one = {**claim, "rows": ["route:eval_one", "route:eval_s"]}
     assert _claim(one, reader, costs)[1]["verdict"] == "—"
+    zero = {**claim, "rows": ["route:eval_h", "route:eval_z"]}  # a soft MoE that never reached the goal: no ratio
+    record = _claim(zero, reader, costs)[1]
+    assert record["verdict"] == "—" and "no ratio (the second's mean is 0)" in record["ours"]
     level = {"claim": "entropy", "kind": "level", "paper": 0.34, "rows": ["route:eval_one:usage_entropy"]}
     line, record = _claim(level, reader, costs)
     assert record["verdict"] == "—" and "no interval" in record["ours"]
