@@ -251,7 +251,7 @@ def test_soft_moe_distilled_into_a_hard_router_and_fine_tuned(routed):
              f"  tuned: {{stage: route, method: hard, env_id: {ENV}, inputs: {{start: distilled}}, total_timesteps: 512, "
              "n_envs: 2, n_steps: 64, batch_size: 64, eval_episodes: 0}\n")
     path = pipe.path.parent / "soft2hard.yaml"
-    path.write_text(PIPELINE.format(nodes=_nodes(6144)) + extra)
+    path.write_text(PIPELINE.format(nodes=_nodes(6144) + extra.rstrip("\n")))  # nodes go above the report block
     more = run_pipeline(load_pipeline(str(path), root=str(pipe.store.root)), quiet=True)
     assert more["route_soft"].key == runs["route_soft"].key  # the soft MoE is reused, not retrained
     m = more["distilled"].metrics
