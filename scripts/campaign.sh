@@ -120,11 +120,9 @@ case "${1:-}" in
       "${WHOLE[@]}" ;;
   report)
     tree
-    "${SYNTH[@]}" report -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --out "$ROOT/campaign-report"
+    # straight into main's reports/ (outside the runs root: no tb links), under the campaign's report name
+    "${SYNTH[@]}" report -p "$PIPELINE" --root "$ROOT" "${FROM[@]}" "${SETS[@]}" --out "$MAIN/reports" --name "$REPORT"
     local dest=$MAIN/reports/$REPORT
-    rm -rf "$dest"
-    cp -r "$ROOT/campaign-report/$PIPELINE" "$dest"
-    rm -rf "$dest/tb"
     # which code made it, from what: the report is the campaign commit's, not main's
     "$MAIN/.venv/bin/python" - "$RECEIPTS/index.json" "$NAME" "$COMMIT" > "$dest/CAMPAIGN.md" <<'PY'
 import json, sys

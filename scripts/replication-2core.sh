@@ -31,9 +31,6 @@ TARGETS=(
 )
 case "${1:-}" in
   run) shift; exec .venv/bin/synth run "${@:-${TARGETS[@]}}" -p replication --root "$ROOT" "${SETS[@]}" --quiet ;;
-  report) .venv/bin/synth report -p replication --root "$ROOT" "${SETS[@]}" --out "$ROOT/report-2core"
-    rm -rf reports/replication-2core
-    cp -r "$ROOT/report-2core/replication" reports/replication-2core
-    rm -rf reports/replication-2core/tb ;;
+  report) exec .venv/bin/synth report -p replication --root "$ROOT" "${SETS[@]}" --out reports --name replication-2core ;;
   *) echo "usage: $0 run [NODE...] | report" >&2; exit 2 ;;
 esac

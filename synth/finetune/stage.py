@@ -17,7 +17,6 @@ from synth.ppo.agent import PPO
 from synth.ppo.agent import executable_graph as build_graph
 from synth.ppo.callbacks import BaseCallback, ProgressBarCallback, ResumeCallback
 from synth.report.context import ReportContext
-from synth.report.replication import replication_section
 from synth.ppo.episodes import EVAL_SEED  # evaluation episodes never reuse training or rollout seeds
 from synth.ppo.pools import load_return_heads
 from synth.envs.families import env_family, make_stage_env
@@ -263,12 +262,6 @@ def describe_evaluate(run: Run) -> str:
 def report_evaluate(ctx: ReportContext) -> list[str]:
     """Table 5.4 / 5.5 analogues (``report.tables`` of the pipeline) and the call traces."""
     return evaluation_section(ctx)
-
-
-@report_section("evaluate")
-def report_replication(ctx: ReportContext) -> list[str]:
-    """The verdict on each claim of Section 5.6 (pipelines with ``report.replication``)."""
-    return replication_section(ctx)
 
 
 __all__ = ["finetune", "evaluate", "build_graph"]

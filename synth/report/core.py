@@ -4,7 +4,9 @@ Nothing is computed here that a stage did not store: every number is read from a
 manifest (or a file the manifest lists) by the stage's own section
 (``@report_section`` in ``synth/<stage>/stage.py``), and every table row names the run key it
 came from. This module only orders the sections (pipeline order), writes the header, the list
-of nodes not run yet, the benchmark outputs kept beside the report and the provenance table.
+of nodes not run yet, the verdicts of the pipeline's ``report.replication`` (:mod:`synth.report.replication`,
+after every stage's section: its claims read rows of several stages), the benchmark outputs kept beside the
+report and the provenance table.
 
 One pipeline (``synth report -p P``) gives ``<runs root>/reports/P/``, from its nodes' current runs:
 the runs root is git-ignored, so a clone stays clean; ``--out DIR`` writes ``DIR/P/`` instead (the
@@ -33,6 +35,7 @@ from synth.pipeline.store import PROVENANCE_SUFFIX, TENSORBOARD_DIR
 from synth.report.context import ReportContext, short_key
 from synth.report.html import write_html
 from synth.report.compare import NUMBERS_FILE, machines, table_numbers
+from synth.report.replication import replication_section
 from synth.report.summary import resumes, summary_section
 
 #: Folder under the runs root that reports go to by default.
@@ -79,6 +82,8 @@ def build_report(pipes: Pipeline | Sequence[Pipeline], out_dir: str | Path | Non
         md = _header(ctx)
     for section in _sections(pipes, across):
         md += section(ctx)
+    if not across:
+        md += replication_section(ctx)  # the pipeline's own claims, read from the rows of every stage above
     md += _benchmarks(ctx.dest)
     if not across:
         md += _tensorboard(ctx)

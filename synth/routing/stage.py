@@ -290,15 +290,4 @@ def report_routing(ctx: ReportContext) -> list[str]:
     return routing_section(ctx)
 
 
-@report_section("route_evaluate")
-def report_route_replication(ctx: ReportContext) -> list[str]:
-    """The verdicts of ``report.replication`` in a pipeline without `evaluate` nodes (else that stage's section
-    has them): a routing-only pipeline (ViZDoom, Procgen) has its Section 5.7 claims too."""
-    if any(node.spec.name == "evaluate" for node in ctx.pipe.nodes.values()):
-        return []
-    from synth.report.replication import replication_section
-
-    return replication_section(ctx)
-
-
 __all__ = ["route", "route_evaluate", "apply_switch_penalty", "report_routing"]

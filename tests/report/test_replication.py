@@ -64,7 +64,10 @@ def test_replication_section_reads_the_runs_and_writes_replication_md(tiny_runs,
     finally:
         pipe.report = {k: v for k, v in pipe.report.items() if k != "replication"}
     verdicts = (tmp_path / "tiny" / "REPLICATION.md").read_text()
-    assert "## Replication verdicts" in md and "| graph level | 28.5% |" in verdicts
+    assert md.count("## Replication verdicts") == 1 and "| graph level | 28.5% |" in verdicts
+    heads = [line for line in md.splitlines() if line.startswith("## ")]
+    assert heads[-3:-1] == ["## Replication verdicts (Section 5.6)",  # after every stage's section
+                            "## The chapter's internal inconsistencies, and the reading the code took"]
     graph, mono = runs["evaluate"].metrics, runs["evaluate_mono"].metrics
     assert f"{graph['success_pct']:.1f}% [" in verdicts and f"{mono['success_pct']:.1f}% [" in verdicts
     assert f"K = {runs['regimes'].metrics['k']} (n=1)" in verdicts
