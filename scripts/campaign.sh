@@ -57,7 +57,9 @@ case "$NAME" in
     # Section 5.7 on ViZDoom basic (issue 28, item 4): the three methods, 3 seeds, at 102,400 env steps per run,
     # the budget read off reports/hardrouting-vizdoom-basic's learning curves (hard routing still rising at
     # 40,960; docs/CAMPAIGNS.md); the chapter's 1M is about 71 CPU h here. One seed of the three methods per phase.
-    COMMIT=${CAMPAIGN_COMMIT:-46bef8d}; PIPELINE=hardrouting-vizdoom-basic
+    # 5575973: main when the campaign first started (46bef8d was named until then, no run made by it), so its
+    # report has main's report code (the replication verdicts as one pipeline-level section, the hours spent)
+    COMMIT=${CAMPAIGN_COMMIT:-5575973}; PIPELINE=hardrouting-vizdoom-basic
     REPORT=vizdoom-campaign
     SETS=(--set 'route_*.total_timesteps=102400')
     PHASES=("eval_basic_long_hard_s1 eval_basic_long_soft_s1 eval_basic_long_topk_s1"
