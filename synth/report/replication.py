@@ -31,16 +31,13 @@ two proportions). The verdict rules are :data:`RULES`, printed above the table.
 from __future__ import annotations
 
 import math
-import re
 import statistics
 from dataclasses import dataclass, field
-from pathlib import Path
 
-from synth.artifacts import load_json
 from synth.report.context import ReportContext, seed_stats
+from synth.report.costs import Costs, per_1000
 from synth.report.inconsistencies import inconsistencies_section
-
-SEEDED = re.compile(r"^(?P<row>.+?)(_s(?P<seed>\d+))?$")
+from synth.report.tables import SEEDED
 
 RULES = [
     "**level** (the chapter gives a number c): *holds* if c lies in our 95% interval, else *not reproduced* "
@@ -379,91 +376,6 @@ class Reader:
         return row
 
 
-# ---------------------------------------------------------------- cost of rows not run
-
-def _budget(node, pipe) -> float:
-    """A node's work in its stage's unit (steps, frames, episodes), read from its config."""
-    c = node.config_dict
-    stage = node.spec.name
-    if stage == "teacher":
-        return float(c["eval_episodes"] * 2) if c.get("load") else float(sum(p["steps"] for p in c["curriculum"]))
-    if stage == "rollouts":
-        return float(c["frames"])
-    if stage in ("saliency", "regimes"):
-        src = pipe.nodes[node.inputs["rollouts"]]
-        return float(src.config_dict["frames"])
-    if stage == "masking":
-        return float(c["episodes"] * 3)
-    if stage == "distill":
-        return float(5 * c["specialist_steps"] + c["router_steps"])
-    if stage == "monolithic":
-        return float(c["steps"])
-    if stage in ("finetune", "route"):
-        return float(c["total_timesteps"])
-    if stage == "route_evaluate":
-        return float(c["episodes"])
-    if stage == "evaluate":
-        return float(c["episodes"] * (2 if c.get("both_modes", True) else 1))
-    return 1.0
-
-
-def _unit(node) -> str:
-    """The unit of a node's work; route 2's steps by method (a soft MoE step forwards every unit)."""
-    c = node.config_dict
-    return {"teacher": "episodes" if c.get("load") else "steps", "rollouts": "frames", "saliency": "frames",
-            "regimes": "frames", "masking": "episodes", "distill": "steps", "monolithic": "steps",
-            "finetune": "steps", "evaluate": "episodes", "route": f"{c.get('method')} steps",
-            "route_evaluate": "episodes"}.get(node.spec.name, "runs")
-
-
-def _per_1000(unit: str) -> bool:
-    return unit.endswith(("steps", "frames"))
-
-
-class Costs:
-    """Seconds per unit of each stage kind, measured from the runs the report read (and the zoo's teachers)."""
-
-    def __init__(self, ctx: ReportContext, full):
-        self.ctx, self.full = ctx, full
-        rates: dict[tuple[str, str], list[float]] = {}
-        for name, run in ctx.runs.items():
-            node = ctx.pipe.nodes[name]
-            dur = float(run.manifest.get("duration_s") or 0)
-            if dur > 0:
-                rates.setdefault((node.spec.name, _unit(node)), []).append(dur / max(_budget(node, ctx.pipe), 1.0))
-        for manifest in sorted(Path(__file__).resolve().parents[2].glob("zoo/*/manifest.json")):
-            m = load_json(manifest).get("metrics", {})
-            if m.get("train_seconds") and m.get("total_timesteps"):
-                rates.setdefault(("teacher", "steps"), []).append(m["train_seconds"] / m["total_timesteps"])
-        self.rate = {k: statistics.median(v) for k, v in rates.items()}
-        self._done: dict[str, bool] = {}
-        self.samples = {k: len(v) for k, v in rates.items()}
-
-    def seconds(self, name: str) -> float | None:
-        node = self.full.nodes[name]
-        rate = self.rate.get((node.spec.name, _unit(node)))
-        return None if rate is None else rate * _budget(node, self.full)
-
-    def done(self, name: str) -> bool:
-        """A run of the node at the pipeline's own budgets (not the overridden ones) exists."""
-        if name not in self._done:
-            from synth.pipeline.runner import cached_run
-
-            self._done[name] = cached_run(self.full, name, verify=False) is not None
-        return self._done[name]
-
-    def missing(self, rows: list[str]) -> list[str]:
-        """Nodes behind ``rows`` (evaluate/teacher/masking/regimes bases) with no run at the pipeline's budgets."""
-        targets = [n for n in self.full.nodes if SEEDED.match(n)["row"] in rows]
-        return [n for n in self.full.upstream(targets) if not self.done(n)] if targets else []
-
-    def text(self, nodes: list[str]) -> str:
-        secs = [self.seconds(n) for n in nodes]
-        known = sum(s for s in secs if s is not None)
-        unknown = sum(1 for s in secs if s is None)
-        return f"{known / 3600:.1f} CPU h ({len(nodes)} stage runs" + (f", {unknown} with no measured rate" if unknown else "") + ")"
-
-
 def _bases(refs: list[str], selections: dict) -> list[str]:
     """The node bases (without seed suffix) a claim's rows read; a selection reads all its candidates."""
     out = []
@@ -511,10 +423,11 @@ def replication_section(ctx: ReportContext) -> list[str]:
     if reader.selection_notes:
         md += ["Settings chosen on validation episodes:", ""] + [f"- {n}" for n in reader.selection_notes] + [""]
     every = [n for n in full.nodes if not costs.done(n)]
-    md += [f"Everything not run at the pipeline's budgets (runs at reduced budgets do not count): {costs.text(every)}.", "",
+    md += [f"Run at the pipeline's budgets: {costs.spent()}, each run's wall clock as its manifest gives it. "
+           f"Everything not run at them (runs at reduced budgets do not count): {costs.text(every)}.", "",
            "Measured rates (median seconds per unit over the runs read here; teacher training also over the zoo "
-           "teachers' manifests): " + "; ".join(f"{s} {u}: {r * (1000 if _per_1000(u) else 1):.3g} s per "
-                                                f"{'1000 ' if _per_1000(u) else ''}{u[:-1]} (n={costs.samples[(s, u)]})"
+           "teachers' manifests): " + "; ".join(f"{s} {u}: {r * (1000 if per_1000(u) else 1):.3g} s per "
+                                                f"{'1000 ' if per_1000(u) else ''}{u[:-1]} (n={costs.samples[(s, u)]})"
                                                 for (s, u), r in sorted(costs.rate.items())) + ".", ""]
     ctx.data["replication"] = data
     md += inconsistencies_section()

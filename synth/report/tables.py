@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from synth.report.context import ReportContext
 
 SEED_SUFFIX = re.compile(r"^(?P<row>.+)_s(?P<seed>\d+)$")
+#: a node name with or without its seed suffix: ``row`` is the name without it
+SEEDED = re.compile(r"^(?P<row>.+?)(_s(?P<seed>\d+))?$")
 
 
 @dataclass(frozen=True)

@@ -71,7 +71,21 @@ def test_replication_section_reads_the_runs_and_writes_replication_md(tiny_runs,
     assert f"{graph['pool_params']}" in verdicts  # the parameter counts are the row's evidence
     assert "| nothing |" in verdicts and "not run" in verdicts.split("| nothing |")[1].split("\n")[0]
     assert runs["evaluate"].key[:12] in verdicts
+    ran = [run for name, run in runs.items() if name in pipe.nodes]  # every node ran: all count as spent
+    hours = sum(float(r.manifest.get("duration_total_s") or r.manifest["duration_s"]) for r in ran) / 3600
+    assert f"Run at the pipeline's budgets: {hours:.1f} h of run time ({len(ran)} stage runs)" in verdicts
     assert verdicts.count("## The chapter's internal inconsistencies") == 1 and "4. **74.2M parameters" in verdicts
+
+
+def test_the_run_time_spent_counts_every_segment_of_a_resumed_run():
+    from types import SimpleNamespace
+
+    from synth.report.costs import run_seconds, time_spent
+
+    resumed = {"duration_s": 600.0, "duration_total_s": 5400.0}  # its last segment, and all three of its segments
+    assert run_seconds(resumed) == 5400.0 and run_seconds({"duration_s": 1800.0}) == 1800.0 and run_seconds({}) == 0.0
+    runs = [SimpleNamespace(manifest=m) for m in (resumed, {"duration_s": 1800.0}, {"duration_s": 0.0})]
+    assert time_spent(runs) == "2.0 h of run time (3 stage runs)"  # (5400 + 1800 + 0) / 3600
 
 
 def test_a_teacher_whose_stopping_rule_never_fired_is_left_out_of_the_reached_row():
