@@ -168,6 +168,12 @@ def file_table(folder: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def run_seconds(manifest: dict[str, Any]) -> float:
+    """A finished run's wall clock from its manifest: every session of a resumed run (``duration_total_s``),
+    else its one (``duration_s``); 0 when the manifest gives neither."""
+    return float(manifest.get("duration_total_s") or manifest.get("duration_s") or 0)
+
+
 def check_against_receipt(receipt: Run, files: list[dict[str, Any]]) -> dict[str, Any]:
     """Compare a recomputed run's file table with its receipt's manifest (same key).
 

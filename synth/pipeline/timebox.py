@@ -28,6 +28,7 @@ from datetime import datetime, timedelta
 from typing import TYPE_CHECKING
 
 from synth.errors import ConfigError
+from synth.pipeline.store import run_seconds
 
 if TYPE_CHECKING:
     from synth.pipeline.runner import Pipeline
@@ -213,7 +214,7 @@ def expected_duration(pipe: Pipeline, node: str) -> Estimate | None:
         run = same or seed_only
         if run is None:
             return None
-        seconds = float(run.manifest.get("duration_total_s", run.manifest.get("duration_s", 0.0)))
+        seconds = run_seconds(run.manifest)
         found = Estimate(seconds, f"run {run.key[:12]} ({'same config' if same else 'same config but its seed'})")
     spent = pipe.store.spent_seconds(n.spec.name, pipe.key(node))
     if spent:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from synth.artifacts import load_json
+from synth.pipeline.store import run_seconds
 from synth.report.context import ReportContext
 from synth.report.tables import SEEDED
 
@@ -101,11 +102,6 @@ class Costs:
         return f"{known / 3600:.1f} CPU h ({len(nodes)} stage runs" + (f", {unknown} with no measured rate" if unknown else "") + ")"
 
 
-def run_seconds(manifest: dict) -> float:
-    """A run's wall clock: every segment of a resumed run (``duration_total_s``), else its one (``duration_s``)."""
-    return float(manifest.get("duration_total_s") or manifest.get("duration_s") or 0)
-
-
 def time_spent(runs: list) -> str:
-    """The run time of ``runs`` (each with its ``manifest``), in hours: the sum of :func:`run_seconds`."""
+    """The run time of ``runs`` (each with its ``manifest``), in hours: the sum of :func:`synth.pipeline.store.run_seconds`."""
     return f"{sum(run_seconds(r.manifest) for r in runs) / 3600:.1f} h of run time ({len(runs)} stage runs)"
