@@ -46,8 +46,9 @@ case "$NAME" in
     # then Table 5.11's hard-routing ablations (H, lambda_ac, switching penalty over each pool; K over fresh units)
     # campaign-routing-4: the vendor-neutral numerics (b8759b3), so every machine computes the same bytes; the
     # 18 receipts of campaign-routing-3 (40435a1, Intel only) are in receipts/archive/routing-40435a1;
-    # campaign-routing-5 (b4267e9): -4 and the report's zero-denominator fix (df0b8b9), no key changed
-    COMMIT=${CAMPAIGN_COMMIT:-b4267e9}; PIPELINE=hardrouting-keycorridor-unlockpickup
+    # campaign-routing-5 (b4267e9): -4 and the report's zero-denominator fix (df0b8b9), no key changed;
+    # campaign-routing-6 (1331325): -5 and the report's hours spent (5680c0c, 26ac0b2 cherry-picked), no key changed
+    COMMIT=${CAMPAIGN_COMMIT:-1331325}; PIPELINE=hardrouting-keycorridor-unlockpickup
     REPORT=routing-campaign  # reports/hardrouting-keycorridor-unlockpickup/ holds the pipeline's own budgets
     SETS=(--set 'route_*.total_timesteps=1000000')
     PHASES=("evaluate_kc_distilled evaluate_up_distilled eval_kc_pool eval_up_pool" "eval_kc_fresh eval_up_fresh"
