@@ -287,17 +287,19 @@ def _loop(pipe, sched: Schedule, executor, modules: tuple, force, display,
     root = str(pipe.store.root)
     receipts = str(pipe.store.receipts) if pipe.store.receipts is not None else None
     running: dict[Any, tuple[str, int]] = {}  # handle -> its node, and the slots the node holds
+    # deepest first: a free worker takes the next step of a chain already begun (the evaluation of a finished
+    # training) before it starts another chain, so results come chain by chain and a time box's end finds
+    # finished chains, not trainings whose evaluations never started; the file's order among equals
+    depth: dict[str, int] = {}
+    order = sorted(states, key=lambda name: -_depth(pipe, name, depth))
     while True:
         room = executor.slots() - sum(cost for _, cost in running.values())
-        for name, st in states.items():
+        _settle(pipe, states)
+        for name in order:
+            st = states[name]
             if st.state != "waiting":
                 continue
-            ups = [states[src].state for src in pipe.nodes[name].inputs.values()]
-            if any(u in ("failed", "skipped") for u in ups):
-                st.state, st.error = "skipped", "an input failed"
-            elif any(u in ("stopped", "not started") for u in ups):
-                st.state, st.error = "not started", "an input did not finish in the time box"
-            elif all(u in ("done", "cached", "receipt") for u in ups):
+            if all(states[src].state in ("done", "cached", "receipt") for src in pipe.nodes[name].inputs.values()):
                 node = pipe.nodes[name]
                 cpus = node.spec.cpus(node.config)
                 cost = executor.cost(cpus)
@@ -313,6 +315,7 @@ def _loop(pipe, sched: Schedule, executor, modules: tuple, force, display,
                 running[handle] = name, cost
                 room -= cost
                 st.state, st.started = "running", time.time()
+        _settle(pipe, states)  # what the time box left out, its dependants too
         _show(display, sched)
         if not running:
             return
@@ -339,6 +342,29 @@ def _loop(pipe, sched: Schedule, executor, modules: tuple, force, display,
             if check and not check.get("equal"):
                 st.receipt_differs = True
                 st.error = f"DIFFERS from its receipt: {', '.join(check['differing'][:3])}"
+
+
+def _settle(pipe, states: dict[str, NodeState]) -> None:
+    """Mark the waiting nodes that will not run: skipped below a failure, not started below a node the time
+    box stopped or left out; until nothing changes, so the mark reaches the end of every chain."""
+    changed = True
+    while changed:
+        changed = False
+        for name, st in states.items():
+            if st.state != "waiting":
+                continue
+            ups = [states[src].state for src in pipe.nodes[name].inputs.values()]
+            if any(u in ("failed", "skipped") for u in ups):
+                st.state, st.error, changed = "skipped", "an input failed", True
+            elif any(u in ("stopped", "not started") for u in ups):
+                st.state, st.error, changed = "not started", "an input did not finish in the time box", True
+
+
+def _depth(pipe, name: str, memo: dict[str, int]) -> int:
+    """The longest chain of inputs above ``name`` (0 for a node with none)."""
+    if name not in memo:
+        memo[name] = 1 + max((_depth(pipe, src, memo) for src in pipe.nodes[name].inputs.values()), default=-1)
+    return memo[name]
 
 
 def _show(display, sched: Schedule) -> None:

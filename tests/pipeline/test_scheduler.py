@@ -72,6 +72,18 @@ def test_one_worker_has_one_node_running_and_times_each_by_itself(tmp_path):
         assert took >= run.manifest["duration_s"]
 
 
+def test_a_free_worker_goes_on_with_a_begun_chain_before_it_starts_another(tmp_path):
+    # on one worker, each count's scale (ready once its count is done) runs before the next count starts: a
+    # time box that ends after two counts leaves two finished chains, not two counts and no scale
+    (tmp_path / "grid.yaml").write_text(GRID)
+    pipe = load_pipeline(str(tmp_path / "grid.yaml"), root=str(tmp_path / "runs"))
+    sched = run_scheduled(pipe, None, jobs=1)
+    started = sorted(sched.states.values(), key=lambda s: s.started)
+    assert [s.stage for s in started] == ["toy_count", "toy_scale"] * 4
+    for count, scale in zip(started[::2], started[1::2]):  # each scale right after its own count
+        assert pipe.nodes[scale.node].inputs["toy_count"] == count.node
+
+
 def test_failed_stage_stops_its_dependants_only(tmp_path, cli_env):
     (tmp_path / "fail.yaml").write_text(FAILING)
     out = synth("--quiet", "run", "-j", "2", "-p", str(tmp_path / "fail.yaml"), env=cli_env)
