@@ -59,8 +59,9 @@ case "$NAME" in
     # the budget read off reports/hardrouting-vizdoom-basic's learning curves (hard routing still rising at
     # 40,960; docs/CAMPAIGNS.md); the chapter's 1M is about 71 CPU h here. One seed of the three methods per phase.
     # 5575973: main when the campaign first started (46bef8d was named until then, no run made by it), so its
-    # report has main's report code (the replication verdicts as one pipeline-level section, the hours spent)
-    COMMIT=${CAMPAIGN_COMMIT:-5575973}; PIPELINE=hardrouting-vizdoom-basic
+    # report has main's report code (the replication verdicts as one pipeline-level section, the hours spent);
+    # c679fa9: 5575973 and the scheduler's deepest-first order (an evaluation before the next training), no key changed
+    COMMIT=${CAMPAIGN_COMMIT:-c679fa9}; PIPELINE=hardrouting-vizdoom-basic
     REPORT=vizdoom-campaign
     SETS=(--set 'route_*.total_timesteps=102400')
     PHASES=("eval_basic_long_hard_s1 eval_basic_long_soft_s1 eval_basic_long_topk_s1"
