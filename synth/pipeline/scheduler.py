@@ -294,7 +294,6 @@ def _loop(pipe, sched: Schedule, executor, modules: tuple, force, display,
     order = sorted(states, key=lambda name: -_depth(pipe, name, depth))
     while True:
         room = executor.slots() - sum(cost for _, cost in running.values())
-        _settle(pipe, states)
         for name in order:
             st = states[name]
             if st.state != "waiting":
@@ -315,7 +314,7 @@ def _loop(pipe, sched: Schedule, executor, modules: tuple, force, display,
                 running[handle] = name, cost
                 room -= cost
                 st.state, st.started = "running", time.time()
-        _settle(pipe, states)  # what the time box left out, its dependants too
+        _settle(pipe, states)  # below a failure or what the time box stopped or left out (none of it starts above)
         _show(display, sched)
         if not running:
             return
@@ -346,18 +345,16 @@ def _loop(pipe, sched: Schedule, executor, modules: tuple, force, display,
 
 def _settle(pipe, states: dict[str, NodeState]) -> None:
     """Mark the waiting nodes that will not run: skipped below a failure, not started below a node the time
-    box stopped or left out; until nothing changes, so the mark reaches the end of every chain."""
-    changed = True
-    while changed:
-        changed = False
-        for name, st in states.items():
-            if st.state != "waiting":
-                continue
-            ups = [states[src].state for src in pipe.nodes[name].inputs.values()]
-            if any(u in ("failed", "skipped") for u in ups):
-                st.state, st.error, changed = "skipped", "an input failed", True
-            elif any(u in ("stopped", "not started") for u in ups):
-                st.state, st.error, changed = "not started", "an input did not finish in the time box", True
+    box stopped or left out. ``states`` is in dependency order (``Pipeline.upstream``), so one pass reaches the
+    end of every chain."""
+    for name, st in states.items():
+        if st.state != "waiting":
+            continue
+        ups = [states[src].state for src in pipe.nodes[name].inputs.values()]
+        if any(u in ("failed", "skipped") for u in ups):
+            st.state, st.error = "skipped", "an input failed"
+        elif any(u in ("stopped", "not started") for u in ups):
+            st.state, st.error = "not started", "an input did not finish in the time box"
 
 
 def _depth(pipe, name: str, memo: dict[str, int]) -> int:
