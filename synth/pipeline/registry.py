@@ -124,9 +124,18 @@ class StageContext:
 
     def progress(self, iterable: Iterable | None = None, *, total: int | None = None,
                  desc: str | None = None, unit: str = "it"):
-        """A tqdm progress bar on stderr: shown on a terminal, silent under ``--quiet`` or in logs."""
+        """A tqdm progress bar on stderr: shown on a terminal, silent under ``--quiet`` or in logs.
+
+        Its lock is a thread lock. tqdm's default is a multiprocessing RLock, a named semaphore made by the
+        first bar, disabled or not; a ``synth run -j N`` worker that leaves by ``os._exit`` or SIGKILL never
+        unlinks it, and the resource tracker then warns of "leaked semaphore objects" at the end of every
+        interrupted run. A spawned worker shares no lock with another process anyway."""
+        import threading
+
         from tqdm.auto import tqdm
 
+        if not isinstance(getattr(tqdm, "_lock", None), type(threading.RLock())):
+            tqdm.set_lock(threading.RLock())
         return tqdm(iterable, total=total, desc=desc or self.node, unit=unit,
                     disable=True if self.quiet else None, leave=False, dynamic_ncols=True)
 

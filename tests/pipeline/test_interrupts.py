@@ -82,6 +82,13 @@ class Run:
                 return line
         raise AssertionError(f"no such line within {timeout} s; seen: {self.seen[-10:]}")
 
+    def rest(self, timeout: float = 60) -> list[str]:
+        """The lines still to come, up to the end of stderr (which the resource tracker, the last of
+        synth's processes to exit, also writes to)."""
+        before = len(self.seen)
+        self.wait_for(lambda line: False, timeout)
+        return self.seen[before:]
+
     def interrupt(self, sig: int) -> tuple[float, list[int]]:
         """Send ``sig`` as a terminal would (Ctrl-C: to the whole process group; SIGTERM: to synth);
         ``(seconds until synth exited, processes of its tree still running after that)``."""
@@ -160,6 +167,9 @@ def test_interrupt_while_two_finetunes_run_exits_with_nothing_left(distilled, tm
     assert run.proc.returncode == 130, (run.proc.returncode, run.seen)
     assert not left, f"left running after synth exited: {left}"
     print(f"{signal.Signals(sig).name}: synth exited {took:.1f} s after the signal")
+    # nothing a stage made is left for the resource tracker to clean up (before: a worker's progress
+    # bars took a multiprocessing lock, a named semaphore that its os._exit or SIGKILL never unlinked)
+    assert not [line for line in run.rest() if "leaked" in line], run.seen[-5:]
     # both kept their checkpoints, neither finished, the queued third never started (read off the runs
     # folder, not `synth status`: its keys follow the working tree, which may change under a test)
     assert _ckpts(root) == 2 and len(list((root / "finetune").glob(".work-*"))) == 2
