@@ -209,13 +209,9 @@ def _what_ran(ctx: ReportContext) -> list[str]:
 def _warnings(ctx: ReportContext, rows: list[Headline]) -> list[str]:
     out: list[str] = []
     level = teacher_level(ctx)
-    students = [h for h in rows if not h.teacher]
-    for node in ctx.nodes("teacher"):
+    for node, below in _below_weak_teachers(ctx, rows).items():
         run = ctx.runs[node]
-        sampled = run.metrics.get("success_sampled")
-        if sampled is None or sampled >= level:
-            continue
-        below = [h for h in students if any(run.key == a.key for n in h.nodes for a in ancestors(ctx, ctx.runs[n]))]
+        sampled = run.metrics["success_sampled"]
         for h in below:
             h.marks.append(f"⚠ teacher under {level:.0%}")
         for h in rows:
@@ -260,14 +256,43 @@ def resumed_rows(ctx: ReportContext, nodes: list[str]) -> bool:
     return any(resumes(a) for n in nodes for a in ancestors(ctx, ctx.runs[n]))
 
 
+def _below_weak_teachers(ctx: ReportContext, rows: list[Headline]) -> dict[str, list[Headline]]:
+    """Each teacher node under the stated level (``teacher_level``) with the student rows that descend from it."""
+    level = teacher_level(ctx)
+    students = [h for h in rows if not h.teacher]
+    out: dict[str, list[Headline]] = {}
+    for node in ctx.nodes("teacher"):
+        run = ctx.runs[node]
+        sampled = run.metrics.get("success_sampled")
+        if sampled is not None and sampled < level:
+            out[node] = [h for h in students
+                         if any(run.key == a.key for n in h.nodes for a in ancestors(ctx, ctx.runs[n]))]
+    return out
+
+
+def _the_rows(n: int, other: str = "") -> str:
+    """'the row', 'the other row', 'the 3 rows', 'the other 3 rows'."""
+    words = ["the", *([other] if other else []), *([] if n == 1 else [str(n)]), "row" if n == 1 else "rows"]
+    return " ".join(words)
+
+
 def shows(ctx: ReportContext, rows: list[Headline]) -> str:
-    """The sentence, led by the caveat that voids it when a teacher under the stated level is behind the rows."""
+    """The sentence, led by the caveat of a teacher under the stated level: it voids the whole sentence when
+    every student row descends from such a teacher, and names the rows it voids when only some do."""
     text = sentence(rows)
     level = teacher_level(ctx)
-    weak = [h for h in rows if h.teacher and h.row.ref in ctx.runs
-            and ctx.runs[h.row.ref].metrics.get("success_sampled", 1.0) < level]
-    if not weak or not any(not h.teacher for h in rows):
+    students = [h for h in rows if not h.teacher]
+    voided = {id(h) for below in _below_weak_teachers(ctx, rows).values() for h in below}
+    if not voided:
         return text
+    if len(voided) < len(students):
+        names = ", ".join(h.label for h in students if id(h) in voided)
+        rest = len(students) - len(voided)
+        return (f"{_the_rows(len(voided))} marked ⚠ teacher under {level:.0%} ({names}) "
+                f"{'says' if len(voided) == 1 else 'say'} nothing about the method, since "
+                f"{'its' if len(voided) == 1 else 'their'} teacher is under the stated {level:.0%} sampled success "
+                f"(see the warnings); {_the_rows(rest, 'other')} {'does' if rest == 1 else 'do'} not descend from "
+                f"such a teacher. As measured, {text}")
     if text.startswith("No "):
         text = text[0].lower() + text[1:]
     return (f"nothing about the method, since the teacher is under the stated {level:.0%} sampled success (see the "

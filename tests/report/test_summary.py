@@ -33,13 +33,19 @@ def _run(node, stage, metrics, inputs=(), **manifest):
                manifest={"node": node, "stage": stage, "seed": 0, "metrics": metrics, "inputs": refs, **manifest})
 
 
-def _context(teacher_sampled=0.9, numerics=None, resumes=None, settings=None):
-    """A three-seed fine-tuned graph row and a one-seed monolithic row under one teacher (made-up manifests)."""
+def _teacher(node, sampled, numerics):
+    return _run(node, "teacher", {"success_sampled": sampled, "success_greedy": 0.1, "eval_episodes": 50,
+                                  "reference_mode": "sampled", "env_id": "MiniGrid-KeyCorridorS3R1-v0",
+                                  "total_timesteps": 40960}, numerics=numerics)
+
+
+def _context(teacher_sampled=0.9, numerics=None, resumes=None, settings=None, mono_teacher=None):
+    """A three-seed fine-tuned graph row and a one-seed monolithic row under one teacher (made-up manifests);
+    ``mono_teacher``: the monolithic row's teacher is another one, of that sampled success."""
     numerics = numerics or {}
-    teacher = _run("teacher", "teacher", {"success_sampled": teacher_sampled, "success_greedy": 0.1, "eval_episodes": 50,
-                                          "reference_mode": "sampled", "env_id": "MiniGrid-KeyCorridorS3R1-v0",
-                                          "total_timesteps": 40960}, numerics=numerics.get("teacher", AVX2))
-    runs = [teacher]
+    runs = [_teacher("teacher", teacher_sampled, numerics.get("teacher", AVX2))]
+    if mono_teacher is not None:
+        runs.append(_teacher("teacher_mono", mono_teacher, AVX2))
     for seed, sr in enumerate((30.0, 34.0, 32.0)):
         ft = _run(f"finetune_s{seed}", "finetune", {"steps": 16384}, [("student", "distill", "distill")],
                   numerics=numerics.get(f"finetune_s{seed}", AVX2),
@@ -48,7 +54,7 @@ def _context(teacher_sampled=0.9, numerics=None, resumes=None, settings=None):
                   [("student", "finetune", f"finetune_s{seed}"), ("teacher", "teacher", "teacher")], numerics=AVX2)
         runs += [ft, ev]
     runs.append(_run("evaluate_monolithic", "evaluate", {"success_pct": 94.0, "episodes": 50, "split": "test", "kind": "mono"},
-                     [("teacher", "teacher", "teacher")], numerics=AVX2))
+                     [("teacher", "teacher", "teacher" if mono_teacher is None else "teacher_mono")], numerics=AVX2))
     runs.append(_run("distill", "distill", {}, [("teacher", "teacher", "teacher")], numerics=AVX2))
     pipe = SimpleNamespace(name="made_up", nodes={r.manifest["node"]: None for r in runs}, store=_Store(runs),
                            report={"labels": {"evaluate_graph": "Graph, fine-tuned", "evaluate_monolithic": "Monolithic"}})
@@ -91,6 +97,14 @@ def test_a_teacher_below_the_level_makes_every_row_below_it_uninformative():
     assert ("**What it shows**: nothing about the method, since the teacher is under the stated 80% sampled success "
             "(see the warning); as measured, Monolithic has the highest success") in md
     strict = "\n".join(summary_section(_context(teacher_sampled=0.9, settings={"teacher_level": 0.95})))
+    # a weak teacher behind some rows only: the caveat names those, not the whole sentence (before, it
+    # voided every row, the ones of a strong teacher too)
+    mixed = "\n".join(summary_section(_context(teacher_sampled=0.44, mono_teacher=0.9)))
+    assert "| Monolithic | 94.0 | [83.8, 97.9] | 1 seed, 50 episodes | — |" in mixed
+    assert ("**What it shows**: the row marked ⚠ teacher under 80% (Graph, fine-tuned) says nothing about the "
+            "method, since its teacher is under the stated 80% sampled success (see the warnings); the other row "
+            "does not descend from such a teacher. As measured, Monolithic has the highest success") in mixed
+    assert "every row below it is uninformative** (Graph, fine-tuned)." in mixed
     assert "below the stated level of 95%: every row below it is uninformative" in strict
 
 
