@@ -22,7 +22,7 @@ SETS=()   # --set overrides that define the campaign (the same on every command:
 WHOLE=()  # stages whose receipts carry their weights (the costly upstream)
 case "$NAME" in
   replication)
-    COMMIT=${CAMPAIGN_COMMIT:-ed55f6b}; PIPELINE=replication;  # campaign-replication-1.6
+    COMMIT=${CAMPAIGN_COMMIT:-9c129e1}; PIPELINE=replication;  # campaign-replication-1.7
     REPORT=replication  # the chapter's budgets' report is reports/replication/ (the 1/20 one: replication-2core)
     WHOLE=(--whole teacher)
     # its commit's avx2 profile asks MKL for its AVX2 branch, which MKL grants on Intel CPUs only: elsewhere
@@ -48,7 +48,8 @@ case "$NAME" in
     # 18 receipts of campaign-routing-3 (40435a1, Intel only) are in receipts/archive/routing-40435a1;
     # campaign-routing-5 (b4267e9): -4 and the report's zero-denominator fix (df0b8b9), no key changed;
     # campaign-routing-6 (1331325): -5 and the report's hours spent (5680c0c, 26ac0b2 cherry-picked), no key changed
-    COMMIT=${CAMPAIGN_COMMIT:-1331325}; PIPELINE=hardrouting-keycorridor-unlockpickup
+    # campaign-routing-7 (675fba8): -6 and the summary's weak-teacher caveat on its rows only (e3722c3), no key changed
+    COMMIT=${CAMPAIGN_COMMIT:-675fba8}; PIPELINE=hardrouting-keycorridor-unlockpickup
     REPORT=routing-campaign  # reports/hardrouting-keycorridor-unlockpickup/ holds the pipeline's own budgets
     SETS=(--set 'route_*.total_timesteps=1000000')
     PHASES=("evaluate_kc_distilled evaluate_up_distilled eval_kc_pool eval_up_pool" "eval_kc_fresh eval_up_fresh"
