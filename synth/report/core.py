@@ -173,17 +173,27 @@ def _header(ctx: ReportContext) -> list[str]:
     md += ["## About this report", ""]
     if pipe.overrides:
         md += [f"Overrides: `{' '.join('--set ' + o for o in pipe.overrides)}`.", ""]
-    receipts = [n for n, r in ctx.runs.items() if r.receipt is not None]
-    source = (f" and the receipts in `{pipe.store.receipts}` ({len(receipts)} of {len(ctx.runs)} runs: manifests and "
-              "small outputs)" if receipts else "")
-    md += [f"Generated {ctx.data['generated']} by synth {__version__} ({code_commit()}) from the cached runs under "
-           f"`{pipe.store.root}`{source}. Every number below is read from a run's manifest; the `key` columns "
-           "name the run (`synth inspect KEY`).", ""]
+    md += [f"Generated {ctx.data['generated']} by synth {__version__} ({code_commit()}) from {_sources(ctx)}. "
+           "Every number below is read from a run's manifest; the `key` columns name the run (`synth inspect KEY`).",
+           ""]
     if missing:
         md += [f"**Not run yet** (no cached run with the current config): {', '.join(f'`{m}`' for m in missing)}.", ""]
     else:
         md += ["Every stage of the pipeline has a cached run.", ""]
     return md + _notes(pipe)
+
+
+def _sources(ctx: ReportContext) -> str:
+    """Where the report's runs came from: the runs root, the receipts, or both, with how many runs each gave."""
+    store, total = ctx.pipe.store, len(ctx.runs)
+    receipts = sum(r.receipt is not None for r in ctx.runs.values())
+    cached = f"the cached runs under `{store.root}`"
+    if not receipts:
+        return cached
+    from_receipts = f"the receipts in `{store.receipts}` ({receipts} of {total} runs: manifests and small outputs)"
+    if receipts == total:
+        return from_receipts
+    return f"{cached} ({total - receipts} of {total} runs) and {from_receipts}"
 
 
 def code_commit() -> str:

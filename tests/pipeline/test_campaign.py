@@ -290,6 +290,9 @@ def test_tiny_chain_wiped_and_resumed_from_receipts_has_the_same_keys_and_number
     r = synth("report", "-p", p, "--receipts", str(receipts), "--out", str(tmp_path / "from_receipts"),
               "--compare", str(tmp_path / "ref" / "tiny"), env=env)
     assert r.returncode == 0 and "reproduced: all" in r.stdout and "run keys: all 12 equal" in r.stdout, r.stdout + r.stderr
+    about = (tmp_path / "from_receipts" / "tiny" / "REPORT.md").read_text()
+    assert f"from the receipts in `{receipts}` (12 of 12 runs: manifests and small outputs)." in about
+    assert "cached runs under" not in about  # the wiped root gave none
 
     pipe = load_pipeline(p, root=str(tmp_path / "runs"), receipts=str(receipts))
     for node in ("finetune", "evaluate"):
@@ -305,3 +308,6 @@ def test_tiny_chain_wiped_and_resumed_from_receipts_has_the_same_keys_and_number
     r = synth("report", "-p", p, "--receipts", str(receipts), "--out", str(tmp_path / "resumed"),
               "--compare", str(tmp_path / "ref" / "tiny"), env=env)
     assert r.returncode == 0 and "reproduced: all" in r.stdout and "run keys: all 12 equal" in r.stdout, r.stdout + r.stderr
+    about = (tmp_path / "resumed" / "tiny" / "REPORT.md").read_text()
+    assert (f"from the cached runs under `{tmp_path / 'runs'}` (7 of 12 runs) and the receipts in `{receipts}` "
+            "(5 of 12 runs: manifests and small outputs).") in about
