@@ -206,10 +206,11 @@ def _what_ran(ctx: ReportContext) -> list[str]:
     return lines
 
 
-def _warnings(ctx: ReportContext, rows: list[Headline]) -> list[str]:
+def _warnings(ctx: ReportContext, rows: list[Headline], weak: dict[str, list[Headline]]) -> list[str]:
+    """The summary's warnings; ``weak``: :func:`_below_weak_teachers` of ``rows``."""
     out: list[str] = []
     level = teacher_level(ctx)
-    for node, below in _below_weak_teachers(ctx, rows).items():
+    for node, below in weak.items():
         run = ctx.runs[node]
         sampled = run.metrics["success_sampled"]
         for h in below:
@@ -276,13 +277,14 @@ def _the_rows(n: int, other: str = "") -> str:
     return " ".join(words)
 
 
-def shows(ctx: ReportContext, rows: list[Headline]) -> str:
-    """The sentence, led by the caveat of a teacher under the stated level: it voids the whole sentence when
-    every student row descends from such a teacher, and names the rows it voids when only some do."""
+def shows(ctx: ReportContext, rows: list[Headline], weak: dict[str, list[Headline]]) -> str:
+    """The sentence, led by the caveat of a teacher under the stated level (``weak``: :func:`_below_weak_teachers`
+    of ``rows``): it voids the whole sentence when every student row descends from such a teacher, and names the
+    rows it voids when only some do."""
     text = sentence(rows)
     level = teacher_level(ctx)
     students = [h for h in rows if not h.teacher]
-    voided = {id(h) for below in _below_weak_teachers(ctx, rows).values() for h in below}
+    voided = {id(h) for below in weak.values() for h in below}
     if not voided:
         return text
     if len(voided) < len(students):
@@ -302,7 +304,9 @@ def shows(ctx: ReportContext, rows: list[Headline]) -> str:
 def summary_section(ctx: ReportContext) -> list[str]:
     """``## Summary``: what ran, the headline table with intervals, one sentence, the warnings."""
     rows = headline_rows(ctx)
-    warnings = _warnings(ctx, rows)
+    weak = _below_weak_teachers(ctx, rows)  # each row's ancestors walked once, for the warnings and the sentence
+    warnings = _warnings(ctx, rows, weak)
+    said = shows(ctx, rows, weak)
     md = ["## Summary", "", *_what_ran(ctx), ""]
     if rows:
         md += ["| row | success (%) | 95% interval | n | notes |", "|---|---|---|---|---|"]
@@ -313,13 +317,13 @@ def summary_section(ctx: ReportContext) -> list[str]:
             md.append(f"| {h.label} | {mean:.1f}{spread} | [{lo:.1f}, {hi:.1f}] | {n} | {'; '.join(h.marks) or '—'} |")
         md += ["", "Success in each row's reference mode. Several seeds: mean ± sample std and the 95% t-interval "
                "of the mean; one seed: the 95% Wilson interval over its episodes.", ""]
-    md += [f"**What it shows**: {shows(ctx, rows)}", ""]
+    md += [f"**What it shows**: {said}", ""]
     if warnings:
         md += ["**Warnings**:", "", *[f"- ⚠ {w}" for w in warnings], ""]
     ctx.data["summary"] = {
         "rows": [{"label": h.label, "nodes": h.nodes, "values": h.row.values, "episodes": h.row.episodes,
                   "interval": list(h.row.interval()), "marks": h.marks} for h in rows],
-        "sentence": shows(ctx, rows), "warnings": warnings, "teacher_level": teacher_level(ctx),
+        "sentence": said, "warnings": warnings, "teacher_level": teacher_level(ctx),
         "numerics": sorted({profile_name(r) for r in ctx.runs.values()}),
     }
     return md
